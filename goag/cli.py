@@ -1,0 +1,118 @@
+"""The ``goag`` command line: ``goag <command> --help`` describes each command.
+
+Commands: ``gripper list|check|add``, ``data``, ``train``, ``plan``, ``benchmark``.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import tyro
+
+from .errors import GoagError
+from .recipe import TrainingRecipe
+
+
+def gripper_list() -> None:
+    """List the registered grippers."""
+    from .gripper_commands import list_grippers
+
+    print(list_grippers())
+
+
+def gripper_check(gripper: tyro.conf.Positional[str]) -> None:
+    """Load a gripper (registered name, gripper folder or URDF path) and print what it holds,
+    or every problem found (non-zero exit status on errors)."""
+    from .gripper_commands import check_gripper
+
+    text, code = check_gripper(gripper)
+    print(text)
+    raise SystemExit(code)
+
+
+def gripper_add(
+    urdf: tyro.conf.Positional[Path],
+    name: str,
+    palm_link: str | None = None,
+    no_workspace: bool = False,
+) -> None:
+    """Register a URDF as ``grippers/<name>/`` with a config skeleton, a guessed palm direction,
+    a taxonomy template and its workspace; prints what to check and edit next."""
+    from .gripper_commands import add_gripper
+
+    print(add_gripper(urdf, name, palm_link=palm_link, build_workspace=not no_workspace))
+
+
+@dataclass(frozen=True)
+class DataCommand:
+    """Generate an offline training-data cache (sharded, resumable)."""
+
+    gripper: str = "allegro"
+    """Registered gripper name."""
+    out: Path = Path("data/allegro/train")
+    """Output folder."""
+    num_configs: int = 300
+    """Joint configurations (each gives grasp types × sets-per-type samples)."""
+    seed: int = 0
+    """Seed (use another one for validation data)."""
+
+
+def data(cmd: DataCommand) -> None:
+    """Generate an offline training-data cache (sharded, resumable)."""
+    from .data import DataConfig, SampleGenerator, build_cache
+    from .gripper import Gripper
+    from .taxonomy import Taxonomy
+    from .workspace import Workspace
+
+    g = Gripper.from_name(cmd.gripper)
+    ws = Workspace.for_gripper(g)
+    gen = SampleGenerator(g, Taxonomy.for_gripper(g), ws.points, DataConfig())
+    build_cache(gen, cmd.out, cmd.num_configs, seed=cmd.seed, meta={"workspace_hash": ws.hash})
+    print(f"wrote {cmd.num_configs * gen.samples_per_config} samples to {cmd.out}")
+
+
+def _train(recipe: TrainingRecipe) -> None:
+    from .recipe import train_gripper
+
+    train_gripper(recipe)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of the ``goag`` console script."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    commands = {
+        "data": lambda a: data(tyro.cli(DataCommand, args=a, prog="goag data")),
+        "train": lambda a: _train(tyro.cli(TrainingRecipe, args=a, prog="goag train")),
+        "plan": lambda a: _plan(a),
+        "benchmark": lambda a: _benchmark(a),
+    }
+    try:
+        if args[:1] == ["gripper"]:
+            tyro.extras.subcommand_cli_from_dict(
+                {"list": gripper_list, "check": gripper_check, "add": gripper_add},
+                args=args[1:],
+                prog="goag gripper",
+            )
+        elif args[:1] and args[0] in commands:
+            commands[args[0]](args[1:])
+        else:
+            print(__doc__)
+            print("usage: goag {gripper,data,train,plan,benchmark} ...")
+            raise SystemExit(0 if args[:1] in ([], ["-h"], ["--help"]) else 2)
+    except GoagError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(1) from None
+
+
+def _plan(args: list[str]) -> None:
+    from .planner import PlanCommand, run_plan_command
+
+    run_plan_command(tyro.cli(PlanCommand, args=args, prog="goag plan"))
+
+
+def _benchmark(args: list[str]) -> None:
+    from .benchmark import BenchmarkCommand, run_benchmark_command
+
+    run_benchmark_command(tyro.cli(BenchmarkCommand, args=args, prog="goag benchmark"))

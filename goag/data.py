@@ -1,0 +1,377 @@
+"""Object-agnostic training data: gripper configurations, taxonomy contacts, fields on W.
+
+One training sample is ``(F_H(Q), c̃, labels)`` on the M basis points, for a joint configuration
+Q (uniform within the limits, self-colliding ones rejected), a grasp type of the taxonomy and a
+set of contact points inside that type's admissible regions.
+
+Contact recipe (``release``, the default, as in the authors' code): per sample keep a random
+subset of at least ``min_regions`` of the type's regions; in each kept region the
+``region_fraction`` (25 %) of its handprint points nearest a random seed point are the contacts.
+The ``paper`` recipe instead draws that fraction uniformly at random inside every region.
+
+Vectorisation: for each configuration the aligned-distance cost between the handprint and W is
+computed once, and for every region ``seeds_per_region`` seed patches are reduced to their
+minimum over W. Each of the ``sets_per_type`` samples of a grasp type then combines one patch per
+kept region, so all samples of a configuration share the expensive part.
+
+Link labels (links-mapper targets): each basis point whose contact value exceeds
+``label_threshold`` (0.75) takes the link of its nearest contact (in aligned distance); others -1.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Iterator
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import torch
+from torch import Tensor
+from torch.utils.data import Dataset, IterableDataset
+from tqdm.auto import tqdm
+
+from .fields import FieldConfig, contact_from_distance, finish_distance, pair_cost_matrix
+from .gripper import Gripper
+from .taxonomy import Taxonomy
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """How training samples are generated."""
+
+    recipe: Literal["release", "paper"] = "release"
+    """Contact recipe (see the module docstring)."""
+    sets_per_type: int = 50
+    """Contact sets drawn per configuration and grasp type (as in the paper)."""
+    region_fraction: float = 0.25
+    """Share of a region's handprint points that form one contact patch."""
+    min_regions: int = 2
+    """Minimum number of the type's regions kept per sample (release recipe)."""
+    seeds_per_region: int = 4
+    """Seed patches computed per region and configuration, shared by its samples."""
+    label_threshold: float = 0.75
+    """Contact value above which a basis point gets a link label."""
+    grasp_types: tuple[str, ...] = ()
+    """Grasp types used (empty: all types of the taxonomy)."""
+    fields: FieldConfig = field(default_factory=FieldConfig)
+    """Aligned-distance and contact-field formulas."""
+
+
+class SampleGenerator:
+    """Generates training samples for one gripper, taxonomy and basis."""
+
+    def __init__(self, gripper: Gripper, taxonomy: Taxonomy, basis: Tensor, cfg: DataConfig = DataConfig()):
+        self.gripper = gripper
+        self.taxonomy = taxonomy
+        self.basis = basis.to(gripper.device)
+        self.cfg = cfg
+        names = list(cfg.grasp_types) or list(taxonomy.grasp_type_names)
+        unknown = [n for n in names if n not in taxonomy.grasp_type_names]
+        if unknown:
+            raise ValueError(
+                f"unknown grasp types {unknown} (taxonomy has {list(taxonomy.grasp_type_names)})"
+            )
+        self.type_names = names
+        # Unique region masks across types (types often share regions).
+        self.region_masks: list[Tensor] = []
+        self.type_regions: list[list[int]] = []
+        keys: dict[bytes, int] = {}
+        for t in names:
+            ids = []
+            for r in taxonomy.grasp_types[t].regions:
+                mask = taxonomy.region_mask(t, r).to(gripper.device)
+                key = mask.cpu().numpy().tobytes()
+                if key not in keys:
+                    keys[key] = len(self.region_masks)
+                    self.region_masks.append(mask)
+                ids.append(keys[key])
+            self.type_regions.append(ids)
+
+    @property
+    def samples_per_config(self) -> int:
+        return len(self.type_names) * self.cfg.sets_per_type
+
+    def sample_configurations(self, n: int, generator: torch.Generator) -> Tensor:
+        """(n, D) valid configurations: uniform within limits, self-colliding ones rejected."""
+        out, kept = [], 0
+        while kept < n:
+            q = self.gripper.sample_q(max(64, 2 * (n - kept)), generator)
+            q = q[~self.gripper.self_collision(q)]
+            out.append(q)
+            kept += len(q)
+        return torch.cat(out)[:n]
+
+    def region_patch(self, points: Tensor, region: Tensor, generator: torch.Generator) -> Tensor:
+        """Indices of one contact patch inside a region (see the module docstring).
+
+        points (N, 3) posed handprint, region (N,) bool → (K,) long.
+        """
+        idx = torch.nonzero(region).squeeze(1)
+        k = max(1, int(round(self.cfg.region_fraction * len(idx))))
+        if self.cfg.recipe == "paper":
+            return idx[torch.randperm(len(idx), generator=generator)[:k].to(idx.device)]
+        seed = idx[int(torch.randint(len(idx), (1,), generator=generator))]
+        d = ((points[idx] - points[seed]) ** 2).sum(-1)
+        return idx[torch.topk(d, k, largest=False).indices]
+
+    def contact_sets(self, q: Tensor, grasp_type: str, generator: torch.Generator) -> list[Tensor]:
+        """Example contact sets for a configuration (D,): a list of (K,) handprint indices, one
+        per kept region; for inspection (the workbench shows them)."""
+        t = self.type_names.index(grasp_type)
+        points, _ = self.gripper.handprint_at(q[None])
+        regions = self._pick_regions(len(self.type_regions[t]), 1, generator)[0]
+        return [
+            self.region_patch(points[0], self.region_masks[self.type_regions[t][i]], generator)
+            for i in torch.nonzero(regions).squeeze(1).tolist()
+        ]
+
+    def _pick_regions(self, num_regions: int, count: int, generator: torch.Generator) -> Tensor:
+        """(count, R) bool: random subsets of at least ``min_regions`` regions."""
+        lo = min(self.cfg.min_regions, num_regions)
+        if self.cfg.recipe == "paper":
+            return torch.ones(count, num_regions, dtype=torch.bool)
+        sizes = torch.randint(lo, num_regions + 1, (count,), generator=generator)
+        order = torch.rand(count, num_regions, generator=generator).argsort(dim=1)
+        return order < sizes[:, None]
+
+    @torch.no_grad()
+    def config_samples(self, q: Tensor, generator: torch.Generator) -> dict[str, Tensor]:
+        """All samples of one configuration q (D,): a batch of ``samples_per_config``."""
+        cfg = self.cfg
+        g = self.gripper
+        points, normals = g.handprint_at(q[None])
+        cost = pair_cost_matrix(points, normals, self.basis, cfg.fields)[0]  # (N, M)
+        field_h = finish_distance(cost.amin(dim=0), cfg.fields)
+        link_of_point = g.handprint.link_index
+        S = cfg.seeds_per_region
+        M = self.basis.shape[0]
+        patch_min = torch.empty(len(self.region_masks), S, M, device=g.device)
+        patch_label = torch.empty(len(self.region_masks), S, M, dtype=torch.int16, device=g.device)
+        for r, mask in enumerate(self.region_masks):
+            for s in range(S):
+                idx = self.region_patch(points[0], mask, generator)
+                # Minimum per link first (amin is much faster than min-with-indices), then the
+                # patch minimum and the link that attains it.
+                links = link_of_point[idx]
+                present = torch.unique(links)
+                per_link = torch.stack([cost.index_select(0, idx[links == k]).amin(dim=0) for k in present])
+                value, arg = per_link.min(dim=0)
+                patch_min[r, s] = value
+                patch_label[r, s] = present[arg].to(torch.int16)
+        fields, contacts, labels, types = [], [], [], []
+        n = cfg.sets_per_type
+        for t, regions in enumerate(self.type_regions):
+            keep = self._pick_regions(len(regions), n, generator).to(g.device)  # (n, R)
+            seed = torch.randint(S, (n, len(regions)), generator=generator).to(g.device)
+            best = torch.full((n, M), float("inf"), device=g.device)
+            lab = torch.full((n, M), -1, dtype=torch.int16, device=g.device)
+            for j, r in enumerate(regions):
+                value = patch_min[r].index_select(0, seed[:, j]).masked_fill_(~keep[:, j, None], float("inf"))
+                better = value < best
+                best = torch.minimum(best, value)
+                lab = torch.where(better, patch_label[r].index_select(0, seed[:, j]), lab)
+            c = contact_from_distance(finish_distance(best, cfg.fields), cfg.fields)
+            lab = torch.where(c > cfg.label_threshold, lab, torch.full_like(lab, -1))
+            contacts.append(c)
+            labels.append(lab)
+            fields.append(field_h.expand(n, M))
+            types.append(torch.full((n,), t, dtype=torch.long))
+        return {
+            "field": torch.cat(fields).cpu(),
+            "contact": torch.cat(contacts).cpu(),
+            "labels": torch.cat(labels).long().cpu(),
+            "q": q.expand(self.samples_per_config, -1).cpu(),
+            "grasp_type": torch.cat(types),
+        }
+
+    def batches(self, num_configs: int, seed: int, progress: bool = False) -> Iterator[dict[str, Tensor]]:
+        """Per-configuration batches for ``num_configs`` configurations, deterministic for a seed."""
+        gen = torch.Generator().manual_seed(seed)
+        qs = self.sample_configurations(num_configs, gen)
+        for q in tqdm(qs, desc=f"data {self.gripper.name}", disable=not progress, unit="config"):
+            yield self.config_samples(q, gen)
+
+
+class OnTheFlyDataset(IterableDataset):
+    """An endless (or ``num_configs``-long) stream of fresh samples, shuffled within a buffer."""
+
+    def __init__(
+        self, generator: SampleGenerator, seed: int = 0, num_configs: int | None = None, buffer: int = 8
+    ):
+        self.generator = generator
+        self.seed = seed
+        self.num_configs = num_configs
+        self.buffer = buffer
+
+    def __iter__(self) -> Iterator[dict[str, Tensor]]:
+        info = torch.utils.data.get_worker_info()
+        seed = self.seed + (info.id * 1_000_003 if info else 0)
+        rng = torch.Generator().manual_seed(seed + 1)
+        chunk = 0
+        while self.num_configs is None or chunk * 64 < self.num_configs:
+            count = 64 if self.num_configs is None else min(64, self.num_configs - chunk * 64)
+            pending: list[dict[str, Tensor]] = []
+            for batch in self.generator.batches(count, seed=seed + chunk):
+                pending.append(batch)
+                if len(pending) >= self.buffer:
+                    yield from _shuffled(pending, rng)
+                    pending = []
+            yield from _shuffled(pending, rng)
+            chunk += 1
+
+
+def _shuffled(batches: list[dict[str, Tensor]], rng: torch.Generator) -> Iterator[dict[str, Tensor]]:
+    if not batches:
+        return
+    merged = {k: torch.cat([b[k] for b in batches]) for k in batches[0]}
+    for i in torch.randperm(len(merged["field"]), generator=rng).tolist():
+        yield {k: v[i] for k, v in merged.items()}
+
+
+# Offline cache -----------------------------------------------------------------------------------
+
+CACHE_FORMAT = "goag-data/1"
+
+
+def _atomic_savez(path: Path, **arrays: np.ndarray) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    os.close(fd)
+    try:
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
+def build_cache(
+    generator: SampleGenerator,
+    out_dir: Path,
+    num_configs: int,
+    seed: int = 0,
+    configs_per_shard: int = 50,
+    progress: bool = True,
+    meta: dict | None = None,
+) -> Path:
+    """Write ``num_configs`` configurations' samples as shards under ``out_dir`` (resumable).
+
+    Each shard holds ``configs_per_shard`` configurations and is generated from its own seed, so
+    a resumed run produces the same files as an uninterrupted one. Contact values are stored as
+    uint8 (1/255 steps), fields as float16 once per configuration, labels as int16.
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    num_shards = -(-num_configs // configs_per_shard)
+    manifest = {
+        "format": CACHE_FORMAT,
+        "gripper": generator.gripper.name,
+        "gripper_hash": generator.gripper.geometry_hash,
+        "num_configs": num_configs,
+        "configs_per_shard": configs_per_shard,
+        "samples_per_config": generator.samples_per_config,
+        "seed": seed,
+        "grasp_types": generator.type_names,
+        "data_config": _jsonable(asdict(generator.cfg)),
+        **(meta or {}),
+    }
+    manifest_path = out_dir / "manifest.json"
+    if manifest_path.is_file():
+        old = json.loads(manifest_path.read_text())
+        different = {k for k in manifest if old.get(k) != manifest[k] and k != "shards"}
+        if different:
+            raise ValueError(
+                f"{out_dir} holds data made with other settings ({', '.join(sorted(different))}); "
+                "use another folder or delete it"
+            )
+    _atomic_write_text(manifest_path, json.dumps(manifest, indent=2))
+    bar = tqdm(total=num_configs, desc=f"data {generator.gripper.name}", unit="config", disable=not progress)
+    for shard in range(num_shards):
+        path = out_dir / f"shard_{shard:05d}.npz"
+        count = min(configs_per_shard, num_configs - shard * configs_per_shard)
+        if path.is_file():
+            bar.update(count)
+            continue
+        fields, contacts, labels, qs, types, owners = [], [], [], [], [], []
+        for k, batch in enumerate(generator.batches(count, seed=seed * 100_003 + shard)):
+            fields.append(batch["field"][0].numpy().astype(np.float16))
+            contacts.append(np.round(batch["contact"].numpy() * 255).astype(np.uint8))
+            labels.append(batch["labels"].numpy().astype(np.int16))
+            qs.append(batch["q"][0].numpy())
+            types.append(batch["grasp_type"].numpy().astype(np.int16))
+            owners.append(np.full(len(batch["contact"]), k, dtype=np.int32))
+            bar.update(1)
+        _atomic_savez(
+            path,
+            field=np.stack(fields),
+            q=np.stack(qs),
+            contact=np.concatenate(contacts),
+            labels=np.concatenate(labels),
+            grasp_type=np.concatenate(types),
+            config=np.concatenate(owners),
+        )
+    bar.close()
+    return out_dir
+
+
+def _jsonable(value: object) -> object:
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    return value
+
+
+class CachedDataset(Dataset):
+    """A map-style dataset over the shards written by :func:`build_cache` (held in memory)."""
+
+    def __init__(self, folder: Path):
+        manifest_path = folder / "manifest.json"
+        if not manifest_path.is_file():
+            raise FileNotFoundError(
+                f"{folder} holds no goag data (no manifest.json); build it with `goag data`"
+            )
+        self.manifest = json.loads(manifest_path.read_text())
+        shards = sorted(folder.glob("shard_*.npz"))
+        if not shards:
+            raise FileNotFoundError(f"{folder} holds no shards yet; build it with `goag data`")
+        fields, qs, contacts, labels, types, owners = [], [], [], [], [], []
+        offset = 0
+        for path in shards:
+            with np.load(path, allow_pickle=False) as s:
+                fields.append(s["field"])
+                qs.append(s["q"])
+                contacts.append(s["contact"])
+                labels.append(s["labels"])
+                types.append(s["grasp_type"])
+                owners.append(s["config"] + offset)
+                offset += len(s["field"])
+        self.fields = torch.from_numpy(np.concatenate(fields))
+        self.q = torch.from_numpy(np.concatenate(qs))
+        self.contacts = torch.from_numpy(np.concatenate(contacts))
+        self.labels = torch.from_numpy(np.concatenate(labels))
+        self.types = torch.from_numpy(np.concatenate(types))
+        self.owner = torch.from_numpy(np.concatenate(owners)).long()
+
+    def __len__(self) -> int:
+        return len(self.contacts)
+
+    def __getitem__(self, i: int) -> dict[str, Tensor]:
+        c = int(self.owner[i])
+        return {
+            "field": self.fields[c].float(),
+            "contact": self.contacts[i].float() / 255.0,
+            "labels": self.labels[i].long(),
+            "q": self.q[c].float(),
+            "grasp_type": self.types[i].long(),
+        }

@@ -1,0 +1,740 @@
+"""Grippers from URDF: kinematics, link geometry and the handprint.
+
+A gripper is a data entry, a folder ``grippers/<name>/`` holding ``gripper.toml`` (the config
+below), a URDF (with its meshes) and ``taxonomy.json``. Core code never branches on a gripper's
+name: everything specific to a hand lives in its config.
+
+Frames: every pose and point returned here is in the **palm frame**, the frame of the config's
+``palm_link``; ``T_palm_link`` is the pose of a link in it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import tomllib
+import warnings
+import xml.etree.ElementTree as ElementTree
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import pytorch_kinematics as pk
+import torch
+import trimesh
+import yourdfpy
+from torch import Tensor
+
+from .errors import GripperError
+
+GRIPPERS_ROOT = Path(__file__).resolve().parent.parent / "grippers"
+"""Folder of the shipped grippers (``grippers/<name>/gripper.toml``)."""
+
+CONFIG_FILE = "gripper.toml"
+
+
+@dataclass(frozen=True)
+class GripperConfig:
+    """Everything specific to one gripper; read from ``grippers/<name>/gripper.toml``."""
+
+    name: str
+    """Registry name of the gripper (the folder name)."""
+    urdf: str
+    """URDF file, relative to the gripper folder."""
+    palm_link: str
+    """Link whose frame is the palm frame (the networks' canonical frame)."""
+    palm_normal: tuple[float, float, float]
+    """Unit direction the palm faces (towards the grasped object), in the palm frame."""
+    handprint_threshold: float = 0.0
+    """Keep handprint points whose normal has a dot product with ``palm_normal`` above this,
+    measured at ``reference_pose`` (pads and the inner sides of the fingers)."""
+    handprint_points: int = 2048
+    """Number of handprint points N."""
+    surface_points: int = 2048
+    """Number of whole-surface points (used for penetration energies)."""
+    geometry: str = "collision"
+    """URDF geometry used for the gripper surface: ``collision`` or ``visual`` (the other is
+    the fallback for links that lack it)."""
+    ignored_links: tuple[str, ...] = ()
+    """Links left out of the handprint, the surface and collisions (e.g. a forearm)."""
+    locked_joints: Mapping[str, float] = field(default_factory=dict)
+    """Movable joints held at a constant value and not optimised (e.g. a wrist) [rad or m]."""
+    couplings: Mapping[str, tuple[str, float, float]] = field(default_factory=dict)
+    """Extra couplings ``follower -> (leader, multiplier, offset)``, on top of URDF mimic tags."""
+    open_pose: Mapping[str, float] = field(default_factory=dict)
+    """Joint values of the straight/open hand the optimiser starts from (missing joints: 0
+    clipped to the limits)."""
+    reference_pose: Mapping[str, float] = field(default_factory=dict)
+    """Joint values at which the handprint's facing test is made (default: ``open_pose``)."""
+    self_penetration_margin: float = 0.025
+    """Safety distance ε between link bounding-box centres in the self-penetration energy [m]."""
+    workspace_points: int = 8192
+    """Number of workspace basis points M."""
+    workspace_configs: int = 2000
+    """Random configurations whose handprints are pooled to build the workspace."""
+    seed: int = 0
+    """Seed of every random sampling tied to the gripper (handprint, workspace)."""
+
+    @staticmethod
+    def from_toml(path: Path) -> GripperConfig:
+        """Read and validate a ``gripper.toml``; every problem is reported at once."""
+        try:
+            raw = tomllib.loads(path.read_text())
+        except FileNotFoundError as exc:
+            raise GripperError(f"{path}: no gripper config (expected a {CONFIG_FILE} file)") from exc
+        except tomllib.TOMLDecodeError as exc:
+            raise GripperError(f"{path}: not valid TOML: {exc}") from exc
+        known = {f for f in GripperConfig.__dataclass_fields__}
+        problems = [f"unknown key '{k}' (known: {', '.join(sorted(known))})" for k in raw if k not in known]
+        for key in ("urdf", "palm_link", "palm_normal"):
+            if key not in raw:
+                problems.append(f"missing required key '{key}'")
+        raw.setdefault("name", path.parent.name)
+        normal = raw.get("palm_normal")
+        if normal is not None:
+            if (
+                not isinstance(normal, list)
+                or len(normal) != 3
+                or not all(isinstance(v, int | float) for v in normal)
+            ):
+                problems.append(f"palm_normal must be a list of 3 numbers, got {normal!r}")
+            elif math.sqrt(sum(v * v for v in normal)) < 1e-9:
+                problems.append("palm_normal must not be the zero vector")
+        couplings = raw.get("couplings", {})
+        for follower, spec in couplings.items():
+            if isinstance(spec, dict):
+                spec = [spec.get("leader"), spec.get("multiplier", 1.0), spec.get("offset", 0.0)]
+            if not (isinstance(spec, list) and len(spec) == 3 and isinstance(spec[0], str)):
+                problems.append(
+                    f"couplings.{follower} must be {{leader = '<joint>', multiplier = 1.0, offset = 0.0}}"
+                )
+            else:
+                couplings[follower] = (spec[0], float(spec[1]), float(spec[2]))
+        if problems:
+            raise GripperError(f"{path}: " + "; ".join(problems))
+        n = np.asarray(raw["palm_normal"], dtype=float)
+        raw["palm_normal"] = tuple(float(v) for v in n / np.linalg.norm(n))
+        raw["ignored_links"] = tuple(raw.get("ignored_links", ()))
+        raw["couplings"] = couplings
+        return GripperConfig(**raw)
+
+
+class Handprint(NamedTuple):
+    """Points with outward unit normals on the gripper surface, in their links' frames."""
+
+    points: Tensor
+    """(N, 3) positions in the frame of their link [m]."""
+    normals: Tensor
+    """(N, 3) outward unit normals in the frame of their link."""
+    link_index: Tensor
+    """(N,) long, index into ``Gripper.link_names``."""
+
+
+def available_grippers(root: Path = GRIPPERS_ROOT) -> list[str]:
+    """Names of the grippers registered under ``root`` (folders with a ``gripper.toml``)."""
+    if not root.is_dir():
+        return []
+    return sorted(p.parent.name for p in root.glob(f"*/{CONFIG_FILE}"))
+
+
+def _origin_matrix(origin: np.ndarray | None) -> np.ndarray:
+    return np.eye(4) if origin is None else np.asarray(origin, dtype=float)
+
+
+class _MeshResolver:
+    """Finds mesh files named in a URDF: relative, absolute, ``file://`` and ``package://``."""
+
+    def __init__(self, urdf_path: Path, search_roots: Sequence[Path] = ()):
+        self.urdf_dir = urdf_path.parent
+        self.roots = [self.urdf_dir, *search_roots]
+
+    def candidates(self, filename: str) -> list[Path]:
+        name = filename
+        if name.startswith("file://"):
+            name = name[len("file://") :]
+        if name.startswith("package://"):
+            rest = name[len("package://") :]
+            package, _, inner = rest.partition("/")
+            out: list[Path] = []
+            # A package folder can be the URDF folder itself, any parent of it, or a sibling.
+            for base in [self.urdf_dir, *self.urdf_dir.parents]:
+                out.append(base / inner)
+                out.append(base / package / inner)
+                if base.name == package:
+                    out.append(base / inner)
+            for root in self.roots:
+                out.append(root / inner)
+                out.append(root / package / inner)
+            return out
+        path = Path(name)
+        if path.is_absolute():
+            return [path]
+        return [root / path for root in self.roots]
+
+    def resolve(self, filename: str) -> Path | None:
+        for candidate in self.candidates(filename):
+            if candidate.is_file():
+                return candidate
+        return None
+
+
+def _load_mesh_file(path: Path) -> trimesh.Trimesh:
+    loaded = trimesh.load(str(path), force="mesh", process=True)
+    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
+        raise GripperError(f"mesh file {path} holds no triangles")
+    return loaded
+
+
+def _geometry_mesh(geometry: yourdfpy.Geometry, resolver: _MeshResolver, where: str) -> trimesh.Trimesh:
+    if geometry.box is not None:
+        return trimesh.creation.box(extents=np.asarray(geometry.box.size, dtype=float))
+    if geometry.cylinder is not None:
+        return trimesh.creation.cylinder(
+            radius=float(geometry.cylinder.radius), height=float(geometry.cylinder.length), sections=24
+        )
+    if geometry.sphere is not None:
+        return trimesh.creation.icosphere(subdivisions=2, radius=float(geometry.sphere.radius))
+    if geometry.mesh is not None:
+        path = resolver.resolve(geometry.mesh.filename)
+        if path is None:
+            tried = ", ".join(str(p) for p in resolver.candidates(geometry.mesh.filename)[:4])
+            raise GripperError(
+                f"{where}: mesh file '{geometry.mesh.filename}' not found (looked at {tried}, …)"
+            )
+        mesh = _load_mesh_file(path)
+        if geometry.mesh.scale is not None:
+            scale = np.broadcast_to(np.asarray(geometry.mesh.scale, dtype=float), (3,))
+            mesh.apply_scale(scale)
+        return mesh
+    raise GripperError(f"{where}: geometry has no box, cylinder, sphere or mesh")
+
+
+def _merge_parts(parts: Sequence[trimesh.Trimesh]) -> trimesh.Trimesh:
+    """One mesh for the geometry elements of a link.
+
+    Overlapping closed parts (a capsule written as a cylinder and two spheres, several boxes) are
+    merged by a boolean union, so that no surface sample lies buried inside another part of the
+    same link (such samples would face nowhere and sit inside the hand). Open meshes cannot be
+    unioned and are concatenated as they are.
+    """
+    if len(parts) == 1:
+        return parts[0]
+    if all(part.is_volume for part in parts):
+        try:
+            union = trimesh.boolean.union(list(parts), engine="manifold")
+            if isinstance(union, trimesh.Trimesh) and len(union.faces) > 0:
+                return union
+        except Exception:  # a missing or failing boolean engine: fall back to the plain concatenation
+            pass
+    return trimesh.util.concatenate(list(parts))
+
+
+def _check_tree(robot: yourdfpy.Robot, where: Path) -> str:
+    """Validate the kinematic tree; return the root link."""
+    links = {link.name for link in robot.links}
+    problems = []
+    parent_of: dict[str, str] = {}
+    for joint in robot.joints:
+        for role, link in (("parent", joint.parent), ("child", joint.child)):
+            if link not in links:
+                problems.append(f"joint '{joint.name}' names unknown {role} link '{link}'")
+        if joint.child in parent_of:
+            problems.append(
+                f"link '{joint.child}' has two parents ('{parent_of[joint.child]}' and '{joint.parent}'): "
+                "a kinematic loop, which URDF cannot express"
+            )
+        parent_of[joint.child] = joint.parent
+    roots = sorted(links - set(parent_of))
+    if not roots:
+        problems.append("every link has a parent: the joints form a loop")
+    elif len(roots) > 1:
+        problems.append(f"several root links ({', '.join(roots)}): the links are not one tree")
+    for start in parent_of:
+        seen = {start}
+        link = start
+        while link in parent_of:
+            link = parent_of[link]
+            if link in seen:
+                problems.append(f"joints form a loop through link '{link}'")
+                break
+            seen.add(link)
+    if problems:
+        raise GripperError(f"{where}: " + "; ".join(sorted(set(problems))))
+    return roots[0]
+
+
+def _sample_surface(
+    meshes: Sequence[trimesh.Trimesh], count: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Area-uniform samples over several meshes: points, face normals, mesh index."""
+    triangles = [m.triangles for m in meshes]
+    normals = [m.face_normals for m in meshes]
+    owner = np.concatenate([np.full(len(t), i) for i, t in enumerate(triangles)])
+    tri = np.concatenate(triangles)
+    nrm = np.concatenate(normals)
+    area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1) / 2
+    face = rng.choice(len(tri), size=count, p=area / area.sum())
+    u, v = rng.random(count), rng.random(count)
+    flip = u + v > 1
+    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+    t = tri[face]
+    points = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
+    return points, nrm[face], owner[face]
+
+
+class Gripper:
+    """A gripper loaded from URDF with batched, differentiable forward kinematics.
+
+    Joint values ``q`` (B, D) always list the optimised joints in ``joint_names`` order; mimic,
+    coupled and locked joints are filled in by :meth:`full_joint_values`.
+    """
+
+    def __init__(self, config: GripperConfig, folder: Path, device: torch.device | str = "cpu"):
+        self.config = config
+        self.name = config.name
+        self.folder = folder
+        self.device = torch.device(device)
+        self.urdf_path = (folder / config.urdf).resolve()
+        if not self.urdf_path.is_file():
+            raise GripperError(f"{folder}: URDF '{config.urdf}' not found")
+        self._load_urdf()
+        self._build_geometry()
+
+    # Construction ---------------------------------------------------------------------------
+
+    @classmethod
+    def from_name(cls, name: str, root: Path = GRIPPERS_ROOT, device: torch.device | str = "cpu") -> Gripper:
+        """Load a registered gripper by name (``grippers/<name>/``) or from a folder path."""
+        folder = Path(name)
+        if not (folder / CONFIG_FILE).is_file():
+            folder = root / name
+        if not (folder / CONFIG_FILE).is_file():
+            known = ", ".join(available_grippers(root)) or "none"
+            raise GripperError(f"unknown gripper '{name}' (available: {known})")
+        return cls.load(folder, device=device)
+
+    @classmethod
+    def load(cls, folder: Path | str, device: torch.device | str = "cpu") -> Gripper:
+        """Load the gripper described by ``folder/gripper.toml``."""
+        folder = Path(folder).resolve()
+        return cls(GripperConfig.from_toml(folder / CONFIG_FILE), folder, device=device)
+
+    @classmethod
+    def from_urdf(
+        cls,
+        urdf: Path | str,
+        palm_link: str | None = None,
+        palm_normal: Sequence[float] = (0.0, 0.0, 1.0),
+        **config: object,
+    ) -> Gripper:
+        """Load a bare URDF without a gripper folder (palm link defaults to the root link)."""
+        urdf = Path(urdf).resolve()
+        if not urdf.is_file():
+            raise GripperError(f"URDF file {urdf} not found")
+        if palm_link is None:
+            palm_link = _check_tree(_parse_urdf(urdf).robot, urdf)
+        cfg = GripperConfig(
+            name=str(config.pop("name", urdf.stem)),
+            urdf=urdf.name,
+            palm_link=palm_link,
+            palm_normal=tuple(float(v) for v in palm_normal),  # type: ignore[arg-type]
+            **config,  # type: ignore[arg-type]
+        )
+        return cls(cfg, urdf.parent)
+
+    def _load_urdf(self) -> None:
+        cfg = self.config
+        urdf = _parse_urdf(self.urdf_path)
+        self.urdf = urdf
+        robot = urdf.robot
+        self.root_link = _check_tree(robot, self.urdf_path)
+        link_names = {link.name for link in robot.links}
+        if cfg.palm_link not in link_names:
+            raise GripperError(
+                f"{self.urdf_path}: palm_link '{cfg.palm_link}' is not a link (links: {', '.join(sorted(link_names))})"
+            )
+        movable = [j for j in robot.joints if j.type in ("revolute", "continuous", "prismatic")]
+        if not movable:
+            raise GripperError(
+                f"{self.urdf_path}: the URDF has no movable joints; a gripper needs at least one"
+            )
+        unsupported = [j.name for j in robot.joints if j.type in ("floating", "planar")]
+        if unsupported:
+            raise GripperError(f"{self.urdf_path}: floating/planar joints are not supported: {unsupported}")
+
+        chain = pk.build_chain_from_urdf(self.urdf_path.read_bytes())
+        self._chain = chain.to(dtype=torch.float32, device=self.device)
+        self.movable_joint_names: list[str] = list(chain.get_joint_parameter_names())
+        joints = {j.name: j for j in robot.joints}
+
+        couplings: dict[str, tuple[str, float, float]] = {}
+        for j in movable:
+            if j.mimic is not None:
+                couplings[j.name] = (
+                    j.mimic.joint,
+                    float(j.mimic.multiplier or 1.0),
+                    float(j.mimic.offset or 0.0),
+                )
+        couplings.update(cfg.couplings)
+        problems = []
+        for follower, (leader, _, _) in couplings.items():
+            for role, name in (("coupled joint", follower), ("leader", leader)):
+                if name not in self.movable_joint_names:
+                    problems.append(f"{role} '{name}' is not a movable joint")
+            if leader in couplings:
+                problems.append(
+                    f"leader '{leader}' of '{follower}' is itself coupled (chains are not supported)"
+                )
+        for name in cfg.locked_joints:
+            if name not in self.movable_joint_names:
+                problems.append(f"locked joint '{name}' is not a movable joint")
+        for key, pose in (("open_pose", cfg.open_pose), ("reference_pose", cfg.reference_pose)):
+            for name in pose:
+                if name not in self.movable_joint_names:
+                    problems.append(f"{key} names '{name}', which is not a movable joint")
+        for name in cfg.ignored_links:
+            if name not in link_names:
+                problems.append(f"ignored link '{name}' is not a link")
+        if problems:
+            raise GripperError(f"{self.folder / CONFIG_FILE}: " + "; ".join(problems))
+        self.couplings = couplings
+        self.locked_joints = dict(cfg.locked_joints)
+        self.joint_names = [
+            n for n in self.movable_joint_names if n not in couplings and n not in self.locked_joints
+        ]
+        if not self.joint_names:
+            raise GripperError(
+                f"{self.urdf_path}: every movable joint is coupled or locked; nothing to optimise"
+            )
+
+        def limits(name: str) -> tuple[float, float]:
+            lim = joints[name].limit
+            if joints[name].type == "continuous" or lim is None or lim.lower is None or lim.upper is None:
+                return (-math.pi, math.pi)
+            return (float(lim.lower), float(lim.upper))
+
+        full_limits = np.array([limits(n) for n in self.movable_joint_names])
+        self.full_lower = torch.tensor(full_limits[:, 0], dtype=torch.float32, device=self.device)
+        self.full_upper = torch.tensor(full_limits[:, 1], dtype=torch.float32, device=self.device)
+        index = {n: i for i, n in enumerate(self.movable_joint_names)}
+        dof = [index[n] for n in self.joint_names]
+        self.lower = self.full_lower[dof].clone()
+        self.upper = self.full_upper[dof].clone()
+
+        # q_full = q @ expand + offset: one linear map covers free, coupled and locked joints.
+        expand = torch.zeros(len(self.joint_names), len(self.movable_joint_names))
+        offset = torch.zeros(len(self.movable_joint_names))
+        free = {n: i for i, n in enumerate(self.joint_names)}
+        for name, col in index.items():
+            if name in free:
+                expand[free[name], col] = 1.0
+            elif name in couplings:
+                leader, mult, off = couplings[name]
+                if leader in free:
+                    expand[free[leader], col] = mult
+                    offset[col] = off
+                else:
+                    offset[col] = mult * self.locked_joints[leader] + off
+            else:
+                offset[col] = self.locked_joints[name]
+        self._expand = expand.to(self.device)
+        self._offset = offset.to(self.device)
+        self.open_q = self._pose_vector(cfg.open_pose)
+        self.reference_q = self._pose_vector(cfg.reference_pose or cfg.open_pose)
+
+    def _pose_vector(self, pose: Mapping[str, float]) -> Tensor:
+        q = torch.zeros(len(self.joint_names), device=self.device)
+        for i, name in enumerate(self.joint_names):
+            q[i] = float(pose.get(name, 0.0))
+        return torch.minimum(torch.maximum(q, self.lower), self.upper)
+
+    def _build_geometry(self) -> None:
+        cfg = self.config
+        if cfg.geometry not in ("collision", "visual"):
+            raise GripperError(f"geometry must be 'collision' or 'visual', got '{cfg.geometry}'")
+        resolver = _MeshResolver(self.urdf_path)
+        meshes: dict[str, trimesh.Trimesh] = {}
+        for link in self.urdf.robot.links:
+            if link.name in cfg.ignored_links:
+                continue
+            primary, fallback = (
+                (link.collisions, link.visuals)
+                if cfg.geometry == "collision"
+                else (link.visuals, link.collisions)
+            )
+            elements = primary or fallback
+            parts = []
+            for k, element in enumerate(elements):
+                where = f"{self.urdf_path.name}: link '{link.name}' geometry {k}"
+                mesh = _geometry_mesh(element.geometry, resolver, where)
+                mesh.apply_transform(_origin_matrix(element.origin))
+                parts.append(mesh)
+            if parts:
+                merged = _merge_parts(parts)
+                if merged.area > 1e-10:
+                    meshes[link.name] = merged
+        if not meshes:
+            raise GripperError(f"{self.urdf_path}: no link carries geometry (collision or visual)")
+        # Links in kinematic tree order, which is the label order of every model.
+        order = [n for n in self._tree_order() if n in meshes]
+        self.link_names: list[str] = order
+        self.link_meshes: dict[str, trimesh.Trimesh] = {n: meshes[n] for n in order}
+        self._link_col = {n: i for i, n in enumerate(order)}
+
+        rng = np.random.default_rng(cfg.seed)
+        mesh_list = [self.link_meshes[n] for n in order]
+        self.surface = self._template(*_sample_surface(mesh_list, cfg.surface_points, rng))
+        pool = max(cfg.handprint_points * 8, 20000)
+        pts, nrm, owner = _sample_surface(mesh_list, pool, rng)
+        # Facing test at the reference pose: rotate link normals into the palm frame.
+        poses = self.link_poses(self.reference_q[None])[0].detach().cpu().numpy()
+        normal_palm = np.einsum("nij,nj->ni", poses[owner, :3, :3], nrm)
+        keep = normal_palm @ np.asarray(cfg.palm_normal) > cfg.handprint_threshold
+        if keep.sum() < cfg.handprint_points // 4:
+            raise GripperError(
+                f"{self.name}: only {int(keep.sum())} of {pool} surface samples face the palm direction "
+                f"{cfg.palm_normal} with threshold {cfg.handprint_threshold}; check palm_normal and "
+                "handprint_threshold in gripper.toml"
+            )
+        chosen = rng.choice(
+            np.flatnonzero(keep), size=cfg.handprint_points, replace=keep.sum() < cfg.handprint_points
+        )
+        chosen.sort()
+        self.handprint = self._template(pts[chosen], nrm[chosen], owner[chosen])
+
+    def _template(self, points: np.ndarray, normals: np.ndarray, owner: np.ndarray) -> Handprint:
+        order = np.argsort(owner, kind="stable")
+        return Handprint(
+            torch.tensor(points[order], dtype=torch.float32, device=self.device),
+            torch.tensor(normals[order], dtype=torch.float32, device=self.device),
+            torch.tensor(owner[order], dtype=torch.long, device=self.device),
+        )
+
+    def _tree_order(self) -> list[str]:
+        children: dict[str, list[str]] = {}
+        for joint in self.urdf.robot.joints:
+            children.setdefault(joint.parent, []).append(joint.child)
+        order, frontier = [], [self.root_link]
+        while frontier:
+            order.extend(frontier)
+            frontier = [c for link in frontier for c in children.get(link, [])]
+        return order
+
+    # Kinematics -----------------------------------------------------------------------------
+
+    @property
+    def palm_link(self) -> str:
+        """The link whose frame is the palm frame."""
+        return self.config.palm_link
+
+    @property
+    def palm_normal(self) -> np.ndarray:
+        """(3,) unit direction the palm faces, in the palm frame."""
+        return np.asarray(self.config.palm_normal, dtype=float)
+
+    @property
+    def num_joints(self) -> int:
+        """D, the number of optimised joints."""
+        return len(self.joint_names)
+
+    def link_index(self, name: str) -> int:
+        """Label of a link (its index in ``link_names``)."""
+        if name not in self._link_col:
+            raise GripperError(
+                f"'{name}' is not a link with geometry of {self.name} (links: {self.link_names})"
+            )
+        return self._link_col[name]
+
+    def check_q(self, q: Tensor | np.ndarray) -> Tensor:
+        """Validate joint values: (D,) or (B, D) numbers → (B, D) float tensor on the device."""
+        q = torch.as_tensor(q, dtype=torch.float32, device=self.device)
+        if q.ndim == 1:
+            q = q[None]
+        if q.ndim != 2 or q.shape[1] != self.num_joints:
+            raise GripperError(
+                f"joint values must have shape (B, {self.num_joints}) for {self.name} "
+                f"(joints {self.joint_names}), got {tuple(q.shape)}"
+            )
+        if not torch.isfinite(q).all():
+            raise GripperError("joint values contain NaN or inf")
+        return q
+
+    def full_joint_values(self, q: Tensor) -> Tensor:
+        """(B, D) optimised joints → (B, F) every movable joint in ``movable_joint_names`` order."""
+        return q @ self._expand + self._offset
+
+    def link_poses(self, q: Tensor) -> Tensor:
+        """T_palm_link of every link in ``link_names``: (B, D) → (B, L, 4, 4), differentiable."""
+        q = self.check_q(q) if not isinstance(q, Tensor) or q.ndim != 2 else q
+        frames = self._chain.forward_kinematics(self.full_joint_values(q))
+        T_root_palm = frames[self.config.palm_link].get_matrix()
+        stacked = torch.stack([frames[n].get_matrix() for n in self.link_names], dim=1)
+        if self.config.palm_link == self.root_link:
+            return stacked
+        return torch.linalg.inv(T_root_palm)[:, None] @ stacked
+
+    def _posed(self, template: Handprint, q: Tensor) -> tuple[Tensor, Tensor]:
+        poses = self.link_poses(q)
+        rot = poses[:, template.link_index, :3, :3]
+        trans = poses[:, template.link_index, :3, 3]
+        points = (rot @ template.points[None, :, :, None]).squeeze(-1) + trans
+        normals = (rot @ template.normals[None, :, :, None]).squeeze(-1)
+        return points, normals
+
+    def handprint_at(self, q: Tensor) -> tuple[Tensor, Tensor]:
+        """Handprint H(Q) in the palm frame: (B, D) → points (B, N, 3) [m], normals (B, N, 3)."""
+        return self._posed(self.handprint, q)
+
+    def surface_at(self, q: Tensor) -> tuple[Tensor, Tensor]:
+        """Whole-surface samples in the palm frame: (B, D) → points (B, N, 3), normals (B, N, 3)."""
+        return self._posed(self.surface, q)
+
+    def sample_q(self, n: int, generator: torch.Generator | None = None) -> Tensor:
+        """(n, D) joint values uniform within the limits."""
+        u = torch.rand(n, self.num_joints, generator=generator).to(self.device)
+        return self.lower + u * (self.upper - self.lower)
+
+    def clamp_q(self, q: Tensor) -> Tensor:
+        """Joint values clipped to the limits."""
+        return torch.minimum(torch.maximum(q, self.lower), self.upper)
+
+    # Self-collision ---------------------------------------------------------------------------
+
+    @cached_property
+    def _collision_geometry(self) -> tuple[Tensor, Tensor]:
+        """Per link, surface samples (L, S, 3) and convex-hull face planes (L, F, 4) in the link
+        frame, ``n·x − d ≤ 0`` inside; hulls with many faces are simplified to at most 64 faces
+        (an inner approximation), and short plane lists are padded with planes that never bind."""
+        rng = np.random.default_rng(self.config.seed + 1)
+        samples, planes = [], []
+        for name in self.link_names:
+            mesh = self.link_meshes[name]
+            pts, _, _ = _sample_surface([mesh], 32, rng)
+            samples.append(pts)
+            hull = mesh.convex_hull
+            if len(hull.faces) > 64:
+                keep = rng.choice(len(hull.vertices), size=min(len(hull.vertices), 30), replace=False)
+                hull = trimesh.convex.convex_hull(hull.vertices[keep])
+            n = np.asarray(hull.face_normals)
+            d = np.einsum("fi,fi->f", n, hull.triangles[:, 0])
+            planes.append(np.unique(np.round(np.c_[n, d], 7), axis=0))
+        F = max(len(p) for p in planes)
+        padded = np.zeros((len(planes), F, 4))
+        padded[:, :, 3] = 1e3
+        for i, p in enumerate(planes):
+            padded[i, : len(p)] = p
+        as_tensor = lambda a: torch.tensor(np.asarray(a), dtype=torch.float32, device=self.device)  # noqa: E731
+        return as_tensor(np.stack(samples)), as_tensor(padded)
+
+    @cached_property
+    def collision_pairs(self) -> list[tuple[int, int]]:
+        """Link pairs checked for self-collision: all pairs, minus those joined by one joint
+        (fixed joints merge links into one body) and pairs that already overlap at the open pose
+        (structural overlaps of the model)."""
+        fixed = {j.child: j.parent for j in self.urdf.robot.joints if j.type == "fixed"}
+        parent = {j.child: j.parent for j in self.urdf.robot.joints}
+
+        def body(link: str) -> str:
+            while link in fixed:
+                link = fixed[link]
+            return link
+
+        def adjacent(a: str, b: str) -> bool:
+            ba, bb = body(a), body(b)
+            return (
+                ba == bb
+                or (ba in parent and body(parent[ba]) == bb)
+                or (bb in parent and body(parent[bb]) == ba)
+            )
+
+        L = len(self.link_names)
+        candidates = [
+            (i, j)
+            for i in range(L)
+            for j in range(i + 1, L)
+            if not adjacent(self.link_names[i], self.link_names[j])
+        ]
+        if not candidates:
+            return []
+        at_open = self.pair_penetration(self.open_q[None], candidates)[0]
+        return [pair for pair, depth in zip(candidates, at_open.tolist(), strict=True) if depth <= 0]
+
+    def pair_penetration(self, q: Tensor, pairs: Sequence[tuple[int, int]]) -> Tensor:
+        """Deepest penetration [m] of one link's surface samples into the other's convex hull,
+        both ways, for each link pair: (B, D) → (B, len(pairs)); ≤ 0 means apart."""
+        samples, planes = self._collision_geometry
+        poses = self.link_poses(q)
+        pair = torch.tensor(pairs, dtype=torch.long, device=self.device)
+        src = torch.cat([pair[:, 0], pair[:, 1]])
+        dst = torch.cat([pair[:, 1], pair[:, 0]])
+        R, t = poses[..., :3, :3], poses[..., :3, 3]
+        world = samples[None] @ R.transpose(-1, -2) + t[:, :, None]  # (B, L, S, 3)
+        B, S, F = q.shape[0], samples.shape[1], planes.shape[1]
+        per_pair = max(1, (1 << 22) // (S * F))  # bounded memory: ~4 M plane tests per chunk
+        rows = []
+        for b in torch.split(torch.arange(B, device=self.device), max(1, per_pair // len(src) + 1)):
+            out = []
+            for chunk in torch.split(torch.arange(len(src), device=self.device), per_pair):
+                s, d = src[chunk], dst[chunk]
+                local = (world[b][:, s] - t[b][:, d, None]) @ R[b][:, d]  # (b, P, S, 3)
+                pl = planes[d]  # (P, F, 4)
+                signed = torch.einsum("bpsi,pfi->bpsf", local, pl[..., :3]) - pl[None, :, None, :, 3]
+                out.append((-signed.max(dim=3).values).max(dim=2).values)
+            rows.append(torch.cat(out, dim=1))
+        depth = torch.cat(rows, dim=0)
+        return torch.maximum(depth[:, : len(pairs)], depth[:, len(pairs) :])
+
+    def self_collision(self, q: Tensor, tolerance: float = 1e-3) -> Tensor:
+        """(B, D) → (B,) bool: some pair of non-adjacent links interpenetrates by more than
+        ``tolerance`` [m]."""
+        q = self.check_q(q)
+        if not self.collision_pairs:
+            return torch.zeros(q.shape[0], dtype=torch.bool, device=self.device)
+        with torch.no_grad():
+            depth = self.pair_penetration(q, self.collision_pairs)
+        return (depth > tolerance).any(dim=1)
+
+    # Misc -----------------------------------------------------------------------------------
+
+    @cached_property
+    def geometry_hash(self) -> str:
+        """Hash of everything the learned models depend on: URDF, config and link geometry."""
+        h = hashlib.sha256()
+        h.update(self.urdf_path.read_bytes())
+        h.update(repr(sorted(vars(self.config).items())).encode())
+        for name in self.link_names:
+            mesh = self.link_meshes[name]
+            h.update(name.encode())
+            h.update(np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes())
+        return h.hexdigest()[:16]
+
+    def to(self, device: torch.device | str) -> Gripper:
+        """A copy of this gripper with its tensors on ``device``."""
+        return Gripper(self.config, self.folder, device=device)
+
+    def __repr__(self) -> str:
+        return (
+            f"Gripper('{self.name}', {self.num_joints} optimised joints of {len(self.movable_joint_names)}, "
+            f"{len(self.link_names)} links, handprint N={len(self.handprint.points)})"
+        )
+
+
+def _parse_urdf(path: Path) -> yourdfpy.URDF:
+    # yourdfpy recovers from broken XML (lxml's recover mode) and silently drops what follows the
+    # error, so check the syntax strictly first.
+    try:
+        ElementTree.parse(path)
+    except ElementTree.ParseError as exc:
+        line, column = exc.position
+        raise GripperError(
+            f"{path}: cannot parse the URDF: malformed XML at line {line}, column {column}: {exc}"
+        ) from exc
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return yourdfpy.URDF.load(str(path), load_meshes=False, build_scene_graph=False)
+    except Exception as exc:  # yourdfpy raises bare exceptions from lxml and its validators
+        raise GripperError(f"{path}: cannot parse the URDF: {exc}") from exc

@@ -1,0 +1,582 @@
+"""The ``goag gripper list|check|add`` commands, as plain functions that return text.
+
+- :func:`list_grippers`: the registered grippers, one line each.
+- :func:`check_gripper`: load a registered gripper or a bare URDF and describe it (joints with
+  limits and coupled/locked marks, links with their handprint points, workspace, taxonomy), or
+  list every problem found; returns the text and an exit code (0 = usable, 1 = problems).
+- :func:`add_gripper`: make ``grippers/<name>/`` from a URDF: the URDF and its meshes, a
+  commented ``gripper.toml`` with a guessed palm link and palm normal, a default taxonomy, and
+  the workspace when :mod:`goag.workspace` is available.
+
+Errors of :func:`add_gripper` are raised as :class:`goag.GripperError` (the CLI prints the
+message and exits with 1).
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import re
+import shutil
+import tempfile
+import xml.etree.ElementTree as ET
+from collections.abc import Sequence
+from dataclasses import MISSING, fields
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import torch
+
+from .errors import GoagError, GripperError, TaxonomyError
+from .gripper import (
+    CONFIG_FILE,
+    GRIPPERS_ROOT,
+    Gripper,
+    GripperConfig,
+    _check_tree,
+    _MeshResolver,
+    _parse_urdf,
+    available_grippers,
+)
+from .taxonomy import TAXONOMY_FILE, Taxonomy, default_taxonomy, distal_links, finger_chains, guess_thumb
+
+CLOSING_FRACTION = 0.6
+"""Fraction of each joint's range the palm-normal guess closes the hand to."""
+
+DEFAULT_THRESHOLD = 0.2
+"""``handprint_threshold`` written into a new ``gripper.toml``."""
+
+_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_\-]*$")
+_AXES = ("x", "y", "z")
+
+
+# Palm normal guess ---------------------------------------------------------------------------
+
+
+class PalmGuess(NamedTuple):
+    """A guessed palm direction and how it was measured."""
+
+    normal: np.ndarray
+    """(3,) the guess snapped to the nearest axis of the palm frame."""
+    measured: np.ndarray
+    """(3,) unit mean closing direction before snapping (zeros when nothing moved)."""
+    fingers: list[str]
+    """Finger chains (their first links) whose motion was averaged."""
+
+
+def guess_palm_normal(gripper: Gripper, fraction: float = CLOSING_FRACTION) -> PalmGuess:
+    """Guess the direction the palm faces from how the fingertips close.
+
+    Every optimised joint goes from 0 (clipped to its limits) to ``lower + fraction·(upper −
+    lower)`` (couplings follow). For each finger of :func:`goag.taxonomy.finger_chains`, the
+    fingertip (the distal-link vertex farthest from the finger's base at the start) moves by d;
+    the component of d along the finger (base → tip at the start) is removed, since curling also
+    pulls the tip back along the finger. The mean of these over the fingers (the thumb left out
+    when there are three or more, see :func:`goag.taxonomy.guess_thumb`) is the measured
+    direction, snapped to the nearest ±x/±y/±z axis. This is how the fact sheets of the shipped
+    hands define their palm normals; it assumes that the fingers curl towards the palm side, so
+    check it (a parallel-jaw gripper, whose fingers close towards each other, gets no useful guess).
+    """
+    chains = finger_chains(gripper)
+    if not chains:
+        raise GripperError(
+            f"{gripper.name}: cannot guess the palm normal: no finger chains below the palm link '{gripper.palm_link}'"
+        )
+    thumb = guess_thumb(gripper, chains) if len(chains) >= 3 else None
+    used = [name for name in chains if name != thumb]
+    q0 = gripper.clamp_q(torch.zeros_like(gripper.lower))
+    q1 = gripper.lower + fraction * (gripper.upper - gripper.lower)
+    with torch.no_grad():
+        poses = gripper.link_poses(torch.stack([q0, q1])).cpu().numpy().astype(np.float64)
+    moves = []
+    for name in used:
+        chain = chains[name]
+        base = poses[0, gripper.link_index(chain[0]), :3, 3]
+        best = None
+        for link in distal_links(gripper, chain):
+            i = gripper.link_index(link)
+            verts = np.asarray(gripper.link_meshes[link].vertices, dtype=np.float64)
+            start = verts @ poses[0, i, :3, :3].T + poses[0, i, :3, 3]
+            k = int(np.argmax(np.linalg.norm(start - base, axis=1)))
+            dist = float(np.linalg.norm(start[k] - base))
+            if best is None or dist > best[0]:
+                end = poses[1, i, :3, :3] @ verts[k] + poses[1, i, :3, 3]
+                best = (dist, start[k], end)
+        assert best is not None
+        _, start, end = best
+        along = start - base
+        along = along / max(float(np.linalg.norm(along)), 1e-12)
+        d = end - start
+        moves.append(d - (d @ along) * along)
+    mean = np.mean(moves, axis=0)
+    norm = float(np.linalg.norm(mean))
+    if norm < 1e-9:
+        return PalmGuess(np.array([0.0, 0.0, 1.0]), np.zeros(3), used)
+    measured = mean / norm
+    axis = int(np.argmax(np.abs(measured)))
+    snapped = np.zeros(3)
+    snapped[axis] = 1.0 if measured[axis] > 0 else -1.0
+    return PalmGuess(snapped, measured, used)
+
+
+def _probe(urdf: Path, palm_link: str | None = None) -> Gripper:
+    """A gripper from a bare URDF whose handprint keeps every surface sample (any palm normal),
+    for guessing the palm normal and for checks."""
+    return Gripper.from_urdf(urdf, palm_link=palm_link, handprint_threshold=-2.0)
+
+
+# Checks -------------------------------------------------------------------------------------
+
+
+def urdf_problems(urdf: Path | str) -> list[str]:
+    """Every problem found in a URDF file that would stop it from loading as a gripper: XML
+    syntax, the kinematic tree, joints and limits, and every mesh file that cannot be found."""
+    path = Path(urdf)
+    if not path.is_file():
+        return [f"URDF file {path} not found"]
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        line, column = exc.position
+        return [f"{path.name}: malformed XML at line {line}, column {column}: {exc}"]
+    if root.tag != "robot":
+        return [f"{path.name}: the root element is <{root.tag}>, a URDF needs <robot>"]
+    problems: list[str] = []
+    try:
+        urdf_model = _parse_urdf(path)
+    except GripperError as exc:
+        return [str(exc)]
+    robot = urdf_model.robot
+    try:
+        _check_tree(robot, path)
+    except GripperError as exc:
+        problems.extend(_split(str(exc)))
+    movable = [j for j in robot.joints if j.type in ("revolute", "continuous", "prismatic")]
+    if not movable:
+        problems.append(
+            f"{path.name}: no movable joints (revolute, continuous or prismatic); a gripper needs one"
+        )
+    for joint in robot.joints:
+        if joint.type in ("floating", "planar"):
+            problems.append(f"joint '{joint.name}': {joint.type} joints are not supported")
+        if joint.type in ("revolute", "prismatic"):
+            lim = joint.limit
+            if lim is None or lim.lower is None or lim.upper is None:
+                problems.append(f"joint '{joint.name}': a {joint.type} joint needs <limit lower=… upper=…>")
+            elif lim.lower > lim.upper:
+                problems.append(
+                    f"joint '{joint.name}': lower limit {lim.lower} is above the upper limit {lim.upper}"
+                )
+    resolver = _MeshResolver(path)
+    any_geometry = False
+    for link in robot.links:
+        for kind, elements in (("visual", link.visuals), ("collision", link.collisions)):
+            for k, element in enumerate(elements):
+                geometry = element.geometry
+                if geometry is None:
+                    continue
+                any_geometry = True
+                if geometry.mesh is not None and resolver.resolve(geometry.mesh.filename) is None:
+                    tried = ", ".join(str(p) for p in resolver.candidates(geometry.mesh.filename)[:3])
+                    problems.append(
+                        f"link '{link.name}' {kind} {k}: mesh file '{geometry.mesh.filename}' not found "
+                        f"(looked at {tried}, …)"
+                    )
+    if not any_geometry:
+        problems.append(f"{path.name}: no link carries geometry (visual or collision)")
+    return problems
+
+
+def _split(message: str) -> list[str]:
+    """A loader message 'where: a; b; c' → ['where: a', 'where: b', 'where: c']."""
+    head, sep, rest = message.partition(": ")
+    if not sep:
+        return [message]
+    return [f"{head}: {part}" for part in rest.split("; ")]
+
+
+def _workspace_status(gripper: Gripper) -> str:
+    try:
+        workspace = importlib.import_module("goag.workspace")
+        path = workspace.Workspace.cache_path(gripper)
+    except (ImportError, AttributeError):
+        files = sorted(gripper.folder.glob("workspace*"))
+        return ", ".join(p.name for p in files) if files else "not built"
+    if not path.is_file():
+        return f"not built ({path.name})"
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            m = int(data["points"].shape[0])
+            current = str(data["gripper_hash"]) == gripper.geometry_hash
+    except Exception as exc:  # a damaged cache file is reported, not fatal
+        return f"{path.name} unreadable ({exc})"
+    return f"{m} points ({path.name}, {'current' if current else 'stale: rebuilt on next use'})"
+
+
+def _fmt(values: Sequence[float] | np.ndarray) -> str:
+    return "[" + ", ".join(f"{float(v):.3g}" for v in values) + "]"
+
+
+def _describe(gripper: Gripper, bare: bool) -> tuple[list[str], list[str], list[str]]:
+    """Lines describing a loaded gripper, its problems and its warnings."""
+    lines, problems, warnings = [], [], []
+    cfg = gripper.config
+    joints = {j.name: j for j in gripper.urdf.robot.joints}
+    lines.append(f"URDF {gripper.urdf_path}")
+    try:
+        guess = guess_palm_normal(gripper)
+        guess_text = (
+            f"; guessed from the finger motion: {_fmt(guess.normal)} (measured {_fmt(guess.measured)})"
+        )
+        if not bare and not np.allclose(guess.normal, gripper.palm_normal, atol=0.3):
+            warnings.append(
+                f"palm_normal {_fmt(gripper.palm_normal)} differs from the guess {_fmt(guess.normal)}; check it"
+            )
+    except GoagError as exc:
+        guess_text = f"; no guess ({exc})"
+    lines.append(f"palm link '{gripper.palm_link}', palm normal {_fmt(gripper.palm_normal)}{guess_text}")
+    lines.append(f"joints: {gripper.num_joints} optimised of {len(gripper.movable_joint_names)} movable")
+    index = {n: i for i, n in enumerate(gripper.movable_joint_names)}
+    width = max(len(n) for n in gripper.movable_joint_names)
+    for name in gripper.movable_joint_names:
+        joint = joints[name]
+        unit = "m" if joint.type == "prismatic" else "rad"
+        i = index[name]
+        lo, hi = float(gripper.full_lower[i]), float(gripper.full_upper[i])
+        mark = ""
+        if name in gripper.couplings:
+            leader, mult, off = gripper.couplings[name]
+            mark = f"  coupled: {mult:g} × {leader}" + (f" + {off:g}" if off else "")
+        elif name in gripper.locked_joints:
+            mark = f"  locked at {gripper.locked_joints[name]:g}"
+        lines.append(f"  {name:<{width}}  {joint.type:<10} [{lo:.4g}, {hi:.4g}] {unit}{mark}")
+        if hi - lo <= 0 and name in gripper.joint_names:
+            warnings.append(f"joint '{name}' has an empty range [{lo}, {hi}]")
+    hp = gripper.handprint
+    counts = torch.bincount(hp.link_index, minlength=len(gripper.link_names)).tolist()
+    lines.append(
+        f"links with geometry: {len(gripper.link_names)}; handprint N={len(hp.points)} "
+        f"(threshold {cfg.handprint_threshold:g}), surface {len(gripper.surface.points)} points"
+    )
+    width = max(len(n) for n in gripper.link_names)
+    for name, count in zip(gripper.link_names, counts, strict=True):
+        lines.append(f"  {name:<{width}}  {count:5d} handprint points")
+    others = [lk.name for lk in gripper.urdf.robot.links if lk.name not in gripper.link_names]
+    if others:
+        lines.append(f"links without geometry or ignored: {', '.join(others)}")
+    with torch.no_grad():
+        if bool(gripper.self_collision(gripper.open_q[None])[0]):
+            warnings.append("the open pose self-collides")
+    lines.append(f"workspace: {_workspace_status(gripper)}")
+    tax_path = gripper.folder / TAXONOMY_FILE
+    if bare:
+        lines.append("taxonomy: none for a bare URDF (`goag gripper add` writes a default one)")
+    elif not tax_path.is_file():
+        warnings.append(
+            f"no {TAXONOMY_FILE} (training needs one; `goag gripper add` or default_taxonomy writes it)"
+        )
+    else:
+        try:
+            taxonomy = Taxonomy.load(tax_path, gripper)
+        except TaxonomyError as exc:
+            head, *items = str(exc).split("\n  - ")
+            problems.extend(f"{TAXONOMY_FILE}: {item}" for item in items or [head])
+        else:
+            lines.append(f"taxonomy: {len(taxonomy.grasp_types)} grasp types")
+            lines.extend("  " + line for line in taxonomy.summary().splitlines())
+    return lines, problems, warnings
+
+
+def check_gripper(name_or_urdf: str | Path, root: Path = GRIPPERS_ROOT) -> tuple[str, int]:
+    """Describe a registered gripper (name or folder) or a bare URDF file, or list every problem
+    that stops it from loading. Returns the text and the exit code: 0 usable (warnings allowed),
+    1 problems found."""
+    target = Path(name_or_urdf)
+    bare = target.suffix.lower() == ".urdf" or target.is_file()
+    problems: list[str] = []
+    gripper: Gripper | None = None
+    if bare:
+        head = f"URDF {target}"
+        problems = urdf_problems(target)
+        if not problems:
+            try:
+                probe = _probe(target)
+                guess = guess_palm_normal(probe)
+                gripper = Gripper.from_urdf(
+                    target, palm_normal=tuple(guess.normal), handprint_threshold=DEFAULT_THRESHOLD
+                )
+            except GoagError as exc:
+                problems.extend(_split(str(exc)))
+    else:
+        folder = target if (target / CONFIG_FILE).is_file() else root / str(name_or_urdf)
+        if not (folder / CONFIG_FILE).is_file():
+            known = ", ".join(available_grippers(root)) or "none"
+            return f"unknown gripper '{name_or_urdf}' (available: {known}; or give a .urdf file)", 1
+        head = f"gripper '{folder.name}' ({folder.resolve()})"
+        try:
+            config = GripperConfig.from_toml(folder / CONFIG_FILE)
+        except GripperError as exc:
+            problems.extend(_split(str(exc)))
+        else:
+            urdf = folder / config.urdf
+            problems = urdf_problems(urdf)
+            if not problems:
+                try:
+                    gripper = Gripper.load(folder)
+                except GoagError as exc:
+                    problems.extend(_split(str(exc)))
+    lines = [head]
+    warnings: list[str] = []
+    if gripper is not None:
+        body, more, warnings = _describe(gripper, bare)
+        lines += body
+        problems += more
+    if warnings:
+        lines.append(f"warnings ({len(warnings)}):")
+        lines += [f"  - {w}" for w in warnings]
+    if problems:
+        lines.append(f"problems ({len(problems)}):")
+        lines += [f"  - {p}" for p in problems]
+        lines.append("NOT USABLE: fix the problems above")
+        return "\n".join(lines), 1
+    lines.append("OK")
+    return "\n".join(lines), 0
+
+
+def list_grippers(root: Path = GRIPPERS_ROOT) -> str:
+    """The registered grippers under ``root``, one line each: joints, links, handprint size,
+    taxonomy, workspace and trained weights."""
+    names = available_grippers(root)
+    if not names:
+        return f"no grippers under {root} (add one with `goag gripper add <urdf> --name <name>`)"
+    rows = [("name", "joints", "links", "handprint", "taxonomy", "workspace", "weights")]
+    for name in names:
+        folder = root / name
+        weights = str(len(list(folder.glob("*.safetensors"))))
+        try:
+            gripper = Gripper.load(folder)
+        except GoagError as exc:
+            rows.append((name, "error", "", "", "", "", f"{str(exc).splitlines()[0][:80]}"))
+            continue
+        try:
+            tax = f"{len(Taxonomy.for_gripper(gripper).grasp_types)} types"
+        except TaxonomyError as exc:
+            tax = "missing" if "no taxonomy file" in str(exc) else "errors (goag gripper check)"
+        rows.append(
+            (
+                name,
+                f"{gripper.num_joints}/{len(gripper.movable_joint_names)}",
+                str(len(gripper.link_names)),
+                str(len(gripper.handprint.points)),
+                tax,
+                _workspace_status(gripper),
+                weights,
+            )
+        )
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    text = ["  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip() for row in rows]
+    text.append("joints: optimised/movable; handprint: points N; weights: .safetensors files")
+    return "\n".join(text)
+
+
+# Add ----------------------------------------------------------------------------------------
+
+
+def _mesh_filenames(urdf: Path) -> list[str]:
+    root = ET.parse(urdf).getroot()
+    names = [m.get("filename") for m in root.iter("mesh")]
+    return list(dict.fromkeys(n for n in names if n))
+
+
+def _copy_urdf_with_meshes(urdf: Path, dest: Path) -> tuple[list[str], dict[str, str]]:
+    """Copy a URDF into ``dest`` with its mesh files, keeping the references working.
+
+    ``package://pkg/inner`` and plain relative references (no ``..``) keep their text: the file
+    is copied to ``dest/inner`` or ``dest/<relative path>``, where the loader looks first.
+    Absolute, ``file://`` and ``..`` references are copied to ``dest/meshes/`` and rewritten. The
+    folder holding each mesh is copied whole (textures and materials come along), except the
+    URDF's own folder, from which only the referenced files are copied. Returns the copied
+    paths (relative to ``dest``) and the rewritten references.
+    """
+    resolver = _MeshResolver(urdf)
+    text = urdf.read_text(encoding="utf-8")
+    home = urdf.parent.resolve()
+    copied: list[str] = []
+    rewritten: dict[str, str] = {}
+    taken: dict[Path, Path] = {}
+    folders: set[Path] = set()
+    for filename in _mesh_filenames(urdf):
+        source = resolver.resolve(filename)
+        if source is None:
+            raise GripperError(f"{urdf}: mesh file '{filename}' not found")
+        source = source.resolve()
+        if filename.startswith("package://"):
+            relative = Path(filename[len("package://") :].partition("/")[2])
+        elif "://" not in filename and not Path(filename).is_absolute() and ".." not in Path(filename).parts:
+            relative = Path(filename)
+        else:
+            relative = Path("meshes") / source.name
+            n = 1
+            while relative in taken and taken[relative] != source:
+                relative = Path("meshes") / f"{source.stem}_{n}{source.suffix}"
+                n += 1
+            rewritten[filename] = relative.as_posix()
+        taken[relative] = source
+        target = dest / relative
+        target.parent.mkdir(parents=True, exist_ok=True)
+        folder = source.parent
+        whole = (
+            filename not in rewritten
+            and folder != home
+            and home not in folder.parents
+            and folder not in home.parents
+        )
+        if whole:
+            if folder not in folders:
+                shutil.copytree(folder, target.parent, dirs_exist_ok=True)
+                folders.add(folder)
+                copied.append(relative.parent.as_posix() + "/")
+        else:
+            shutil.copy2(source, target)
+            copied.append(relative.as_posix())
+    for old, new in rewritten.items():
+        text = re.sub(r"""filename\s*=\s*(["'])""" + re.escape(old) + r"\1", f'filename="{new}"', text)
+    (dest / urdf.name).write_text(text, encoding="utf-8")
+    return list(dict.fromkeys(copied)), rewritten
+
+
+def _config_skeleton(
+    name: str, urdf: Path, palm_link: str, root_link: str, guess: PalmGuess, source: Path
+) -> str:
+    defaults = []
+    skip = {"name", "urdf", "palm_link", "palm_normal", "handprint_threshold"}
+    for f in fields(GripperConfig):
+        if f.name in skip or f.default is MISSING:
+            continue
+        value = f.default
+        if isinstance(value, tuple):
+            value = list(value)
+        text = f'"{value}"' if isinstance(value, str) else (str(value).replace("'", '"'))
+        defaults.append(f"# {f.name} = {text}")
+    measured = _fmt(guess.measured) if np.any(guess.measured) else "nothing moved"
+    palm_note = "the URDF's root link" if palm_link == root_link else "given to `goag gripper add`"
+    normal = ", ".join(f"{v:.1f}" for v in guess.normal)
+    return f"""# Gripper '{name}', added by `goag gripper add` from {source}.
+# Check the values marked CHECK, then run `goag gripper check {name}`.
+urdf = "{urdf.name}"
+
+# CHECK: the link whose frame is the palm frame, the networks' canonical frame
+# ({palm_note}).
+palm_link = "{palm_link}"
+
+# CHECK: the unit direction the palm faces (towards a grasped object), in the palm frame.
+# Guessed: every joint from 0 (clipped to its limits) to {CLOSING_FRACTION:.0%} of its range; per finger, the
+# fingertip displacement minus its component along the finger; mean over the fingers (thumb left
+# out): {measured}; snapped to the nearest axis. Fingers used: {", ".join(guess.fingers)}.
+palm_normal = [{normal}]
+
+# CHECK: handprint points are the surface samples whose normal has a dot product with palm_normal
+# above this at reference_pose (pads and inner sides of the fingers); lower it to keep more.
+handprint_threshold = {DEFAULT_THRESHOLD}
+
+# Optional settings, with their defaults (see goag.gripper.GripperConfig):
+{chr(10).join(defaults)}
+#
+# [locked_joints]       # movable joints held at a constant (e.g. a wrist) [rad or m]
+# wrist_joint = 0.0
+#
+# [couplings]           # follower = {{ leader, multiplier, offset }}, on top of URDF mimic tags
+# joint_2 = {{ leader = "joint_1", multiplier = 1.0, offset = 0.0 }}
+#
+# [open_pose]           # the straight/open hand the optimiser starts from (missing: 0 clipped)
+# [reference_pose]      # where the handprint facing test is made (default: open_pose)
+"""
+
+
+def add_gripper(
+    urdf: Path | str,
+    name: str,
+    root: Path = GRIPPERS_ROOT,
+    palm_link: str | None = None,
+    build_workspace: bool = True,
+) -> str:
+    """Create ``root/<name>/`` from a URDF and return a report of what was made and what to check.
+
+    The folder gets the URDF with its meshes (see :func:`_copy_urdf_with_meshes`), a commented
+    ``gripper.toml`` with the palm link (default: the root link) and the palm normal guessed by
+    :func:`guess_palm_normal`, ``taxonomy.json`` from :func:`goag.taxonomy.default_taxonomy`,
+    and, with ``build_workspace`` and when :mod:`goag.workspace` is importable, the workspace.
+    It is built in a hidden temporary folder and renamed into place, so a failure leaves nothing
+    behind. An existing folder is never overwritten.
+    """
+    urdf = Path(urdf).resolve()
+    if not _NAME.match(name):
+        raise GripperError(f"invalid gripper name '{name}': use letters, digits, '_' and '-'")
+    dest = Path(root) / name
+    if dest.exists():
+        raise GripperError(
+            f"{dest} exists already; goag never overwrites a gripper folder: choose another name or remove it"
+        )
+    problems = urdf_problems(urdf)
+    if problems:
+        raise GripperError(f"{urdf}: cannot add this URDF:\n  - " + "\n  - ".join(problems))
+    probe = _probe(urdf, palm_link)
+    guess = guess_palm_normal(probe)
+    palm = probe.palm_link
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=dest.parent, prefix=f".{name}.tmp-"))
+    try:
+        copied, rewritten = _copy_urdf_with_meshes(urdf, tmp)
+        (tmp / CONFIG_FILE).write_text(
+            _config_skeleton(name, urdf, palm, probe.root_link, guess, urdf), encoding="utf-8"
+        )
+        gripper = Gripper.load(tmp)
+        taxonomy = default_taxonomy(gripper)
+        taxonomy.save(tmp / TAXONOMY_FILE)
+        os.rename(tmp, dest)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    lines = [f"added gripper '{name}' in {dest}"]
+    lines.append(f"  {urdf.name} (from {urdf})")
+    for path in copied:
+        lines.append(f"  {path}")
+    for old, new in rewritten.items():
+        lines.append(f"  mesh reference '{old}' rewritten to '{new}'")
+    lines.append(
+        f"  {CONFIG_FILE}: palm_link '{palm}', palm_normal {_fmt(guess.normal)} "
+        f"(measured closing direction {_fmt(guess.measured)})"
+    )
+    fingers = {n: list(r.links) for n, r in taxonomy.grasp_types["f23"].regions.items()}
+    lines.append(f"  {TAXONOMY_FILE}: {', '.join(taxonomy.grasp_type_names)}; fingers:")
+    lines += [f"    {n}: {', '.join(links)}" for n, links in fingers.items()]
+    lines.append(f"  handprint: {len(gripper.handprint.points)} points on {len(gripper.link_names)} links")
+    lines.append("workspace: " + _build_workspace(dest, build_workspace))
+    lines += [
+        "check and edit:",
+        f"  1. palm_normal in {CONFIG_FILE}: the palm must face it (the guess assumes fingers that curl",
+        "     towards the palm side); and palm_link if the palm is not the root link",
+        "  2. handprint_threshold: the handprint should cover the pads and inner sides of the fingers",
+        "     (look at it in the workbench); ignored_links for a forearm or a mounting flange;",
+        "     locked_joints for a wrist; couplings for joints one actuator drives",
+        f"  3. the finger names in {TAXONOMY_FILE} (the thumb and the finger order are guessed), and",
+        "     regenerate it if you change the config (the upper_palm box is measured on the handprint)",
+        f"  4. `goag gripper check {name}`, then `goag train --gripper {name}`",
+    ]
+    return "\n".join(lines)
+
+
+def _build_workspace(folder: Path, build: bool) -> str:
+    if not build:
+        return "not built (skipped); `goag train` builds it"
+    try:
+        workspace = importlib.import_module("goag.workspace")
+        for_gripper = workspace.Workspace.for_gripper
+    except (ImportError, AttributeError):
+        return "not built: goag.workspace is not available in this version; `goag train` builds it"
+    try:
+        ws = for_gripper(Gripper.load(folder), progress=False)
+    except Exception as exc:  # the gripper folder stays usable; report and go on
+        return f"not built: {type(exc).__name__}: {exc}"
+    return f"{ws.num_points} basis points built and cached in {folder}"

@@ -1,0 +1,900 @@
+"""Objects to grasp: loading, outward normals and a differentiable signed distance.
+
+An object is loaded once into a `GraspObject`: surface samples with outward unit normals (what the
+planner encodes on the basis points) and a signed distance function (what the penetration energy
+queries). Meshes and point clouds are both accepted.
+
+Frames and units. Coordinates are in the **object frame**: the file's own frame, in metres, after the
+optional uniform `scale`. `GraspObject.transformed(T_new_old)` re-expresses the object in another frame
+(e.g. the palm frame, with `T_palm_object`). The signed distance is positive outside, negative
+inside, in metres.
+
+Signed distance.
+- Meshes: signed distances are precomputed on a regular grid over the padded bounding box
+  (`SdfGridConfig`) and queried by trilinear interpolation in torch (differentiable in the query
+  point). Outside the grid the value is the grid value at the nearest grid point plus the distance to
+  the grid box, so the gradient still points away from the object. The grid is built from exact
+  point-to-triangle distances in a narrow band around the surface (candidate triangles from a k-d tree
+  over dense surface samples), signed with the angle-weighted pseudo-normal of the closest feature
+  (face, edge or vertex; Baerentzen & Aanaes 2005), which is exact for closed manifold meshes. Away
+  from the band each node takes the closest surface point of its nearest band node (a Euclidean
+  distance transform), and that node's sign. Grids are cached on disk (`DEFAULT_SDF_CACHE_DIR`),
+  keyed by a hash of the processed mesh and the grid settings.
+- Point clouds: the distance to the nearest oriented surfel (a disc of radius `surfel_radius` centred
+  on the nearest sample, facing its normal), signed by the side of that disc:
+  ``d = sign(h) * sqrt(h^2 + max(0, |t| - r)^2)`` with ``h = <x - p, n>`` and ``t`` the tangential part
+  of ``x - p``. Inside the disc's footprint this is the point-to-plane distance ``h``, smooth across the
+  surface. The nearest sample comes from a k-d tree (CPU) or chunked `torch.cdist` (other devices);
+  the gradient flows through ``x - p``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import os
+import tempfile
+import warnings
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+import torch
+import trimesh
+from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
+from scipy.spatial import KDTree
+
+MESH_EXTENSIONS: tuple[str, ...] = (".obj", ".stl", ".ply", ".off", ".glb")
+"""File extensions read as triangle meshes (a PLY without faces is read as a point cloud)."""
+POINT_CLOUD_EXTENSIONS: tuple[str, ...] = (".ply", ".npy", ".npz", ".xyz")
+"""File extensions read as point clouds."""
+SUPPORTED_EXTENSIONS: tuple[str, ...] = tuple(sorted(set(MESH_EXTENSIONS) | set(POINT_CLOUD_EXTENSIONS)))
+MIN_CLOUD_POINTS = 32
+"""Fewest points a point cloud may have (normals need a neighbourhood)."""
+MILLIMETRE_SUSPECT_EXTENT_M = 1.0
+"""A largest extent above this [m] is taken as a sign that the file is in millimetres."""
+SURFEL_RADIUS_FACTOR = 2.0
+"""Surfel radius of the point-cloud SDF, in median nearest-neighbour spacings (fewer gaps than 1.0)."""
+DEFAULT_SDF_CACHE_DIR: Path = Path(__file__).resolve().parent.parent / "objects" / "cache"
+"""Where mesh SDF grids are cached: the repository's ``objects/cache/``."""
+
+_SDF_CACHE_VERSION = b"goag-sdf-grid-v1"
+_CANDIDATE_TRIANGLES = 4
+_REFINEMENT_PASSES = 1
+_SAMPLE_SPACING = 0.5
+_NEIGHBOUR_SHIFTS = ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1))
+
+
+class ObjectLoadError(ValueError):
+    """An object file or array could not be turned into a `GraspObject`; the message says why."""
+
+
+class NonWatertightMeshWarning(UserWarning):
+    """A mesh is not closed: the inside/outside sign of its SDF is a best effort."""
+
+
+class ObjectUnitsWarning(UserWarning):
+    """An object is suspiciously large for a graspable object (probably millimetres)."""
+
+
+@dataclass(frozen=True)
+class SdfGridConfig:
+    """How the signed-distance grid of a mesh is built."""
+
+    resolution: int = 64
+    """Grid nodes along each axis of the padded bounding box."""
+    padding: float = 0.1
+    """Padding on every side of the bounding box, as a fraction of the largest extent."""
+    min_padding: float = 0.01
+    """Smallest padding on every side [m]."""
+    band: float = 1.5
+    """Half-width of the band of exact distances, in voxel diagonals."""
+
+    def __post_init__(self) -> None:
+        if self.resolution < 4:
+            raise ValueError(f"SdfGridConfig.resolution must be >= 4, got {self.resolution}")
+        if self.padding < 0 or self.min_padding <= 0 or self.band <= 0:
+            raise ValueError(f"SdfGridConfig padding, min_padding and band must be positive, got {self}")
+
+
+@dataclass(frozen=True, eq=False)
+class SdfGrid:
+    """Signed distances on a regular grid, queried by trilinear interpolation.
+
+    Node ``(i, j, k)`` sits at ``origin + (i, j, k) * spacing`` in the grid frame; a query point ``x``
+    given in the object frame is first mapped to the grid frame with ``T_grid_object``.
+    """
+
+    values: np.ndarray = field(repr=False)
+    """(X, Y, Z) float32 signed distance at the nodes [m]."""
+    origin: np.ndarray
+    """(3,) position of node (0, 0, 0) in the grid frame [m]."""
+    spacing: np.ndarray
+    """(3,) node spacing along each axis [m]."""
+    T_grid_object: np.ndarray = field(default_factory=lambda: np.eye(4), repr=False)
+    """(4, 4) rigid transform from the object frame to the grid frame."""
+    _tensors: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        """Signed distance at ``x`` (..., 3) in the object frame [m] -> (...) [m], differentiable in x."""
+        values, origin, spacing, rot, trans = self._as_tensors(x.device, x.dtype)
+        x_grid = x @ rot.T + trans
+        upper = torch.tensor(self.values.shape, device=x.device, dtype=x.dtype) - 1
+        u = (x_grid - origin) / spacing
+        u_in = torch.minimum(torch.clamp(u, min=0.0), upper)
+        outside = torch.linalg.vector_norm((u - u_in) * spacing, dim=-1)
+        return _trilinear(values, u_in) + outside
+
+    def transformed(self, T_new_old: np.ndarray) -> SdfGrid:
+        """The same grid seen from a new object frame (``T_new_old`` rigid (4, 4))."""
+        return SdfGrid(
+            values=self.values,
+            origin=self.origin,
+            spacing=self.spacing,
+            T_grid_object=self.T_grid_object @ _rigid_inverse(T_new_old),
+        )
+
+    def node_positions(self) -> np.ndarray:
+        """(X*Y*Z, 3) node positions in the grid frame [m], C order (x slowest)."""
+        axes = [self.origin[i] + self.spacing[i] * np.arange(self.values.shape[i]) for i in range(3)]
+        return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+
+    def _as_tensors(self, device: torch.device, dtype: torch.dtype) -> tuple[torch.Tensor, ...]:
+        key = (str(device), dtype)
+        if key not in self._tensors:
+            self._tensors[key] = tuple(
+                torch.as_tensor(np.ascontiguousarray(a), dtype=dtype).to(device)
+                for a in (
+                    self.values,
+                    self.origin,
+                    self.spacing,
+                    self.T_grid_object[:3, :3],
+                    self.T_grid_object[:3, 3],
+                )
+            )
+        return self._tensors[key]
+
+
+@dataclass(frozen=True, eq=False)
+class GraspObject:
+    """An object to grasp, in its own frame (see the module docstring for frames and units).
+
+    Build one with `load_object`, `GraspObject.from_mesh` or `GraspObject.from_point_cloud`.
+    """
+
+    name: str
+    """Short name (the file stem by default)."""
+    points: np.ndarray = field(repr=False)
+    """(P, 3) float32 surface samples [m]; area-uniform on meshes, deterministic for a seed."""
+    normals: np.ndarray = field(repr=False)
+    """(P, 3) float32 outward unit normals at `points`."""
+    mesh: trimesh.Trimesh | None = field(default=None, repr=False)
+    """The processed mesh (outward winding), or None for a point cloud."""
+    source: Path | None = None
+    """The file it was loaded from, if any."""
+    sdf_grid: SdfGrid | None = field(default=None, repr=False)
+    """Precomputed SDF grid: always for meshes; for point clouds only after `with_sdf_grid`."""
+    surfel_radius: float = 0.0
+    """Radius of the surfel discs of the point-cloud SDF [m] (`SURFEL_RADIUS_FACTOR` x the median
+    nearest-neighbour spacing); unused when `sdf_grid` is set."""
+    _tensors: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if self.points.shape != self.normals.shape or self.points.ndim != 2 or self.points.shape[1] != 3:
+            raise ValueError(
+                f"points and normals must both be (P, 3); got {self.points.shape} and {self.normals.shape}"
+            )
+
+    @classmethod
+    def from_mesh(
+        cls,
+        mesh: trimesh.Trimesh,
+        *,
+        name: str = "object",
+        num_points: int = 4096,
+        seed: int = 0,
+        scale: float | None = None,
+        sdf: SdfGridConfig = SdfGridConfig(),
+        cache_dir: Path | None = DEFAULT_SDF_CACHE_DIR,
+        source: Path | None = None,
+    ) -> GraspObject:
+        """An object from a triangle mesh (not modified; a processed copy is kept).
+
+        The copy has duplicate vertices merged and zero-area and duplicate faces removed; its winding
+        is made consistent and outward (by the sign of the volume when closed, by the area-weighted
+        direction of the normals relative to the centroid otherwise). ``num_points`` surface samples
+        are drawn area-uniformly with ``seed``; their normals are the face normals.
+        """
+        label = str(source) if source is not None else name
+        vertices = np.array(mesh.vertices, dtype=np.float64)
+        faces = np.array(mesh.faces, dtype=np.int64).reshape(-1, 3)
+        if len(vertices) == 0 or len(faces) == 0:
+            raise ObjectLoadError(
+                f"{label}: the mesh is empty ({len(vertices)} vertices, {len(faces)} faces); "
+                "expected a triangle mesh with at least one face"
+            )
+        _check_finite(vertices, label, "vertices")
+        if faces.min() < 0 or faces.max() >= len(vertices):
+            raise ObjectLoadError(f"{label}: face indices out of range for {len(vertices)} vertices")
+        if scale is not None:
+            vertices = vertices * _check_scale(scale)
+        processed = _clean_mesh(vertices, faces, label)
+        _warn_if_millimetres(processed.extents, label)
+        if num_points < 1:
+            raise ValueError(f"num_points must be >= 1, got {num_points}")
+        points, face_index = _sample_surface(processed, num_points, seed)
+        normals = processed.face_normals[face_index]
+        grid = mesh_sdf_grid(processed, sdf, cache_dir=cache_dir)
+        return cls(
+            name=name,
+            points=np.ascontiguousarray(points, dtype=np.float32),
+            normals=np.ascontiguousarray(normals, dtype=np.float32),
+            mesh=processed,
+            source=source,
+            sdf_grid=grid,
+        )
+
+    @classmethod
+    def from_point_cloud(
+        cls,
+        points: np.ndarray,
+        normals: np.ndarray | None = None,
+        *,
+        name: str = "object",
+        num_points: int = 4096,
+        seed: int = 0,
+        scale: float | None = None,
+        source: Path | None = None,
+    ) -> GraspObject:
+        """An object from surface points (P, 3) [m] and optional normals (P, 3).
+
+        A cloud with more than ``num_points`` points is subsampled uniformly at random (``seed``);
+        a smaller one is kept whole. Given normals are normalised and trusted; missing ones are
+        estimated with `estimate_normals`.
+        """
+        label = str(source) if source is not None else name
+        points = np.asarray(points, dtype=np.float64)
+        if points.ndim != 2 or points.shape[1] != 3:
+            raise ObjectLoadError(f"{label}: points must have shape (P, 3), got {points.shape}")
+        if len(points) == 0:
+            raise ObjectLoadError(
+                f"{label}: the point cloud is empty; expected at least {MIN_CLOUD_POINTS} points"
+            )
+        _check_finite(points, label, "points")
+        if normals is not None:
+            normals = np.asarray(normals, dtype=np.float64)
+            if normals.shape != points.shape:
+                raise ObjectLoadError(
+                    f"{label}: normals must have the shape of the points {points.shape}, got {normals.shape}"
+                )
+            _check_finite(normals, label, "normals")
+        if len(points) < MIN_CLOUD_POINTS:
+            raise ObjectLoadError(
+                f"{label}: too few points ({len(points)}); a point cloud needs at least {MIN_CLOUD_POINTS}"
+            )
+        _check_not_degenerate(points, label)
+        if scale is not None:
+            points = points * _check_scale(scale)
+        _warn_if_millimetres(np.ptp(points, axis=0), label)
+        if num_points < 1:
+            raise ValueError(f"num_points must be >= 1, got {num_points}")
+        if len(points) > num_points:
+            keep = np.sort(np.random.default_rng(seed).choice(len(points), num_points, replace=False))
+            points = points[keep]
+            normals = None if normals is None else normals[keep]
+        if normals is None:
+            normals = estimate_normals(points)
+        else:
+            length = np.linalg.norm(normals, axis=1)
+            if np.any(length < 1e-12):
+                raise ObjectLoadError(
+                    f"{label}: {int(np.sum(length < 1e-12))} normals have zero length; "
+                    "give unit normals or none (they are then estimated)"
+                )
+            normals = normals / length[:, None]
+        spacing, _ = KDTree(points).query(points, k=2)
+        return cls(
+            name=name,
+            points=np.ascontiguousarray(points, dtype=np.float32),
+            normals=np.ascontiguousarray(normals, dtype=np.float32),
+            mesh=None,
+            source=source,
+            sdf_grid=None,
+            surfel_radius=SURFEL_RADIUS_FACTOR * float(np.median(spacing[:, 1])),
+        )
+
+    @property
+    def extent(self) -> np.ndarray:
+        """(3,) size of the axis-aligned bounding box [m] (of the mesh, else of the points)."""
+        if self.mesh is not None:
+            return np.asarray(self.mesh.extents, dtype=np.float64)
+        return np.ptp(self.points.astype(np.float64), axis=0)
+
+    @cached_property
+    def convex_hull(self) -> trimesh.Trimesh:
+        """Convex hull of the mesh vertices (or of the points), outward faces, in the object frame."""
+        vertices = self.mesh.vertices if self.mesh is not None else self.points.astype(np.float64)
+        with np.errstate(divide="ignore", invalid="ignore"):  # trimesh divides by a flat hull's zero volume
+            return trimesh.convex.convex_hull(np.asarray(vertices), qhull_options="QbB Pp QJ")
+
+    def signed_distance(self, x: torch.Tensor) -> torch.Tensor:
+        """Signed distance at ``x`` (..., 3) in the object frame -> (...) [m]: > 0 outside, < 0 inside.
+
+        Differentiable in ``x``; computed on ``x``'s device and dtype. See the module docstring for
+        the mesh (grid) and point-cloud (surfel) methods.
+        """
+        if x.shape[-1] != 3:
+            raise ValueError(f"signed_distance expects points (..., 3), got {tuple(x.shape)}")
+        if self.sdf_grid is not None:
+            return self.sdf_grid(x)
+        return self._surfel_signed_distance(x)
+
+    def transformed(self, T_new_old: np.ndarray | torch.Tensor) -> GraspObject:
+        """The same object expressed in a new frame; ``T_new_old`` (4, 4) is rigid (old -> new)."""
+        T = _check_rigid(T_new_old)
+        rot, trans = T[:3, :3], T[:3, 3]
+        mesh = None
+        if self.mesh is not None:
+            mesh = self.mesh.copy()
+            mesh.apply_transform(T)
+        return GraspObject(
+            name=self.name,
+            points=(self.points.astype(np.float64) @ rot.T + trans).astype(np.float32),
+            normals=(self.normals.astype(np.float64) @ rot.T).astype(np.float32),
+            mesh=mesh,
+            source=self.source,
+            sdf_grid=None if self.sdf_grid is None else self.sdf_grid.transformed(T),
+            surfel_radius=self.surfel_radius,
+        )
+
+    def with_sdf_grid(self, config: SdfGridConfig = SdfGridConfig()) -> GraspObject:
+        """This object with its current SDF sampled on a grid (trilinear queries from then on).
+
+        Meant for point clouds queried many times on the CPU (e.g. in the optimiser), where a grid
+        lookup is much cheaper than a nearest-neighbour search; a mesh object is returned unchanged.
+        The grid spans the padded bounding box of the points, as for meshes; it is not cached on disk.
+        """
+        if self.sdf_grid is not None:
+            return self
+        low, high = self.points.min(axis=0).astype(np.float64), self.points.max(axis=0).astype(np.float64)
+        grid = _empty_grid(low, high, config)
+        with torch.no_grad():
+            values = self._surfel_signed_distance(torch.as_tensor(grid.node_positions()))
+        return dataclasses.replace(
+            self,
+            sdf_grid=SdfGrid(
+                values=values.numpy().reshape(grid.values.shape).astype(np.float32),
+                origin=grid.origin,
+                spacing=grid.spacing,
+            ),
+        )
+
+    @cached_property
+    def _cloud_tree(self) -> KDTree:
+        return KDTree(self.points.astype(np.float64))
+
+    def _surfel_signed_distance(self, x: torch.Tensor) -> torch.Tensor:
+        flat = x.reshape(-1, 3)
+        all_points, all_normals = self._samples_as_tensors(x.device, x.dtype)
+        index = self._nearest_sample(flat)
+        points, normals = all_points[index], all_normals[index]
+        offset = flat - points
+        height = (offset * normals).sum(-1)
+        tangential = offset - height[:, None] * normals
+        eps = torch.finfo(x.dtype).tiny ** 0.5
+        beyond_rim = torch.relu(
+            torch.sqrt((tangential * tangential).sum(-1) + eps * eps) - self.surfel_radius
+        )
+        rim_distance = torch.sign(height) * torch.sqrt(height * height + beyond_rim * beyond_rim + eps * eps)
+        distance = torch.where(beyond_rim > 0, rim_distance, height)
+        return distance.reshape(x.shape[:-1])
+
+    def _nearest_sample(self, flat: torch.Tensor) -> torch.Tensor:
+        """Index (Q,) of the sample nearest each query point (Q, 3): k-d tree on CPU, cdist elsewhere."""
+        if flat.device.type == "cpu":
+            _, index = self._cloud_tree.query(flat.detach().to(torch.float64).numpy())
+            return torch.as_tensor(index, dtype=torch.long)
+        return _nearest_by_cdist(self._samples_as_tensors(flat.device, flat.dtype)[0], flat)
+
+    def _samples_as_tensors(
+        self, device: torch.device, dtype: torch.dtype
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        key = (str(device), dtype)
+        if key not in self._tensors:
+            self._tensors[key] = (
+                torch.as_tensor(self.points, dtype=dtype).to(device),
+                torch.as_tensor(self.normals, dtype=dtype).to(device),
+            )
+        return self._tensors[key]
+
+
+def _nearest_by_cdist(points: torch.Tensor, queries: torch.Tensor) -> torch.Tensor:
+    """Index (Q,) of the nearest of points (P, 3) to each query (Q, 3), in chunks of about 16 M pairs."""
+    chunk = max(1, 2**24 // max(1, len(points)))
+    parts = [torch.cdist(part.detach(), points).argmin(dim=-1) for part in queries.split(chunk)]
+    return torch.cat(parts) if parts else torch.zeros(0, dtype=torch.long, device=queries.device)
+
+
+def load_object(
+    path: str | Path,
+    *,
+    num_points: int = 4096,
+    seed: int = 0,
+    scale: float | None = None,
+    name: str | None = None,
+    sdf: SdfGridConfig = SdfGridConfig(),
+    cache_dir: Path | None = DEFAULT_SDF_CACHE_DIR,
+) -> GraspObject:
+    """Load a mesh or a point cloud file into a `GraspObject`.
+
+    Meshes: OBJ, STL, PLY (with faces), OFF, GLB (scenes are flattened into one mesh).
+    Point clouds: PLY without faces (normals from ``nx ny nz`` if present), NPY (P, 3) or (P, 6) with
+    normals, NPZ with key ``points`` (P, 3) and optional ``normals`` (P, 3), XYZ text with 3 or 6 columns.
+    ``scale`` multiplies every coordinate (``0.001`` for files in millimetres). ``cache_dir=None``
+    disables the on-disk SDF cache. Raises `ObjectLoadError` for anything unusable; warns
+    (`NonWatertightMeshWarning`, `ObjectUnitsWarning`) where it goes on with a fallback.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in SUPPORTED_EXTENSIONS:
+        raise ObjectLoadError(
+            f"{path}: unsupported file extension {path.suffix!r}; supported are meshes "
+            f"{' '.join(MESH_EXTENSIONS)} and point clouds {' '.join(POINT_CLOUD_EXTENSIONS)}"
+        )
+    if not path.is_file():
+        raise ObjectLoadError(f"{path}: no such file")
+    name = name if name is not None else path.stem
+    if suffix in (".npy", ".npz", ".xyz"):
+        points, normals = _read_point_array(path)
+        return GraspObject.from_point_cloud(
+            points, normals, name=name, num_points=num_points, seed=seed, scale=scale, source=path
+        )
+    try:
+        geometry = trimesh.load(path, force=None if suffix == ".ply" else "mesh", process=False)
+    except Exception as error:
+        raise ObjectLoadError(f"{path}: could not be read as {suffix[1:].upper()}: {error}") from error
+    if isinstance(geometry, trimesh.Scene):
+        geometry = geometry.to_geometry()
+    if isinstance(geometry, trimesh.PointCloud) or (
+        isinstance(geometry, trimesh.Trimesh) and len(geometry.faces) == 0 and len(geometry.vertices) > 0
+    ):
+        return GraspObject.from_point_cloud(
+            np.asarray(geometry.vertices),
+            _ply_vertex_normals(geometry),
+            name=name,
+            num_points=num_points,
+            seed=seed,
+            scale=scale,
+            source=path,
+        )
+    if not isinstance(geometry, trimesh.Trimesh):
+        raise ObjectLoadError(f"{path}: expected a triangle mesh, got {type(geometry).__name__}")
+    return GraspObject.from_mesh(
+        geometry,
+        name=name,
+        num_points=num_points,
+        seed=seed,
+        scale=scale,
+        sdf=sdf,
+        cache_dir=cache_dir,
+        source=path,
+    )
+
+
+def load_object_set(path: str | Path) -> list[Path]:
+    """Paths listed in an object-set file.
+
+    Format: UTF-8 text, one object path per line, relative to the list file's folder (absolute paths
+    are kept); ``#`` starts a comment; blank lines are ignored. Raises `ObjectLoadError` naming the
+    line of an entry that does not exist or has an unsupported extension, or if the list is empty.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ObjectLoadError(f"{path}: no such object-set file")
+    entries: list[Path] = []
+    for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
+        entry = line.split("#", 1)[0].strip()
+        if not entry:
+            continue
+        resolved = Path(entry) if Path(entry).is_absolute() else path.parent / entry
+        if resolved.suffix.lower() not in SUPPORTED_EXTENSIONS:
+            raise ObjectLoadError(
+                f"{path}:{number}: {entry!r} has an unsupported extension; supported: {' '.join(SUPPORTED_EXTENSIONS)}"
+            )
+        if not resolved.is_file():
+            raise ObjectLoadError(f"{path}:{number}: {entry!r} not found (looked for {resolved})")
+        entries.append(resolved)
+    if not entries:
+        raise ObjectLoadError(f"{path}: the object set lists no objects")
+    return entries
+
+
+def estimate_normals(points: np.ndarray, *, k: int = 16) -> np.ndarray:
+    """Outward unit normals (P, 3) of a point cloud (P, 3) without normals.
+
+    Method: the direction of least variance of the ``k`` nearest neighbours (PCA), first oriented away
+    from the centroid, then made consistent by propagation along a minimum spanning tree of the k-NN
+    graph weighted by ``1 - |<n_i, n_j>|`` (Hoppe et al. 1992), flipping a child that disagrees with its
+    parent. Each connected part of the graph starts from its point farthest from the centroid, whose
+    away-from-centroid orientation is outward. Closed, reasonably sampled surfaces come out outward;
+    sheets thinner than the sample spacing may not.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    count = len(points)
+    if points.ndim != 2 or points.shape[1] != 3 or count < 4 or k < 3:
+        raise ValueError(f"estimate_normals needs points (P >= 4, 3) and k >= 3; got {points.shape}, k={k}")
+    k = int(min(k, count - 1))
+    neighbours = np.asarray(KDTree(points).query(points, k=k + 1)[1])
+    local = points[neighbours] - points[neighbours].mean(axis=1, keepdims=True)
+    _, eigenvectors = np.linalg.eigh(np.einsum("pki,pkj->pij", local, local))
+    normals = eigenvectors[:, :, 0]
+    centroid = points.mean(axis=0)
+    away = points - centroid
+    normals[np.einsum("pi,pi->p", normals, away) < 0] *= -1.0
+
+    rows = np.repeat(np.arange(count), k)
+    cols = neighbours[:, 1:].reshape(-1)
+    weights = 1.0 - np.abs(np.einsum("pi,pi->p", normals[rows], normals[cols])) + 1e-6
+    graph = coo_matrix((weights, (rows, cols)), shape=(count, count)).tocsr()
+    graph = graph.maximum(graph.T)
+    tree = minimum_spanning_tree(graph)
+    tree = tree + tree.T
+    _, component = connected_components(tree, directed=False)
+    distance_from_centroid = np.linalg.norm(away, axis=1)
+    for part in np.unique(component):
+        members = np.flatnonzero(component == part)
+        root = members[np.argmax(distance_from_centroid[members])]
+        order, parent = breadth_first_order(tree, root, directed=False, return_predecessors=True)
+        for node in order[1:]:
+            if normals[node] @ normals[parent[node]] < 0:
+                normals[node] *= -1.0
+    return normals / np.linalg.norm(normals, axis=1, keepdims=True)
+
+
+def mesh_sdf_grid(
+    mesh: trimesh.Trimesh, config: SdfGridConfig = SdfGridConfig(), *, cache_dir: Path | None = None
+) -> SdfGrid:
+    """The signed-distance grid of an outward-wound mesh, read from or written to ``cache_dir``.
+
+    See the module docstring for the method. Cache files are ``sdf_<hash>.npz`` (no pickles), written
+    atomically; an unreadable or mismatching cache file is rebuilt.
+    """
+    key = _sdf_cache_key(mesh, config)
+    cache_file = None if cache_dir is None else Path(cache_dir) / f"sdf_{key[:24]}.npz"
+    if cache_file is not None and cache_file.is_file():
+        try:
+            with np.load(cache_file, allow_pickle=False) as data:
+                if str(data["key"]) == key:
+                    return SdfGrid(
+                        values=data["values"].astype(np.float32),
+                        origin=data["origin"].astype(np.float64),
+                        spacing=data["spacing"].astype(np.float64),
+                    )
+        except (OSError, KeyError, ValueError):
+            pass
+    grid = _build_sdf_grid(mesh, config)
+    if cache_file is not None:
+        _write_cache(cache_file, key, grid)
+    return grid
+
+
+def _sample_surface(mesh: trimesh.Trimesh, count: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Area-uniform surface samples (count, 3) and their face indices (count,), deterministic for a seed."""
+    result = trimesh.sample.sample_surface(mesh, count, seed=seed)
+    return np.asarray(result[0], dtype=np.float64), np.asarray(result[1], dtype=np.int64)
+
+
+def _empty_grid(low: np.ndarray, high: np.ndarray, config: SdfGridConfig) -> SdfGrid:
+    """A zero grid over the box [low, high] (3,) padded as ``config`` says."""
+    pad = max(config.padding * float(np.max(high - low)), config.min_padding)
+    low, high = low - pad, high + pad
+    shape = (config.resolution,) * 3
+    return SdfGrid(
+        values=np.zeros(shape, np.float32), origin=low, spacing=(high - low) / (config.resolution - 1)
+    )
+
+
+def _build_sdf_grid(mesh: trimesh.Trimesh, config: SdfGridConfig) -> SdfGrid:
+    grid = _empty_grid(mesh.bounds[0], mesh.bounds[1], config)
+    low, spacing, shape = grid.origin, grid.spacing, grid.values.shape
+    nodes = grid.node_positions()
+
+    # Band: nodes within `band` of a dense surface sample (found on the grid, not by k-d tree queries,
+    # which are slow for nodes far from every sample).
+    sample_count = int(np.clip(mesh.area / (_SAMPLE_SPACING * spacing.max()) ** 2, 10_000, 300_000))
+    samples, sample_face = _sample_surface(mesh, sample_count, 0)
+    samples = np.concatenate([samples, mesh.triangles_center])
+    sample_face = np.concatenate([sample_face, np.arange(len(mesh.faces))])
+    occupied = np.zeros(shape, dtype=bool)
+    occupied[tuple(np.rint((samples - low) / spacing).astype(np.int64).T)] = True
+    band = config.band * float(np.linalg.norm(spacing))
+    distance_to_samples = np.asarray(ndimage.distance_transform_edt(~occupied, sampling=spacing))
+    in_band = (distance_to_samples <= band).reshape(-1)
+    band_nodes = nodes[in_band]
+
+    _, candidates = KDTree(samples).query(band_nodes, k=_CANDIDATE_TRIANGLES)
+    candidate_faces = sample_face[candidates.reshape(len(band_nodes), -1)]
+    triangles = mesh.triangles[candidate_faces.reshape(-1)]
+    queries = np.repeat(band_nodes, candidate_faces.shape[1], axis=0)
+    closest, feature = _closest_point_on_triangles(queries, triangles)
+    distance = np.linalg.norm(queries - closest, axis=1).reshape(candidate_faces.shape)
+    rows = np.arange(len(band_nodes))
+    flat_best = rows * candidate_faces.shape[1] + np.argmin(distance, axis=1)
+    closest = closest[flat_best]
+    pseudo_normals = _pseudo_normals(mesh)[candidate_faces.reshape(-1)[flat_best], feature[flat_best]]
+    sign = np.where(np.einsum("pi,pi->p", band_nodes - closest, pseudo_normals) < 0, -1.0, 1.0)
+
+    # Away from the band: the closest surface point and sign of the nearest band node, then refined
+    # by taking the best closest point among the neighbours' (a vector distance transform pass).
+    node_closest = np.zeros((len(nodes), 3))
+    node_sign = np.zeros(len(nodes))
+    node_closest[in_band] = closest
+    node_sign[in_band] = sign
+    nearest_band = np.asarray(
+        ndimage.distance_transform_edt(
+            ~in_band.reshape(shape), sampling=spacing, return_distances=False, return_indices=True
+        )
+    )
+    source = np.ravel_multi_index(tuple(nearest_band.reshape(3, -1)), shape)
+    node_closest = node_closest[source].reshape(*shape, 3)
+    node_sign = node_sign[source].reshape(shape)
+    nodes = nodes.reshape(*shape, 3)
+    far = ~in_band.reshape(shape)
+    best = np.einsum("...i,...i->...", nodes - node_closest, nodes - node_closest)
+    for _ in range(_REFINEMENT_PASSES):
+        for shift in _NEIGHBOUR_SHIFTS:
+            moved_closest = np.roll(node_closest, shift, axis=(0, 1, 2))
+            offset = nodes - moved_closest
+            candidate = np.einsum("...i,...i->...", offset, offset)
+            better = far & (candidate < best)
+            best[better] = candidate[better]
+            node_closest[better] = moved_closest[better]
+            node_sign[better] = np.roll(node_sign, shift, axis=(0, 1, 2))[better]
+    best = np.sqrt(best)
+    return SdfGrid(values=(node_sign * best).astype(np.float32), origin=low, spacing=spacing)
+
+
+def _closest_point_on_triangles(points: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Closest points (n, 3) on triangles (n, 3, 3) to points (n, 3), and the closest feature (n,).
+
+    Feature codes: 0 face interior; 1, 2, 3 edges (v0 v1), (v1 v2), (v2 v0); 4, 5, 6 vertices v0, v1,
+    v2. Ericson, Real-Time Collision Detection, 5.1.5, vectorised.
+    """
+    a, b, c = triangles[:, 0], triangles[:, 1], triangles[:, 2]
+    ab, ac = b - a, c - a
+    ap, bp, cp = points - a, points - b, points - c
+    d1, d2 = np.einsum("ij,ij->i", ab, ap), np.einsum("ij,ij->i", ac, ap)
+    d3, d4 = np.einsum("ij,ij->i", ab, bp), np.einsum("ij,ij->i", ac, bp)
+    d5, d6 = np.einsum("ij,ij->i", ab, cp), np.einsum("ij,ij->i", ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = va + vb + vc
+        v, w = vb / denom, vc / denom
+        closest = a + ab * v[:, None] + ac * w[:, None]
+        feature = np.zeros(len(points), dtype=np.int64)
+        # Later regions override earlier ones: vertices beat edges beat the face interior.
+        edge_regions = (
+            (2, (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0), b, c - b, (d4 - d3) / ((d4 - d3) + (d5 - d6))),
+            (3, (vb <= 0) & (d2 >= 0) & (d6 <= 0), a, ac, d2 / (d2 - d6)),
+            (1, (vc <= 0) & (d1 >= 0) & (d3 <= 0), a, ab, d1 / (d1 - d3)),
+        )
+        for code, mask, start, direction, t in edge_regions:
+            closest[mask] = start[mask] + t[mask, None] * direction[mask]
+            feature[mask] = code
+    for code, mask, corner in (
+        (6, (d6 >= 0) & (d5 <= d6), c),
+        (5, (d3 >= 0) & (d4 <= d3), b),
+        (4, (d1 <= 0) & (d2 <= 0), a),
+    ):
+        closest[mask] = corner[mask]
+        feature[mask] = code
+    bad = ~np.isfinite(closest).all(axis=1)
+    if np.any(bad):
+        closest[bad] = a[bad]
+        feature[bad] = 4
+    return closest, feature
+
+
+def _pseudo_normals(mesh: trimesh.Trimesh) -> np.ndarray:
+    """(F, 7, 3) angle-weighted pseudo-normal per face and feature code of `_closest_point_on_triangles`."""
+    faces = np.asarray(mesh.faces)
+    face_normals = np.asarray(mesh.face_normals)
+    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    _, edge_id = np.unique(edges, axis=0, return_inverse=True)
+    edge_id = edge_id.reshape(-1)
+    edge_normals = np.zeros((edge_id.max() + 1, 3))
+    np.add.at(edge_normals, edge_id, np.repeat(face_normals, 3, axis=0))
+    vertex_normals = np.zeros((len(mesh.vertices), 3))
+    np.add.at(
+        vertex_normals,
+        faces.reshape(-1),
+        (np.asarray(mesh.face_angles)[..., None] * face_normals[:, None]).reshape(-1, 3),
+    )
+    table = np.concatenate(
+        [face_normals[:, None], edge_normals[edge_id].reshape(-1, 3, 3), vertex_normals[faces]], axis=1
+    )
+    return table
+
+
+def _sdf_cache_key(mesh: trimesh.Trimesh, config: SdfGridConfig) -> str:
+    digest = hashlib.sha256(_SDF_CACHE_VERSION)
+    digest.update(np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes())
+    digest.update(np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes())
+    digest.update(repr((config.resolution, config.padding, config.min_padding, config.band)).encode())
+    return digest.hexdigest()
+
+
+def _write_cache(cache_file: Path, key: str, grid: SdfGrid) -> None:
+    try:
+        cache_file.parent.mkdir(parents=True, exist_ok=True)
+        handle, temporary = tempfile.mkstemp(dir=cache_file.parent, prefix=".sdf_", suffix=".npz")
+        try:
+            with os.fdopen(handle, "wb") as stream:
+                np.savez(
+                    stream, key=np.array(key), values=grid.values, origin=grid.origin, spacing=grid.spacing
+                )
+            os.chmod(temporary, 0o644)  # mkstemp makes it private; the cache is shared
+            os.replace(temporary, cache_file)
+        except BaseException:
+            Path(temporary).unlink(missing_ok=True)
+            raise
+    except OSError as error:
+        warnings.warn(
+            f"could not write the SDF cache {cache_file}: {error}; continuing without it", stacklevel=3
+        )
+
+
+def _trilinear(values: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+    """Trilinear interpolation of values (X, Y, Z) at continuous node indices u (..., 3) inside the grid."""
+    size_x, size_y, size_z = values.shape
+    upper = torch.tensor([size_x - 2, size_y - 2, size_z - 2], device=u.device)
+    base = torch.minimum(u.detach().floor().long().clamp(min=0), upper)
+    frac = u - base.to(u.dtype)
+    flat = values.reshape(-1)
+    index = (base[..., 0] * size_y + base[..., 1]) * size_z + base[..., 2]
+    fx, fy, fz = frac[..., 0], frac[..., 1], frac[..., 2]
+    corner = {
+        (i, j, k): flat[index + (i * size_y + j) * size_z + k] for i in (0, 1) for j in (0, 1) for k in (0, 1)
+    }
+    c00 = torch.lerp(corner[0, 0, 0], corner[1, 0, 0], fx)
+    c01 = torch.lerp(corner[0, 0, 1], corner[1, 0, 1], fx)
+    c10 = torch.lerp(corner[0, 1, 0], corner[1, 1, 0], fx)
+    c11 = torch.lerp(corner[0, 1, 1], corner[1, 1, 1], fx)
+    return torch.lerp(torch.lerp(c00, c10, fy), torch.lerp(c01, c11, fy), fz)
+
+
+def _clean_mesh(vertices: np.ndarray, faces: np.ndarray, label: str) -> trimesh.Trimesh:
+    mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=True)
+    mesh.update_faces(mesh.nondegenerate_faces(height=1e-12))
+    mesh.update_faces(mesh.unique_faces())
+    mesh.remove_unreferenced_vertices()
+    if len(mesh.faces) == 0 or mesh.area < 1e-12:
+        raise ObjectLoadError(
+            f"{label}: the mesh is degenerate (zero surface area after removing zero-area faces); "
+            "expected a surface with area"
+        )
+    if not mesh.is_winding_consistent:
+        trimesh.repair.fix_winding(mesh)
+    if mesh.is_watertight:
+        if mesh.volume < 0:
+            mesh.invert()
+    else:
+        warnings.warn(
+            f"{label}: the mesh is not watertight (holes or open edges); its SDF sign comes from the "
+            "pseudo-normal of the nearest surface feature, which is unreliable near the holes, and the "
+            "outward direction of its faces is guessed from the centroid",
+            NonWatertightMeshWarning,
+            stacklevel=4,
+        )
+        outward = np.einsum("fi,fi->f", mesh.face_normals, mesh.triangles_center - mesh.centroid)
+        if np.sum(mesh.area_faces * outward) < 0:
+            mesh.invert()
+    return mesh
+
+
+def _read_point_array(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
+    """Points (P, 3) and normals (P, 3) or None from an NPY, NPZ or XYZ file."""
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".npz":
+            with np.load(path, allow_pickle=False) as data:
+                if "points" not in data:
+                    raise ObjectLoadError(
+                        f"{path}: an NPZ point cloud needs the key 'points' (P, 3) and optionally "
+                        f"'normals' (P, 3); found keys {sorted(data.keys())}"
+                    )
+                points = np.asarray(data["points"], dtype=np.float64)
+                normals = np.asarray(data["normals"], dtype=np.float64) if "normals" in data else None
+            return points, normals
+        if suffix == ".npy":
+            array = np.load(path, allow_pickle=False)
+        else:
+            text = path.read_text(encoding="utf-8").replace(",", " ")
+            lines = [line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")]
+            array = np.array([[float(value) for value in line.split()] for line in lines], dtype=np.float64)
+    except ObjectLoadError:
+        raise
+    except (OSError, ValueError) as error:
+        raise ObjectLoadError(f"{path}: could not be read as {suffix[1:].upper()}: {error}") from error
+    array = np.asarray(array, dtype=np.float64)
+    if array.size == 0:
+        raise ObjectLoadError(
+            f"{path}: the point cloud is empty; expected at least {MIN_CLOUD_POINTS} points"
+        )
+    if array.ndim != 2 or array.shape[1] not in (3, 6):
+        raise ObjectLoadError(
+            f"{path}: expected an array (P, 3) of points or (P, 6) of points and normals, got shape {array.shape}"
+        )
+    return array[:, :3], (array[:, 3:] if array.shape[1] == 6 else None)
+
+
+def _ply_vertex_normals(geometry: trimesh.PointCloud | trimesh.Trimesh) -> np.ndarray | None:
+    raw = geometry.metadata.get("_ply_raw", {}).get("vertex", {}).get("data")
+    if isinstance(raw, dict) and all(key in raw for key in ("nx", "ny", "nz")):
+        return np.stack(
+            [np.asarray(raw[key], dtype=np.float64).reshape(-1) for key in ("nx", "ny", "nz")], axis=1
+        )
+    return None
+
+
+def _check_finite(array: np.ndarray, label: str, what: str) -> None:
+    """Raise unless every row of ``array`` (n, 3) is finite; ``what`` names the rows (plural)."""
+    finite = np.asarray(np.isfinite(array).all(axis=-1))
+    if not np.all(finite):
+        raise ObjectLoadError(
+            f"{label}: {int(np.sum(~finite))} of {len(finite)} {what} have NaN or infinite coordinates; "
+            "expected finite values"
+        )
+
+
+def _check_not_degenerate(points: np.ndarray, label: str) -> None:
+    singular = np.linalg.svd(points - points.mean(axis=0), compute_uv=False)
+    if singular[0] <= 1e-12 * max(1.0, float(np.abs(points).max())):
+        raise ObjectLoadError(f"{label}: all points are identical; expected points spread over a surface")
+    if singular[1] <= 1e-6 * singular[0]:
+        raise ObjectLoadError(f"{label}: all points are collinear; expected points spread over a surface")
+
+
+def _check_scale(scale: float) -> float:
+    if not np.isfinite(scale) or scale <= 0:
+        raise ValueError(f"scale must be a positive finite number, got {scale}")
+    return float(scale)
+
+
+def _warn_if_millimetres(extent: np.ndarray, label: str) -> None:
+    largest = float(np.max(extent))
+    if largest > MILLIMETRE_SUSPECT_EXTENT_M:
+        warnings.warn(
+            f"{label}: the largest extent is {largest:.3g} m, too large for a graspable object; the file is "
+            "probably in millimetres: load it with scale=0.001",
+            ObjectUnitsWarning,
+            stacklevel=4,
+        )
+
+
+def _check_rigid(T: np.ndarray | torch.Tensor) -> np.ndarray:
+    if isinstance(T, torch.Tensor):
+        T = T.detach().cpu().numpy()
+    T = np.asarray(T, dtype=np.float64)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise ValueError(f"expected a finite (4, 4) homogeneous transform, got shape {T.shape}")
+    rot = T[:3, :3]
+    if (
+        not np.allclose(rot.T @ rot, np.eye(3), atol=1e-5)
+        or np.linalg.det(rot) < 0
+        or not np.allclose(T[3], [0, 0, 0, 1])
+    ):
+        raise ValueError(
+            "expected a rigid transform: orthonormal rotation with det +1 and last row [0, 0, 0, 1]"
+        )
+    return T
+
+
+def _rigid_inverse(T: np.ndarray) -> np.ndarray:
+    inverse = np.eye(4)
+    inverse[:3, :3] = T[:3, :3].T
+    inverse[:3, 3] = -T[:3, :3].T @ T[:3, 3]
+    return inverse

@@ -1,0 +1,186 @@
+"""One command from URDF to planner: workspace, data and both networks for one gripper.
+
+:func:`train_gripper` builds whatever is missing (the workspace basis, the training and
+validation data caches) and trains the CVAE and the links mapper with defaults sized for a laptop
+CPU, then writes the weights and their model cards into ``grippers/<name>/weights/``. Validation
+uses joint configurations drawn from another seed, so they are never seen in training.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .data import CachedDataset, DataConfig, SampleGenerator, build_cache
+from .gripper import GRIPPERS_ROOT, Gripper
+from .models.cvae import CVAEConfig
+from .models.links_mapper import LinksMapperConfig
+from .taxonomy import Taxonomy
+from .train import TrainConfig, train_cvae, train_links_mapper
+from .workspace import Workspace
+
+WEIGHTS_DIR = "weights"
+"""Sub-folder of a gripper folder holding its shipped checkpoints."""
+
+
+@dataclass(frozen=True)
+class TrainingRecipe:
+    """Everything ``goag train --gripper <name>`` does; the defaults fit a 2-core laptop CPU."""
+
+    gripper: str = "allegro"
+    """Registered gripper name (``grippers/<name>/``) or a gripper folder."""
+    train_configs: int = 300
+    """Joint configurations in the training data (× grasp types × sets per type samples)."""
+    val_configs: int = 12
+    """Held-out configurations (another seed) for validation."""
+    data: DataConfig = field(default_factory=DataConfig)
+    """How samples are generated."""
+    data_dir: Path = Path("data")
+    """Where the data caches go (``<data_dir>/<gripper>/{train,val}``)."""
+    runs_dir: Path = Path("runs")
+    """Where training runs (logs, resumable states) go (``<runs_dir>/<gripper>``)."""
+    cvae: CVAEConfig = field(default_factory=CVAEConfig)
+    """CVAE sizes and loss weights (``num_basis`` is set from the workspace)."""
+    links_mapper: LinksMapperConfig = field(default_factory=lambda: LinksMapperConfig(point_features=1))
+    """Links-mapper sizes."""
+    cvae_minutes: float = 14.0
+    """Time budget for the CVAE [min]."""
+    cvae_epochs: int = 8
+    """Epochs over the training data for the CVAE (stops earlier at the time budget)."""
+    links_mapper_minutes: float = 6.0
+    """Time budget for the links mapper [min]."""
+    links_mapper_epochs: int = 2
+    """Epochs for the links mapper (stops earlier at the time budget)."""
+    batch_size: int = 128
+    """Batch size of both networks."""
+    seed: int = 0
+    """Seed of data generation and training."""
+    install: bool = True
+    """Copy the trained weights into ``grippers/<name>/weights/``."""
+    skip_cvae: bool = False
+    """Keep an existing CVAE and train only the links mapper."""
+    progress: bool = True
+    """Show progress bars."""
+
+
+def basis_meta(gripper: Gripper, workspace: Workspace, recipe: TrainingRecipe | None = None) -> dict:
+    """What a checkpoint must match to be used with this gripper (see goag.checkpoint)."""
+    meta = {
+        "gripper": gripper.name,
+        "joint_names": list(gripper.joint_names),
+        "link_names": list(gripper.link_names),
+        "num_basis": workspace.num_points,
+        "workspace_hash": workspace.hash,
+    }
+    if recipe is not None:
+        meta["data_recipe"] = {
+            "train_configs": recipe.train_configs,
+            "val_configs": recipe.val_configs,
+            "samples_per_config": None,
+            "data_config": json.loads(json.dumps(dataclasses.asdict(recipe.data), default=str)),
+            "seed": recipe.seed,
+        }
+    return meta
+
+
+def train_gripper(recipe: TrainingRecipe) -> dict[str, Path]:
+    """Build what is missing and train both networks; returns the installed checkpoint stems."""
+    start = time.time()
+    gripper = Gripper.from_name(recipe.gripper)
+    say = print if recipe.progress else (lambda *a, **k: None)
+    say(f"[goag train] {gripper}")
+    workspace = Workspace.for_gripper(gripper, progress=recipe.progress)
+    say(f"[goag train] workspace: {workspace.num_points} basis points (hash {workspace.hash})")
+    taxonomy = Taxonomy.for_gripper(gripper)
+    generator = SampleGenerator(gripper, taxonomy, workspace.points, recipe.data)
+    data_root = recipe.data_dir / gripper.name
+    meta = basis_meta(gripper, workspace, recipe)
+    meta["data_recipe"]["samples_per_config"] = generator.samples_per_config
+    cache_meta = {"workspace_hash": workspace.hash}
+    t0 = time.time()
+    train_dir = build_cache(
+        generator,
+        data_root / "train",
+        recipe.train_configs,
+        seed=recipe.seed,
+        meta=cache_meta,
+        progress=recipe.progress,
+    )
+    val_dir = build_cache(
+        generator,
+        data_root / "val",
+        recipe.val_configs,
+        seed=recipe.seed + 7919,
+        meta=cache_meta,
+        progress=recipe.progress,
+    )
+    data_s = time.time() - t0
+    train_data, val_data = CachedDataset(train_dir), CachedDataset(val_dir)
+    say(
+        f"[goag train] data: {len(train_data)} training samples ({recipe.train_configs} configurations), "
+        f"{len(val_data)} validation samples, {data_s:.0f} s"
+    )
+    meta["data_recipe"]["train_samples"] = len(train_data)
+    meta["data_recipe"]["val_samples"] = len(val_data)
+    run_dir = recipe.runs_dir / gripper.name
+    out: dict[str, Path] = {}
+    weights = gripper.folder / WEIGHTS_DIR
+    steps_per_epoch = max(1, len(train_data) // recipe.batch_size)
+    if not recipe.skip_cvae:
+        cvae_cfg = dataclasses.replace(recipe.cvae, num_basis=workspace.num_points)
+        train_cfg = TrainConfig(
+            epochs=recipe.cvae_epochs,
+            batch_size=recipe.batch_size,
+            seed=recipe.seed,
+            out_dir=run_dir,
+            max_minutes=recipe.cvae_minutes,
+            val_every=max(50, steps_per_epoch // 4),
+            checkpoint_every=max(50, steps_per_epoch // 4),
+            val_batches=10,
+            progress=recipe.progress,
+        )
+        result = train_cvae(cvae_cfg, train_cfg, train_data, val_data, meta)
+        out["cvae"] = _install(result.checkpoint, weights, "cvae", recipe.install)
+        say(
+            f"[goag train] CVAE: {result.steps} steps, {result.wall_time_s / 60:.1f} min, metrics {result.metrics}"
+        )
+    lm_cfg = TrainConfig(
+        epochs=recipe.links_mapper_epochs,
+        batch_size=recipe.batch_size,
+        seed=recipe.seed,
+        out_dir=run_dir,
+        max_minutes=recipe.links_mapper_minutes,
+        val_every=100,
+        checkpoint_every=100,
+        val_batches=10,
+        progress=recipe.progress,
+    )
+    result = train_links_mapper(recipe.links_mapper, lm_cfg, train_data, val_data, meta, workspace.points)
+    out["links_mapper"] = _install(result.checkpoint, weights, "links_mapper", recipe.install)
+    say(f"[goag train] links mapper: {result.steps} steps, metrics {result.metrics}")
+    say(f"[goag train] done in {(time.time() - start) / 60:.1f} min; weights in {weights}")
+    return out
+
+
+def _install(checkpoint: Path | None, weights: Path, kind: str, install: bool) -> Path:
+    if checkpoint is None:
+        raise RuntimeError(f"training of the {kind} produced no checkpoint")
+    stem = Path(str(checkpoint).removesuffix(".safetensors").removesuffix(".json"))
+    if not install:
+        return stem
+    weights.mkdir(parents=True, exist_ok=True)
+    for suffix in (".safetensors", ".json"):
+        tmp = weights / f".{kind}{suffix}.tmp"
+        shutil.copyfile(stem.with_suffix(suffix), tmp)
+        tmp.replace(weights / f"{kind}{suffix}")
+    return weights / kind
+
+
+def default_weights(gripper_name: str, root: Path = GRIPPERS_ROOT) -> dict[str, Path]:
+    """Stems of the shipped checkpoints of a gripper."""
+    folder = Path(gripper_name) if (Path(gripper_name) / "gripper.toml").is_file() else root / gripper_name
+    return {kind: folder / WEIGHTS_DIR / kind for kind in ("cvae", "links_mapper")}

@@ -1,0 +1,16 @@
+"""The MuJoCo physics success test (protocol ``goag-mj-v1``) and its building blocks."""
+
+from .decomposition import ConvexDecomposition as ConvexDecomposition
+from .decomposition import convex_decomposition as convex_decomposition
+from .mjcf import GripperLike as GripperLike
+from .mjcf import HandSpec as HandSpec
+from .mjcf import ObjectSpec as ObjectSpec
+from .mjcf import build_mjcf as build_mjcf
+from .mjcf import hand_spec as hand_spec
+from .mjcf import object_spec as object_spec
+from .parallel import simulate_many as simulate_many
+from .physics import GraspSimulator as GraspSimulator
+from .physics import PhysicsResult as PhysicsResult
+from .physics import simulate_grasp as simulate_grasp
+from .protocol import GOAG_MJ_V1 as GOAG_MJ_V1
+from .protocol import PhysicsProtocol as PhysicsProtocol

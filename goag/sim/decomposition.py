@@ -1,0 +1,200 @@
+"""Convex decomposition of object meshes (CoACD), cached on disk per mesh and parameters.
+
+MuJoCo collides meshes through their convex hulls, so a concave object (a mug, a duck) needs
+several convex parts to be grasped faithfully. CoACD runs in a child process with a time limit;
+when it fails or runs out of time the object falls back to its single convex hull, and the
+result records which method produced it. Convex meshes skip CoACD altogether.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.metadata
+import os
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+CACHE_ENV = "GOAG_OBJECT_CACHE"
+"""Environment variable naming the decomposition cache folder (default: ``objects/cache/``)."""
+
+_CACHE_FORMAT = "goag-decomposition-v1"
+
+_COACD_SCRIPT = """
+import sys
+import numpy as np
+import coacd
+coacd.set_log_level("error")
+data = np.load(sys.argv[1])
+mesh = coacd.Mesh(data["vertices"], data["faces"])
+parts = coacd.run_coacd(
+    mesh, threshold=float(data["threshold"]), max_convex_hull=int(data["max_parts"]), seed=int(data["seed"])
+)
+out = {}
+for i, (v, f) in enumerate(parts):
+    out[f"vertices_{i}"] = np.asarray(v, dtype=np.float64)
+    out[f"faces_{i}"] = np.asarray(f, dtype=np.int64)
+np.savez(sys.argv[2], count=np.int64(len(parts)), **out)
+"""
+
+
+@dataclass(frozen=True, eq=False)
+class ConvexDecomposition:
+    """Convex parts of an object mesh, in the mesh frame.
+
+    ``parts`` holds (vertices (V_i, 3) [m], faces (T_i, 3)) per part; ``method`` is ``"convex"``
+    (the mesh is convex and is its own single part), ``"coacd"`` or ``"convex_hull"`` (the
+    fallback; ``note`` says why); ``key`` is the cache key (mesh hash + parameters).
+    """
+
+    parts: tuple[tuple[np.ndarray, np.ndarray], ...]
+    method: str
+    key: str
+    note: str = ""
+
+    def __len__(self) -> int:
+        return len(self.parts)
+
+
+def default_cache_dir() -> Path:
+    """``$GOAG_OBJECT_CACHE`` if set, else ``objects/cache/`` at the repository root."""
+    env = os.environ.get(CACHE_ENV)
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parents[2] / "objects" / "cache"
+
+
+def mesh_hash(mesh: trimesh.Trimesh) -> str:
+    """Hash of a mesh's vertices and faces (exact bytes; the same file gives the same hash)."""
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes())
+    h.update(np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes())
+    return h.hexdigest()[:20]
+
+
+def _coacd_version() -> str:
+    try:
+        return importlib.metadata.version("coacd")
+    except importlib.metadata.PackageNotFoundError:
+        return "missing"
+
+
+def _hull_part(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
+    hull = mesh.convex_hull
+    return np.asarray(hull.vertices, dtype=np.float64), np.asarray(hull.faces, dtype=np.int64)
+
+
+def _run_coacd(
+    mesh: trimesh.Trimesh, threshold: float, max_parts: int, timeout: float | None, seed: int
+) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    """CoACD in a child Python process (killed after ``timeout`` seconds)."""
+    with tempfile.TemporaryDirectory(prefix="goag-coacd-") as tmp:
+        src, dst = Path(tmp) / "in.npz", Path(tmp) / "out.npz"
+        np.savez(
+            src,
+            vertices=np.asarray(mesh.vertices, dtype=np.float64),
+            faces=np.asarray(mesh.faces, dtype=np.int64),
+            threshold=np.float64(threshold),
+            max_parts=np.int64(max_parts),
+            seed=np.int64(seed),
+        )
+        proc = subprocess.run(
+            [sys.executable, "-c", _COACD_SCRIPT, str(src), str(dst)],
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            check=False,
+        )
+        if proc.returncode != 0:
+            tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or ["no output"]
+            raise RuntimeError(f"CoACD exited with status {proc.returncode}: {tail[0]}")
+        with np.load(dst) as out:
+            count = int(out["count"])
+            parts = tuple((out[f"vertices_{i}"], out[f"faces_{i}"]) for i in range(count))
+    parts = tuple((v, f) for v, f in parts if len(v) >= 4)
+    if not parts:
+        raise RuntimeError("CoACD returned no part with 4 or more vertices")
+    return parts
+
+
+def _save(path: Path, dec: ConvexDecomposition) -> None:
+    arrays: dict[str, np.ndarray] = {
+        "format": np.array(_CACHE_FORMAT),
+        "method": np.array(dec.method),
+        "note": np.array(dec.note),
+        "count": np.array(len(dec.parts), dtype=np.int64),
+    }
+    for i, (v, f) in enumerate(dec.parts):
+        arrays[f"vertices_{i}"] = v
+        arrays[f"faces_{i}"] = f
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.NamedTemporaryFile(
+        dir=path.parent, prefix=path.stem, suffix=".tmp.npz", delete=False
+    ) as fh:
+        tmp = Path(fh.name)
+    try:
+        np.savez(tmp, **arrays)  # type: ignore[arg-type]
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _load(path: Path, key: str) -> ConvexDecomposition | None:
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if str(data["format"]) != _CACHE_FORMAT:
+                return None
+            count = int(data["count"])
+            parts = tuple((data[f"vertices_{i}"], data[f"faces_{i}"]) for i in range(count))
+            return ConvexDecomposition(parts, str(data["method"]), key, str(data["note"]))
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+def convex_decomposition(
+    mesh: trimesh.Trimesh,
+    *,
+    threshold: float = 0.05,
+    max_parts: int = 16,
+    timeout: float | None = 120.0,
+    seed: int = 0,
+    cache_dir: Path | str | None = None,
+    use_cache: bool = True,
+) -> ConvexDecomposition:
+    """Convex parts of ``mesh`` for collision (mesh frame), from the cache when possible.
+
+    Args:
+        mesh: object surface [m].
+        threshold: CoACD concavity threshold (smaller: more, tighter parts).
+        max_parts: CoACD's maximum number of convex hulls after merging.
+        timeout: seconds CoACD may run before the convex hull is used instead; None: no limit.
+        seed: CoACD's random seed (the decomposition is deterministic for a given seed).
+        cache_dir: cache folder (default :func:`default_cache_dir`); files are
+            ``<mesh hash>-<parameter hash>.npz``, written atomically.
+        use_cache: read and write the cache.
+    """
+    params = f"{threshold!r}|{max_parts}|{seed}|coacd {_coacd_version()}"
+    key = f"{mesh_hash(mesh)}-{hashlib.sha256(params.encode()).hexdigest()[:8]}"
+    path = Path(cache_dir if cache_dir is not None else default_cache_dir()) / f"{key}.npz"
+    if use_cache and path.is_file():
+        cached = _load(path, key)
+        if cached is not None:
+            return cached
+
+    if mesh.is_watertight and mesh.is_convex:
+        dec = ConvexDecomposition((_hull_part(mesh),), "convex", key)
+    else:
+        try:
+            dec = ConvexDecomposition(_run_coacd(mesh, threshold, max_parts, timeout, seed), "coacd", key)
+        except subprocess.TimeoutExpired:
+            dec = ConvexDecomposition((_hull_part(mesh),), "convex_hull", key, f"CoACD ran over {timeout} s")
+        except (RuntimeError, OSError, ValueError) as exc:
+            dec = ConvexDecomposition((_hull_part(mesh),), "convex_hull", key, f"CoACD failed: {exc}")
+    if use_cache:
+        _save(path, dec)
+    return dec

@@ -1,0 +1,229 @@
+"""Many grasps through the physics test: a process pool, or Ray tasks on a cluster.
+
+Workers rebuild the MuJoCo scenes from picklable specs (:class:`~goag.sim.mjcf.HandSpec`,
+:class:`~goag.sim.mjcf.ObjectSpec`, poses and joint values as arrays), so the pool uses the
+``spawn`` start method and works the same on Linux, macOS and Windows. Scripts that call
+:func:`simulate_many` with ``workers > 1`` need the usual ``if __name__ == "__main__":`` guard.
+Object decompositions are computed (or read from the cache) once, in the calling process.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import trimesh
+from tqdm.auto import tqdm
+
+from .decomposition import mesh_hash
+from .mjcf import GripperLike, HandSpec, ObjectSpec, _as_numpy, hand_spec, object_spec
+from .physics import GraspSimulator, PhysicsResult
+from .protocol import GOAG_MJ_V1, PhysicsProtocol
+
+ObjectInput = str | Path | trimesh.Trimesh | ObjectSpec
+"""An object as :func:`simulate_many` takes it: a mesh file [m], a mesh, or a prepared spec."""
+
+_Task = tuple[str, list[int], np.ndarray, list[Any]]
+
+_worker_hand: HandSpec | None = None
+_worker_objects: dict[str, ObjectSpec] = {}
+_worker_protocol: PhysicsProtocol = GOAG_MJ_V1
+_worker_early_stop = True
+_worker_sims: dict[str, GraspSimulator] = {}
+
+
+def _init_worker(
+    hand: HandSpec, objects: dict[str, ObjectSpec], protocol: PhysicsProtocol, early_stop: bool
+) -> None:
+    global _worker_hand, _worker_objects, _worker_protocol, _worker_early_stop
+    _worker_hand, _worker_objects, _worker_protocol, _worker_early_stop = hand, objects, protocol, early_stop
+    _worker_sims.clear()
+
+
+def _run_task(task: _Task) -> list[tuple[int, PhysicsResult]]:
+    key, indices, poses, qs = task
+    sim = _worker_sims.get(key)
+    if sim is None:
+        assert _worker_hand is not None, "worker not initialised"
+        sim = GraspSimulator(_worker_hand, _worker_objects[key], _worker_protocol)
+        _worker_sims[key] = sim
+    return [
+        (i, sim.simulate(T, q, early_stop=_worker_early_stop))
+        for i, T, q in zip(indices, poses, qs, strict=True)
+    ]
+
+
+def _ray_task(
+    hand: HandSpec, obj: ObjectSpec, protocol: PhysicsProtocol, early_stop: bool, task: _Task
+) -> list[tuple[int, PhysicsResult]]:
+    _init_worker(hand, {task[0]: obj}, protocol, early_stop)
+    return _run_task(task)
+
+
+def _grasp_parts(grasp: Any) -> tuple[np.ndarray, Any]:
+    """(T_object_palm (4, 4), q) of a grasp given as a pair, a mapping or an object."""
+    if isinstance(grasp, Mapping):
+        return _as_numpy(grasp["T_object_palm"]), grasp["q"]
+    if hasattr(grasp, "T_object_palm") and hasattr(grasp, "q"):
+        return _as_numpy(grasp.T_object_palm), grasp.q
+    T, q = grasp
+    return _as_numpy(T), q
+
+
+def _split_grasps(grasps: Any) -> tuple[list[np.ndarray], list[Any]]:
+    if isinstance(grasps, tuple) and len(grasps) == 2 and np.ndim(grasps[0]) == 3:
+        poses, qs = _as_numpy(grasps[0]), _as_numpy(grasps[1])
+        if len(poses) != len(qs):
+            raise ValueError(f"{len(poses)} poses but {len(qs)} joint value rows")
+        return list(poses), list(qs)
+    parts = [_grasp_parts(g) for g in grasps]
+    return [p[0] for p in parts], [q if isinstance(q, Mapping) else _as_numpy(q) for _, q in parts]
+
+
+def _is_single_object(objects: Any) -> bool:
+    return isinstance(objects, str | Path | trimesh.Trimesh | ObjectSpec)
+
+
+def _prepare_object(obj: ObjectInput, protocol: PhysicsProtocol, cache_dir: Path | str | None) -> ObjectSpec:
+    if isinstance(obj, ObjectSpec):
+        return obj
+    mesh = obj if isinstance(obj, trimesh.Trimesh) else trimesh.load(str(obj), force="mesh")
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise ValueError(f"object {obj} holds no triangle mesh")
+    return object_spec(mesh, protocol, cache_dir=cache_dir)
+
+
+def _object_key(obj: ObjectInput) -> str:
+    if isinstance(obj, ObjectSpec):
+        return obj.decomposition.key
+    if isinstance(obj, trimesh.Trimesh):
+        return mesh_hash(obj)
+    return str(Path(obj).resolve())
+
+
+def _hand(gripper: str | HandSpec | GripperLike) -> HandSpec:
+    if isinstance(gripper, HandSpec):
+        return gripper
+    if isinstance(gripper, str):
+        from ..gripper import Gripper
+
+        gripper = Gripper.from_name(gripper)  # type: ignore[assignment]
+    return hand_spec(gripper)  # type: ignore[arg-type]
+
+
+def _default_workers() -> int:
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return max(1, os.cpu_count() or 1)
+
+
+def _import_ray() -> Any:
+    try:
+        import ray
+    except ImportError as exc:
+        raise ImportError("simulate_many(ray_address=...) needs Ray: pip install goag[ray]") from exc
+    return ray
+
+
+def simulate_many(
+    gripper: str | HandSpec | GripperLike,
+    objects: ObjectInput | Sequence[ObjectInput],
+    grasps: Any,
+    protocol: PhysicsProtocol = GOAG_MJ_V1,
+    *,
+    workers: int | None = None,
+    ray_address: str | None = None,
+    progress: bool = True,
+    early_stop: bool = True,
+    cache_dir: Path | str | None = None,
+) -> list[PhysicsResult]:
+    """Run the physics test on many grasps, in parallel; results in the order of ``grasps``.
+
+    Args:
+        gripper: a registered gripper name, a gripper object, or its :class:`HandSpec`.
+        objects: one object for every grasp, or a sequence with one object per grasp (mesh
+            files [m], meshes or :class:`ObjectSpec`); each distinct object is decomposed once.
+        grasps: a sequence of ``(T_object_palm (4, 4), q)`` pairs, of mappings or objects with
+            ``T_object_palm`` and ``q``, or one pair of arrays ``(poses (B, 4, 4), q (B, D))``.
+        protocol: the test's constants.
+        workers: processes (default: the usable CPU cores); 1 runs in this process.
+        ray_address: run as Ray tasks on this cluster ("auto", "ray://host:10001", …) instead
+            of a local pool; needs ``pip install goag[ray]``.
+        progress: show a tqdm progress bar.
+        early_stop: stop each grasp at its first failing sample (see :meth:`GraspSimulator.simulate`).
+        cache_dir: decomposition cache folder (default ``objects/cache/``).
+    """
+    poses, qs = _split_grasps(grasps)
+    n = len(poses)
+    if _is_single_object(objects):
+        per_grasp: list[ObjectInput] = [objects] * n  # type: ignore[list-item]
+    else:
+        per_grasp = list(objects)  # type: ignore[arg-type]
+        if len(per_grasp) != n:
+            raise ValueError(f"{len(per_grasp)} objects for {n} grasps; give one object or one per grasp")
+    if n == 0:
+        return []
+    hand = _hand(gripper)
+    ray = _import_ray() if ray_address is not None else None
+
+    keys = [_object_key(o) for o in per_grasp]
+    specs: dict[str, ObjectSpec] = {}
+    for key, obj in zip(keys, per_grasp, strict=True):
+        if key not in specs:
+            specs[key] = _prepare_object(obj, protocol, cache_dir)
+
+    workers = _default_workers() if workers is None else max(1, workers)
+    by_object: dict[str, list[int]] = {}
+    for i, key in enumerate(keys):
+        by_object.setdefault(key, []).append(i)
+    chunk = max(1, min(64, math.ceil(n / (4 * workers))))
+    tasks: list[_Task] = []
+    for key, idx in by_object.items():
+        for s in range(0, len(idx), chunk):
+            part = idx[s : s + chunk]
+            tasks.append((key, part, np.stack([poses[i] for i in part]), [qs[i] for i in part]))
+
+    results: list[PhysicsResult | None] = [None] * n
+    bar = tqdm(total=n, desc=f"physics {protocol.name}", unit="grasp", disable=not progress)
+    try:
+        if ray is not None:
+            if not ray.is_initialized():
+                ray.init(address=ray_address)
+            remote = ray.remote(_ray_task)
+            hand_ref, protocol_ref = ray.put(hand), ray.put(protocol)
+            obj_refs = {k: ray.put(v) for k, v in specs.items()}
+            pending = [remote.remote(hand_ref, obj_refs[t[0]], protocol_ref, early_stop, t) for t in tasks]
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1)
+                for i, r in ray.get(done[0]):
+                    results[i] = r
+                    bar.update(1)
+        elif workers == 1 or len(tasks) == 1:
+            _init_worker(hand, specs, protocol, early_stop)
+            try:
+                for task in tasks:
+                    for i, r in _run_task(task):
+                        results[i] = r
+                        bar.update(1)
+            finally:
+                _init_worker(hand, {}, protocol, early_stop)
+        else:
+            ctx = mp.get_context("spawn")
+            with ctx.Pool(
+                min(workers, len(tasks)),
+                initializer=_init_worker,
+                initargs=(hand, specs, protocol, early_stop),
+            ) as pool:
+                for out in pool.imap_unordered(_run_task, tasks):
+                    for i, r in out:
+                        results[i] = r
+                        bar.update(1)
+    finally:
+        bar.close()
+    assert all(r is not None for r in results)
+    return results  # type: ignore[return-value]

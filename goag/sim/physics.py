@@ -1,0 +1,334 @@
+"""The physics success test (protocol ``goag-mj-v1``) of one grasp in MuJoCo.
+
+:class:`GraspSimulator` compiles the scene once per (gripper, object, protocol) and then runs
+any number of grasps on it: per grasp only the palm's mocap pose, the joint state and the servo
+targets change, so the result of a grasp never depends on the grasps run before it.
+:func:`simulate_grasp` is the one-call form, with a small cache of compiled simulators.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import OrderedDict
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+import trimesh
+
+from .decomposition import mesh_hash
+from .mjcf import (
+    OBJECT_BODY,
+    OBJECT_JOINT,
+    PALM_PREFIX,
+    GripperLike,
+    HandSpec,
+    ObjectSpec,
+    _as_numpy,
+    _quat_wxyz,
+    build_mjcf,
+    compile_mjcf,
+    hand_spec,
+    object_spec,
+)
+from .protocol import GOAG_MJ_V1, PhysicsProtocol
+
+
+@dataclass(frozen=True)
+class PhysicsResult:
+    """Outcome of one grasp under a :class:`~goag.sim.protocol.PhysicsProtocol`.
+
+    Displacements are distances of the object's centre of mass from its settled position [m];
+    rotations are angles of its rotation away from the settled orientation [rad]; both are the
+    maxima over each force direction's phase (cumulative: the directions are not reset). When the
+    run stopped early at a failure, later directions hold NaN.
+    """
+
+    success: bool
+    """The displacement stayed ≤ ``max_displacement`` during every force phase."""
+    strict_success: bool
+    """``success`` and an initial penetration ≤ ``strict_penetration``."""
+    displacement: tuple[float, ...]
+    """Maximum displacement during each force direction, in ``protocol.directions`` order [m]."""
+    rotation: tuple[float, ...]
+    """Maximum rotation during each force direction [rad]."""
+    max_displacement: float
+    """Largest displacement sampled over the force phases [m] (a lower bound after an early stop)."""
+    settle_displacement: float
+    """How far the centre of mass moved while settling, from the planned pose [m]."""
+    initial_penetration: float
+    """Deepest hand–object penetration at t = 0, ≥ 0 (MuJoCo's most negative contact distance,
+    against the object's convex parts) [m]."""
+    contacts: int
+    """Hand–object contacts after settling."""
+    stable: bool
+    """False when the simulation diverged (NaN or MuJoCo's bad-acceleration warning); such a grasp fails."""
+    wall_time: float
+    """Wall-clock time of the simulation [s]."""
+    protocol: str
+    """Name of the protocol the grasp was tested under."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain types (lists, floats, bools) for JSON reports."""
+        out = asdict(self)
+        out["displacement"] = list(self.displacement)
+        out["rotation"] = list(self.rotation)
+        return out
+
+
+def _quat_angle(q0: np.ndarray, q1: np.ndarray) -> float:
+    return 2.0 * math.acos(min(1.0, abs(float(np.dot(q0, q1)))))
+
+
+def _as_pose(T: Any) -> np.ndarray:
+    T = _as_numpy(T)
+    if T.shape != (4, 4):
+        raise ValueError(f"T_object_palm must have shape (4, 4), got {T.shape}")
+    if not np.isfinite(T).all():
+        raise ValueError("T_object_palm contains NaN or inf")
+    R = T[:3, :3]
+    if not np.allclose(R @ R.T, np.eye(3), atol=1e-4) or np.linalg.det(R) < 0:
+        raise ValueError("T_object_palm's rotation is not a proper rotation matrix")
+    return T
+
+
+class GraspSimulator:
+    """A compiled MuJoCo scene of one gripper and one object, reused for many grasps.
+
+    Args:
+        hand: a gripper (``goag.Gripper`` or any :class:`~goag.sim.mjcf.GripperLike`) or its
+            :class:`~goag.sim.mjcf.HandSpec`.
+        obj: the object mesh [m] (decomposed with CoACD, cached) or its
+            :class:`~goag.sim.mjcf.ObjectSpec`; None simulates the hand alone.
+        protocol: the test's constants.
+        cache_dir: decomposition cache folder (default ``objects/cache/``).
+    """
+
+    def __init__(
+        self,
+        hand: HandSpec | GripperLike,
+        obj: ObjectSpec | trimesh.Trimesh | None,
+        protocol: PhysicsProtocol = GOAG_MJ_V1,
+        *,
+        cache_dir: Path | str | None = None,
+    ):
+        self.protocol = protocol
+        self.hand = hand if isinstance(hand, HandSpec) else hand_spec(hand)
+        if isinstance(obj, trimesh.Trimesh):
+            obj = object_spec(obj, protocol, cache_dir=cache_dir)
+        self.object = obj
+        self.xml = build_mjcf(self.hand, obj, protocol)
+        self.model = compile_mjcf(self.xml)
+        # A diverged step must stay visible: MuJoCo would otherwise reset the state silently.
+        self.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+
+        def ident(kind: mujoco.mjtObj, name: str) -> int:
+            return mujoco.mj_name2id(m, kind, name)
+
+        self._qadr: dict[str, int] = {}
+        for name in self.hand.joints:
+            self._qadr[name] = int(m.jnt_qposadr[ident(mujoco.mjtObj.mjOBJ_JOINT, PALM_PREFIX + name)])
+        self._actuators: list[tuple[int, str, tuple[float, float] | None]] = []
+        for a in range(m.nu):
+            joint = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a)[len(PALM_PREFIX) :]
+            lim = tuple(m.actuator_ctrlrange[a]) if m.actuator_ctrllimited[a] else None
+            self._actuators.append((a, joint, lim))  # type: ignore[arg-type]
+        palm_body = ident(mujoco.mjtObj.mjOBJ_BODY, PALM_PREFIX + self.hand.palm_link)
+        self._mocap = int(m.body_mocapid[palm_body])
+        self._hand_bodies = {
+            b
+            for b in range(m.nbody)
+            if (mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b) or "").startswith(PALM_PREFIX)
+        }
+        if obj is not None:
+            self._obj_body = ident(mujoco.mjtObj.mjOBJ_BODY, OBJECT_BODY)
+            self._obj_qadr = int(m.jnt_qposadr[ident(mujoco.mjtObj.mjOBJ_JOINT, OBJECT_JOINT)])
+            self._obj_geoms = np.flatnonzero(m.geom_bodyid == self._obj_body)
+            self.object_mass = float(m.body_mass[self._obj_body])
+            self._com_local = np.asarray(obj.com, dtype=np.float64)
+        self._is_obj_geom = np.zeros(m.ngeom, dtype=bool)
+        if obj is not None:
+            self._is_obj_geom[self._obj_geoms] = True
+        self._state_spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        self._state = np.zeros(mujoco.mj_stateSize(m, self._state_spec))
+
+    # State --------------------------------------------------------------------------------
+
+    def reset(self, T_object_palm: Any, q: np.ndarray | Sequence[float] | Mapping[str, float]) -> None:
+        """Put the scene at a grasp: palm at ``T_object_palm`` (4, 4), joints and servo targets
+        at ``q`` (see :meth:`HandSpec.full_values`), object at the origin of its mesh frame."""
+        m, d = self.model, self.data
+        T = _as_pose(T_object_palm)
+        values = self.hand.full_values(q)
+        if not all(math.isfinite(v) for v in values.values()):
+            raise ValueError(f"joint values contain NaN or inf: {values}")
+        mujoco.mj_resetData(m, d)
+        d.mocap_pos[self._mocap] = T[:3, 3]
+        d.mocap_quat[self._mocap] = _quat_wxyz(T[:3, :3])
+        for name, adr in self._qadr.items():
+            d.qpos[adr] = values[name]
+        for a, joint, lim in self._actuators:
+            target = values[joint]
+            d.ctrl[a] = target if lim is None else min(max(target, lim[0]), lim[1])
+        if self.object is not None:
+            d.qpos[self._obj_qadr : self._obj_qadr + 7] = (0, 0, 0, 1, 0, 0, 0)
+        mujoco.mj_forward(m, d)
+
+    def joint_values(self) -> dict[str, float]:
+        """Current value of every simulated hand joint [rad or m]."""
+        return {name: float(self.data.qpos[adr]) for name, adr in self._qadr.items()}
+
+    def _object_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Object centre of mass (3,) in the world and orientation quaternion (wxyz)."""
+        qpos = self.data.qpos[self._obj_qadr : self._obj_qadr + 7]
+        quat = np.array(qpos[3:7])
+        R = np.zeros(9)
+        mujoco.mju_quat2Mat(R, quat)
+        return qpos[:3] + R.reshape(3, 3) @ self._com_local, quat
+
+    def hand_object_contacts(self) -> np.ndarray:
+        """Signed distances [m] of the current hand–object contacts (negative: penetration)."""
+        d = self.data
+        n = d.ncon
+        if n == 0:
+            return np.zeros(0)
+        geom = d.contact.geom[:n]
+        obj = self._is_obj_geom[geom]
+        mask = obj[:, 0] ^ obj[:, 1]
+        return np.array(d.contact.dist[:n][mask])
+
+    def _diverged(self) -> bool:
+        d = self.data
+        bad = d.warning[int(mujoco.mjtWarning.mjWARN_BADQACC)].number > 0
+        return bool(bad or not np.isfinite(d.qpos).all())
+
+    # The test -----------------------------------------------------------------------------
+
+    def simulate(
+        self,
+        T_object_palm: Any,
+        q: np.ndarray | Sequence[float] | Mapping[str, float],
+        *,
+        early_stop: bool = True,
+    ) -> PhysicsResult:
+        """Run the protocol on one grasp.
+
+        Args:
+            T_object_palm: palm pose in the object (= world) frame, (4, 4) [m].
+            q: joint values, (D,) in ``joint_names`` order, (F,) in ``movable_joint_names``
+                order, or name → value.
+            early_stop: stop at the first sample above the threshold (success is unchanged;
+                later directions report NaN).
+        """
+        if self.object is None:
+            raise ValueError("this simulator holds no object")
+        p = self.protocol
+        m, d = self.model, self.data
+        start = time.perf_counter()
+        self.reset(T_object_palm, q)
+        dist = self.hand_object_contacts()
+        penetration = float(max(0.0, -dist.min())) if len(dist) else 0.0
+        com0, _ = self._object_pose()
+
+        mujoco.mj_step(m, d, p.settle_steps)
+        stable = not self._diverged()
+        ref_com, ref_quat = self._object_pose()
+        settle_disp = float(np.linalg.norm(ref_com - com0)) if stable else math.inf
+        contacts = int((self.hand_object_contacts() < 0).sum()) if stable else 0
+        if p.reset_between_directions:
+            mujoco.mj_getState(m, d, self._state, self._state_spec)
+
+        n_dir = len(p.directions)
+        disp = [math.nan] * n_dir
+        rot = [math.nan] * n_dir
+        worst = 0.0
+        force = p.force_per_mass * self.object_mass
+        check = p.check_steps
+        failed = not stable
+        for k, direction in enumerate(p.directions):
+            if failed and early_stop:
+                break
+            if p.reset_between_directions:
+                mujoco.mj_setState(m, d, self._state, self._state_spec)
+            d.xfrc_applied[self._obj_body, :3] = force * np.asarray(direction, dtype=np.float64)
+            phase_disp = phase_rot = 0.0
+            done = 0
+            while done < p.force_steps:
+                n = min(check, p.force_steps - done)
+                mujoco.mj_step(m, d, n)
+                done += n
+                if self._diverged():
+                    stable, failed = False, True
+                    phase_disp = math.inf
+                    break
+                com, quat = self._object_pose()
+                phase_disp = max(phase_disp, float(np.linalg.norm(com - ref_com)))
+                phase_rot = max(phase_rot, _quat_angle(ref_quat, quat))
+                if phase_disp > p.max_displacement:
+                    failed = True
+                    if early_stop:
+                        break
+            disp[k], rot[k] = phase_disp, phase_rot
+            worst = max(worst, phase_disp)
+        d.xfrc_applied[self._obj_body, :3] = 0.0
+        success = not failed and stable
+        return PhysicsResult(
+            success=success,
+            strict_success=success and penetration <= p.strict_penetration,
+            displacement=tuple(disp),
+            rotation=tuple(rot),
+            max_displacement=worst if stable else math.inf,
+            settle_displacement=settle_disp,
+            initial_penetration=penetration,
+            contacts=contacts,
+            stable=stable,
+            wall_time=time.perf_counter() - start,
+            protocol=p.name,
+        )
+
+    def simulate_batch(self, T_object_palm: Any, q: Any, *, early_stop: bool = True) -> list[PhysicsResult]:
+        """:meth:`simulate` over B grasps: poses (B, 4, 4), joint values (B, D) or (B, F)."""
+        T = _as_numpy(T_object_palm)
+        Q = _as_numpy(q)
+        if T.ndim != 3 or T.shape[1:] != (4, 4) or Q.ndim != 2 or len(Q) != len(T):
+            raise ValueError(f"expected poses (B, 4, 4) and joint values (B, D); got {T.shape} and {Q.shape}")
+        return [self.simulate(T[i], Q[i], early_stop=early_stop) for i in range(len(T))]
+
+
+_SIMULATORS: OrderedDict[tuple[int, str, PhysicsProtocol], tuple[Any, GraspSimulator]] = OrderedDict()
+_SIMULATOR_CACHE_SIZE = 4
+
+
+def simulate_grasp(
+    gripper: HandSpec | GripperLike,
+    obj_mesh: trimesh.Trimesh,
+    T_object_palm: Any,
+    q: np.ndarray | Sequence[float] | Mapping[str, float],
+    protocol: PhysicsProtocol = GOAG_MJ_V1,
+    *,
+    early_stop: bool = True,
+    cache_dir: Path | str | None = None,
+) -> PhysicsResult:
+    """Test one grasp: palm pose ``T_object_palm`` (4, 4) in the object frame, joint values ``q``.
+
+    The compiled scene is kept for the last few (gripper, object, protocol) triples, so calling
+    this in a loop over one object's grasps compiles once. For many grasps prefer
+    :class:`GraspSimulator` or :func:`goag.sim.parallel.simulate_many`.
+    """
+    key = (id(gripper), mesh_hash(obj_mesh), protocol)
+    entry = _SIMULATORS.get(key)
+    if entry is None or entry[0] is not gripper:
+        sim = GraspSimulator(gripper, obj_mesh, protocol, cache_dir=cache_dir)
+        _SIMULATORS[key] = (gripper, sim)
+        while len(_SIMULATORS) > _SIMULATOR_CACHE_SIZE:
+            _SIMULATORS.popitem(last=False)
+    else:
+        sim = entry[1]
+        _SIMULATORS.move_to_end(key)
+    return sim.simulate(T_object_palm, q, early_stop=early_stop)

@@ -1,0 +1,197 @@
+"""The physics success test's protocol: every constant that decides whether a grasp holds.
+
+``goag-mj-v1`` is a MuJoCo port of the authors' Isaac Gym test (paper, "Evaluation Metrics";
+DESIGN.md, "Physics success test"). Its numbers are ours, not the paper's: name the protocol and
+print :meth:`PhysicsProtocol.describe` next to every success rate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+AXIS_DIRECTIONS: tuple[tuple[float, float, float], ...] = (
+    (1.0, 0.0, 0.0),
+    (0.0, 1.0, 0.0),
+    (0.0, 0.0, 1.0),
+    (-1.0, 0.0, 0.0),
+    (0.0, -1.0, 0.0),
+    (0.0, 0.0, -1.0),
+)
+"""+x, +y, +z, −x, −y, −z: the order in which the disturbing forces are applied."""
+
+DIRECTION_LABELS: tuple[str, ...] = ("+x", "+y", "+z", "-x", "-y", "-z")
+"""Labels of :data:`AXIS_DIRECTIONS`, for reports."""
+
+
+@dataclass(frozen=True)
+class PhysicsProtocol:
+    """Constants of the MuJoCo grasp success test (defaults: protocol ``goag-mj-v1``).
+
+    The test, per grasp: the palm is welded at the grasp pose, every optimised joint is held by a
+    stiff position servo at Q*, coupled joints follow their leader through equality constraints;
+    the object is a free rigid body (its convex decomposition) with no gravity. The state starts
+    exactly at the planned grasp (hand at Q*, object at its pose) and settles for
+    ``settle_time``; the object's settled pose is the reference. Then a force of
+    ``force_per_mass`` × mass is applied at the object's centre of mass for ``force_time`` in
+    each of :data:`AXIS_DIRECTIONS` in turn (world axes = the object frame at the start). The
+    grasp succeeds iff the object's centre of mass stays within ``max_displacement`` of its
+    settled position during the whole force phase. It succeeds strictly iff it succeeds and the
+    initial hand–object penetration is at most ``strict_penetration``.
+
+    Changing a field makes a different protocol: give it a new ``name``.
+    """
+
+    name: str = "goag-mj-v1"
+    """Identifier printed next to every number measured under this protocol."""
+
+    # Object -------------------------------------------------------------------------------
+    density: float = 500.0
+    """Object density [kg/m³]; mass = density × volume of the object mesh (of its convex hull
+    when the mesh is not watertight)."""
+    friction: float = 3.0
+    """Sliding friction coefficient of every hand and object geom (MuJoCo takes the pair's
+    maximum, so the contact coefficient is this value)."""
+    torsional_friction: float = 0.005
+    """Torsional friction coefficient [m] (condim 4): a contact resists spinning about its normal
+    with a torque up to this × the normal force, like a ~5 mm contact patch. PhysX, which the
+    original Isaac Gym test uses, resolves a face contact with a patch of several points, which
+    resists such spinning; a single MuJoCo contact point would not."""
+    condim: int = 4
+    """Contact dimensionality: 4 = normal + 2 tangential + torsional friction. 6 (rolling
+    friction) is left out: it resists a ball rolling between fingertips, which real pads and the
+    Isaac Gym original do not, and costs solver time."""
+
+    # Test schedule ------------------------------------------------------------------------
+    gravity: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """World gravity [m/s²]: zero, as in the original test."""
+    settle_time: float = 2.0
+    """Time the grasp settles under the servos before any force is applied [s]."""
+    force_per_mass: float = 0.5
+    """Disturbing force divided by the object's mass [N/kg]: force = 0.5 × mass [N]."""
+    force_time: float = 1.0
+    """Time each force direction is applied [s]."""
+    directions: tuple[tuple[float, float, float], ...] = AXIS_DIRECTIONS
+    """Unit force directions in the world frame (= the object frame at t = 0), applied in order."""
+    reset_between_directions: bool = False
+    """False: the directions are applied one after the other without reset (the paper's
+    "sequential external forces"), so displacements accumulate and success means the cumulative
+    displacement from the settled pose stays small over all six seconds. True would restore the
+    settled state before each direction (GenDexGrasp's per-direction variant; name it otherwise)."""
+    max_displacement: float = 0.02
+    """Success threshold on the distance of the object's centre of mass from its settled
+    position, checked every ``check_interval`` during the force phase [m]."""
+    strict_penetration: float = 0.005
+    """A grasp whose initial hand–object penetration exceeds this fails the strict test [m]."""
+    check_interval: float = 0.02
+    """Period at which the displacement is sampled (and a failure can stop the run early) [s].
+    The Isaac Gym original samples once, at the end of each direction; sampling throughout is
+    stricter only for an object that drifts more than 2 cm and comes back."""
+
+    # Hand servos --------------------------------------------------------------------------
+    kp_revolute: float = 5.0
+    """Stiffness of a revolute joint's position servo [N·m/rad] (0.1 rad of squeeze: 0.5 N·m,
+    about 10 N at a 5 cm fingertip; unbounded effort, like Isaac Gym's position drives)."""
+    kp_prismatic: float = 500.0
+    """Stiffness of a prismatic joint's position servo [N/m] (1 cm of squeeze: 5 N)."""
+    damping_revolute: float = 0.1
+    """Viscous damping of every revolute hand joint [N·m·s/rad]; critically damps a finger of
+    a few grams."""
+    damping_prismatic: float = 10.0
+    """Viscous damping of every prismatic hand joint [N·s/m]."""
+    armature: float = 0.001
+    """Rotor inertia added to every hand joint [kg·m²] or [kg]: keeps light links stable under
+    stiff servos at this timestep."""
+    link_density: float = 1000.0
+    """Density of the hand links [kg/m³]; only their inertia matters (the palm is welded)."""
+
+    # Solver -------------------------------------------------------------------------------
+    timestep: float = 0.002
+    """Integration step [s]. The verdicts depend on how stiff the contacts are, and MuJoCo's
+    stiffest contact time constant is 2 timesteps: at 4 ms contacts stay soft and squeezing
+    grasps pass more often (the object sinks into the fingers instead of being pushed out); at
+    2 ms with ``contact_solref`` 4 ms the verdicts match a 1 ms run with 2.5 ms contacts on
+    ~95 % of a mixed benchmark set. (The Isaac Gym original steps PhysX at 10 ms, 2 substeps.)"""
+    integrator: str = "implicitfast"
+    """MuJoCo integrator; implicit in joint damping, so the stiff, damped servos stay stable."""
+    solver: str = "Newton"
+    """Constraint solver."""
+    iterations: int = 20
+    """Maximum Newton iterations per step (it usually stops after 2–4, at ``tolerance``)."""
+    ls_iterations: int = 10
+    """Maximum line-search iterations per Newton iteration."""
+    tolerance: float = 1e-8
+    """Solver stopping tolerance."""
+    cone: str = "elliptic"
+    """Friction cone: elliptic (exact Coulomb cone) rather than the pyramidal approximation."""
+    impratio: float = 10.0
+    """Friction-to-normal impedance ratio; > 1 makes friction stiffer than the normal direction,
+    which MuJoCo recommends against slip in grasping."""
+    contact_solref: tuple[float, float] = (0.004, 1.0)
+    """Contact time constant [s] and damping ratio: as stiff as MuJoCo allows (2 timesteps),
+    critically damped, closest to PhysX's rigid contacts."""
+    contact_solimp: tuple[float, float, float, float, float] = (0.95, 0.99, 0.001, 0.5, 2.0)
+    """Contact impedance: it rises from 0.95 to 0.99 over the first 1 mm of penetration."""
+    equality_solref: tuple[float, float] = (0.004, 1.0)
+    """Time constant and damping ratio of the coupled-joint (mimic) equality constraints."""
+    margin: float = 0.0
+    """Contact margin [m]: contacts are generated, and push, from zero distance."""
+    multiccd: bool = True
+    """Several contact points per convex–convex pair (a face contact gets a patch, not one
+    point), closer to PhysX's patch contacts."""
+
+    # Object collision geometry ------------------------------------------------------------
+    coacd_threshold: float = 0.05
+    """CoACD concavity threshold of the object's convex decomposition."""
+    coacd_max_parts: int = 16
+    """Maximum number of convex parts kept by CoACD (more parts: slower contacts)."""
+    coacd_timeout: float = 120.0
+    """Seconds CoACD may take before the object falls back to its convex hull [s]."""
+
+    @property
+    def settle_steps(self) -> int:
+        """Number of integration steps of the settling phase."""
+        return round(self.settle_time / self.timestep)
+
+    @property
+    def force_steps(self) -> int:
+        """Number of integration steps of one force direction."""
+        return round(self.force_time / self.timestep)
+
+    @property
+    def check_steps(self) -> int:
+        """Integration steps between two displacement samples."""
+        return max(1, round(self.check_interval / self.timestep))
+
+    def replace(self, **changes: object) -> PhysicsProtocol:
+        """A copy with some fields changed (give it a new ``name``)."""
+        return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
+
+    def describe(self) -> str:
+        """One paragraph naming the protocol and its constants, for reports."""
+        dirs = ", ".join(
+            DIRECTION_LABELS[AXIS_DIRECTIONS.index(d)] if d in AXIS_DIRECTIONS else str(d)
+            for d in self.directions
+        )
+        order = (
+            "reset to the settled state before each"
+            if self.reset_between_directions
+            else "sequential, no reset"
+        )
+        return (
+            f"{self.name} (MuJoCo): zero gravity, palm welded at the grasp pose, joints held by position "
+            f"servos at Q* (kp {self.kp_revolute:g} N·m/rad, {self.kp_prismatic:g} N/m), coupled joints by "
+            f"equality constraints; object free, density {self.density:g} kg/m³, CoACD convex decomposition "
+            f"(threshold {self.coacd_threshold:g}, ≤ {self.coacd_max_parts} parts), friction {self.friction:g} "
+            f"(torsional {self.torsional_friction:g} m, condim {self.condim}). Settle {self.settle_time:g} s, "
+            f"then a force of {self.force_per_mass:g} × mass N for {self.force_time:g} s along {dirs} "
+            f"({order}). Success: centre-of-mass displacement from the settled pose ≤ "
+            f"{self.max_displacement * 100:g} cm throughout; strict: also initial penetration ≤ "
+            f"{self.strict_penetration * 1000:g} mm. Timestep {self.timestep * 1000:g} ms, {self.integrator}, "
+            f"{self.solver} ({self.cone} cone, impratio {self.impratio:g}). Numbers are ours, not the "
+            "paper's Isaac Gym ones."
+        )
+
+
+GOAG_MJ_V1 = PhysicsProtocol()
+"""The default protocol, ``goag-mj-v1``."""

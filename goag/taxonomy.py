@@ -1,0 +1,1056 @@
+"""Grasp taxonomy: grasp types, each a set of named admissible regions on the handprint.
+
+A **region** names the handprint points that may touch the object in a grasp of its type:
+
+- ``links``: whole links (every handprint point of those links);
+- ``parts``: part of a link, an axis-aligned box ``{link, min: [x, y, z], max: [x, y, z]}`` in that
+  link's frame [m] (the handprint points of the link inside the box);
+- ``add_points`` / ``remove_points``: handprint point indices added to / taken from the above,
+  for edits made by clicking points in the workbench. Indices only name the same points on the
+  same handprint, so a file with point edits records the gripper's :func:`handprint_hash` and
+  loading checks it.
+
+One human-editable JSON file per gripper, ``grippers/<name>/taxonomy.json``::
+
+    {
+      "format": "goag-taxonomy/1",
+      "gripper": "allegro",
+      "description": "...",
+      "grasp_types": {
+        "f34": {
+          "description": "Two-digit pinch: thumb and index.",
+          "regions": {
+            "thumb": {"links": ["link_12.0", "link_13.0"]},
+            "index": {"parts": [{"link": "link_3.0", "min": [-0.02, -0.02, 0.0], "max": [0.02, 0.02, 0.04]}]}
+          }
+        }
+      }
+    }
+
+:func:`default_taxonomy` builds the six default types of the design (c1, c6, f27, f23, f34, f29)
+from the gripper's finger chains.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import tempfile
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from .errors import TaxonomyError
+from .gripper import Gripper
+
+FORMAT = "goag-taxonomy/1"
+"""Value of the ``format`` key of every taxonomy file this module reads and writes."""
+
+TAXONOMY_FILE = "taxonomy.json"
+"""File name of a gripper's taxonomy inside its folder."""
+
+FINGER_ROLES = ("index", "middle", "ring", "little")
+"""Roles of the non-thumb fingers, in the order :func:`default_taxonomy` assigns them."""
+
+_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-]*$")
+_TOP_KEYS = ("format", "gripper", "description", "handprint_hash", "grasp_types")
+_TYPE_KEYS = ("description", "regions")
+_REGION_KEYS = ("links", "parts", "add_points", "remove_points")
+_PART_KEYS = ("link", "min", "max")
+
+
+@dataclass(frozen=True)
+class Part:
+    """The handprint points of ``link`` inside an axis-aligned box of that link's frame."""
+
+    link: str
+    """Link name (one of ``Gripper.link_names``)."""
+    min: tuple[float, float, float]
+    """Lower corner of the box in the link frame [m]."""
+    max: tuple[float, float, float]
+    """Upper corner of the box in the link frame [m]."""
+
+
+@dataclass(frozen=True)
+class Region:
+    """A named group of handprint points: whole links, parts of links and point edits.
+
+    The selected points are ``(links ∪ parts ∪ add_points) \\ remove_points``.
+    """
+
+    links: tuple[str, ...] = ()
+    """Whole links."""
+    parts: tuple[Part, ...] = ()
+    """Boxes on links."""
+    add_points: tuple[int, ...] = ()
+    """Handprint point indices added to the region."""
+    remove_points: tuple[int, ...] = ()
+    """Handprint point indices taken out of the region (applied last)."""
+
+    @property
+    def has_point_edits(self) -> bool:
+        """Whether the region names handprint points by index (tied to one handprint)."""
+        return bool(self.add_points or self.remove_points)
+
+
+@dataclass(frozen=True)
+class GraspType:
+    """A grasp type: its admissible regions, by name (treat the dict as read-only)."""
+
+    regions: dict[str, Region]
+    """Admissible regions, in file order."""
+    description: str = ""
+    """What the type is, for people."""
+
+
+def handprint_hash(gripper: Gripper) -> str:
+    """Short hash of the gripper's handprint template (points, normals, link labels and link
+    names); point indices stored in a taxonomy are only meaningful for this handprint."""
+    hp = gripper.handprint
+    h = hashlib.sha256()
+    h.update("\n".join(gripper.link_names).encode())
+    # Rounded to 1 µm so that last-bit differences between platforms do not change the hash.
+    for array in (hp.points, hp.normals):
+        h.update(np.round(array.detach().cpu().numpy().astype(np.float64), 6).tobytes())
+    h.update(hp.link_index.detach().cpu().numpy().astype(np.int64).tobytes())
+    return h.hexdigest()[:16]
+
+
+class Taxonomy:
+    """The grasp types of one gripper, validated against it.
+
+    Immutable in style: the ``with_*`` / ``renamed_type`` / ``without_type`` helpers return a new,
+    validated taxonomy and raise :class:`TaxonomyError` for an invalid edit. Masks are over
+    ``gripper.handprint`` (N points).
+    """
+
+    def __init__(
+        self,
+        gripper: Gripper,
+        grasp_types: Mapping[str, GraspType],
+        description: str = "",
+        handprint_hash: str | None = None,
+        gripper_name: str | None = None,
+        *,
+        _source: str | None = None,
+        _where: str = "taxonomy",
+    ) -> None:
+        self.gripper = gripper
+        self.grasp_types: dict[str, GraspType] = dict(grasp_types)
+        self.description = description
+        self.handprint_hash = handprint_hash
+        self.gripper_name = gripper_name or gripper.name
+        self._source = _source
+        self._masks: dict[tuple[str, str], Tensor] = {}
+        problems = _semantic_problems(self)
+        if problems:
+            raise TaxonomyError(_format_problems(_where, problems))
+
+    # Files ------------------------------------------------------------------------------------
+
+    @classmethod
+    def load(cls, path: Path | str, gripper: Gripper) -> Taxonomy:
+        """Read and validate a taxonomy file; every problem is reported at once, with its location."""
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except FileNotFoundError as exc:
+            raise TaxonomyError(f"{path}: no taxonomy file") from exc
+        return cls.from_json(text, gripper, where=str(path))
+
+    @classmethod
+    def for_gripper(cls, gripper: Gripper) -> Taxonomy:
+        """The taxonomy stored in the gripper's folder (``<folder>/taxonomy.json``)."""
+        return cls.load(gripper.folder / TAXONOMY_FILE, gripper)
+
+    @classmethod
+    def from_json(cls, text: str, gripper: Gripper, where: str = "taxonomy") -> Taxonomy:
+        """Parse and validate the text of a taxonomy file (``where`` prefixes the messages)."""
+        try:
+            raw = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise TaxonomyError(f"{where}:{exc.lineno}:{exc.colno}: not valid JSON: {exc.msg}") from exc
+        problems: list[str] = []
+        broken: set[str] = set()
+        parsed = _parse(raw, problems, broken)
+        if problems or parsed is None:
+            # Link and point checks too, so that one pass reports everything that is wrong.
+            if parsed is not None:
+                problems += _semantic_problems_of(gripper, *parsed, broken=broken)
+            raise TaxonomyError(_format_problems(where, problems))
+        description, hp_hash, gripper_name, grasp_types = parsed
+        return cls(gripper, grasp_types, description, hp_hash, gripper_name, _source=text, _where=where)
+
+    def to_json(self) -> str:
+        """The file text: canonical formatting (2-space indent, short lists on one line)."""
+        doc: dict[str, Any] = {
+            "format": FORMAT,
+            "gripper": self.gripper_name,
+            "description": self.description,
+        }
+        if self.handprint_hash is not None:
+            doc["handprint_hash"] = self.handprint_hash
+        types: dict[str, Any] = {}
+        for name, gtype in self.grasp_types.items():
+            regions = {}
+            for rname, region in gtype.regions.items():
+                entry: dict[str, Any] = {}
+                if region.links:
+                    entry["links"] = list(region.links)
+                if region.parts:
+                    entry["parts"] = [
+                        {"link": p.link, "min": list(p.min), "max": list(p.max)} for p in region.parts
+                    ]
+                if region.add_points:
+                    entry["add_points"] = list(region.add_points)
+                if region.remove_points:
+                    entry["remove_points"] = list(region.remove_points)
+                regions[rname] = entry
+            types[name] = {"description": gtype.description, "regions": regions}
+        doc["grasp_types"] = types
+        return _dump(doc, 0) + "\n"
+
+    def save(self, path: Path | str) -> None:
+        """Write atomically (a temporary file renamed into place). A taxonomy loaded from a file
+        and not edited is written back byte for byte; otherwise in the canonical form."""
+        path = Path(path)
+        text = self._source if self._source is not None else self.to_json()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
+                f.write(text)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+
+    # Queries ----------------------------------------------------------------------------------
+
+    @property
+    def grasp_type_names(self) -> list[str]:
+        """Grasp type names in file order (the index of a name is its label in training batches)."""
+        return list(self.grasp_types)
+
+    def region_names(self, type_name: str) -> list[str]:
+        """Region names of a grasp type, in file order."""
+        return list(self._type(type_name).regions)
+
+    def region_mask(self, type_name: str, region_name: str) -> Tensor:
+        """(N,) bool over ``gripper.handprint``: the points of one region."""
+        key = (type_name, region_name)
+        if key not in self._masks:
+            regions = self._type(type_name).regions
+            if region_name not in regions:
+                raise TaxonomyError(
+                    f"grasp type '{type_name}' has no region '{region_name}' (regions: {', '.join(regions)})"
+                )
+            self._masks[key] = _region_mask(self.gripper, regions[region_name])
+        return self._masks[key].clone()
+
+    def type_mask(self, type_name: str) -> Tensor:
+        """(N,) bool over ``gripper.handprint``: the points of any region of a grasp type."""
+        mask = torch.zeros(len(self.gripper.handprint.points), dtype=torch.bool, device=self.gripper.device)
+        for region_name in self._type(type_name).regions:
+            mask |= self.region_mask(type_name, region_name)
+        return mask
+
+    def _type(self, type_name: str) -> GraspType:
+        if type_name not in self.grasp_types:
+            raise TaxonomyError(f"unknown grasp type '{type_name}' (types: {', '.join(self.grasp_types)})")
+        return self.grasp_types[type_name]
+
+    def _region(self, type_name: str, region_name: str) -> Region:
+        regions = self._type(type_name).regions
+        if region_name not in regions:
+            raise TaxonomyError(
+                f"grasp type '{type_name}' has no region '{region_name}' (regions: {', '.join(regions)})"
+            )
+        return regions[region_name]
+
+    # Editing ----------------------------------------------------------------------------------
+
+    def _edited(self, grasp_types: Mapping[str, GraspType], handprint_hash: str | None = None) -> Taxonomy:
+        hp_hash = handprint_hash if handprint_hash is not None else self.handprint_hash
+        if not any(r.has_point_edits for t in grasp_types.values() for r in t.regions.values()):
+            hp_hash = None
+        return Taxonomy(
+            self.gripper, grasp_types, self.description, hp_hash, self.gripper_name, _where="edited taxonomy"
+        )
+
+    def with_region(self, type_name: str, region_name: str, region: Region) -> Taxonomy:
+        """A copy with one region set (added at the end if the type lacks it)."""
+        gtype = self._type(type_name)
+        _check_name(region_name, "region")
+        regions = dict(gtype.regions)
+        regions[region_name] = region
+        types = dict(self.grasp_types)
+        types[type_name] = replace(gtype, regions=regions)
+        return self._edited(types, handprint_hash(self.gripper) if region.has_point_edits else None)
+
+    def without_region(self, type_name: str, region_name: str) -> Taxonomy:
+        """A copy without one region (a type keeps at least one)."""
+        gtype = self._type(type_name)
+        self._region(type_name, region_name)
+        regions = {k: v for k, v in gtype.regions.items() if k != region_name}
+        types = dict(self.grasp_types)
+        types[type_name] = replace(gtype, regions=regions)
+        return self._edited(types)
+
+    def with_region_points(
+        self, type_name: str, region_name: str, add: Iterable[int] = (), remove: Iterable[int] = ()
+    ) -> Taxonomy:
+        """A copy in which a region also selects the handprint points ``add`` and no longer
+        selects ``remove`` (indices into ``gripper.handprint``; a missing region is created).
+
+        The edit is stored in its smallest form: ``add_points`` are the selected points its links
+        and parts do not cover, ``remove_points`` the covered points taken out; the file records
+        the gripper's handprint hash.
+        """
+        n = len(self.gripper.handprint.points)
+        add_idx, remove_idx = _indices(add, n, "add"), _indices(remove, n, "remove")
+        overlap = sorted(set(add_idx) & set(remove_idx))
+        if overlap:
+            raise TaxonomyError(f"points {overlap[:10]} are both added and removed")
+        regions = self._type(type_name).regions
+        old = regions.get(region_name, Region())
+        base = Region(links=old.links, parts=old.parts)
+        covered = _region_mask(self.gripper, base) if (base.links or base.parts) else self._empty_mask()
+        selected = _region_mask(self.gripper, old) if region_name in regions else self._empty_mask()
+        selected[list(add_idx)] = True
+        selected[list(remove_idx)] = False
+        new = replace(
+            base,
+            add_points=tuple(int(i) for i in torch.nonzero(selected & ~covered).flatten().tolist()),
+            remove_points=tuple(int(i) for i in torch.nonzero(covered & ~selected).flatten().tolist()),
+        )
+        return self.with_region(type_name, region_name, new)
+
+    def with_region_links(
+        self, type_name: str, region_name: str, add: Iterable[str] = (), remove: Iterable[str] = ()
+    ) -> Taxonomy:
+        """A copy in which a region also holds the whole links ``add`` and no longer the links
+        ``remove`` (nor their parts); a missing region is created."""
+        add, remove = list(add), list(remove)
+        regions = self._type(type_name).regions
+        old = regions.get(region_name, Region())
+        links = [link for link in old.links if link not in remove]
+        links += [link for link in add if link not in links]
+        parts = tuple(p for p in old.parts if p.link not in remove)
+        return self.with_region(type_name, region_name, replace(old, links=tuple(links), parts=parts))
+
+    def with_region_parts(self, type_name: str, region_name: str, parts: Sequence[Part]) -> Taxonomy:
+        """A copy in which a region's parts are ``parts`` (a missing region is created)."""
+        old = self._type(type_name).regions.get(region_name, Region())
+        return self.with_region(type_name, region_name, replace(old, parts=tuple(parts)))
+
+    def with_type(self, name: str, regions: Mapping[str, Region], description: str | None = None) -> Taxonomy:
+        """A copy with grasp type ``name`` set to ``regions`` (added at the end if new; an existing
+        type keeps its place and, unless given, its description)."""
+        _check_name(name, "grasp type")
+        old = self.grasp_types.get(name)
+        desc = description if description is not None else (old.description if old else "")
+        types = dict(self.grasp_types)
+        types[name] = GraspType(regions=dict(regions), description=desc)
+        edits = any(r.has_point_edits for r in regions.values())
+        return self._edited(types, handprint_hash(self.gripper) if edits else None)
+
+    def renamed_type(self, old: str, new: str) -> Taxonomy:
+        """A copy with grasp type ``old`` called ``new`` (same place in the order)."""
+        self._type(old)
+        _check_name(new, "grasp type")
+        if new in self.grasp_types and new != old:
+            raise TaxonomyError(f"cannot rename '{old}' to '{new}': a grasp type '{new}' exists")
+        return self._edited({(new if k == old else k): v for k, v in self.grasp_types.items()})
+
+    def without_type(self, name: str) -> Taxonomy:
+        """A copy without grasp type ``name`` (a taxonomy keeps at least one type)."""
+        self._type(name)
+        return self._edited({k: v for k, v in self.grasp_types.items() if k != name})
+
+    def _empty_mask(self) -> Tensor:
+        return torch.zeros(len(self.gripper.handprint.points), dtype=torch.bool, device=self.gripper.device)
+
+    # Misc -------------------------------------------------------------------------------------
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Taxonomy):
+            return NotImplemented
+        return (
+            self.grasp_types == other.grasp_types
+            and list(self.grasp_types) == list(other.grasp_types)
+            and all(
+                list(t.regions) == list(other.grasp_types[k].regions) for k, t in self.grasp_types.items()
+            )
+            and self.description == other.description
+            and self.handprint_hash == other.handprint_hash
+            and self.gripper_name == other.gripper_name
+        )
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def summary(self) -> str:
+        """One line per grasp type: its regions with their handprint point counts."""
+        lines = []
+        for name, gtype in self.grasp_types.items():
+            counts = ", ".join(f"{r} {int(self.region_mask(name, r).sum())}" for r in gtype.regions)
+            lines.append(f"{name}: {counts}  ({int(self.type_mask(name).sum())} points)")
+        return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        return f"Taxonomy('{self.gripper_name}', types {self.grasp_type_names})"
+
+
+# Parsing and validation ---------------------------------------------------------------------
+
+
+def _format_problems(where: str, problems: Sequence[str]) -> str:
+    count = f"{len(problems)} problem" + ("s" if len(problems) != 1 else "")
+    return f"{where}: {count}:\n  - " + "\n  - ".join(problems)
+
+
+def _check_name(name: object, what: str) -> None:
+    if not isinstance(name, str) or not _NAME.match(name):
+        raise TaxonomyError(
+            f"invalid {what} name {name!r}: use letters, digits, '_', '.' or '-' (not starting with '.' or '-')"
+        )
+
+
+def _unknown_keys(obj: Mapping[str, Any], known: Sequence[str], where: str, problems: list[str]) -> None:
+    for key in obj:
+        if key not in known:
+            problems.append(f"{where}: unknown key '{key}' (known: {', '.join(known)})")
+
+
+def _vec3(value: object, where: str, problems: list[str]) -> tuple[float, float, float] | None:
+    if (
+        not isinstance(value, list)
+        or len(value) != 3
+        or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+    ):
+        problems.append(f"{where}: must be a list of 3 numbers [m], got {json.dumps(value)}")
+        return None
+    if not all(np.isfinite(v) for v in value):
+        problems.append(f"{where}: must be finite, got {json.dumps(value)}")
+        return None
+    return (float(value[0]), float(value[1]), float(value[2]))
+
+
+def _parse_region(raw: object, where: str, problems: list[str]) -> Region | None:
+    if not isinstance(raw, dict):
+        problems.append(f"{where}: must be an object with keys {', '.join(_REGION_KEYS)}")
+        return None
+    _unknown_keys(raw, _REGION_KEYS, where, problems)
+    links: list[str] = []
+    raw_links = raw.get("links", [])
+    if not isinstance(raw_links, list):
+        problems.append(f"{where}.links: must be a list of link names")
+    else:
+        for i, link in enumerate(raw_links):
+            if not isinstance(link, str):
+                problems.append(f"{where}.links[{i}]: must be a link name (a string), got {json.dumps(link)}")
+            else:
+                links.append(link)
+    parts: list[Part] = []
+    raw_parts = raw.get("parts", [])
+    if not isinstance(raw_parts, list):
+        problems.append(f"{where}.parts: must be a list of {{link, min, max}} boxes")
+    else:
+        for i, part in enumerate(raw_parts):
+            pwhere = f"{where}.parts[{i}]"
+            if not isinstance(part, dict):
+                problems.append(f"{pwhere}: must be an object {{link, min, max}}")
+                continue
+            _unknown_keys(part, _PART_KEYS, pwhere, problems)
+            missing = [k for k in _PART_KEYS if k not in part]
+            if missing:
+                problems.append(f"{pwhere}: missing {', '.join(missing)}")
+                continue
+            link = part["link"]
+            if not isinstance(link, str):
+                problems.append(f"{pwhere}.link: must be a link name (a string)")
+            lo = _vec3(part["min"], f"{pwhere}.min", problems)
+            hi = _vec3(part["max"], f"{pwhere}.max", problems)
+            if lo is not None and hi is not None and any(a > b for a, b in zip(lo, hi, strict=True)):
+                problems.append(f"{pwhere}: min {list(lo)} exceeds max {list(hi)} on some axis")
+            elif isinstance(link, str) and lo is not None and hi is not None:
+                parts.append(Part(link, lo, hi))
+    edits: dict[str, tuple[int, ...]] = {}
+    for key in ("add_points", "remove_points"):
+        values = raw.get(key, [])
+        if not isinstance(values, list):
+            problems.append(f"{where}.{key}: must be a list of handprint point indices")
+            edits[key] = ()
+            continue
+        good = []
+        for i, v in enumerate(values):
+            if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+                problems.append(
+                    f"{where}.{key}[{i}]: must be a handprint point index (an integer ≥ 0), got {v!r}"
+                )
+            else:
+                good.append(v)
+        edits[key] = tuple(good)
+    return Region(tuple(links), tuple(parts), edits["add_points"], edits["remove_points"])
+
+
+def _parse(
+    raw: object, problems: list[str], broken: set[str]
+) -> tuple[str, str | None, str | None, dict[str, GraspType]] | None:
+    """Structure of a taxonomy document → (description, handprint_hash, gripper, types)."""
+    if not isinstance(raw, dict):
+        problems.append(f"the file must hold a JSON object with keys {', '.join(_TOP_KEYS)}")
+        return None
+    _unknown_keys(raw, _TOP_KEYS, "(top level)", problems)
+    fmt = raw.get("format")
+    if fmt != FORMAT:
+        problems.append(f"format: must be '{FORMAT}', got {json.dumps(fmt)}")
+    description = raw.get("description", "")
+    if not isinstance(description, str):
+        problems.append("description: must be a string")
+        description = ""
+    gripper_name = raw.get("gripper")
+    if gripper_name is not None and not isinstance(gripper_name, str):
+        problems.append("gripper: must be the gripper's name (a string)")
+        gripper_name = None
+    hp_hash = raw.get("handprint_hash")
+    if hp_hash is not None and not isinstance(hp_hash, str):
+        problems.append("handprint_hash: must be a string")
+        hp_hash = None
+    types: dict[str, GraspType] = {}
+    raw_types = raw.get("grasp_types")
+    if not isinstance(raw_types, dict) or not raw_types:
+        problems.append("grasp_types: must be a non-empty object {type name: {description, regions}}")
+        return description, hp_hash, gripper_name, types
+    for name, raw_type in raw_types.items():
+        where = f"grasp_types.{name}"
+        if not _NAME.match(name):
+            problems.append(f"{where}: invalid grasp type name (letters, digits, '_', '.', '-')")
+        if not isinstance(raw_type, dict):
+            problems.append(f"{where}: must be an object {{description, regions}}")
+            continue
+        _unknown_keys(raw_type, _TYPE_KEYS, where, problems)
+        desc = raw_type.get("description", "")
+        if not isinstance(desc, str):
+            problems.append(f"{where}.description: must be a string")
+            desc = ""
+        raw_regions = raw_type.get("regions")
+        if not isinstance(raw_regions, dict) or not raw_regions:
+            problems.append(f"{where}.regions: must be a non-empty object {{region name: region}}")
+            continue
+        regions = {}
+        for rname, raw_region in raw_regions.items():
+            rwhere = f"{where}.regions.{rname}"
+            if not _NAME.match(rname):
+                problems.append(f"{rwhere}: invalid region name (letters, digits, '_', '.', '-')")
+            before = len(problems)
+            region = _parse_region(raw_region, rwhere, problems)
+            if len(problems) > before:
+                broken.add(rwhere)
+            if region is not None:
+                regions[rname] = region
+        types[name] = GraspType(regions=regions, description=desc)
+    return description, hp_hash, gripper_name, types
+
+
+def _link_problem(gripper: Gripper, link: str) -> str | None:
+    if link in gripper.link_names:
+        return None
+    if link in {lk.name for lk in gripper.urdf.robot.links}:
+        return f"link '{link}' carries no geometry (or is ignored), so it has no handprint points"
+    return f"unknown link '{link}' (links: {', '.join(gripper.link_names)})"
+
+
+def _semantic_problems_of(
+    gripper: Gripper,
+    description: str,
+    hp_hash: str | None,
+    gripper_name: str | None,
+    grasp_types: Mapping[str, GraspType],
+    broken: set[str] = frozenset(),  # type: ignore[assignment]
+) -> list[str]:
+    """Link names, point indices, the handprint hash and empty selections (not checked for the
+    ``broken`` regions, whose parse errors are already reported)."""
+    problems: list[str] = []
+    n = len(gripper.handprint.points)
+    if not grasp_types:
+        problems.append("grasp_types: a taxonomy needs at least one grasp type")
+    edited = []
+    for name, gtype in grasp_types.items():
+        if not gtype.regions:
+            problems.append(f"grasp_types.{name}.regions: a grasp type needs at least one region")
+        for rname, region in gtype.regions.items():
+            where = f"grasp_types.{name}.regions.{rname}"
+            bad = len(problems)
+            for i, link in enumerate(region.links):
+                problem = _link_problem(gripper, link)
+                if problem:
+                    problems.append(f"{where}.links[{i}]: {problem}")
+                elif link in region.links[:i]:
+                    problems.append(f"{where}.links[{i}]: link '{link}' is listed twice")
+            for i, part in enumerate(region.parts):
+                problem = _link_problem(gripper, part.link)
+                if problem:
+                    problems.append(f"{where}.parts[{i}].link: {problem}")
+                elif not _part_mask(gripper, part).any():
+                    problems.append(
+                        f"{where}.parts[{i}]: the box {list(part.min)}..{list(part.max)} holds no handprint "
+                        f"point of link '{part.link}'"
+                    )
+            for key in ("add_points", "remove_points"):
+                out = [i for i in getattr(region, key) if i >= n]
+                if out:
+                    problems.append(
+                        f"{where}.{key}: indices {out[:5]} are out of range (the handprint has {n} points)"
+                    )
+            if region.has_point_edits:
+                edited.append(where)
+            if where in broken:
+                pass
+            elif len(problems) == bad and not (region.links or region.parts or region.add_points):
+                problems.append(f"{where}: selects nothing (give links, parts or add_points)")
+            elif len(problems) == bad and not _region_mask(gripper, region).any():
+                problems.append(f"{where}: selects no handprint point")
+    if edited:
+        current = handprint_hash(gripper)
+        if hp_hash is None:
+            problems.append(
+                f"handprint_hash: missing, but {edited[0]} names handprint points by index; "
+                f"point edits need the hash of the handprint they were made on (this gripper's: {current})"
+            )
+        elif hp_hash != current:
+            problems.append(
+                f"handprint_hash: '{hp_hash}' is not this gripper's handprint ('{current}'): the handprint "
+                "was resampled (changed geometry, handprint_points or seed), so the point indices of "
+                f"{', '.join(edited)} no longer name the same points; redo those point edits or "
+                "delete their add_points/remove_points"
+            )
+    return problems
+
+
+def _semantic_problems(taxonomy: Taxonomy) -> list[str]:
+    return _semantic_problems_of(
+        taxonomy.gripper,
+        taxonomy.description,
+        taxonomy.handprint_hash,
+        taxonomy.gripper_name,
+        taxonomy.grasp_types,
+    )
+
+
+def _indices(values: Iterable[int], n: int, what: str) -> list[int]:
+    if isinstance(values, Tensor | np.ndarray):
+        values = [int(v) for v in np.asarray(values.tolist()).reshape(-1)]
+    out = []
+    for v in values:
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or not 0 <= int(v) < n:
+            raise TaxonomyError(f"{what}: {v!r} is not a handprint point index (0 ≤ i < {n})")
+        out.append(int(v))
+    return out
+
+
+# Masks --------------------------------------------------------------------------------------
+
+
+def _part_mask(gripper: Gripper, part: Part) -> Tensor:
+    hp = gripper.handprint
+    lo = torch.tensor(part.min, dtype=hp.points.dtype, device=hp.points.device)
+    hi = torch.tensor(part.max, dtype=hp.points.dtype, device=hp.points.device)
+    inside = ((hp.points >= lo) & (hp.points <= hi)).all(dim=1)
+    return inside & (hp.link_index == gripper.link_index(part.link))
+
+
+def _region_mask(gripper: Gripper, region: Region) -> Tensor:
+    hp = gripper.handprint
+    mask = torch.zeros(len(hp.points), dtype=torch.bool, device=hp.points.device)
+    for link in region.links:
+        mask |= hp.link_index == gripper.link_index(link)
+    for part in region.parts:
+        mask |= _part_mask(gripper, part)
+    if region.add_points:
+        mask[list(region.add_points)] = True
+    if region.remove_points:
+        mask[list(region.remove_points)] = False
+    return mask
+
+
+# JSON writing -------------------------------------------------------------------------------
+
+
+def _dump(value: Any, indent: int) -> str:
+    """JSON text: objects that hold objects spread over lines, other objects and lists inline
+    when they fit in 100 columns; long lists of scalars wrapped, lists of objects one per line."""
+    width = 100 - indent
+    if isinstance(value, dict):
+        inline = (
+            "{"
+            + ", ".join(f"{json.dumps(k, ensure_ascii=False)}: {_dump(v, 0)}" for k, v in value.items())
+            + "}"
+        )
+        if not value or (not any(isinstance(v, dict) for v in value.values()) and len(inline) <= width):
+            return inline
+        inner = " " * (indent + 2)
+        items = [
+            f"{inner}{json.dumps(k, ensure_ascii=False)}: {_dump(v, indent + 2)}" for k, v in value.items()
+        ]
+        return "{\n" + ",\n".join(items) + "\n" + " " * indent + "}"
+    if isinstance(value, list):
+        tokens = [_dump(v, 0) for v in value]
+        inline = "[" + ", ".join(tokens) + "]"
+        if len(inline) <= width and not (len(value) > 1 and all(isinstance(v, dict) for v in value)):
+            return inline
+        inner = " " * (indent + 2)
+        if any(isinstance(v, dict | list) for v in value):
+            return "[\n" + ",\n".join(inner + t for t in tokens) + "\n" + " " * indent + "]"
+        lines, line = [], []
+        for token in tokens:
+            if line and len(inner) + len(", ".join([*line, token])) + 1 > 100:
+                lines.append(", ".join(line))
+                line = []
+            line.append(token)
+        lines.append(", ".join(line))
+        return "[\n" + ",\n".join(inner + ln for ln in lines) + "\n" + " " * indent + "]"
+    return json.dumps(value, ensure_ascii=False)
+
+
+# Default taxonomy ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Tree:
+    """The URDF's joint tree: parent joint type and children of every link."""
+
+    parent: dict[str, str] = field(default_factory=dict)
+    joint_type: dict[str, str] = field(default_factory=dict)
+    origin: dict[str, np.ndarray] = field(default_factory=dict)
+    children: dict[str, list[str]] = field(default_factory=dict)
+
+    @staticmethod
+    def of(gripper: Gripper) -> _Tree:
+        tree = _Tree()
+        for joint in gripper.urdf.robot.joints:
+            tree.parent[joint.child] = joint.parent
+            tree.joint_type[joint.child] = joint.type
+            tree.origin[joint.child] = (
+                np.eye(4) if joint.origin is None else np.asarray(joint.origin, dtype=float)
+            )
+            tree.children.setdefault(joint.parent, []).append(joint.child)
+        return tree
+
+    def movable(self, link: str) -> bool:
+        return self.joint_type.get(link, "fixed") != "fixed"
+
+    def subtree(self, link: str) -> list[str]:
+        out, frontier = [], [link]
+        while frontier:
+            out.extend(frontier)
+            frontier = [c for lk in frontier for c in self.children.get(lk, [])]
+        return out
+
+
+def _palm_body(gripper: Gripper, tree: _Tree) -> list[str]:
+    """The palm link and the links rigidly attached to it that belong to the palm: geometry-less
+    frames, and, when the palm link itself carries no geometry, its first rigid child that does."""
+    has_geometry = set(gripper.link_names)
+    body, frontier = [gripper.palm_link], [gripper.palm_link]
+    while frontier:
+        nxt = []
+        for link in frontier:
+            for child in tree.children.get(link, []):
+                if tree.movable(child):
+                    continue
+                palm_has_geometry = any(b in has_geometry for b in body)
+                if child not in has_geometry or not palm_has_geometry:
+                    body.append(child)
+                    nxt.append(child)
+        frontier = nxt
+    return body
+
+
+def finger_chains(gripper: Gripper) -> dict[str, list[str]]:
+    """Fingers as link chains, keyed by the palm child each starts at.
+
+    A chain is every link below one child of the palm (followed through movable and fixed
+    joints), keeping only links with geometry, in ``gripper.link_names`` order. Children that
+    carry no geometry below them are dropped; children with no movable joint below them (rigid
+    parts of the palm) are not fingers and are left to the palm region.
+    """
+    tree = _Tree.of(gripper)
+    body = _palm_body(gripper, tree)
+    geometry = set(gripper.link_names)
+    chains: dict[str, list[str]] = {}
+    for link in body:
+        for child in tree.children.get(link, []):
+            if child in body:
+                continue
+            below = tree.subtree(child)
+            if not any(tree.movable(lk) for lk in below):
+                continue
+            members = set(below) & geometry
+            chain = [lk for lk in gripper.link_names if lk in members]
+            if chain:
+                chains[child] = chain
+    return chains
+
+
+def distal_links(gripper: Gripper, chain: Sequence[str]) -> list[str]:
+    """The last links of a finger chain that carry geometry: the links with no movable joint
+    below them, rigidly attached to the child of a movable joint (a distal phalanx with its
+    fixed tip links). A chain without movable joints is all distal."""
+    tree = _Tree.of(gripper)
+    members = set(chain)
+    out = []
+    for link in chain:
+        if any(tree.movable(lk) for lk in tree.subtree(link)[1:]):
+            continue
+        root = link
+        while not tree.movable(root) and tree.parent.get(root) in members:
+            root = tree.parent[root]
+        if tree.movable(root):
+            out.append(link)
+    return out or list(chain)
+
+
+def _link_origins(gripper: Gripper, links: Sequence[str]) -> np.ndarray:
+    """Origins (len, 3) of links with geometry in the palm frame at the open pose [m]."""
+    with torch.no_grad():
+        poses = gripper.link_poses(gripper.open_q[None])[0].cpu().numpy()
+    return np.array([poses[gripper.link_index(lk), :3, 3] for lk in links]).reshape(-1, 3)
+
+
+def _tip_points(gripper: Gripper, fingers: Mapping[str, Sequence[str]]) -> dict[str, np.ndarray]:
+    """Centroid of each finger's distal surface samples at the open pose, palm frame [m]."""
+    with torch.no_grad():
+        points, _ = gripper.surface_at(gripper.open_q[None])
+    points = points[0].cpu().numpy()
+    owner = gripper.surface.link_index.cpu().numpy()
+    out = {}
+    for name, chain in fingers.items():
+        labels = [gripper.link_index(lk) for lk in distal_links(gripper, chain)]
+        sel = np.isin(owner, labels)
+        out[name] = points[sel].mean(axis=0) if sel.any() else _link_origins(gripper, chain[-1:])[0]
+    return out
+
+
+def guess_thumb(gripper: Gripper, fingers: Mapping[str, Sequence[str]]) -> str | None:
+    """The finger that opposes the others: with three or more fingers, the one whose fingertip
+    (at the open pose) is farthest from the mean of the other fingertips; with two, the second;
+    with one, none."""
+    names = list(fingers)
+    if len(names) < 2:
+        return None
+    if len(names) == 2:
+        return names[1]
+    tips = _tip_points(gripper, fingers)
+    far = {
+        n: float(np.linalg.norm(tips[n] - np.mean([tips[m] for m in names if m != n], axis=0))) for n in names
+    }
+    return max(names, key=lambda n: (far[n], -names.index(n)))
+
+
+def _order_fingers(gripper: Gripper, fingers: Mapping[str, Sequence[str]], thumb: str | None) -> list[str]:
+    """Non-thumb fingers ordered across the hand from the thumb side (index first): by their
+    fingertips at the open pose along the line the fingertips spread on, starting from the end
+    nearer the thumb's tip; URDF order where the side cannot be told (a thumb in the middle)."""
+    names = [n for n in fingers if n != thumb]
+    if len(names) < 2 or thumb is None:
+        return names
+    tips = _tip_points(gripper, fingers)
+    points = np.array([tips[n] for n in names])
+    centre = points.mean(axis=0)
+    _, s, vt = np.linalg.svd(points - centre)
+    if s[0] < 1e-6:
+        return names
+    proj = (points - centre) @ vt[0]
+    side = float((tips[thumb] - centre) @ vt[0])
+    if abs(side) < 0.25 * float(proj.max() - proj.min()):
+        return names
+    key = -proj if side > 0 else proj
+    return [names[i] for i in np.argsort(key, kind="stable")]
+
+
+def _upper_palm(
+    gripper: Gripper, palm_links: Sequence[str], fingers: Mapping[str, Sequence[str]], thumb: str | None
+) -> Part | None:
+    """The half of the palm's handprint points nearer the finger bases, as a box in the frame of
+    the palm link that carries most handprint points (the direction from the palm points to the
+    finger bases, across the palm normal, snapped to an axis; the fingertips at the open pose if
+    the bases sit right in front of the palm, as on the Barrett hand)."""
+    hp = gripper.handprint
+    counts = {lk: int((hp.link_index == gripper.link_index(lk)).sum()) for lk in palm_links}
+    link = max(palm_links, key=lambda lk: counts[lk]) if palm_links else None
+    if link is None or counts[link] < 2:
+        return None
+    sel = hp.link_index == gripper.link_index(link)
+    pts = hp.points[sel].cpu().numpy().astype(np.float64)
+    with torch.no_grad():
+        T = (
+            gripper.link_poses(gripper.open_q[None])[0, gripper.link_index(link)]
+            .cpu()
+            .numpy()
+            .astype(np.float64)
+        )
+    to_link = np.linalg.inv(T)
+    normal = to_link[:3, :3] @ np.asarray(gripper.palm_normal, dtype=float)
+    others = [n for n in fingers if n != thumb] or list(fingers)
+    centroid = pts.mean(axis=0)
+    extent = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
+    direction = None
+    tips = _tip_points(gripper, {n: fingers[n] for n in others})
+    for targets in (_link_origins(gripper, [fingers[n][0] for n in others]), np.array(list(tips.values()))):
+        local = (to_link[:3, :3] @ targets.T).T + to_link[:3, 3]
+        d = local.mean(axis=0) - centroid
+        d -= (d @ normal) * normal
+        if np.linalg.norm(d) > 0.1 * extent:
+            direction = d
+            break
+    if direction is None:
+        return None
+    axis = int(np.argmax(np.abs(direction)))
+    lo = np.floor((pts.min(axis=0) - 1e-3) * 1e4) / 1e4
+    hi = np.ceil((pts.max(axis=0) + 1e-3) * 1e4) / 1e4
+    cut = round(float(np.median(pts[:, axis])), 4)
+    if direction[axis] > 0:
+        lo[axis] = cut
+    else:
+        hi[axis] = cut
+    as3 = lambda a: (float(a[0]), float(a[1]), float(a[2]))  # noqa: E731
+    return Part(link, as3(np.round(lo, 4)), as3(np.round(hi, 4)))
+
+
+DEFAULT_TYPES: dict[str, str] = {
+    "c1": "Power wrap (c1): the palm and every phalanx of every finger and the thumb.",
+    "c6": "Fingertip grasp (c6): the distal phalanges (pads) of every finger and the thumb.",
+    "f27": "Quadpod-like (f27): the upper palm with the thumb, index, middle and ring fingers.",
+    "f23": "Fingers only (f23): every phalanx of every finger and the thumb, no palm.",
+    "f34": "Two-digit pinch (f34): the thumb and the index finger.",
+    "f29": "Tripod-like with the palm (f29): the upper palm with the thumb, index and middle fingers.",
+}
+"""The six default grasp types (labels as used by the paper's authors) and their descriptions."""
+
+
+def default_taxonomy(
+    gripper: Gripper, fingers: Mapping[str, Sequence[str]] | None = None, thumb: str | None = None
+) -> Taxonomy:
+    """The six default grasp types (:data:`DEFAULT_TYPES`) built from the gripper's fingers.
+
+    Args:
+        gripper: the gripper.
+        fingers: finger name → its links (e.g. a chain of :func:`finger_chains`); region names
+            are the finger names. Default: the detected chains, named by role.
+        thumb: which finger is the thumb (default: the finger called ``thumb``; with detected
+            chains, :func:`guess_thumb`).
+
+    Roles: a finger named ``index``/``middle``/``ring``/``little`` has that role; the other
+    non-thumb fingers take the free roles in order (detected chains are ordered across the hand
+    from the thumb side). A hand that lacks a finger just lacks its regions, e.g. a Barrett hand
+    with fingers ``index``, ``middle`` and ``thumb`` gets f27 = f29 = upper palm + those three.
+    Regions: per finger the whole finger, or its :func:`distal_links` in c6; ``palm`` (the palm
+    link and the parts rigidly attached to it) in c1; ``upper_palm`` (see :func:`_upper_palm`)
+    in f27 and f29.
+    """
+    if fingers is None:
+        chains = finger_chains(gripper)
+        if not chains:
+            raise TaxonomyError(f"{gripper.name}: no finger chains below the palm link '{gripper.palm_link}'")
+        thumb_key = guess_thumb(gripper, chains) if thumb is None else thumb
+        if thumb_key is not None and thumb_key not in chains:
+            raise TaxonomyError(f"thumb '{thumb_key}' is not a finger chain (chains: {', '.join(chains)})")
+        ordered = _order_fingers(gripper, chains, thumb_key)
+        extra = [f"finger{i + 1}" for i in range(len(FINGER_ROLES), len(ordered))]
+        names = dict(zip(ordered, [*FINGER_ROLES, *extra], strict=False))
+        if thumb_key is not None:
+            names[thumb_key] = "thumb"
+        fingers = {names[k]: chains[k] for k in chains}
+        thumb = "thumb" if thumb_key is not None else None
+    else:
+        fingers = {k: list(v) for k, v in fingers.items()}
+        if thumb is None and "thumb" in fingers:
+            thumb = "thumb"
+    problems = []
+    if not fingers:
+        problems.append("fingers: no fingers given")
+    if thumb is not None and thumb not in fingers:
+        problems.append(f"thumb: '{thumb}' is not one of the fingers ({', '.join(fingers)})")
+    seen: dict[str, str] = {}
+    for name, chain in fingers.items():
+        try:
+            _check_name(name, "finger")
+        except TaxonomyError as exc:
+            problems.append(str(exc))
+        if not chain:
+            problems.append(f"fingers.{name}: no links")
+        for i, link in enumerate(chain):
+            problem = _link_problem(gripper, link)
+            if problem:
+                problems.append(f"fingers.{name}[{i}]: {problem}")
+            elif link in seen:
+                problems.append(f"fingers.{name}[{i}]: link '{link}' is also in finger '{seen[link]}'")
+            seen.setdefault(link, name)
+    if problems:
+        raise TaxonomyError(_format_problems(f"default taxonomy of {gripper.name}", problems))
+
+    roles: dict[str, str] = {}
+    free = [r for r in FINGER_ROLES if r not in fingers]
+    for name in fingers:
+        if name == thumb:
+            continue
+        if name in FINGER_ROLES:
+            roles[name] = name
+        elif free:
+            roles[name] = free.pop(0)
+    by_role = {role: name for name, role in roles.items()}
+    if thumb is not None:
+        by_role["thumb"] = thumb
+
+    tree = _Tree.of(gripper)
+    in_fingers = {lk for chain in fingers.values() for lk in chain}
+    body = set(_palm_body(gripper, tree))
+    # Rigid, finger-less parts of the palm (geometry below the palm without movable joints).
+    rigid = set()
+    for link in body:
+        for child in tree.children.get(link, []):
+            below = tree.subtree(child)
+            if child not in body and not any(tree.movable(lk) for lk in below):
+                rigid |= set(below)
+    palm_links = [lk for lk in gripper.link_names if (lk in body or lk in rigid) and lk not in in_fingers]
+    upper = _upper_palm(gripper, palm_links, fingers, thumb)
+
+    whole = {name: Region(links=tuple(chain)) for name, chain in fingers.items()}
+    distal = {name: Region(links=tuple(distal_links(gripper, chain))) for name, chain in fingers.items()}
+    digits = [thumb] if thumb is not None else []
+    digits += [by_role[r] for r in FINGER_ROLES if r in by_role]
+    digits += [n for n in fingers if n not in digits]
+
+    def pick(roles_wanted: Sequence[str]) -> dict[str, Region]:
+        names = [by_role[r] for r in roles_wanted if r in by_role]
+        return {n: whole[n] for n in digits if n in names}
+
+    palm = {"palm": Region(links=tuple(palm_links))} if palm_links else {}
+    upper_palm = {"upper_palm": Region(parts=(upper,))} if upper is not None else {}
+    types = {
+        "c1": {**palm, **{n: whole[n] for n in digits}},
+        "c6": {n: distal[n] for n in digits},
+        "f27": {**upper_palm, **pick(["thumb", "index", "middle", "ring"])},
+        "f23": {n: whole[n] for n in digits},
+        "f34": pick(["thumb", "index"]),
+        "f29": {**upper_palm, **pick(["thumb", "index", "middle"])},
+    }
+    grasp_types = {
+        name: GraspType(regions=regions, description=DEFAULT_TYPES[name]) for name, regions in types.items()
+    }
+    finger_text = "; ".join(f"{n} = {', '.join(fingers[n])}" for n in digits)
+    description = (
+        f"Default taxonomy of {gripper.name} (goag.taxonomy.default_taxonomy). Fingers: {finger_text}. "
+        "Edit the regions here or in the workbench."
+    )
+    return Taxonomy(gripper, grasp_types, description, _where=f"default taxonomy of {gripper.name}")

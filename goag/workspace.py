@@ -1,0 +1,139 @@
+"""The workspace basis point set W: where the handprint can be, in the palm frame.
+
+Built as in the authors' release: sample many joint configurations uniformly within the limits,
+reject self-colliding ones, pool their handprints, and keep M well-spread points by farthest
+point sampling. The result is deterministic for a seed and stored in the gripper folder
+(``grippers/<name>/workspace_<M>.npz``, shipped with the trained weights that depend on it),
+keyed by the gripper's geometry hash so that it is rebuilt whenever the URDF, the config or the
+link geometry changes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import Tensor
+from tqdm.auto import tqdm
+
+from .gripper import Gripper
+
+POOL_POINTS = 100_000
+"""Points drawn at random from the pooled handprints before farthest point sampling."""
+
+
+def farthest_point_sampling(points: Tensor, m: int, generator: torch.Generator | None = None) -> Tensor:
+    """Indices (m,) of ``m`` well-spread points of ``points`` (P, 3), starting from a random one."""
+    P = points.shape[0]
+    if m > P:
+        raise ValueError(f"cannot pick {m} points out of {P}")
+    chosen = torch.empty(m, dtype=torch.long)
+    dist = torch.full((P,), float("inf"))
+    current = int(torch.randint(P, (1,), generator=generator))
+    for i in range(m):
+        chosen[i] = current
+        d = ((points - points[current]) ** 2).sum(-1)
+        dist = torch.minimum(dist, d)
+        current = int(torch.argmax(dist))
+    return chosen
+
+
+@dataclass(frozen=True)
+class Workspace:
+    """M basis points (M, 3) in the palm frame [m], with the hash that identifies them."""
+
+    points: Tensor
+    gripper_hash: str
+    seed: int
+
+    @property
+    def hash(self) -> str:
+        """Hash of the basis points themselves (checked when loading a checkpoint)."""
+        return hashlib.sha256(self.points.cpu().numpy().astype(np.float32).tobytes()).hexdigest()[:16]
+
+    @property
+    def num_points(self) -> int:
+        return int(self.points.shape[0])
+
+    @staticmethod
+    def cache_path(gripper: Gripper, num_points: int | None = None) -> Path:
+        m = num_points or gripper.config.workspace_points
+        return gripper.folder / f"workspace_{m}.npz"
+
+    @classmethod
+    def for_gripper(
+        cls,
+        gripper: Gripper,
+        num_points: int | None = None,
+        num_configs: int | None = None,
+        rebuild: bool = False,
+        progress: bool = True,
+    ) -> Workspace:
+        """The cached workspace of ``gripper``, built first if missing or stale."""
+        m = num_points or gripper.config.workspace_points
+        path = cls.cache_path(gripper, m)
+        if path.is_file() and not rebuild:
+            with np.load(path, allow_pickle=False) as data:
+                if (
+                    str(data["gripper_hash"]) == gripper.geometry_hash
+                    and int(data["seed"]) == gripper.config.seed
+                ):
+                    return cls(
+                        torch.tensor(data["points"], device=gripper.device),
+                        gripper.geometry_hash,
+                        gripper.config.seed,
+                    )
+        ws = cls.build(gripper, m, num_configs or gripper.config.workspace_configs, progress=progress)
+        ws.save(path)
+        return ws
+
+    @classmethod
+    def build(cls, gripper: Gripper, num_points: int, num_configs: int, progress: bool = True) -> Workspace:
+        """Farthest point sampling over the pooled handprints of ``num_configs`` valid configurations."""
+        gen = torch.Generator().manual_seed(gripper.config.seed)
+        pooled = []
+        kept = 0
+        bar = tqdm(total=num_configs, desc=f"workspace {gripper.name}: configurations", disable=not progress)
+        per_config = max(1, POOL_POINTS // num_configs)
+        with torch.no_grad():
+            while kept < num_configs:
+                q = gripper.sample_q(256, gen)
+                q = q[~gripper.self_collision(q)][: num_configs - kept]
+                if len(q) == 0:
+                    continue
+                points, _ = gripper.handprint_at(q)
+                pick = torch.randint(points.shape[1], (len(q), per_config), generator=gen).to(points.device)
+                pooled.append(torch.gather(points, 1, pick[..., None].expand(-1, -1, 3)).reshape(-1, 3).cpu())
+                kept += len(q)
+                bar.update(len(q))
+        bar.close()
+        pool = torch.cat(pooled)
+        if len(pool) < num_points:
+            raise ValueError(
+                f"only {len(pool)} pooled points for {num_points} basis points; raise num_configs"
+            )
+        idx = farthest_point_sampling(pool, num_points, gen)
+        return cls(pool[idx].to(gripper.device), gripper.geometry_hash, gripper.config.seed)
+
+    def save(self, path: Path) -> None:
+        """Write atomically (a temporary file renamed into place)."""
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
+        os.close(fd)
+        try:
+            with open(tmp, "wb") as f:
+                np.savez(
+                    f,
+                    points=self.points.cpu().numpy().astype(np.float32),
+                    gripper_hash=np.array(self.gripper_hash),
+                    seed=np.array(self.seed),
+                )
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)

@@ -1,0 +1,133 @@
+"""Shared fixtures: tiny inline URDFs and the shipped grippers."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from goag.gripper import Gripper, available_grippers
+
+
+def _finger(prefix: str, origin: str, mimic: str = "") -> str:
+    """Two box phalanges and a sphere tip; the phalanges flex about their y axis, which curls the
+    finger from its link z axis towards its link x axis."""
+    return f"""
+  <joint name="{prefix}_j1" type="revolute">
+    <parent link="palm"/><child link="{prefix}_proximal"/>
+    {origin}<axis xyz="0 1 0"/><limit lower="0" upper="1.5" effort="1" velocity="1"/>
+  </joint>
+  <link name="{prefix}_proximal">
+    <collision><origin xyz="0 0 0.015"/><geometry><box size="0.016 0.016 0.03"/></geometry></collision>
+  </link>
+  <joint name="{prefix}_j2" type="revolute">
+    <parent link="{prefix}_proximal"/><child link="{prefix}_distal"/>
+    <origin xyz="0 0 0.03"/><axis xyz="0 1 0"/><limit lower="0" upper="1.5" effort="1" velocity="1"/>{mimic}
+  </joint>
+  <link name="{prefix}_distal">
+    <collision><origin xyz="0 0 0.0125"/><geometry><box size="0.016 0.016 0.025"/></geometry></collision>
+  </link>
+  <joint name="{prefix}_tip_joint" type="fixed">
+    <parent link="{prefix}_distal"/><child link="{prefix}_tip"/><origin xyz="0 0 0.025"/>
+  </joint>
+  <link name="{prefix}_tip">
+    <collision><geometry><sphere radius="0.008"/></geometry></collision>
+  </link>"""
+
+
+TINY_HAND_URDF = f"""<?xml version="1.0"?>
+<robot name="tiny_hand">
+  <!-- A palm plate facing +x, two fingers pointing +z (at y = +-0.025) and a thumb pointing +y
+       from the side of the palm; every digit curls towards +x, so the palm normal is +x.
+       finger2's distal joint follows its proximal joint at x0.5 (a URDF mimic tag). -->
+  <link name="palm">
+    <collision><geometry><box size="0.02 0.08 0.08"/></geometry></collision>
+  </link>
+  <link name="mount"/>
+  <joint name="mount_joint" type="fixed">
+    <parent link="palm"/><child link="mount"/><origin xyz="-0.02 0 -0.04"/>
+  </joint>
+  {_finger("finger1", '<origin xyz="0 0.025 0.04"/>')}
+  {_finger("finger2", '<origin xyz="0 -0.025 0.04"/>', '<mimic joint="finger2_j1" multiplier="0.5"/>')}
+  {_finger("thumb", '<origin xyz="0 0.05 -0.02" rpy="-1.5707963267948966 0 0"/>')}
+</robot>
+"""
+"""A 3-digit test hand (5 optimised joints of 6) whose palm faces +x."""
+
+TINY_HAND_TOML = """urdf = "tiny_hand.urdf"
+palm_link = "palm"
+palm_normal = [1.0, 0.0, 0.0]
+handprint_threshold = 0.2
+handprint_points = 512
+surface_points = 256
+"""
+
+
+@pytest.fixture
+def write_urdf(tmp_path: Path) -> Callable[[str, str], Path]:
+    """Write URDF text into ``tmp_path/<name>`` and return its path."""
+
+    def write(text: str, name: str = "robot.urdf") -> Path:
+        path = tmp_path / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+        return path
+
+    return write
+
+
+@pytest.fixture
+def tiny_hand_urdf(tmp_path: Path) -> Path:
+    """The tiny hand as a bare URDF file."""
+    path = tmp_path / "bare" / "tiny_hand.urdf"
+    path.parent.mkdir(parents=True)
+    path.write_text(TINY_HAND_URDF)
+    return path
+
+
+@pytest.fixture
+def tiny_hand_folder(tmp_path: Path) -> Path:
+    """A gripper folder for the tiny hand (URDF + gripper.toml, no taxonomy)."""
+    folder = tmp_path / "grippers" / "tiny_hand"
+    folder.mkdir(parents=True)
+    (folder / "tiny_hand.urdf").write_text(TINY_HAND_URDF)
+    (folder / "gripper.toml").write_text(TINY_HAND_TOML)
+    return folder
+
+
+@pytest.fixture
+def tiny_hand(tiny_hand_folder: Path) -> Gripper:
+    """The tiny hand, loaded."""
+    return Gripper.load(tiny_hand_folder)
+
+
+SHIPPED = ("allegro", "barrett", "shadow")
+"""The grippers shipped in ``grippers/`` with fact sheets and default taxonomies."""
+
+_cache: dict[str, Gripper] = {}
+
+
+def shipped_gripper(name: str) -> Gripper:
+    """A shipped or registered gripper, loaded once per test session (treat as read-only)."""
+    if name not in _cache:
+        _cache[name] = Gripper.from_name(name)
+    return _cache[name]
+
+
+@pytest.fixture(scope="session")
+def load_gripper() -> Callable[[str], Gripper]:
+    """Load a registered gripper by name, once per session (treat the result as read-only)."""
+    return shipped_gripper
+
+
+@pytest.fixture(params=SHIPPED)
+def shipped(request: pytest.FixtureRequest) -> Gripper:
+    """Each shipped gripper in turn."""
+    return shipped_gripper(request.param)
+
+
+@pytest.fixture(params=available_grippers())
+def registered(request: pytest.FixtureRequest) -> Gripper:
+    """Each registered gripper (every folder of grippers/ with a gripper.toml) in turn."""
+    return shipped_gripper(request.param)

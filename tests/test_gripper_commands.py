@@ -1,0 +1,203 @@
+"""The ``goag gripper list|check|add`` commands (goag.gripper_commands)."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import trimesh
+
+from goag.errors import GripperError
+from goag.gripper import Gripper
+from goag.gripper_commands import add_gripper, check_gripper, guess_palm_normal, list_grippers
+from goag.taxonomy import Taxonomy
+
+
+def _vendor_package(root: Path) -> Path:
+    """A vendor-style package: pkg/urdf/hand.urdf with meshes in millimetres under pkg/meshes,
+    named once by package:// and once by a '..' path; returns the URDF."""
+    meshes = root / "pkg" / "meshes"
+    meshes.mkdir(parents=True)
+    trimesh.creation.box(extents=(20.0, 80.0, 80.0)).export(meshes / "palm.stl")
+    trimesh.creation.box(extents=(16.0, 16.0, 40.0)).export(meshes / "finger.obj")
+    (meshes / "README.txt").write_text("a file next to the meshes, copied with their folder\n")
+    urdf = root / "pkg" / "urdf" / "hand.urdf"
+    urdf.parent.mkdir()
+    urdf.write_text(
+        '<robot name="vendor">\n'
+        '  <link name="base"><visual><geometry>\n'
+        '    <mesh filename="package://pkg/meshes/palm.stl" scale="0.001 0.001 0.001"/></geometry></visual></link>\n'
+        '  <link name="finger"><collision><origin xyz="0 0 0.02"/><geometry>\n'
+        '    <mesh filename="../meshes/finger.obj" scale="0.001 0.001 0.001"/></geometry></collision></link>\n'
+        '  <joint name="j" type="revolute"><parent link="base"/><child link="finger"/><origin xyz="0 0 0.04"/>\n'
+        '    <axis xyz="0 1 0"/><limit lower="0" upper="1.5" effort="1" velocity="1"/></joint>\n'
+        "</robot>\n"
+    )
+    return urdf
+
+
+# list ---------------------------------------------------------------------------------------
+
+
+def test_list_shipped_grippers() -> None:
+    text = list_grippers()
+    lines = text.splitlines()
+    assert lines[0].split()[:3] == ["name", "joints", "links"]
+    rows = {line.split()[0]: line for line in lines[1:]}
+    assert {"allegro", "barrett", "shadow"} <= set(rows)
+    assert rows["barrett"].split()[1:3] == ["4/8", "10"]
+    assert "6 types" in rows["allegro"]
+
+
+def test_list_empty_root(tmp_path: Path) -> None:
+    assert "no grippers under" in list_grippers(tmp_path)
+
+
+# check --------------------------------------------------------------------------------------
+
+
+def test_check_shipped_gripper() -> None:
+    text, code = check_gripper("barrett")
+    assert code == 0, text
+    assert "joints: 4 optimised of 8 movable" in text
+    assert "bh_j13_joint" in text and "coupled: 0.344262 × bh_j12_joint" in text
+    assert "bh_finger_13_link" in text and "handprint points" in text
+    assert "taxonomy: 6 grasp types" in text and "f34: thumb" in text
+    assert text.rstrip().endswith("OK")
+
+
+def test_check_shows_locked_joints() -> None:
+    text, code = check_gripper("shadow")
+    assert code == 0, text
+    assert "locked at 0" in text and "coupled: 1 × FFJ2" in text
+
+
+def test_check_bare_urdf_guesses_the_palm_normal(tiny_hand_urdf: Path) -> None:
+    text, code = check_gripper(tiny_hand_urdf)
+    assert code == 0, text
+    assert "palm normal [1, 0, 0]" in text
+    assert "taxonomy: none for a bare URDF" in text
+
+
+def test_check_broken_urdf_names_every_problem(write_urdf) -> None:
+    path = write_urdf(
+        '<robot name="r"><link name="a"><visual><geometry><mesh filename="meshes/gone.stl"/></geometry></visual>'
+        '</link><link name="b"><collision><geometry><mesh filename="package://p/meshes/lost.obj"/></geometry>'
+        '</collision></link><joint name="j" type="revolute"><parent link="a"/><child link="b"/>'
+        '<axis xyz="0 0 1"/><limit lower="1" upper="-1" effort="1" velocity="1"/></joint></robot>'
+    )
+    text, code = check_gripper(path)
+    assert code == 1
+    assert "mesh file 'meshes/gone.stl' not found" in text
+    assert "mesh file 'package://p/meshes/lost.obj' not found" in text
+    assert "joint 'j': lower limit 1.0 is above the upper limit -1.0" in text
+    assert "problems (3):" in text and "NOT USABLE" in text
+
+
+def test_check_malformed_urdf(write_urdf) -> None:
+    text, code = check_gripper(write_urdf('<robot name="r">\n  <link name="a">\n</robot>\n'))
+    assert code == 1
+    assert "malformed XML at line 3" in text
+
+
+def test_check_unknown_gripper() -> None:
+    text, code = check_gripper("no_such_hand")
+    assert code == 1 and "unknown gripper 'no_such_hand' (available: allegro" in text
+
+
+def test_check_reports_taxonomy_problems(tiny_hand_folder: Path) -> None:
+    (tiny_hand_folder / "taxonomy.json").write_text(
+        '{"format": "goag-taxonomy/1", "grasp_types": {"f34": {"regions": {"t": {"links": ["link_99"]}}}}}'
+    )
+    text, code = check_gripper(tiny_hand_folder)
+    assert code == 1
+    assert "taxonomy.json: grasp_types.f34.regions.t.links[0]: unknown link 'link_99'" in text
+
+
+def test_check_warns_about_missing_taxonomy(tiny_hand_folder: Path) -> None:
+    text, code = check_gripper(tiny_hand_folder)
+    assert code == 0, text
+    assert "no taxonomy.json" in text
+
+
+# add ----------------------------------------------------------------------------------------
+
+
+def test_guessed_palm_normal_of_tiny_hand(tiny_hand: Gripper) -> None:
+    guess = guess_palm_normal(tiny_hand)
+    np.testing.assert_array_equal(guess.normal, [1.0, 0.0, 0.0])
+    assert guess.measured[0] > 0.95
+    assert guess.fingers == ["finger1_proximal", "finger2_proximal"], "the thumb is left out"
+
+
+@pytest.mark.parametrize(
+    ("name", "normal"), [("allegro", [1, 0, 0]), ("barrett", [0, 0, 1]), ("shadow", [0, -1, 0])]
+)
+def test_guessed_palm_normal_of_shipped_hands(name: str, normal: list[float], load_gripper) -> None:
+    np.testing.assert_array_equal(guess_palm_normal(load_gripper(name)).normal, normal)
+
+
+def test_add_tiny_hand(tiny_hand_urdf: Path, tmp_path: Path) -> None:
+    root = tmp_path / "registry"
+    text = add_gripper(tiny_hand_urdf, "tiny", root=root, build_workspace=False)
+    folder = root / "tiny"
+    assert sorted(p.name for p in folder.iterdir()) == ["gripper.toml", "taxonomy.json", "tiny_hand.urdf"]
+    assert not [p for p in root.iterdir() if p.name.startswith(".")], "no temporary folder left"
+    config = tomllib.loads((folder / "gripper.toml").read_text())
+    assert config["palm_link"] == "palm" and config["palm_normal"] == [1.0, 0.0, 0.0]
+    assert "# CHECK" in (folder / "gripper.toml").read_text()
+    gripper = Gripper.from_name("tiny", root=root)
+    taxonomy = Taxonomy.for_gripper(gripper)
+    assert taxonomy.region_names("f34") == ["thumb", "index"]
+    for needle in (
+        "palm_normal",
+        "handprint_threshold",
+        "finger names",
+        "goag train --gripper tiny",
+        "not built",
+    ):
+        assert needle in text
+    with pytest.raises(GripperError, match="exists already"):
+        add_gripper(tiny_hand_urdf, "tiny", root=root, build_workspace=False)
+
+
+def test_add_copies_meshes_and_keeps_paths_working(tmp_path: Path) -> None:
+    urdf = _vendor_package(tmp_path / "src")
+    root = tmp_path / "registry"
+    text = add_gripper(urdf, "vendor", root=root, build_workspace=False)
+    folder = root / "vendor"
+    assert (folder / "meshes" / "palm.stl").is_file() and (folder / "meshes" / "README.txt").is_file()
+    assert (folder / "meshes" / "finger.obj").is_file()
+    copied = (folder / "hand.urdf").read_text()
+    assert 'filename="package://pkg/meshes/palm.stl"' in copied, "package:// references are kept"
+    assert 'filename="meshes/finger.obj"' in copied and "../meshes" not in copied
+    assert "'../meshes/finger.obj' rewritten to 'meshes/finger.obj'" in text
+    gripper = Gripper.from_name("vendor", root=root)
+    np.testing.assert_allclose(gripper.link_meshes["base"].extents, [0.02, 0.08, 0.08], atol=1e-9)
+    np.testing.assert_allclose(gripper.config.palm_normal, [1.0, 0.0, 0.0])
+
+
+def test_add_refuses_bad_input(tmp_path: Path, write_urdf, tiny_hand_urdf: Path) -> None:
+    with pytest.raises(GripperError, match="invalid gripper name"):
+        add_gripper(tiny_hand_urdf, "../escape", root=tmp_path / "r", build_workspace=False)
+    broken = write_urdf('<robot name="r"><link name="a"/></robot>', "broken.urdf")
+    with pytest.raises(GripperError, match="cannot add this URDF:\n  - .*no movable joints"):
+        add_gripper(broken, "broken", root=tmp_path / "r", build_workspace=False)
+    assert not (tmp_path / "r" / "broken").exists()
+
+
+def test_add_builds_the_workspace_when_available(tiny_hand_urdf: Path, tmp_path: Path, monkeypatch) -> None:
+    import goag.workspace
+
+    calls = []
+
+    def fake_for_gripper(gripper: Gripper, progress: bool = True) -> SimpleNamespace:
+        calls.append(gripper.name)
+        return SimpleNamespace(num_points=64)
+
+    monkeypatch.setattr(goag.workspace.Workspace, "for_gripper", staticmethod(fake_for_gripper))
+    text = add_gripper(tiny_hand_urdf, "tiny", root=tmp_path, build_workspace=True)
+    assert calls == ["tiny"] and "workspace: 64 basis points built" in text

@@ -1,0 +1,400 @@
+"""The MuJoCo success test (goag.sim): MJCF export, the protocol's verdicts, coupling, caching."""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import math
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+import trimesh
+import yourdfpy
+
+from goag.sim import (
+    GOAG_MJ_V1,
+    GraspSimulator,
+    HandSpec,
+    PhysicsProtocol,
+    build_mjcf,
+    convex_decomposition,
+    hand_spec,
+    object_spec,
+    simulate_grasp,
+    simulate_many,
+)
+from goag.sim.mjcf import compile_mjcf
+
+# A palm plate and two opposing 2-link fingers closing in the xz plane; b1 mimics a1.
+# Closed around a sphere of radius 3 cm centred 3.2 cm above the palm, the proximal links touch
+# its sides at a1 ≈ 0.125 rad and the distal links its top at a2 ≈ 0.75 rad.
+PINCH_URDF = """<?xml version="1.0"?>
+<robot name="pinch">
+  <link name="palm">
+    <collision><origin xyz="0 0 -0.005"/><geometry><box size="0.1 0.04 0.01"/></geometry></collision>
+  </link>
+  <link name="a_prox"><collision><origin xyz="0 0 0.025"/><geometry><box size="0.012 0.02 0.05"/></geometry></collision></link>
+  <link name="a_dist"><collision><origin xyz="0 0 0.0125"/><geometry><box size="0.012 0.02 0.025"/></geometry></collision></link>
+  <link name="b_prox"><collision><origin xyz="0 0 0.025"/><geometry><box size="0.012 0.02 0.05"/></geometry></collision></link>
+  <link name="b_dist"><collision><origin xyz="0 0 0.0125"/><geometry><box size="0.012 0.02 0.025"/></geometry></collision></link>
+  <joint name="a1" type="revolute"><parent link="palm"/><child link="a_prox"/><origin xyz="0.04 0 0"/>
+    <axis xyz="0 -1 0"/><limit lower="-0.5" upper="1.6" effort="1" velocity="1"/></joint>
+  <joint name="a2" type="revolute"><parent link="a_prox"/><child link="a_dist"/><origin xyz="0 0 0.05"/>
+    <axis xyz="0 -1 0"/><limit lower="-0.5" upper="1.6" effort="1" velocity="1"/></joint>
+  <joint name="b1" type="revolute"><parent link="palm"/><child link="b_prox"/><origin xyz="-0.04 0 0"/>
+    <axis xyz="0 1 0"/><limit lower="-0.5" upper="1.6" effort="1" velocity="1"/>
+    <mimic joint="a1" multiplier="1.0" offset="0.0"/></joint>
+  <joint name="b2" type="revolute"><parent link="b_prox"/><child link="b_dist"/><origin xyz="0 0 0.05"/>
+    <axis xyz="0 1 0"/><limit lower="-0.5" upper="1.6" effort="1" velocity="1"/></joint>
+</robot>
+"""
+
+CLOSED_Q = [0.14, 0.85, 0.85]  # a1, a2, b2: a few mm inside the sphere, so the servos squeeze
+OPEN_Q = [-0.3, -0.3, -0.3]
+DEEP_Q = [0.14, 1.3, 1.3]  # distal links ~13 mm inside the sphere
+
+
+class UrdfHand:
+    """The attributes of goag.Gripper that goag.sim reads, from an inline URDF."""
+
+    def __init__(
+        self,
+        urdf_text: str,
+        palm_link: str,
+        couplings: dict[str, tuple[str, float, float]] | None = None,
+        locked: dict[str, float] | None = None,
+        urdf_path: Path | None = None,
+    ):
+        self.name = "test-hand"
+        self.urdf = yourdfpy.URDF.load(
+            io.BytesIO(urdf_text.encode()), build_scene_graph=False, load_meshes=False
+        )
+        self.urdf_path = urdf_path
+        self.palm_link = palm_link
+        joints = self.urdf.robot.joints
+        self.movable_joint_names = [j.name for j in joints if j.type != "fixed"]
+        self.couplings = {
+            j.name: (j.mimic.joint, float(j.mimic.multiplier or 1.0), float(j.mimic.offset or 0.0))
+            for j in joints
+            if j.mimic is not None
+        }
+        self.couplings.update(couplings or {})
+        self.locked_joints = dict(locked or {})
+        self.joint_names = [
+            n for n in self.movable_joint_names if n not in self.couplings and n not in self.locked_joints
+        ]
+
+    def full_joint_values(self, q: np.ndarray) -> np.ndarray:
+        out = []
+        for row in np.atleast_2d(q):
+            v = dict(zip(self.joint_names, row, strict=True))
+            v.update(self.locked_joints)
+            for follower, (leader, mult, off) in self.couplings.items():
+                v[follower] = off + mult * v[leader]
+            out.append([v[n] for n in self.movable_joint_names])
+        return np.array(out)
+
+
+def _sphere_pose(offset: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
+    """T_object_palm with the sphere's centre 3.2 cm above the palm (plus ``offset`` in the palm frame)."""
+    T = np.eye(4)
+    T[:3, 3] = -(np.array([0.0, 0.0, 0.032]) + np.asarray(offset))
+    return T
+
+
+def _same(a, b) -> bool:
+    """Equal results, wall time aside (NaN equals NaN: directions skipped after an early stop)."""
+    fa, fb = dataclasses.asdict(a), dataclasses.asdict(b)
+    del fa["wall_time"], fb["wall_time"]
+    for key, x in fa.items():
+        y = fb[key]
+        if isinstance(x, str | bool):
+            if x != y:
+                return False
+        elif not np.array_equal(np.asarray(x, dtype=float), np.asarray(y, dtype=float), equal_nan=True):
+            return False
+    return True
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("decomposition-cache")
+
+
+@pytest.fixture(scope="module")
+def sphere() -> trimesh.Trimesh:
+    return trimesh.creation.icosphere(subdivisions=3, radius=0.03)
+
+
+@pytest.fixture(scope="module")
+def pinch() -> HandSpec:
+    return hand_spec(UrdfHand(PINCH_URDF, "palm"))
+
+
+@pytest.fixture(scope="module")
+def sim(pinch, sphere, cache) -> GraspSimulator:
+    return GraspSimulator(pinch, sphere, cache_dir=cache)
+
+
+# Protocol ---------------------------------------------------------------------------------
+
+
+def test_protocol_names_itself_and_its_constants():
+    p = GOAG_MJ_V1
+    text = p.describe()
+    assert p.name == "goag-mj-v1" and text.startswith("goag-mj-v1")
+    for piece in ("500 kg/m³", "friction 3", "2 cm", "5 mm", "+x, +y, +z, -x, -y, -z", "sequential"):
+        assert piece in text
+    assert p.settle_steps * p.timestep == pytest.approx(2.0)
+    assert p.force_steps * p.timestep == pytest.approx(1.0)
+    assert p.gravity == (0.0, 0.0, 0.0)
+    for f in dataclasses.fields(PhysicsProtocol):
+        assert getattr(p, f.name) is not None
+
+
+# MJCF export ------------------------------------------------------------------------------
+
+
+def test_hand_spec_follows_the_urdf(pinch):
+    assert pinch.joint_names == ("a1", "a2", "b2")
+    joints = pinch.joints
+    assert joints["b1"].leader == "a1" and joints["a1"].leader is None
+    np.testing.assert_allclose(joints["a1"].axis, [0, -1, 0])
+    assert joints["a2"].limits == (-0.5, 1.6)
+    bodies = {b.name: b for b in pinch.bodies}
+    np.testing.assert_allclose(bodies["a_dist"].T_parent_body[:3, 3], [0, 0, 0.05])
+    assert ("a_dist", "a_prox") in pinch.excluded_pairs and ("a_prox", "palm") in pinch.excluded_pairs
+    full = pinch.full_values([0.2, 0.3, 0.4])
+    assert full == {"a1": 0.2, "a2": 0.3, "b2": 0.4, "b1": 0.2}
+
+
+def test_mjcf_has_servos_couplings_and_a_free_object(sim):
+    m = sim.model
+    assert m.nu == 3 and m.neq == 1 and m.nmocap == 1
+    assert m.opt.gravity.tolist() == [0.0, 0.0, 0.0]
+    obj = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "object")
+    assert m.jnt_type[m.body_jntadr[obj]] == mujoco.mjtJoint.mjJNT_FREE
+    volume = 4 / 3 * math.pi * 0.03**3
+    assert m.body_mass[obj] == pytest.approx(500 * volume, rel=0.02)
+    assert np.all(m.geom_friction[:, 0] == 3.0)
+
+
+def test_palm_between_root_and_a_movable_joint_is_refused():
+    with pytest.raises(ValueError, match="a1"):
+        hand_spec(UrdfHand(PINCH_URDF, "a_prox"))
+
+
+def test_locked_joints_are_baked_and_the_tree_rerooted():
+    hand = UrdfHand(PINCH_URDF, "a_prox", locked={"a1": 0.3})
+    spec = hand_spec(hand)
+    assert spec.bodies[0].name == "a_prox" and "a1" not in spec.joints
+    palm = next(b for b in spec.bodies if b.name == "palm")
+    T_palm_aprox = np.linalg.inv(palm.T_parent_body)
+    np.testing.assert_allclose(T_palm_aprox[:3, 3], [0.04, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(
+        T_palm_aprox[:3, :3], trimesh.transformations.rotation_matrix(0.3, [0, -1, 0])[:3, :3]
+    )
+    compile_mjcf(build_mjcf(spec, None))
+
+
+def test_meshes_become_convex_hulls_and_capsules_merge(tmp_path):
+    mesh_file = tmp_path / "tip.stl"
+    trimesh.creation.icosphere(subdivisions=1, radius=0.01).export(mesh_file)
+    urdf = f"""<?xml version="1.0"?>
+<robot name="meshy">
+  <link name="palm">
+    <collision><geometry><cylinder radius="0.01" length="0.04"/></geometry></collision>
+    <collision><origin xyz="0 0 0.02"/><geometry><sphere radius="0.01"/></geometry></collision>
+    <collision><origin xyz="0 0 -0.02"/><geometry><sphere radius="0.01"/></geometry></collision>
+  </link>
+  <link name="tip"><collision><origin xyz="0.05 0 0"/><geometry><mesh filename="{mesh_file.name}" scale="2 1 1"/></geometry></collision></link>
+  <joint name="j" type="prismatic"><parent link="palm"/><child link="tip"/><axis xyz="1 0 0"/>
+    <limit lower="0" upper="0.02" effort="1" velocity="1"/></joint>
+</robot>"""
+    spec = hand_spec(UrdfHand(urdf, "palm", urdf_path=tmp_path / "meshy.urdf"))
+    bodies = {b.name: b for b in spec.bodies}
+    assert [g.kind for g in bodies["palm"].geoms] == ["capsule"]
+    assert bodies["palm"].geoms[0].size == (0.01, 0.02)
+    (tip,) = bodies["tip"].geoms
+    assert tip.kind == "mesh" and tip.vertices is not None
+    assert tip.vertices[:, 0].max() == pytest.approx(0.02, rel=1e-6)
+    m = compile_mjcf(build_mjcf(spec, None))
+    assert m.nmesh == 1 and spec.joints["j"].kind == "slide"
+
+
+@pytest.mark.parametrize("name", ["allegro", "barrett", "shadow"])
+def test_mjcf_builds_for_shipped_grippers(name, sphere, cache):
+    from goag import Gripper
+
+    gripper = Gripper.from_name(name)
+    spec = hand_spec(gripper)
+    sim = GraspSimulator(spec, sphere, cache_dir=cache)
+    m = sim.model
+    assert m.nu == len(gripper.joint_names)
+    assert m.neq == len(gripper.couplings)
+    assert m.njnt == len(gripper.movable_joint_names) - len(gripper.locked_joints) + 1
+    open_q = gripper.open_q.numpy()
+    far = np.eye(4)
+    far[:3, 3] = [1.0, 0.0, 0.0]
+    sim.reset(far, open_q)
+    mujoco.mj_step(m, sim.data, 200)
+    values = sim.joint_values()
+    expected = spec.full_values(open_q)
+    assert all(abs(values[k] - expected[k]) < 1e-2 for k in values)
+
+
+# The test's verdicts ----------------------------------------------------------------------
+
+
+def test_closed_hand_holds_a_sphere(sim):
+    r = sim.simulate(_sphere_pose(), CLOSED_Q, early_stop=False)
+    assert r.success and r.strict_success and r.stable
+    assert r.max_displacement < 0.005
+    assert r.initial_penetration < GOAG_MJ_V1.strict_penetration
+    assert r.contacts >= 2
+    assert len(r.displacement) == len(r.rotation) == 6
+    assert not any(math.isnan(x) for x in r.displacement)
+
+
+def test_open_hand_fails(sim):
+    r = sim.simulate(_sphere_pose(), OPEN_Q)
+    assert not r.success and not r.strict_success
+    assert r.contacts == 0
+
+
+def test_object_outside_the_hand_fails(sim):
+    r = sim.simulate(_sphere_pose((0.2, 0.0, 0.0)), CLOSED_Q)
+    assert not r.success
+    assert r.max_displacement > GOAG_MJ_V1.max_displacement
+    assert math.isnan(r.displacement[-1])  # stopped early
+
+
+def test_same_grasp_same_result(sim, pinch, sphere, cache):
+    first = sim.simulate(_sphere_pose(), CLOSED_Q)
+    sim.simulate(_sphere_pose((0.2, 0.0, 0.0)), OPEN_Q)
+    again = sim.simulate(_sphere_pose(), CLOSED_Q)
+    fresh = GraspSimulator(pinch, sphere, cache_dir=cache).simulate(_sphere_pose(), CLOSED_Q)
+    assert _same(first, again) and _same(first, fresh)
+
+
+def test_mimic_coupling_holds_under_load(sim):
+    sim.reset(_sphere_pose(), CLOSED_Q)
+    mujoco.mj_step(sim.model, sim.data, GOAG_MJ_V1.settle_steps)
+    q = sim.joint_values()
+    assert abs(q["b1"] - q["a1"]) < 5e-3
+    assert abs(q["a1"] - CLOSED_Q[0]) > 0.01  # the sphere pushes back, so the coupling is loaded
+
+
+def test_extra_coupling_holds_in_free_space():
+    hand = UrdfHand(PINCH_URDF, "palm", couplings={"b2": ("a2", 0.5, 0.1)})
+    spec = hand_spec(hand)
+    assert spec.joint_names == ("a1", "a2")
+    sim = GraspSimulator(spec, None)
+    sim.reset(np.eye(4), {"a1": 0.0, "a2": 0.0, "b1": 0.0, "b2": 0.0})
+    for a, joint, _ in sim._actuators:
+        sim.data.ctrl[a] = {"a1": 0.2, "a2": 0.8}[joint]
+    mujoco.mj_step(sim.model, sim.data, 1000)
+    q = sim.joint_values()
+    assert q["a2"] == pytest.approx(0.8, abs=2e-3)
+    assert q["b2"] == pytest.approx(0.1 + 0.5 * q["a2"], abs=2e-3)
+    assert q["b1"] == pytest.approx(q["a1"], abs=2e-3)
+
+
+def test_deep_penetration_fails_the_strict_test(sim):
+    r = sim.simulate(_sphere_pose(), DEEP_Q)
+    assert r.initial_penetration > GOAG_MJ_V1.strict_penetration
+    assert not r.strict_success
+
+
+def test_object_sunk_into_the_palm_is_flagged(sim):
+    r = sim.simulate(_sphere_pose((0.0, 0.0, -0.012)), OPEN_Q)
+    assert r.initial_penetration == pytest.approx(0.010, abs=1e-3)
+    assert not r.strict_success
+
+
+def test_reset_variant_runs(pinch, sphere, cache):
+    p = GOAG_MJ_V1.replace(name="goag-mj-v1-reset", reset_between_directions=True)
+    r = GraspSimulator(pinch, sphere, p, cache_dir=cache).simulate(_sphere_pose(), CLOSED_Q)
+    assert r.success and r.protocol == "goag-mj-v1-reset"
+
+
+def test_bad_inputs_are_refused(sim):
+    with pytest.raises(ValueError, match="entries"):
+        sim.simulate(_sphere_pose(), [0.1, 0.2])
+    with pytest.raises(ValueError, match="4, 4"):
+        sim.simulate(np.eye(3), CLOSED_Q)
+
+
+def test_simulate_grasp_reuses_the_scene(pinch, sphere, cache):
+    from goag.sim import physics
+
+    a = simulate_grasp(pinch, sphere, _sphere_pose(), CLOSED_Q, cache_dir=cache)
+    entries = len(physics._SIMULATORS)
+    b = simulate_grasp(pinch, sphere, _sphere_pose(), CLOSED_Q, cache_dir=cache)
+    assert len(physics._SIMULATORS) == entries and _same(a, b)
+
+
+# Batches ----------------------------------------------------------------------------------
+
+
+def test_simulate_many_in_process_matches_single_runs(sim, pinch, sphere, cache):
+    poses = np.stack([_sphere_pose(), _sphere_pose((0.2, 0.0, 0.0))])
+    qs = np.array([CLOSED_Q, CLOSED_Q])
+    results = simulate_many(pinch, sphere, (poses, qs), workers=1, progress=False, cache_dir=cache)
+    assert [r.success for r in results] == [True, False]
+    assert _same(results[0], sim.simulate(poses[0], qs[0]))
+
+
+@pytest.mark.slow
+def test_simulate_many_pool_matches_in_process(pinch, sphere, cache):
+    grasps = [(_sphere_pose(), CLOSED_Q), (_sphere_pose((0.2, 0.0, 0.0)), CLOSED_Q), (_sphere_pose(), OPEN_Q)]
+    pooled = simulate_many(pinch, [sphere] * 3, grasps, workers=2, progress=False, cache_dir=cache)
+    local = simulate_many(pinch, sphere, grasps, workers=1, progress=False, cache_dir=cache)
+    assert all(_same(a, b) for a, b in zip(pooled, local, strict=True))
+
+
+def test_ray_missing_says_how_to_install(pinch, sphere, monkeypatch):
+    import builtins
+
+    real_import = builtins.__import__
+
+    def no_ray(name, *args, **kwargs):
+        if name == "ray":
+            raise ImportError("No module named 'ray'")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_ray)
+    with pytest.raises(ImportError, match=r"pip install goag\[ray\]"):
+        simulate_many(pinch, sphere, [(_sphere_pose(), CLOSED_Q)], ray_address="auto", progress=False)
+
+
+# Decomposition ----------------------------------------------------------------------------
+
+
+def test_convex_object_is_its_own_part_and_cached(sphere, tmp_path):
+    dec = convex_decomposition(sphere, cache_dir=tmp_path)
+    assert dec.method == "convex" and len(dec) == 1
+    assert (tmp_path / f"{dec.key}.npz").is_file()
+    again = convex_decomposition(sphere, cache_dir=tmp_path)
+    np.testing.assert_array_equal(again.parts[0][0], dec.parts[0][0])
+
+
+def _ring() -> trimesh.Trimesh:
+    return trimesh.creation.annulus(r_min=0.02, r_max=0.035, height=0.03, sections=24)
+
+
+def test_coacd_timeout_falls_back_to_the_hull(tmp_path):
+    ring = _ring()
+    assert not ring.is_convex
+    dec = convex_decomposition(ring, timeout=0.001, cache_dir=tmp_path)
+    assert dec.method == "convex_hull" and len(dec) == 1 and "CoACD" in dec.note
+    spec = object_spec(ring, decomposition=dec)
+    assert spec.mass == pytest.approx(500 * ring.volume)
+
+
+@pytest.mark.slow
+def test_coacd_splits_a_ring(tmp_path):
+    dec = convex_decomposition(_ring(), timeout=60, cache_dir=tmp_path)
+    assert dec.method == "coacd" and 2 <= len(dec) <= GOAG_MJ_V1.coacd_max_parts
