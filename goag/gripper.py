@@ -48,6 +48,9 @@ class GripperConfig:
     """Link whose frame is the palm frame (the networks' canonical frame)."""
     palm_normal: tuple[float, float, float]
     """Unit direction the palm faces (towards the grasped object), in the palm frame."""
+    palm_center: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Point of the palm surface, in the palm frame [m], that sampled palm poses put on the
+    object's dilated hull (the palm frame's origin is often elsewhere, e.g. at the knuckles)."""
     handprint_threshold: float = 0.0
     """Keep handprint points whose normal has a dot product with ``palm_normal`` above this,
     measured at ``reference_pose`` (pads and the inner sides of the fingers)."""
@@ -118,6 +121,10 @@ class GripperConfig:
         n = np.asarray(raw["palm_normal"], dtype=float)
         raw["palm_normal"] = tuple(float(v) for v in n / np.linalg.norm(n))
         raw["ignored_links"] = tuple(raw.get("ignored_links", ()))
+        center = raw.get("palm_center", (0.0, 0.0, 0.0))
+        if not (isinstance(center, list | tuple) and len(center) == 3):
+            raise GripperError(f"{path}: palm_center must be a list of 3 numbers [m], got {center!r}")
+        raw["palm_center"] = tuple(float(v) for v in center)
         raw["couplings"] = couplings
         return GripperConfig(**raw)
 
@@ -701,10 +708,11 @@ class Gripper:
 
     @cached_property
     def geometry_hash(self) -> str:
-        """Hash of everything the learned models depend on: URDF, config and link geometry."""
+        """Hash of everything the workspace and the learned models depend on: the URDF, the link
+        geometry and the config fields that shape the handprint and the workspace."""
         h = hashlib.sha256()
         h.update(self.urdf_path.read_bytes())
-        h.update(repr(sorted(vars(self.config).items())).encode())
+        h.update(repr(sorted((k, v) for k, v in vars(self.config).items() if k in _GEOMETRY_FIELDS)).encode())
         for name in self.link_names:
             mesh = self.link_meshes[name]
             h.update(name.encode())
@@ -720,6 +728,28 @@ class Gripper:
             f"Gripper('{self.name}', {self.num_joints} optimised joints of {len(self.movable_joint_names)}, "
             f"{len(self.link_names)} links, handprint N={len(self.handprint.points)})"
         )
+
+
+_GEOMETRY_FIELDS = frozenset(
+    {
+        "urdf",
+        "palm_link",
+        "palm_normal",
+        "handprint_threshold",
+        "handprint_points",
+        "surface_points",
+        "geometry",
+        "ignored_links",
+        "locked_joints",
+        "couplings",
+        "open_pose",
+        "reference_pose",
+        "workspace_points",
+        "workspace_configs",
+        "seed",
+    }
+)
+"""Config fields that change the handprint, the workspace or the meaning of joint values."""
 
 
 def _parse_urdf(path: Path) -> yourdfpy.URDF:

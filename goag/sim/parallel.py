@@ -76,7 +76,7 @@ def _grasp_parts(grasp: Any) -> tuple[np.ndarray, Any]:
 
 
 def _split_grasps(grasps: Any) -> tuple[list[np.ndarray], list[Any]]:
-    if isinstance(grasps, tuple) and len(grasps) == 2 and np.ndim(grasps[0]) == 3:
+    if isinstance(grasps, tuple) and len(grasps) == 2 and getattr(grasps[0], "ndim", None) == 3:
         poses, qs = _as_numpy(grasps[0]), _as_numpy(grasps[1])
         if len(poses) != len(qs):
             raise ValueError(f"{len(poses)} poses but {len(qs)} joint value rows")

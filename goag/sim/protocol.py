@@ -111,7 +111,8 @@ class PhysicsProtocol:
     stiffest contact time constant is 2 timesteps: at 4 ms contacts stay soft and squeezing
     grasps pass more often (the object sinks into the fingers instead of being pushed out); at
     2 ms with ``contact_solref`` 4 ms the verdicts match a 1 ms run with 2.5 ms contacts on
-    ~95 % of a mixed benchmark set. (The Isaac Gym original steps PhysX at 10 ms, 2 substeps.)"""
+    94 % of a mixed benchmark set (72 grasps, 3 hands), against 76 % at 4 ms. (The Isaac Gym
+    original steps PhysX at 10 ms with 2 substeps.)"""
     integrator: str = "implicitfast"
     """MuJoCo integrator; implicit in joint damping, so the stiff, damped servos stay stable."""
     solver: str = "Newton"

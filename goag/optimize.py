@@ -1,0 +1,675 @@
+"""Joint optimisation (paper, "Grasp Generation", Eq. energy_opti): put the assigned links on the
+predicted contacts without hand–object or self penetration.
+
+    Q* = argmin_Q  λ_d E_dist + λ_p E_pen + λ_s E_spen + λ_j E_j
+
+Each term is a small pure function returning one value per grasp (B,): `contact_distance_energy`,
+`penetration_energy`, `self_penetration_energy`, `joint_limit_energy`. `optimize_grasps` composes
+them into ONE energy summed over all B grasps and runs one optimiser over all of them at once. The
+grasps share no term, so the gradient of the sum with respect to grasp b's parameters is the
+gradient of grasp b's own energy; Adam (and SGD) update every parameter element-wise from its own
+gradient alone, so the batched run equals B separate runs up to floating-point error.
+
+Frames and units: targets, hand points and link poses are in the **palm frame** [m];
+``T_object_palm`` (B, 4, 4) is the palm pose in the object frame; the object's signed distance Φ is
+evaluated in the object frame [m], positive outside. Joint values [rad or m].
+
+Speed. Per step the optimiser needs one forward kinematics (pytorch-kinematics) and three energies.
+Two exact rewritings keep it cheap without changing any value or gradient:
+
+- E_dist is computed in the **link frames**: each target is moved into the frame of its assigned
+  link (a rigid map, so distances are unchanged) and matched against that link's fixed handprint
+  template, so the 2048-point handprint is never posed. The nearest point is searched without
+  autograd (the gradient of a min is the gradient at the argmin).
+- E_pen first evaluates Φ without autograd on every hand point and then re-evaluates, with autograd,
+  only the points that are inside (the others contribute neither value nor gradient).
+
+And one approximation, set by `OptimizeConfig.penetration_samples`: E_pen uses an evenly spread
+subset of the hand points, rescaled to estimate the sum over all of them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Literal, NamedTuple
+
+import numpy as np
+import torch
+from jaxtyping import Bool, Float, Int
+from torch import Tensor
+
+from .errors import GoagError
+from .gripper import Gripper, Handprint
+from .objects import GraspObject
+
+__all__ = [
+    "Energies",
+    "OptimizationResult",
+    "OptimizeConfig",
+    "contact_distance_energy",
+    "joint_limit_energy",
+    "link_box_centres",
+    "optimize_grasps",
+    "penetration_energy",
+    "self_penetration_energy",
+]
+
+_SEARCH_CHUNK = 1 << 20
+"""Largest number of target–point pairs held at once by a nearest-point search."""
+
+
+class Energies(NamedTuple):
+    """The energy of each grasp and its four terms, each (B,); the terms are unweighted."""
+
+    total: Tensor
+    """λ_d E_dist + λ_p E_pen + λ_s E_spen + λ_j E_j."""
+    dist: Tensor
+    """E_dist, contact distance [m²]."""
+    pen: Tensor
+    """E_pen, hand–object penetration [m]."""
+    spen: Tensor
+    """E_spen, self-penetration [m²]."""
+    joints: Tensor
+    """E_j, joint-limit violation [rad or m]."""
+
+
+# Energies ---------------------------------------------------------------------------------------
+
+
+def contact_distance_energy(
+    targets: Float[Tensor, "B K 3"],
+    target_links: Int[Tensor, "B K"],
+    valid: Bool[Tensor, "B K"],
+    hand_points: Float[Tensor, "B N 3"],
+    hand_links: Int[Tensor, " N"],
+) -> Float[Tensor, " B"]:
+    """Contact distance E_dist [m²] per grasp (palm frame):
+
+        E_dist = Σ_{p valid} min_{h ∈ H_l(p)} ‖p − h‖²
+
+    with ``H_l`` the hand points whose link label (``hand_links``) is l(p) = ``target_links``. A target
+    whose link has no hand point contributes nothing. The nearest point is found without autograd,
+    one link at a time and in chunks (never B×K×N pairs at once); the gradient flows through the
+    selected points (and the targets), which is the gradient of the min.
+    """
+    nearest, found = _nearest_on_links(targets, target_links, valid, hand_points, hand_links)
+    h = hand_points.gather(1, nearest[..., None].expand(-1, -1, 3))
+    squared = ((targets - h) ** 2).sum(-1)
+    return torch.where(found, squared, torch.zeros_like(squared)).sum(1)
+
+
+def penetration_energy(
+    obj: GraspObject,
+    T_object_palm: Float[Tensor, "B 4 4"],
+    hand_points: Float[Tensor, "B N 3"],
+) -> Float[Tensor, " B"]:
+    """Hand–object penetration E_pen [m] per grasp:
+
+        E_pen = Σ_h max(0, −Φ(T_object_palm h))
+
+    with ``hand_points`` h in the palm frame and Φ the object's signed distance (object frame,
+    positive outside). The paper sums over the handprint H(Q); the optimiser passes the whole-surface
+    samples by default (`OptimizeConfig.penetration_points`). Φ is first evaluated without autograd
+    and then, with autograd, only where it is negative: same value and gradient, cheaper.
+    """
+    R, t = T_object_palm[:, :3, :3], T_object_palm[:, :3, 3]
+    x = hand_points @ R.transpose(1, 2) + t[:, None]
+    with torch.no_grad():
+        inside = obj.signed_distance(x) < 0
+    b, n = inside.nonzero(as_tuple=True)
+    depth = torch.relu(-obj.signed_distance(x[b, n]))
+    return x.new_zeros(x.shape[0]).index_add(0, b, depth)
+
+
+def self_penetration_energy(
+    link_poses: Float[Tensor, "B L 4 4"],
+    centres: Float[Tensor, "L 3"],
+    pairs: Sequence[tuple[int, int]] | Int[Tensor, "P 2"],
+    margin: float,
+) -> Float[Tensor, " B"]:
+    """Self-penetration E_spen [m²] per grasp:
+
+        E_spen = Σ_{(i,j) ∈ pairs} max(0, ε − ‖k_i − k_j‖)²
+
+    with k_i = T_palm_link_i c_i the centre of link i's bounding box (``centres``, link frames [m])
+    in the palm frame and ε = ``margin`` [m]. ``pairs`` are the disjoint link pairs
+    (`Gripper.collision_pairs`).
+    """
+    pair = torch.as_tensor(pairs, dtype=torch.long, device=link_poses.device).reshape(-1, 2)
+    if pair.shape[0] == 0:
+        return link_poses.new_zeros(link_poses.shape[0])
+    k = (link_poses[..., :3, :3] @ centres[..., None]).squeeze(-1) + link_poses[..., :3, 3]
+    distance = torch.linalg.vector_norm(k[:, pair[:, 0]] - k[:, pair[:, 1]], dim=-1)
+    return torch.relu(margin - distance).square().sum(1)
+
+
+def joint_limit_energy(
+    q: Float[Tensor, "B D"], lower: Float[Tensor, " D"], upper: Float[Tensor, " D"]
+) -> Float[Tensor, " B"]:
+    """Joint-limit violation E_j [rad or m] per grasp:
+
+    E_j = ‖max(0, Q − Q_max)‖ + ‖max(0, Q_min − Q)‖   (Euclidean norms over the D joints)
+    """
+    above = torch.linalg.vector_norm(torch.relu(q - upper), dim=-1)
+    below = torch.linalg.vector_norm(torch.relu(lower - q), dim=-1)
+    return above + below
+
+
+def link_box_centres(gripper: Gripper) -> Float[Tensor, "L 3"]:
+    """Centre of each link's axis-aligned bounding box, in its link frame [m] (k_i of E_spen)."""
+    centres = np.stack([gripper.link_meshes[name].bounds.mean(axis=0) for name in gripper.link_names])
+    return torch.tensor(centres, dtype=torch.float32, device=gripper.device)
+
+
+# Configuration and result -----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class OptimizeConfig:
+    """Settings of `optimize_grasps`; the defaults are those of the paper and its public release."""
+
+    lr: float = 0.02
+    """Learning rate of the joint values [rad or m per step, for Adam]."""
+    iterations: int = 150
+    """Optimiser steps."""
+    weight_dist: float = 1.0
+    """λ_d, weight of the contact distance E_dist."""
+    weight_pen: float = 50.0
+    """λ_p, weight of the hand–object penetration E_pen."""
+    weight_spen: float = 0.1
+    """λ_s, weight of the self-penetration E_spen."""
+    weight_joints: float = 1.0
+    """λ_j, weight of the joint-limit violation E_j."""
+    optimizer: Literal["adam", "sgd"] = "adam"
+    """``adam`` (the release's choice) or plain ``sgd``. The start is always the open hand
+    (`Gripper.open_q`) unless ``optimize_grasps`` is given ``q_init``."""
+    refine_pose: bool = False
+    """Also optimise a small palm-pose delta per grasp (a translation and an axis-angle rotation,
+    applied in the palm frame: T_object_palm ← T_object_palm · Δ). The release keeps the pose fixed."""
+    pose_lr: float = 0.002
+    """Learning rate of the palm-pose delta [m and rad per step, for Adam]."""
+    penetration_points: Literal["surface", "handprint"] = "surface"
+    """Hand points of E_pen. ``surface`` (default): samples over the whole link surfaces, because
+    the backs and sides of the fingers (and the palm's edges) can sink into the object too, and the
+    handprint, which only covers the grasping side, cannot see that. ``handprint``: the handprint
+    H(Q), as the paper writes E_pen."""
+    penetration_samples: int | None = 1024
+    """Evenly spread subset of those points used for E_pen during the optimisation (rescaled by
+    N / n to estimate the sum over all N); ``None`` uses all. The final ``max_penetration`` always
+    checks the whole surface."""
+    self_penetration_margin: float | None = None
+    """ε of E_spen [m]; ``None`` takes the gripper's ``self_penetration_margin`` (the release's
+    per-hand values; the paper states 0.025 m)."""
+    clamp_to_limits: bool = True
+    """Project the joint values into their limits after every step (and the start before the first),
+    so the result never leaves them; E_j is then always 0 and matters only with ``False``."""
+    keep_best: bool = True
+    """Return each grasp's lowest-total-energy iterate (``True``) rather than the last one. Adam at
+    this learning rate does not settle on a minimum: the last iterate can sit on the wrong side of a
+    penetration jump, and the best one costs nothing to keep."""
+    record_history: bool = False
+    """Keep the energies of every iterate in ``OptimizationResult.history``."""
+
+    def __post_init__(self) -> None:
+        problems = []
+        if not self.lr > 0 or not self.pose_lr > 0:
+            problems.append(f"lr and pose_lr must be > 0, got {self.lr} and {self.pose_lr}")
+        if self.iterations < 0:
+            problems.append(f"iterations must be >= 0, got {self.iterations}")
+        weights = (self.weight_dist, self.weight_pen, self.weight_spen, self.weight_joints)
+        if any(not w >= 0 for w in weights):
+            problems.append(f"weights must be >= 0, got {weights}")
+        if self.optimizer not in ("adam", "sgd"):
+            problems.append(f"optimizer must be 'adam' or 'sgd', got {self.optimizer!r}")
+        if self.penetration_points not in ("surface", "handprint"):
+            problems.append(
+                f"penetration_points must be 'surface' or 'handprint', got {self.penetration_points!r}"
+            )
+        if self.penetration_samples is not None and self.penetration_samples < 1:
+            problems.append(f"penetration_samples must be >= 1 or None, got {self.penetration_samples}")
+        if self.self_penetration_margin is not None and not self.self_penetration_margin >= 0:
+            problems.append(f"self_penetration_margin must be >= 0, got {self.self_penetration_margin}")
+        if problems:
+            raise GoagError("OptimizeConfig: " + "; ".join(problems))
+
+
+@dataclass(frozen=True)
+class OptimizationResult:
+    """Optimised grasps; every tensor is detached, on the gripper's device."""
+
+    q: Float[Tensor, "B D"]
+    """Joint values, within the limits when ``clamp_to_limits``."""
+    T_object_palm: Float[Tensor, "B 4 4"]
+    """Palm poses in the object frame (the input ones unless ``refine_pose``)."""
+    energies: Energies
+    """Energies of the returned iterate, as optimised (E_pen on the ``penetration_samples``)."""
+    max_penetration: Float[Tensor, " B"]
+    """Deepest penetration of the whole hand surface into the object, max_h max(0, −Φ(h)) [m]."""
+    contact_distance: Float[Tensor, " B"]
+    """Mean distance from each valid target to the nearest handprint point of its link [m]; NaN
+    where a grasp has no such target."""
+    best_step: Int[Tensor, " B"]
+    """Iterate returned per grasp: 0 is the start, ``iterations`` the last."""
+    history: list[Energies] = field(default_factory=list)
+    """Energies of iterates 0 … ``iterations`` when ``record_history``, else empty."""
+
+
+# The optimiser ----------------------------------------------------------------------------------
+
+
+def optimize_grasps(
+    gripper: Gripper,
+    obj: GraspObject,
+    T_object_palm: Float[Tensor, "B 4 4"] | np.ndarray,
+    targets: Float[Tensor, "B K 3"] | np.ndarray,
+    target_links: Int[Tensor, "B K"] | np.ndarray,
+    target_valid: Bool[Tensor, "B K"] | np.ndarray,
+    cfg: OptimizeConfig = OptimizeConfig(),
+    q_init: Float[Tensor, "B D"] | np.ndarray | None = None,
+    callback: Callable[[int, Tensor, Energies], None] | None = None,
+) -> OptimizationResult:
+    """Optimise the joint values of B grasps at once (vectorised over B).
+
+    Args:
+        gripper: the hand.
+        obj: the object, in its own frame (a point cloud is best given a grid first,
+            `GraspObject.with_sdf_grid`, since its exact SDF is a nearest-neighbour search).
+        T_object_palm: (B, 4, 4) palm poses in the object frame, or one (4, 4) for all.
+        targets: (B, K) contact targets in the palm frame [m].
+        target_links: (B, K) link label of each target (index into ``gripper.link_names``).
+        target_valid: (B, K) which targets count (padding is False).
+        cfg: the optimiser settings.
+        q_init: start (B, D) or (D,); default the open hand ``gripper.open_q``.
+        callback: called as ``callback(step, q, energies)`` for every iterate, step = 0 (the start)
+            … ``cfg.iterations``, with detached copies of q (B, D) and its energies.
+
+    Returns:
+        The best (or last, ``cfg.keep_best``) iterate per grasp with its energies and diagnostics.
+    """
+    problem = _Problem(gripper, obj, T_object_palm, targets, target_links, target_valid, cfg)
+    B, D = problem.batch, gripper.num_joints
+    if q_init is None:
+        q0 = gripper.open_q.expand(B, D)
+    else:
+        q0 = gripper.check_q(q_init)
+        q0 = q0.expand(B, D) if q0.shape[0] == 1 else q0
+        if q0.shape[0] != B:
+            raise GoagError(f"q_init must have shape ({B}, {D}) or ({D},), got {tuple(q0.shape)}")
+    if cfg.clamp_to_limits:
+        q0 = gripper.clamp_q(q0)
+    q = q0.detach().clone().requires_grad_(True)
+    groups: list[dict] = [{"params": [q], "lr": cfg.lr}]
+    pose: Tensor | None = None
+    if cfg.refine_pose:
+        pose = torch.zeros(B, 6, device=gripper.device, requires_grad=True)
+        groups.append({"params": [pose], "lr": cfg.pose_lr})
+    optimizer = torch.optim.Adam(groups) if cfg.optimizer == "adam" else torch.optim.SGD(groups)
+
+    best_total = torch.full((B,), math.inf, device=gripper.device)
+    best_q = q0.detach().clone()
+    best_pose = torch.zeros(B, 6, device=gripper.device)
+    best_terms = [torch.zeros(B, device=gripper.device) for _ in Energies._fields]
+    best_step = torch.zeros(B, dtype=torch.long, device=gripper.device)
+    history: list[Energies] = []
+    search: _Search | None = None
+    for step in range(cfg.iterations + 1):
+        last = step == cfg.iterations
+        with torch.set_grad_enabled(not last):
+            energies, search = problem.energies(q, pose, search)
+        seen = Energies(*(e.detach() for e in energies))
+        with torch.no_grad():
+            better = (
+                (seen.total < best_total) if cfg.keep_best else torch.ones_like(best_step, dtype=torch.bool)
+            )
+            best_total = torch.where(better, seen.total, best_total)
+            best_q = torch.where(better[:, None], q.detach(), best_q)
+            if pose is not None:
+                best_pose = torch.where(better[:, None], pose.detach(), best_pose)
+            best_terms = [torch.where(better, e, b) for e, b in zip(seen, best_terms, strict=True)]
+            best_step = torch.where(better, torch.full_like(best_step, step), best_step)
+        if cfg.record_history:
+            history.append(seen)
+        if callback is not None:
+            callback(step, q.detach().clone(), seen)
+        if last:
+            break
+        optimizer.zero_grad(set_to_none=True)
+        if energies.total.requires_grad:
+            energies.total.sum().backward()
+        optimizer.step()
+        if cfg.clamp_to_limits:
+            with torch.no_grad():
+                q.copy_(gripper.clamp_q(q))
+
+    with torch.no_grad():
+        delta = _pose_delta(best_pose)
+        T_final = problem.T_object_palm @ delta
+        poses = delta[:, None] @ gripper.link_poses(best_q)
+        max_penetration = problem.max_penetration(poses, T_final)
+        contact_distance = problem.contact_distance(poses)
+    return OptimizationResult(
+        q=best_q,
+        T_object_palm=T_final,
+        energies=Energies(*best_terms),
+        max_penetration=max_penetration,
+        contact_distance=contact_distance,
+        best_step=best_step,
+        history=history,
+    )
+
+
+class _Problem:
+    """The energy of one `optimize_grasps` call, with every index tensor built once.
+
+    ``energies(q, pose, search)`` is a pure function of the joint values and the palm-pose delta
+    (``search`` only saves work, see `_LinkFrameTargets`).
+    """
+
+    def __init__(
+        self,
+        gripper: Gripper,
+        obj: GraspObject,
+        T_object_palm: Tensor | np.ndarray,
+        targets: Tensor | np.ndarray,
+        target_links: Tensor | np.ndarray,
+        target_valid: Tensor | np.ndarray,
+        cfg: OptimizeConfig,
+    ):
+        dev = gripper.device
+        targets = torch.as_tensor(targets, dtype=torch.float32, device=dev)
+        target_links = torch.as_tensor(target_links, device=dev)
+        target_valid = torch.as_tensor(target_valid, device=dev)
+        if targets.ndim != 3 or targets.shape[-1] != 3:
+            raise GoagError(f"targets must have shape (B, K, 3), got {tuple(targets.shape)}")
+        B, K = targets.shape[:2]
+        if target_links.shape != (B, K) or target_links.dtype.is_floating_point:
+            raise GoagError(
+                f"target_links must be integer labels of shape ({B}, {K}), got {tuple(target_links.shape)} "
+                f"{target_links.dtype}"
+            )
+        if target_valid.shape != (B, K) or target_valid.dtype != torch.bool:
+            raise GoagError(
+                f"target_valid must be a bool mask of shape ({B}, {K}), got {tuple(target_valid.shape)} "
+                f"{target_valid.dtype}"
+            )
+        if not torch.isfinite(targets[target_valid]).all():
+            raise GoagError("valid targets contain NaN or inf")
+        target_links = target_links.long()
+        L = len(gripper.link_names)
+        bad = target_valid & ((target_links < 0) | (target_links >= L))
+        if bad.any():
+            raise GoagError(
+                f"target_links of valid targets must lie in [0, {L}) (links of {gripper.name}); "
+                f"got {sorted(set(target_links[bad].tolist()))}"
+            )
+        T = torch.as_tensor(T_object_palm, dtype=torch.float32, device=dev)
+        if T.shape == (4, 4):
+            T = T.expand(B, 4, 4)
+        if T.shape != (B, 4, 4) or not torch.isfinite(T).all():
+            raise GoagError(
+                f"T_object_palm must be finite, of shape ({B}, 4, 4) or (4, 4), got {tuple(T.shape)}"
+            )
+
+        self.gripper, self.obj, self.cfg = gripper, obj, cfg
+        self.batch, self.num_links = B, L
+        self.T_object_palm = T.contiguous()
+        self.centres = link_box_centres(gripper)
+        self.pairs = torch.as_tensor(gripper.collision_pairs, dtype=torch.long, device=dev).reshape(-1, 2)
+        self.margin = (
+            gripper.config.self_penetration_margin
+            if cfg.self_penetration_margin is None
+            else cfg.self_penetration_margin
+        )
+        self.targets = _LinkFrameTargets(targets, target_links, target_valid, gripper.handprint, L)
+        template = gripper.surface if cfg.penetration_points == "surface" else gripper.handprint
+        self.penetration = _PosedTemplate(template, L, cfg.penetration_samples)
+        self.surface = _PosedTemplate(gripper.surface, L, None)
+        self.inside = _InsideCandidates(obj, dev)
+
+    def energies(self, q: Tensor, pose: Tensor | None, search: _Search | None) -> tuple[Energies, _Search]:
+        cfg = self.cfg
+        poses = self.gripper.link_poses(q)
+        if pose is not None:
+            poses = _pose_delta(pose)[:, None] @ poses
+        dist, search = self.targets.squared_distances(poses, search)
+        pen = self.penetration.penetration(self.obj, self.inside, self.T_object_palm[:, None] @ poses)
+        spen = self_penetration_energy(poses, self.centres, self.pairs, self.margin)
+        joints = joint_limit_energy(q, self.gripper.lower, self.gripper.upper)
+        total = (
+            cfg.weight_dist * dist
+            + cfg.weight_pen * pen
+            + cfg.weight_spen * spen
+            + cfg.weight_joints * joints
+        )
+        return Energies(total, dist, pen, spen, joints), search
+
+    def max_penetration(self, poses: Tensor, T_object_palm: Tensor) -> Tensor:
+        x = self.surface.posed(T_object_palm[:, None] @ poses)
+        return torch.relu(-self.obj.signed_distance(x)).amax(dim=1)
+
+    def contact_distance(self, poses: Tensor) -> Tensor:
+        return self.targets.mean_distance(poses)
+
+
+class _Search(NamedTuple):
+    """State of the nearest-point search carried from one iterate to the next.
+
+    It only saves work: with it or without, the chosen points are the nearest ones.
+    """
+
+    candidates: Tensor
+    """(T, m) template indices of each target's m nearest points at its last full search."""
+    slack: Tensor
+    """(T,) distance to the (m+1)-th nearest point at that search, minus the distance moved since."""
+    position: Tensor
+    """(T, 3) link-frame position of each target at the previous iterate."""
+
+
+class _LinkFrameTargets:
+    """Targets grouped by their link once, for E_dist computed in the link frames.
+
+    For a target p assigned to link l with pose T_palm_link = [R | t], ‖p − h‖ = ‖Rᵀ(p − t) − h_l‖
+    where h_l is the handprint point in the link frame: only the targets are moved, and the search
+    runs against each link's fixed template.
+
+    The search is incremental and exact: a full search keeps each target's m nearest points and the
+    distance d_{m+1} to the next one. After the target has moved by δ in total, every other point is
+    at least d_{m+1} − δ away (triangle inequality), so while the best of the m candidates is closer
+    than that, it is the nearest point; otherwise that target is searched again.
+    """
+
+    candidates = 16
+    """m, the points kept per target between full searches."""
+    tolerance = 1e-4
+    """Taken off d_{m+1} [m]: covers the rounding of the matrix-product distances of a search."""
+
+    def __init__(self, targets: Tensor, links: Tensor, valid: Tensor, handprint: Handprint, num_links: int):
+        B = targets.shape[0]
+        has_points = torch.bincount(handprint.link_index, minlength=num_links) > 0
+        kept = valid & has_points[links.clamp(0, num_links - 1)]
+        b, k = kept.nonzero(as_tuple=True)
+        self.batch_size = B
+        self.batch = b
+        self.points = targets[b, k]
+        self.flat_link = b * num_links + links[b, k]
+        self.count = torch.bincount(b, minlength=B)
+        self.template = handprint.points
+        target_link = links[b, k]
+        self.groups: list[tuple[Tensor, Tensor]] = []
+        """Per link with targets: a mask over the targets and the link's template indices."""
+        for link in torch.unique(target_link).tolist():
+            self.groups.append(
+                (target_link == link, (handprint.link_index == link).nonzero(as_tuple=True)[0])
+            )
+
+    def residuals(self, poses: Tensor, search: _Search | None = None) -> tuple[Tensor, _Search]:
+        """(T, 3) offset of each target from its nearest template point, in its link frame, from
+        link poses T_palm_link (B, L, 4, 4); and the search state for the next call."""
+        pose = poses.reshape(-1, 4, 4)[self.flat_link]
+        local = ((self.points - pose[:, :3, 3])[:, None, :] @ pose[:, :3, :3]).squeeze(1)
+        with torch.no_grad():
+            position = local.detach()
+            m = self.candidates
+            if search is None:
+                candidates = torch.zeros(len(position), m, dtype=torch.long, device=position.device)
+                slack = torch.full((len(position),), -math.inf, device=position.device)
+            else:
+                candidates = search.candidates.clone()
+                slack = search.slack - torch.linalg.vector_norm(position - search.position, dim=-1)
+            distance = torch.linalg.vector_norm(position[:, None] - self.template[candidates], dim=-1)
+            redo = distance.min(dim=1).values > slack
+            if redo.any():
+                for in_group, columns in self.groups:
+                    rows = (redo & in_group).nonzero(as_tuple=True)[0]
+                    if len(rows) == 0:
+                        continue
+                    keep = min(m + 1, len(columns))
+                    step = max(1, _SEARCH_CHUNK // len(columns))
+                    for chunk in rows.split(step):
+                        near = torch.cdist(position[chunk], self.template[columns]).topk(keep, largest=False)
+                        chosen = columns[near.indices]
+                        if keep <= m:
+                            chosen = torch.cat([chosen, chosen[:, :1].expand(-1, m + 1 - keep)], dim=1)
+                            slack[chunk] = math.inf
+                        else:
+                            slack[chunk] = near.values[:, m] - self.tolerance
+                        candidates[chunk] = chosen[:, :m]
+                distance[redo] = torch.linalg.vector_norm(
+                    position[redo, None] - self.template[candidates[redo]], dim=-1
+                )
+            nearest = candidates.gather(1, distance.argmin(dim=1, keepdim=True)).squeeze(1)
+        return local - self.template[nearest], _Search(candidates, slack, position)
+
+    def squared_distances(self, poses: Tensor, search: _Search | None = None) -> tuple[Tensor, _Search]:
+        """E_dist (B,) from link poses T_palm_link (B, L, 4, 4), and the next search state."""
+        residuals, search = self.residuals(poses, search)
+        squared = residuals.square().sum(-1)
+        return poses.new_zeros(self.batch_size).index_add(0, self.batch, squared), search
+
+    def mean_distance(self, poses: Tensor) -> Tensor:
+        """Mean target-to-nearest-point distance (B,) [m]; NaN for grasps without targets."""
+        distance = torch.linalg.vector_norm(self.residuals(poses)[0], dim=-1)
+        total = poses.new_zeros(self.batch_size).index_add(0, self.batch, distance)
+        return torch.where(self.count > 0, total / self.count.clamp(min=1), torch.full_like(total, math.nan))
+
+
+class _PosedTemplate:
+    """Hand points on their links (an optional even subset), posed in one matrix product.
+
+    The posing is one (B, 3, 4L) × (4L, n) product against a sparse-by-construction matrix holding
+    each point's homogeneous coordinates in its link's four rows: much faster on the CPU than
+    gathering a pose per point.
+    """
+
+    def __init__(self, template: Handprint, num_links: int, samples: int | None):
+        N = len(template.points)
+        n = N if samples is None else min(samples, N)
+        keep = torch.linspace(0, N - 1, n, device=template.points.device).round().long()
+        self.points = template.points[keep]
+        self.links = template.link_index[keep]
+        self.scale = N / n
+        self.num_links = num_links
+        homogeneous = torch.cat([self.points, torch.ones_like(self.points[:, :1])], dim=1)
+        matrix = torch.zeros(num_links, 4, n, device=self.points.device)
+        matrix[self.links, :, torch.arange(n, device=self.points.device)] = homogeneous
+        self.matrix = matrix.reshape(num_links * 4, n)
+
+    def posed(self, poses: Tensor) -> Tensor:
+        """(B, n, 3) points under link poses (B, L, 4, 4)."""
+        B = poses.shape[0]
+        rows = poses[:, :, :3, :].permute(0, 2, 1, 3).reshape(B, 3, self.num_links * 4)
+        return (rows @ self.matrix).transpose(1, 2)
+
+    def penetration(self, obj: GraspObject, inside: _InsideCandidates, T_object_link: Tensor) -> Tensor:
+        """E_pen (B,) from link poses in the object frame (B, L, 4, 4), scaled by N / n."""
+        with torch.no_grad():
+            if inside.grid_from_object is None:
+                maybe = torch.ones(
+                    T_object_link.shape[0], len(self.points), dtype=torch.bool, device=self.points.device
+                )
+            else:
+                maybe = inside(self.posed(inside.grid_from_object @ T_object_link))
+            b, j = maybe.nonzero(as_tuple=True)
+        pose = T_object_link.reshape(-1, 4, 4)[b * self.num_links + self.links[j]]
+        x = (pose[:, :3, :3] @ self.points[j][:, :, None]).squeeze(-1) + pose[:, :3, 3]
+        depth = torch.relu(-obj.signed_distance(x))
+        return self.scale * T_object_link.new_zeros(T_object_link.shape[0]).index_add(0, b, depth)
+
+
+class _InsideCandidates:
+    """A cheap, conservative test for points that may lie inside an object (Φ < 0).
+
+    On a grid SDF the trilinear value at x is a convex combination of the corners of x's cell, and
+    each corner is at most one step per axis from the node nearest x, so
+    Φ(x) ≥ v(nearest node) − (Δ_x + Δ_y + Δ_z) with Δ_a the grid's largest difference between
+    neighbours along axis a (outside the grid Φ only grows). Points where ``v ≥ Δ_x + Δ_y + Δ_z``
+    are certainly outside: one gather per point instead of eight and the interpolation. Without a
+    grid (point clouds) there is no test (``grid_from_object`` is None).
+    """
+
+    def __init__(self, obj: GraspObject, device: torch.device):
+        grid = obj.sdf_grid
+        self.grid_from_object: Tensor | None = None
+        """(4, 4) affine map from the object frame to continuous node indices."""
+        if grid is None:
+            return
+        values = grid.values.astype(np.float64)
+        self.bound = float(sum(np.abs(np.diff(values, axis=a)).max(initial=0.0) for a in range(3)))
+        index_from_grid = np.diag([*(1.0 / grid.spacing), 1.0])
+        index_from_grid[:3, 3] = -grid.origin / grid.spacing
+        as_tensor = lambda a: torch.as_tensor(np.ascontiguousarray(a), dtype=torch.float32).to(device)  # noqa: E731
+        self.grid_from_object = as_tensor(index_from_grid @ grid.T_grid_object)
+        self.values = as_tensor(grid.values).reshape(-1)
+        X, Y, Z = grid.values.shape
+        self.upper = as_tensor([X - 1, Y - 1, Z - 1])
+        self.strides = as_tensor([Y * Z, Z, 1])
+
+    def __call__(self, u: Tensor) -> Tensor:
+        """(..., 3) continuous node indices → (...) bool, False only where Φ ≥ 0 for sure."""
+        node = torch.round(torch.clamp(u, min=torch.zeros_like(self.upper), max=self.upper))
+        return self.values[(node @ self.strides).long()] < self.bound
+
+
+def _nearest_on_links(
+    targets: Tensor, target_links: Tensor, valid: Tensor, hand_points: Tensor, hand_links: Tensor
+) -> tuple[Tensor, Tensor]:
+    """Index (B, K) into N of the nearest hand point on each target's link, and whether one exists."""
+    B, K = target_links.shape
+    nearest = torch.zeros(B, K, dtype=torch.long, device=targets.device)
+    found = torch.zeros(B, K, dtype=torch.bool, device=targets.device)
+    with torch.no_grad():
+        for link in torch.unique(hand_links).tolist():
+            columns = (hand_links == link).nonzero(as_tuple=True)[0]
+            b, k = (valid & (target_links == link)).nonzero(as_tuple=True)
+            if len(b) == 0:
+                continue
+            on_link = hand_points[:, columns]
+            step = max(1, _SEARCH_CHUNK // len(columns))
+            for chunk in torch.arange(len(b), device=targets.device).split(step):
+                bc, kc = b[chunk], k[chunk]
+                squared = ((on_link[bc] - targets[bc, kc][:, None]) ** 2).sum(-1)
+                nearest[bc, kc] = columns[squared.argmin(dim=1)]
+            found[b, k] = True
+    return nearest, found
+
+
+def _pose_delta(pose: Tensor) -> Tensor:
+    """(B, 6) translation [m] and axis-angle rotation [rad] → (B, 4, 4) rigid transform."""
+    w, t = pose[:, 3:], pose[:, :3]
+    theta2 = (w * w).sum(-1)[:, None, None]
+    theta = torch.sqrt(theta2.clamp(min=1e-12))
+    small = theta2 < 1e-8
+    # Taylor expansions near zero keep the value and the gradient finite at the identity.
+    a = torch.where(small, 1 - theta2 / 6, torch.sin(theta) / theta)
+    b = torch.where(small, 0.5 - theta2 / 24, (1 - torch.cos(theta)) / theta2.clamp(min=1e-12))
+    zero = torch.zeros_like(w[:, 0])
+    skew = torch.stack(
+        [zero, -w[:, 2], w[:, 1], w[:, 2], zero, -w[:, 0], -w[:, 1], w[:, 0], zero], dim=-1
+    ).reshape(-1, 3, 3)
+    eye = torch.eye(3, dtype=pose.dtype, device=pose.device)
+    rotation = eye + a * skew + b * (skew @ skew)
+    top = torch.cat([rotation, t[:, :, None]], dim=2)
+    bottom = torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=pose.dtype, device=pose.device).expand(len(pose), 1, 4)
+    return torch.cat([top, bottom], dim=1)

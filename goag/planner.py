@@ -1,0 +1,440 @@
+"""GOAG inference: from an unseen object to optimised, force-closure-checked grasps.
+
+Stages (each callable on its own; :meth:`GraspPlanner.plan` runs them all):
+
+1. palm poses ``T_object_palm`` (B, 4, 4): sampled on the object's dilated convex hull, or imposed;
+2. :meth:`~GraspPlanner.encode`: the object's aligned distance field F_O on the basis points W,
+   object normals negated (see :mod:`goag.fields`);
+3. :meth:`~GraspPlanner.predict_contacts`: z ~ N(0, I), the CVAE decoder gives ĉ (B, M);
+4. :meth:`~GraspPlanner.select_contacts`: basis points with ĉ > τ (or the top k);
+5. :meth:`~GraspPlanner.map_links`: the links mapper labels each selected point with a link;
+6. :meth:`~GraspPlanner.check_force_closure`: one barycentre per link projected on the object,
+   friction cones, origin strictly inside the wrench hull; grasps that fail get a new z (up to
+   ``max_tries``) and the ones that never pass are reported;
+7. :meth:`~GraspPlanner.optimize`: batched joint optimisation of all grasps at once.
+
+Distance field speed-up: ``field_method="grid"`` (default) precomputes the object's field once in
+its own frame and reads it at the basis points for any pose (:mod:`goag.object_field`);
+``"exact"`` computes the minimum over every object point for every pose (M × P per pose).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Literal, NamedTuple
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from .checkpoint import load_cvae, load_links_mapper
+from .errors import GoagError
+from .fields import FieldConfig, distance_field
+from .force_closure import FrictionConfig, is_force_closure, link_barycentres
+from .grasps import Grasps
+from .gripper import GRIPPERS_ROOT, Gripper
+from .models.cvae import CVAE
+from .models.links_mapper import LinksMapper, select_contact_points
+from .object_field import ObjectField, ObjectFieldConfig
+from .objects import GraspObject, load_object
+from .optimize import OptimizationResult, OptimizeConfig, optimize_grasps
+from .palm_poses import sample_palm_poses, validate_palm_poses
+from .recipe import basis_meta, default_weights
+from .taxonomy import Taxonomy
+from .workspace import Workspace
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Inference settings (defaults: the paper's, where the release differs see DESIGN.md)."""
+
+    tau: float = 0.8
+    """Contact threshold τ on ĉ."""
+    selection: Literal["threshold", "top_k"] = "threshold"
+    """``threshold`` keeps ĉ > τ (the paper); ``top_k`` keeps the ``top_k`` best (the release)."""
+    top_k: int = 100
+    """Points kept by ``top_k`` selection, and the fallback when fewer than ``min_contacts`` pass τ."""
+    min_contacts: int = 8
+    """Fewest selected points; below it the top ``top_k`` are used instead."""
+    max_contacts: int = 256
+    """Most selected points per grasp (a random subset beyond it), the links mapper's input size."""
+    friction: FrictionConfig = field(default_factory=FrictionConfig)
+    """Friction model of the force-closure check (μ = 0.3, 8 cone edges)."""
+    force_closure: bool = True
+    """Run the force-closure check with resampling (off: the paper's ablation "w/o FC")."""
+    max_tries: int = 20
+    """Latent samples tried per grasp before giving up on force closure."""
+    min_points_per_link: int = 3
+    """Selected points a link needs before it counts as a contact in the force-closure check."""
+    optimizer: OptimizeConfig = field(default_factory=OptimizeConfig)
+    """Joint optimisation settings."""
+    hull_dilation: float = 1.1
+    """Scale of the convex hull on which palm poses are sampled."""
+    field_method: Literal["grid", "exact"] = "grid"
+    """How the object's distance field is computed (see the module docstring)."""
+    object_field: ObjectFieldConfig = field(default_factory=ObjectFieldConfig)
+    """Grids of the precomputed object field (``field_method="grid"``)."""
+    fields: FieldConfig = field(default_factory=FieldConfig)
+    """Aligned-distance formulas; must match those the CVAE was trained with."""
+    contact_source: Literal["cvae", "random"] = "cvae"
+    """``random`` replaces ĉ by noise (a baseline measuring what the learned prior adds)."""
+
+
+class ObjectEncoding(NamedTuple):
+    """The object seen from each palm pose."""
+
+    field: Tensor
+    """(B, M) aligned distance field F_O on the basis points."""
+    T_object_palm: Tensor
+    """(B, 4, 4) palm poses in the object frame."""
+
+
+class ContactPrediction(NamedTuple):
+    contact: Tensor
+    """(B, M) predicted contact field ĉ in [0, 1]."""
+    z: Tensor
+    """(B, ψ) latent samples that produced it."""
+
+
+class ContactSelection(NamedTuple):
+    points: Tensor
+    """(B, K, 3) selected basis points, palm frame [m]."""
+    index: Tensor
+    """(B, K) their indices in W."""
+    valid: Tensor
+    """(B, K) bool; padding slots are False."""
+    values: Tensor
+    """(B, K) their ĉ."""
+
+
+class ForceClosureCheck(NamedTuple):
+    passed: Tensor
+    """(B,) bool."""
+    margin: Tensor
+    """(B,) wrench-space margin (> 0 inside)."""
+    num_links: Tensor
+    """(B,) links in contact (barycentres)."""
+
+
+def _device(device: str | torch.device) -> torch.device:
+    if str(device) == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(device)
+
+
+class GraspPlanner:
+    """The GOAG pipeline for one gripper with its trained CVAE and links mapper."""
+
+    def __init__(
+        self,
+        gripper: Gripper,
+        workspace: Workspace,
+        cvae: CVAE,
+        links_mapper: LinksMapper,
+        cfg: PlannerConfig = PlannerConfig(),
+        taxonomy: Taxonomy | None = None,
+        cards: dict | None = None,
+    ):
+        self.gripper = gripper
+        self.workspace = workspace
+        self.cvae = cvae.eval().to(gripper.device)
+        self.links_mapper = links_mapper.eval().to(gripper.device)
+        self.cfg = cfg
+        self.taxonomy = taxonomy
+        self.cards = cards or {}
+        self.device = gripper.device
+        self.basis = workspace.points.to(self.device)
+        self._basis_np = workspace.points.cpu().numpy().astype(np.float64)
+        self._field: ObjectField | None = None
+        self._field_for: GraspObject | None = None
+
+    @classmethod
+    def from_pretrained(
+        cls,
+        gripper: str = "allegro",
+        cfg: PlannerConfig = PlannerConfig(),
+        device: str | torch.device = "auto",
+        weights: dict[str, Path] | None = None,
+        root: Path = GRIPPERS_ROOT,
+    ) -> GraspPlanner:
+        """Load a gripper with its shipped (or given) checkpoints; checks that they match it."""
+        g = Gripper.from_name(gripper, root=root, device=_device(device))
+        ws = Workspace.for_gripper(g)
+        stems = weights or default_weights(g.name if (root / g.name).is_dir() else str(g.folder), root)
+        missing = [k for k, s in stems.items() if not s.with_suffix(".safetensors").is_file()]
+        if missing:
+            raise GoagError(
+                f"no trained {' and '.join(missing)} weights for gripper '{g.name}' in {g.folder / 'weights'}: "
+                f"run `goag train --gripper {g.name}`"
+            )
+        expected = basis_meta(g, ws)
+        cvae, cvae_card = load_cvae(stems["cvae"], expected)
+        lm, lm_card = load_links_mapper(stems["links_mapper"], expected)
+        return cls(
+            g, ws, cvae, lm, cfg, Taxonomy.for_gripper(g), {"cvae": cvae_card, "links_mapper": lm_card}
+        )
+
+    # Stage 1 -------------------------------------------------------------------------------------
+
+    def sample_poses(self, obj: GraspObject, n: int, seed: int = 0) -> Tensor:
+        """(n, 4, 4) palm poses on the dilated hull, the palm centre on the hull (T_object_palm)."""
+        T = sample_palm_poses(
+            obj,
+            n,
+            palm_normal=np.asarray(self.gripper.config.palm_normal),
+            dilation=self.cfg.hull_dilation,
+            seed=seed,
+        )
+        offset = torch.eye(4)
+        offset[:3, 3] = -torch.tensor(self.gripper.config.palm_center)
+        return (T @ offset).to(self.device)
+
+    # Stage 2 -------------------------------------------------------------------------------------
+
+    def encode(self, obj: GraspObject, T_object_palm: Tensor | np.ndarray) -> ObjectEncoding:
+        """F_O (B, M) of the object seen from each palm pose (normals negated)."""
+        T = validate_palm_poses(torch.as_tensor(T_object_palm, dtype=torch.float32)).to(self.device)
+        if self.cfg.field_method == "exact":
+            Rt = T[:, :3, :3].transpose(1, 2)
+            pts = torch.as_tensor(obj.points, device=self.device)
+            nrm = torch.as_tensor(obj.normals, device=self.device)
+            p_palm = (pts[None] - T[:, None, :3, 3]) @ Rt.transpose(1, 2)
+            n_palm = nrm[None] @ Rt.transpose(1, 2)
+            return ObjectEncoding(distance_field(p_palm, -n_palm, self.basis, self.cfg.fields), T)
+        return ObjectEncoding(self.object_field(obj)(T, self.basis), T)
+
+    def object_field(self, obj: GraspObject) -> ObjectField:
+        """The object's precomputed field (built on first use, then reused for every pose)."""
+        if self._field_for is not obj:
+            self._field = ObjectField(obj, self.cfg.fields, self.cfg.object_field)
+            self._field_for = obj
+        assert self._field is not None
+        return self._field
+
+    # Stage 3-5 -----------------------------------------------------------------------------------
+
+    @torch.no_grad()
+    def predict_contacts(
+        self, enc: ObjectEncoding, generator: torch.Generator | None = None, z: Tensor | None = None
+    ) -> ContactPrediction:
+        """ĉ (B, M) for latent samples z ~ N(0, I) (or the given z (B, ψ))."""
+        B = enc.field.shape[0]
+        if z is None:
+            z = torch.randn(B, self.cvae.config.latent_dim, generator=generator).to(self.device)
+        if self.cfg.contact_source == "random":
+            contact = torch.rand(B, self.basis.shape[0], generator=generator).to(self.device)
+            # Random fields are kept where the object is (small F_O), as any contact must be.
+            contact = contact * (enc.field < enc.field.quantile(0.05, dim=1, keepdim=True))
+            return ContactPrediction(contact, z)
+        return ContactPrediction(self.cvae.decode(enc.field, z), z)
+
+    def select_contacts(
+        self, pred: ContactPrediction, generator: torch.Generator | None = None
+    ) -> ContactSelection:
+        """Basis points with ĉ > τ (or the top k), at most ``max_contacts`` per grasp."""
+        contact = pred.contact
+        threshold = self.cfg.tau
+        # Rows with too few points above τ (and every row under top-k selection) keep their top k:
+        # the contact values are shifted so that the cut falls at τ for select_contact_points.
+        k = min(self.cfg.top_k, contact.shape[1])
+        kth = contact.topk(k, dim=1).values[:, -1:]
+        passing = (contact > threshold).sum(1, keepdim=True)
+        use_topk = (passing < self.cfg.min_contacts) | (self.cfg.selection == "top_k")
+        cut = torch.where(use_topk, kth - 1e-6, torch.full_like(kth, threshold))
+        shifted = contact - cut + threshold
+        sel = select_contact_points(
+            self.basis,
+            shifted,
+            None,
+            threshold=threshold,
+            num_points=self.cfg.max_contacts,
+            generator=generator,
+        )
+        return ContactSelection(sel.points, sel.index, sel.valid, contact.gather(1, sel.index))
+
+    @torch.no_grad()
+    def map_links(self, sel: ContactSelection) -> Tensor:
+        """(B, K) link label of each selected point (index into ``gripper.link_names``)."""
+        features = sel.values[..., None] if self.links_mapper.config.point_features else None
+        logits = self.links_mapper(sel.points, features)
+        return logits.argmax(-1)
+
+    # Stage 6 -------------------------------------------------------------------------------------
+
+    def check_force_closure(
+        self, obj: GraspObject, enc: ObjectEncoding, sel: ContactSelection, links: Tensor
+    ) -> ForceClosureCheck:
+        """Per grasp: contacts grouped by link, one barycentre per link projected on the object
+        surface (its outward normal), then the wrench-hull test of :mod:`goag.force_closure`."""
+        B = links.shape[0]
+        passed = torch.zeros(B, dtype=torch.bool)
+        margin = torch.full((B,), -float("inf"))
+        count = torch.zeros(B, dtype=torch.long)
+        T = enc.T_object_palm.detach().cpu().numpy()
+        pts_palm = sel.points.detach().cpu().numpy()
+        valid = sel.valid.cpu().numpy()
+        lab = links.cpu().numpy()
+        center = obj.points.mean(0)
+        for b in range(B):
+            keep = valid[b]
+            labels = lab[b][keep].copy()
+            if keep.sum() == 0:
+                continue
+            ids, counts = np.unique(labels, return_counts=True)
+            labels[np.isin(labels, ids[counts < self.cfg.min_points_per_link])] = -1
+            p_obj = pts_palm[b][keep] @ T[b, :3, :3].T + T[b, :3, 3]
+            bary, normals, present = link_barycentres(p_obj, labels, obj.points, obj.normals)
+            count[b] = len(present)
+            if len(present) < 2:
+                continue
+            res = is_force_closure(bary, normals, center=center, cfg=self.cfg.friction)
+            passed[b] = res.passed
+            margin[b] = res.margin
+        return ForceClosureCheck(passed.to(self.device), margin.to(self.device), count.to(self.device))
+
+    # Stage 7 -------------------------------------------------------------------------------------
+
+    def optimize(
+        self,
+        obj: GraspObject,
+        enc: ObjectEncoding,
+        sel: ContactSelection,
+        links: Tensor,
+        callback: Callable[[int, Tensor, object], None] | None = None,
+    ) -> OptimizationResult:
+        """Joint values that put the assigned links on the selected points, for all grasps at once."""
+        cfg = self.cfg.optimizer
+        if cfg.self_penetration_margin is None:
+            cfg = replace(cfg, self_penetration_margin=self.gripper.config.self_penetration_margin)
+        return optimize_grasps(
+            self.gripper, obj, enc.T_object_palm, sel.points, links, sel.valid, cfg, callback=callback
+        )
+
+    # All stages ----------------------------------------------------------------------------------
+
+    def propose(
+        self, obj: GraspObject, enc: ObjectEncoding, generator: torch.Generator
+    ) -> tuple[ContactPrediction, ContactSelection, Tensor, ForceClosureCheck | None, Tensor]:
+        """Stages 3–6 with resampling: returns the accepted prediction, selection, links, the
+        force-closure check and the number of tries per grasp (B,)."""
+        pred = self.predict_contacts(enc, generator)
+        sel = self.select_contacts(pred, generator)
+        links = self.map_links(sel)
+        tries = torch.ones(len(links), dtype=torch.long, device=self.device)
+        if not self.cfg.force_closure:
+            return pred, sel, links, None, tries
+        fc = self.check_force_closure(obj, enc, sel, links)
+        for _ in range(self.cfg.max_tries - 1):
+            todo = (~fc.passed).nonzero().squeeze(1)
+            if len(todo) == 0:
+                break
+            sub = ObjectEncoding(enc.field[todo], enc.T_object_palm[todo])
+            p2 = self.predict_contacts(sub, generator)
+            s2 = self.select_contacts(p2, generator)
+            l2 = self.map_links(s2)
+            f2 = self.check_force_closure(obj, sub, s2, l2)
+            tries[todo] += 1
+            better = f2.passed
+            upd = todo[better]
+            if len(upd) == 0:
+                continue
+            pred = ContactPrediction(
+                _put(pred.contact, upd, p2.contact[better]), _put(pred.z, upd, p2.z[better])
+            )
+            sel = ContactSelection(*(_put(a, upd, b[better]) for a, b in zip(sel, s2, strict=True)))
+            links = _put(links, upd, l2[better])
+            fc = ForceClosureCheck(*(_put(a, upd, b[better]) for a, b in zip(fc, f2, strict=True)))
+        return pred, sel, links, fc, tries
+
+    def plan(
+        self,
+        obj: GraspObject,
+        num_grasps: int = 100,
+        seed: int = 0,
+        palm_poses: Tensor | np.ndarray | None = None,
+        callback: Callable[[int, Tensor, object], None] | None = None,
+    ) -> Grasps:
+        """``num_grasps`` grasps of ``obj`` (palm poses sampled on its hull unless imposed)."""
+        timings: dict[str, float] = {}
+        t_all = t = time.perf_counter()
+        generator = torch.Generator().manual_seed(seed)
+        if palm_poses is None:
+            T = self.sample_poses(obj, num_grasps, seed)
+        else:
+            T = validate_palm_poses(torch.as_tensor(palm_poses, dtype=torch.float32)).to(self.device)
+        timings["poses"], t = time.perf_counter() - t, time.perf_counter()
+        enc = self.encode(obj, T)
+        timings["encode"], t = time.perf_counter() - t, time.perf_counter()
+        pred, sel, links, fc, tries = self.propose(obj, enc, generator)
+        timings["contacts_and_force_closure"], t = time.perf_counter() - t, time.perf_counter()
+        result = self.optimize(obj, enc, sel, links, callback)
+        timings["optimize"] = time.perf_counter() - t
+        timings["total"] = time.perf_counter() - t_all
+        return Grasps(
+            gripper=self.gripper.name,
+            object_name=obj.name,
+            joint_names=list(self.gripper.joint_names),
+            link_names=list(self.gripper.link_names),
+            T_object_palm=result.T_object_palm.detach().cpu().numpy(),
+            q=result.q.detach().cpu().numpy(),
+            contacts=sel.points.cpu().numpy(),
+            contact_valid=sel.valid.cpu().numpy(),
+            contact_links=links.cpu().numpy(),
+            force_closure=(fc.passed.cpu().numpy() if fc is not None else np.zeros(len(T), dtype=bool)),
+            force_closure_checked=fc is not None,
+            force_closure_tries=tries.cpu().numpy(),
+            energies={k: v.detach().cpu().numpy() for k, v in result.energies._asdict().items()},
+            max_penetration=result.max_penetration.detach().cpu().numpy(),
+            contact_distance=result.contact_distance.detach().cpu().numpy(),
+            timings=timings,
+        )
+
+
+def _put(dst: Tensor, index: Tensor, values: Tensor) -> Tensor:
+    out = dst.clone()
+    out[index] = values
+    return out
+
+
+@dataclass(frozen=True)
+class PlanCommand:
+    """Plan grasps of one object and save them (NPZ + JSON)."""
+
+    object: Path
+    """Mesh or point cloud (OBJ, STL, PLY, OFF, GLB, NPY/NPZ, XYZ), or a demo object name."""
+    gripper: str = "allegro"
+    """Registered gripper name."""
+    num: int = 100
+    """Number of grasps."""
+    out: Path = Path("grasps.npz")
+    """Output file (a ``.json`` with the metadata is written beside it)."""
+    seed: int = 0
+    """Seed of the palm poses and the latent samples."""
+    no_force_closure: bool = False
+    """Skip the force-closure check (the paper's "w/o FC" ablation)."""
+    device: str = "auto"
+    """``cpu``, ``cuda`` or ``auto`` (CUDA when present)."""
+
+
+def resolve_object_path(name: Path | str) -> Path:
+    """A path as given, or the demo object of that name in ``objects/``."""
+    path = Path(name)
+    if path.exists():
+        return path
+    demo = GRIPPERS_ROOT.parent / "objects" / f"{path.name}.obj"
+    if demo.exists():
+        return demo
+    return path
+
+
+def run_plan_command(cmd: PlanCommand) -> None:
+    obj = load_object(resolve_object_path(cmd.object))
+    cfg = PlannerConfig(force_closure=not cmd.no_force_closure)
+    planner = GraspPlanner.from_pretrained(cmd.gripper, cfg, device=cmd.device)
+    grasps = planner.plan(obj, cmd.num, seed=cmd.seed)
+    grasps.save(cmd.out)
+    print(grasps.summary())
+    print(f"saved {cmd.out} and {cmd.out.with_suffix('.json')}")

@@ -1,0 +1,687 @@
+"""What one browser tab is looking at and editing: a :class:`Session`, free of viser.
+
+The session is the workbench's model: the gripper and its joint values, the taxonomy being edited
+(with undo), the object and the palm pose, and the planner's latest stage outputs. Every number
+comes from goag's public API; the session only keeps them, in the numpy forms the view draws.
+A session is used from one thread at a time (its worker, see ``worker.py``); the
+:class:`Resources` it draws grippers, objects and planners from are shared by all sessions and
+are thread-safe.
+
+Frames: the scene's world frame is the **object frame**; ``T_object_palm`` places the palm (and
+everything that lives in the palm frame: links, handprint, basis points, contacts) in it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+import shutil
+import tempfile
+import threading
+import time
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from goag.data import SampleGenerator
+from goag.gripper import GRIPPERS_ROOT, Gripper, available_grippers
+from goag.objects import GraspObject, ObjectLoadError, load_object, load_object_set
+from goag.palm_poses import sample_palm_poses
+from goag.taxonomy import TAXONOMY_FILE, Region, Taxonomy
+from goag.workspace import Workspace
+
+DEMO_OBJECTS = Path(__file__).resolve().parent.parent / "objects" / "demo.txt"
+"""The shipped demo object set (one mesh path per line)."""
+
+BACKUP_SUFFIX = ".bak"
+"""Saving a taxonomy first keeps the previous file as ``taxonomy.json.bak``."""
+
+UNDO_DEPTH = 100
+"""Taxonomy edits that can be undone."""
+
+
+class WorkbenchError(Exception):
+    """An action was refused or failed; the message is meant for the panel."""
+
+
+def no_weights_message(gripper: str) -> str:
+    """What the prediction panels say when a gripper has no trained weights."""
+    return f"no trained weights for {gripper}: run `goag train --gripper {gripper}`"
+
+
+PlannerLoader = Callable[[Gripper], Any]
+"""Builds the planner of a gripper (raises when there are no weights)."""
+
+
+def load_pretrained_planner(gripper: Gripper) -> Any:
+    """``GraspPlanner.from_pretrained`` with the weights in the gripper's folder (``weights/``)."""
+    from goag.planner import GraspPlanner
+
+    return GraspPlanner.from_pretrained(gripper.name, root=gripper.folder.parent)
+
+
+def _fingerprint(values: np.ndarray) -> str:
+    return hashlib.sha1(np.round(np.asarray(values, dtype=np.float64), 4).tobytes()).hexdigest()[:10]
+
+
+def _rigid_from(wxyz: np.ndarray, position: np.ndarray) -> np.ndarray:
+    import viser.transforms as vtf
+
+    return vtf.SE3.from_rotation_and_translation(vtf.SO3(np.asarray(wxyz)), np.asarray(position)).as_matrix()
+
+
+class Resources:
+    """Grippers, workspaces, demo objects and planners, loaded once and shared by every session
+    (treat what they return as read-only)."""
+
+    def __init__(
+        self,
+        grippers_root: Path = GRIPPERS_ROOT,
+        objects_list: Path = DEMO_OBJECTS,
+        planner_loader: PlannerLoader | None = load_pretrained_planner,
+    ) -> None:
+        self.grippers_root = Path(grippers_root)
+        self.objects_list = Path(objects_list)
+        self.planner_loader = planner_loader
+        self._lock = threading.RLock()
+        self._grippers: dict[str, Gripper] = {}
+        self._workspaces: dict[str, Workspace] = {}
+        self._planners: dict[str, tuple[Any | None, str]] = {}
+        self._encode_locks: dict[str, threading.Lock] = {}
+        self._objects: dict[str, GraspObject] = {}
+
+    def gripper_names(self) -> list[str]:
+        """The grippers of the root folder."""
+        return available_grippers(self.grippers_root)
+
+    def gripper(self, name: str) -> Gripper:
+        """A gripper by registry name (``GripperError`` lists the known ones)."""
+        with self._lock:
+            if name not in self._grippers:
+                self._grippers[name] = Gripper.from_name(name, root=self.grippers_root)
+            return self._grippers[name]
+
+    def workspace(self, name: str) -> Workspace:
+        """The gripper's workspace basis (built and cached in its folder if missing)."""
+        with self._lock:
+            if name not in self._workspaces:
+                self._workspaces[name] = Workspace.for_gripper(self.gripper(name), progress=False)
+            return self._workspaces[name]
+
+    def planner(self, name: str) -> tuple[Any | None, str]:
+        """(planner, "") or (None, why there is none)."""
+        with self._lock:
+            if name not in self._planners:
+                self._planners[name] = self._load_planner(name)
+            return self._planners[name]
+
+    def encode_lock(self, name: str) -> threading.Lock:
+        """Held around ``planner.encode``: the shared planner caches the field of the object it
+        last encoded, so two tabs must not encode at once (the other stages are pure)."""
+        with self._lock:
+            return self._encode_locks.setdefault(name, threading.Lock())
+
+    def _load_planner(self, name: str) -> tuple[Any | None, str]:
+        if self.planner_loader is None:
+            return None, no_weights_message(name)
+        try:
+            return self.planner_loader(self.gripper(name)), ""
+        except Exception as exc:  # noqa: BLE001 - any reason for "no planner" goes to the panel
+            detail = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            return None, f"{no_weights_message(name)}\n\n({type(exc).__name__}: {detail})"
+
+    def demo_objects(self) -> dict[str, Path]:
+        """Demo object names (file stems) → paths, in list order."""
+        return {p.stem: p for p in load_object_set(self.objects_list)}
+
+    def demo_object(self, name: str) -> GraspObject:
+        """A demo object by name (``WorkbenchError`` lists the known ones)."""
+        with self._lock:
+            if name not in self._objects:
+                demos = self.demo_objects()
+                path = demos.get(name, Path(name))
+                if name not in demos and not path.is_file():
+                    raise WorkbenchError(f"unknown object '{name}' (demo objects: {', '.join(demos)})")
+                try:
+                    self._objects[name] = load_object(path)
+                except ObjectLoadError as exc:
+                    raise WorkbenchError(str(exc)) from exc
+            return self._objects[name]
+
+
+@dataclass
+class Prediction:
+    """The planner's stage outputs for the current pose and latent, as the view draws them."""
+
+    contact: np.ndarray
+    """(M,) predicted contact field ĉ in [0, 1] on the basis points."""
+    index: np.ndarray
+    """(K,) basis indices of the selected contacts (valid ones only)."""
+    points: np.ndarray
+    """(K, 3) selected contact points in the palm frame [m]."""
+    links: np.ndarray
+    """(K,) link label of each selected contact."""
+    latency: float
+    """Seconds for encode + decode + selection + link mapping."""
+    force_closure: bool | None = None
+    """Force-closure verdict (None: not checked for this prediction)."""
+    margin: float | None = None
+    """Force-closure margin of the verdict."""
+    tries: int = 0
+    """Latent samples drawn for the verdict (0: not checked)."""
+    stages: tuple[Any, ...] = field(default=(), repr=False)
+    """The planner's raw (encoding, prediction, selection, labels), for the next stages."""
+
+    @property
+    def digest(self) -> str:
+        """A short fingerprint of ĉ (changes when the prediction does)."""
+        return _fingerprint(self.contact)
+
+
+@dataclass
+class Optimisation:
+    """A finished joint optimisation."""
+
+    q: np.ndarray
+    """(D,) final joint values."""
+    T_object_palm: np.ndarray
+    """(4, 4) final palm pose."""
+    energies: dict[str, float]
+    """Final energy terms (total, dist, pen, spen, joints)."""
+    history: dict[str, np.ndarray]
+    """Energy terms per step (step index under ``"step"``)."""
+    penetration: float
+    """Deepest hand point inside the object [m] (0 when none is)."""
+    contact_distance: float
+    """Mean distance from each selected contact to the nearest handprint point of its link [m]."""
+    steps: int
+    """Optimiser steps taken."""
+    seconds: float
+    """Wall time of the optimisation."""
+    prediction: Prediction = field(repr=False)
+    """The contacts it went for."""
+    result: Any = field(default=None, repr=False)
+    """The planner's OptimizationResult."""
+    physics: Any = None
+    """PhysicsResult of the physics test, once run."""
+
+
+ENERGY_TERMS = ("total", "dist", "pen", "spen", "joints")
+"""The optimiser's energy terms (goag.optimize.Energies fields)."""
+
+
+def _energies_row(energies: Any) -> dict[str, float]:
+    return {k: float(torch.as_tensor(getattr(energies, k)).reshape(-1)[0]) for k in ENERGY_TERMS}
+
+
+class Session:
+    """One tab's state. Methods raise :class:`WorkbenchError` (or ``TaxonomyError``) with a
+    message for the panel when an action is refused; the state is then unchanged."""
+
+    def __init__(
+        self,
+        resources: Resources,
+        gripper: str,
+        object_name: str,
+        seed: int = 0,
+        max_upload_bytes: int = 20 * 1024 * 1024,
+    ) -> None:
+        self.resources = resources
+        self.seed = seed
+        self.max_upload_bytes = max_upload_bytes
+        self.generator = torch.Generator().manual_seed(seed)
+        self.pose_seed = seed
+        self.obj: GraspObject = resources.demo_object(object_name)
+        self.object_label = object_name
+        self.set_gripper(gripper)
+
+    # Gripper ------------------------------------------------------------------------------------
+
+    def set_gripper(self, name: str) -> None:
+        """Switch to another gripper: open hand, its taxonomy from disk, a new palm pose."""
+        gripper = self.resources.gripper(name)
+        taxonomy = Taxonomy.for_gripper(gripper)
+        self.gripper_name = name
+        self.gripper = gripper
+        self.taxonomy = taxonomy
+        self.history: list[Taxonomy] = []
+        self.saved_taxonomy = taxonomy
+        self.q = gripper.open_q.detach().cpu().numpy().astype(np.float64)
+        self.grasp_type = taxonomy.grasp_type_names[0]
+        self.region = taxonomy.region_names(self.grasp_type)[0]
+        self.selection = np.zeros(len(gripper.handprint.points), dtype=bool)
+        self.examples = np.zeros(0, dtype=np.int64)
+        self.planner, self.planner_message = self.resources.planner(name)
+        self.prediction: Prediction | None = None
+        self.optimisation: Optimisation | None = None
+        self._z: torch.Tensor | None = None
+        self.sample_palm_pose(self.pose_seed)
+
+    @property
+    def joint_names(self) -> list[str]:
+        return list(self.gripper.joint_names)
+
+    @property
+    def limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """(D,) lower and upper joint limits."""
+        return (
+            self.gripper.lower.detach().cpu().numpy().astype(np.float64),
+            self.gripper.upper.detach().cpu().numpy().astype(np.float64),
+        )
+
+    def set_q(self, q: np.ndarray) -> None:
+        """Set the shown joint values (clipped to the limits)."""
+        q = np.asarray(q, dtype=np.float64).reshape(-1)
+        if q.shape != (self.gripper.num_joints,):
+            raise WorkbenchError(f"expected {self.gripper.num_joints} joint values, got {q.shape[0]}")
+        lo, hi = self.limits
+        self.q = np.clip(q, lo, hi)
+
+    def open_hand(self) -> None:
+        self.set_q(self.gripper.open_q.detach().cpu().numpy())
+
+    def link_poses(self, q: np.ndarray | None = None) -> np.ndarray:
+        """(L, 4, 4) T_palm_link at ``q`` (default: the shown joint values)."""
+        q = self.q if q is None else q
+        with torch.no_grad():
+            poses = self.gripper.link_poses(torch.as_tensor(q, dtype=torch.float32)[None])
+        return poses[0].cpu().numpy().astype(np.float64)
+
+    def handprint(self) -> tuple[np.ndarray, np.ndarray]:
+        """Handprint at the shown joint values in the palm frame: points (N, 3), normals (N, 3)."""
+        with torch.no_grad():
+            pts, nrm = self.gripper.handprint_at(torch.as_tensor(self.q, dtype=torch.float32)[None])
+        return pts[0].cpu().numpy(), nrm[0].cpu().numpy()
+
+    def handprint_in_world(self) -> tuple[np.ndarray, np.ndarray]:
+        """Handprint in the object (world) frame: points (N, 3), normals (N, 3)."""
+        pts, nrm = self.handprint()
+        R, t = self.T_object_palm[:3, :3], self.T_object_palm[:3, 3]
+        return pts @ R.T + t, nrm @ R.T
+
+    @property
+    def link_labels(self) -> np.ndarray:
+        """(N,) link label of each handprint point."""
+        return self.gripper.handprint.link_index.cpu().numpy()
+
+    def basis(self) -> np.ndarray:
+        """(M, 3) workspace basis points in the palm frame."""
+        return self.resources.workspace(self.gripper_name).points.cpu().numpy()
+
+    # Taxonomy -----------------------------------------------------------------------------------
+
+    def select_type(self, name: str) -> None:
+        regions = self.taxonomy.region_names(name)
+        self.grasp_type = name
+        if self.region not in regions:
+            self.region = regions[0]
+        self.examples = np.zeros(0, dtype=np.int64)
+
+    def select_region(self, name: str) -> None:
+        if name not in self.taxonomy.region_names(self.grasp_type):
+            raise WorkbenchError(f"grasp type '{self.grasp_type}' has no region '{name}'")
+        self.region = name
+
+    def type_mask(self) -> np.ndarray:
+        """(N,) bool: the admissible points of the shown grasp type."""
+        return self.taxonomy.type_mask(self.grasp_type).cpu().numpy()
+
+    def region_mask(self) -> np.ndarray:
+        """(N,) bool: the points of the region being edited."""
+        return self.taxonomy.region_mask(self.grasp_type, self.region).cpu().numpy()
+
+    def resample_examples(self) -> np.ndarray:
+        """Example contact points (handprint indices) of the shown type at the shown joint values,
+        drawn as the training data draws them."""
+        generator = SampleGenerator(
+            self.gripper, self.taxonomy, self.resources.workspace(self.gripper_name).points
+        )
+        sets = generator.contact_sets(
+            torch.as_tensor(self.q, dtype=torch.float32), self.grasp_type, self.generator
+        )
+        self.examples = torch.cat(sets).cpu().numpy() if sets else np.zeros(0, dtype=np.int64)
+        return self.examples
+
+    def select_points(self, indices: np.ndarray | list[int], mode: str = "add") -> int:
+        """Change the picked handprint points: ``add``, ``remove``, ``toggle`` or ``replace``;
+        returns how many are picked."""
+        idx = np.asarray(indices, dtype=np.int64).reshape(-1)
+        if len(idx) and (idx.min() < 0 or idx.max() >= len(self.selection)):
+            raise WorkbenchError(f"handprint point indices must be in [0, {len(self.selection)})")
+        if mode == "replace":
+            self.selection[:] = False
+            self.selection[idx] = True
+        elif mode == "add":
+            self.selection[idx] = True
+        elif mode == "remove":
+            self.selection[idx] = False
+        elif mode == "toggle":
+            self.selection[idx] = ~self.selection[idx]
+        else:
+            raise WorkbenchError(f"unknown selection mode '{mode}'")
+        return int(self.selection.sum())
+
+    def clear_selection(self) -> None:
+        self.selection[:] = False
+
+    def _selected(self) -> list[int]:
+        picked = np.flatnonzero(self.selection).tolist()
+        if not picked:
+            raise WorkbenchError("no handprint points selected: click points or drag a rectangle first")
+        return picked
+
+    def _apply(self, edited: Taxonomy) -> None:
+        self.history.append(self.taxonomy)
+        del self.history[:-UNDO_DEPTH]
+        self.taxonomy = edited
+        if self.grasp_type not in edited.grasp_types:
+            self.grasp_type = edited.grasp_type_names[0]
+        if self.region not in edited.region_names(self.grasp_type):
+            self.region = edited.region_names(self.grasp_type)[0]
+        self.examples = np.zeros(0, dtype=np.int64)
+
+    def add_selection_to_region(self, region: str | None = None) -> None:
+        """Put the picked points into a region of the shown type (a new name creates it)."""
+        name = region or self.region
+        self._apply(self.taxonomy.with_region_points(self.grasp_type, name, add=self._selected()))
+        self.region = name
+        self.clear_selection()
+
+    def remove_selection_from_region(self) -> None:
+        """Take the picked points out of the region being edited."""
+        self._apply(self.taxonomy.with_region_points(self.grasp_type, self.region, remove=self._selected()))
+        self.clear_selection()
+
+    def add_link_to_region(self, link: str) -> None:
+        self._apply(self.taxonomy.with_region_links(self.grasp_type, self.region, add=[link]))
+
+    def remove_link_from_region(self, link: str) -> None:
+        self._apply(self.taxonomy.with_region_links(self.grasp_type, self.region, remove=[link]))
+
+    def delete_region(self) -> None:
+        self._apply(self.taxonomy.without_region(self.grasp_type, self.region))
+
+    def new_type(self, name: str) -> None:
+        """A new grasp type whose one region ``contact`` holds the picked points."""
+        name = name.strip()
+        if name in self.taxonomy.grasp_types:
+            raise WorkbenchError(f"a grasp type '{name}' exists already")
+        self._apply(self.taxonomy.with_type(name, {"contact": Region(add_points=tuple(self._selected()))}))
+        self.grasp_type, self.region = name, "contact"
+        self.clear_selection()
+
+    def rename_type(self, new: str) -> None:
+        new = new.strip()
+        self._apply(self.taxonomy.renamed_type(self.grasp_type, new))
+        self.grasp_type = new
+
+    def delete_type(self) -> None:
+        self._apply(self.taxonomy.without_type(self.grasp_type))
+
+    def undo(self) -> None:
+        """Go back one taxonomy edit."""
+        if not self.history:
+            raise WorkbenchError("nothing to undo")
+        self.taxonomy = self.history.pop()
+        if self.grasp_type not in self.taxonomy.grasp_types:
+            self.grasp_type = self.taxonomy.grasp_type_names[0]
+        if self.region not in self.taxonomy.region_names(self.grasp_type):
+            self.region = self.taxonomy.region_names(self.grasp_type)[0]
+
+    @property
+    def taxonomy_path(self) -> Path:
+        return self.gripper.folder / TAXONOMY_FILE
+
+    @property
+    def taxonomy_dirty(self) -> bool:
+        """Whether the taxonomy differs from the file it was loaded from or saved to."""
+        return self.taxonomy != self.saved_taxonomy
+
+    def save_taxonomy(self) -> Path:
+        """Write the taxonomy file atomically, keeping the previous one as ``taxonomy.json.bak``;
+        reads the written file back to check it. Returns the path."""
+        path = self.taxonomy_path
+        if path.is_file():
+            backup = path.with_name(path.name + BACKUP_SUFFIX)
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{backup.name}.", suffix=".tmp")
+            os.close(fd)
+            try:
+                shutil.copy2(path, tmp)
+                os.replace(tmp, backup)
+            finally:
+                if os.path.exists(tmp):
+                    os.unlink(tmp)
+        self.taxonomy.save(path)
+        reloaded = Taxonomy.load(path, self.gripper)
+        if reloaded != self.taxonomy:
+            raise WorkbenchError(f"{path}: the file read back differs from the taxonomy written")
+        self.saved_taxonomy = reloaded
+        return path
+
+    def reload_taxonomy(self) -> None:
+        """Drop unsaved edits: read the gripper's taxonomy file again (undo keeps the edits)."""
+        self._apply(Taxonomy.for_gripper(self.gripper))
+        self.saved_taxonomy = self.taxonomy
+
+    # Object and palm pose -----------------------------------------------------------------------
+
+    def load_demo_object(self, name: str) -> None:
+        self._set_object(self.resources.demo_object(name), name)
+
+    def load_uploaded_object(self, filename: str, content: bytes) -> list[str]:
+        """Load an uploaded mesh or point cloud; returns the loader's warnings. A refused file
+        leaves the current object in place."""
+        size_mb = len(content) / 2**20
+        limit_mb = self.max_upload_bytes / 2**20
+        if len(content) > self.max_upload_bytes:
+            raise WorkbenchError(
+                f"{filename}: {size_mb:.1f} MB is over the upload limit of {limit_mb:.0f} MB"
+            )
+        if not content:
+            raise WorkbenchError(f"{filename}: the file is empty")
+        base = Path(filename).name
+        stem = re.sub(r"[^A-Za-z0-9_.\-]", "_", Path(base).stem) or "upload"
+        with tempfile.TemporaryDirectory(prefix="goag-upload-") as folder:
+            path = Path(folder) / f"{stem}{Path(base).suffix.lower()}"
+            path.write_bytes(content)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                try:
+                    obj = load_object(path, name=stem, cache_dir=None)
+                except ObjectLoadError as exc:
+                    raise WorkbenchError(str(exc).replace(str(path), base)) from exc
+                except Exception as exc:  # noqa: BLE001 - a broken file must not take the tab down
+                    raise WorkbenchError(
+                        f"{base}: could not be loaded ({type(exc).__name__}: {exc})"
+                    ) from exc
+        self._set_object(obj, base)
+        return [str(w.message).replace(str(path), base) for w in caught]
+
+    def _set_object(self, obj: GraspObject, label: str) -> None:
+        self.obj, self.object_label = obj, label
+        self.prediction = None
+        self.optimisation = None
+        self.sample_palm_pose(self.pose_seed)
+
+    def sample_palm_pose(self, seed: int | None = None) -> np.ndarray:
+        """A palm pose on the object's dilated convex hull, facing it (``seed`` default: the next)."""
+        self.pose_seed = self.pose_seed + 1 if seed is None else seed
+        if self.planner is not None:
+            T = self.planner.sample_poses(self.obj, 1, seed=self.pose_seed)
+        else:
+            T = sample_palm_poses(self.obj, 1, palm_normal=self.gripper.palm_normal, seed=self.pose_seed)
+            # As the planner does: the palm centre, not the palm frame's origin, sits on the hull.
+            T[:, :3, 3] -= T[:, :3, :3] @ torch.tensor(self.gripper.config.palm_center, dtype=T.dtype)
+        self.T_object_palm = T[0].cpu().numpy().astype(np.float64)
+        self.optimisation = None
+        return self.T_object_palm
+
+    def set_palm_pose(self, wxyz: np.ndarray, position: np.ndarray) -> None:
+        """The palm pose from a gizmo: orientation ``wxyz`` and position [m] in the object frame."""
+        self.T_object_palm = _rigid_from(wxyz, position)
+        self.optimisation = None
+
+    # Planner stages -----------------------------------------------------------------------------
+
+    @property
+    def has_planner(self) -> bool:
+        return self.planner is not None
+
+    def _need_planner(self) -> Any:
+        if self.planner is None:
+            raise WorkbenchError(self.planner_message)
+        return self.planner
+
+    def _encode(self, planner: Any) -> Any:
+        with self.resources.encode_lock(self.gripper_name):
+            return planner.encode(self.obj, torch.as_tensor(self.T_object_palm, dtype=torch.float32)[None])
+
+    def predict(self, resample_z: bool = False) -> Prediction:
+        """Encode the object at the palm pose and decode the contact field with the current latent
+        (a new one with ``resample_z``); then select contacts and map them to links."""
+        planner = self._need_planner()
+        start = time.perf_counter()
+        with torch.no_grad():
+            enc = self._encode(planner)
+            z = None if resample_z or self._z is None else self._z
+            pred = planner.predict_contacts(enc, generator=self.generator, z=z)
+            sel = planner.select_contacts(pred, generator=self.generator)
+            labels = planner.map_links(sel)
+        self._z = pred.z
+        self.prediction = self._prediction(enc, pred, sel, labels, time.perf_counter() - start)
+        return self.prediction
+
+    def _prediction(self, enc: Any, pred: Any, sel: Any, labels: Any, latency: float) -> Prediction:
+        valid = sel.valid[0].cpu().numpy().astype(bool)
+        return Prediction(
+            contact=pred.contact[0].detach().cpu().numpy(),
+            index=sel.index[0].cpu().numpy()[valid],
+            points=sel.points[0].detach().cpu().numpy()[valid],
+            links=labels[0].cpu().numpy()[valid],
+            latency=latency,
+            stages=(enc, pred, sel, labels),
+        )
+
+    def check_force_closure(self) -> Prediction:
+        """Force-closure verdict of the current prediction (one try)."""
+        planner = self._need_planner()
+        prediction = self.prediction or self.predict()
+        enc, _, sel, labels = prediction.stages
+        check = planner.check_force_closure(self.obj, enc, sel, labels)
+        prediction.force_closure = bool(check.passed[0])
+        prediction.margin = float(check.margin[0])
+        prediction.tries = max(prediction.tries, 1)
+        return prediction
+
+    def resample_latent(self) -> Prediction:
+        """New latents until the contacts pass the force-closure test (the planner's ``propose``:
+        at most ``max_tries`` samples); the verdict records the tries."""
+        planner = self._need_planner()
+        start = time.perf_counter()
+        with torch.no_grad():
+            enc = self._encode(planner)
+            pred, sel, labels, check, tries = planner.propose(self.obj, enc, self.generator)
+        self._z = pred.z
+        prediction = self._prediction(enc, pred, sel, labels, time.perf_counter() - start)
+        prediction.tries = int(tries[0])
+        if check is not None:
+            prediction.force_closure = bool(check.passed[0])
+            prediction.margin = float(check.margin[0])
+        self.prediction = prediction
+        return prediction
+
+    def optimise(
+        self, callback: Callable[[int, np.ndarray, dict[str, float]], None] | None = None
+    ) -> Optimisation:
+        """Run the joint optimiser from the open hand towards the selected contacts.
+
+        ``callback(step, q (D,), energies)`` sees every iterate (the view throttles its redraws).
+        """
+        planner = self._need_planner()
+        prediction = self.prediction or self.predict()
+        enc, _, sel, labels = prediction.stages
+        rows: list[dict[str, float]] = []
+
+        def on_step(step: int, q: torch.Tensor, energies: Any) -> None:
+            row = _energies_row(energies)
+            rows.append(row)
+            if callback is not None:
+                callback(int(step), q[0].detach().cpu().numpy().astype(np.float64), row)
+
+        start = time.perf_counter()
+        result = planner.optimize(self.obj, enc, sel, labels, callback=on_step)
+        seconds = time.perf_counter() - start
+        q = result.q[0].detach().cpu().numpy().astype(np.float64)
+        T = result.T_object_palm[0].detach().cpu().numpy().astype(np.float64)
+        history = {k: np.array([r[k] for r in rows]) for k in ENERGY_TERMS}
+        history["step"] = np.arange(len(rows), dtype=np.float64)
+        self.set_q(q)
+        self.T_object_palm = T
+        self.optimisation = Optimisation(
+            q=q,
+            T_object_palm=T,
+            energies=_energies_row(result.energies),
+            history=history,
+            penetration=float(result.max_penetration[0]),
+            contact_distance=float(result.contact_distance[0]),
+            steps=max(len(rows) - 1, 0),
+            seconds=seconds,
+            prediction=prediction,
+            result=result,
+        )
+        return self.optimisation
+
+    def simulate(self) -> Any:
+        """Run the physics success test (``goag.sim``, protocol goag-mj-v1) on the optimised grasp."""
+        if self.optimisation is None:
+            raise WorkbenchError("optimise a grasp first")
+        if self.obj.mesh is None:
+            raise WorkbenchError("the physics test needs a mesh; this object is a point cloud")
+        from goag.sim import simulate_grasp
+
+        result = simulate_grasp(
+            self.gripper, self.obj.mesh, self.optimisation.T_object_palm, self.optimisation.q
+        )
+        self.optimisation.physics = result
+        return result
+
+    def grasps(self) -> Any:
+        """The optimised grasp as goag ``Grasps`` (one grasp)."""
+        if self.optimisation is None:
+            raise WorkbenchError("optimise a grasp first")
+        from goag.grasps import Grasps
+
+        opt, p = self.optimisation, self.optimisation.prediction
+        _, _, sel, labels = p.stages
+        result = opt.result
+        return Grasps(
+            gripper=self.gripper.name,
+            object_name=self.obj.name,
+            joint_names=list(self.gripper.joint_names),
+            link_names=list(self.gripper.link_names),
+            T_object_palm=result.T_object_palm.detach().cpu().numpy(),
+            q=result.q.detach().cpu().numpy(),
+            contacts=sel.points.detach().cpu().numpy(),
+            contact_valid=sel.valid.cpu().numpy(),
+            contact_links=labels.cpu().numpy(),
+            force_closure=np.array([bool(p.force_closure)]),
+            force_closure_checked=p.force_closure is not None,
+            force_closure_tries=np.array([p.tries]),
+            energies={k: v.detach().cpu().numpy() for k, v in result.energies._asdict().items()},
+            max_penetration=result.max_penetration.detach().cpu().numpy(),
+            contact_distance=result.contact_distance.detach().cpu().numpy(),
+            timings={"optimize": opt.seconds},
+        )
+
+    def export_grasp(self) -> dict[str, bytes]:
+        """The optimised grasp as files (name → bytes), written by ``Grasps.save`` (NPZ + JSON)."""
+        grasps = self.grasps()
+        with tempfile.TemporaryDirectory(prefix="goag-export-") as folder:
+            grasps.save(Path(folder) / f"{self.gripper_name}_{self.obj.name}_grasp")
+            return {p.name: p.read_bytes() for p in sorted(Path(folder).iterdir()) if p.is_file()}
