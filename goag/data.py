@@ -21,6 +21,7 @@ Link labels (links-mapper targets): each basis point whose contact value exceeds
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
 import tempfile
 from collections.abc import Iterator
@@ -264,12 +265,14 @@ def build_cache(
     configs_per_shard: int = 50,
     progress: bool = True,
     meta: dict | None = None,
+    workers: int = 1,
 ) -> Path:
     """Write ``num_configs`` configurations' samples as shards under ``out_dir`` (resumable).
 
     Each shard holds ``configs_per_shard`` configurations and is generated from its own seed, so
     a resumed run produces the same files as an uninterrupted one. Contact values are stored as
-    uint8 (1/255 steps), fields as float16 once per configuration, labels as int16.
+    uint8 (1/255 steps), fields as float16 once per configuration, labels as int16. ``workers`` > 1
+    writes shards in parallel processes (the same files as one process).
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     num_shards = -(-num_configs // configs_per_shard)
@@ -295,33 +298,71 @@ def build_cache(
                 "use another folder or delete it"
             )
     _atomic_write_text(manifest_path, json.dumps(manifest, indent=2))
-    bar = tqdm(total=num_configs, desc=f"data {generator.gripper.name}", unit="config", disable=not progress)
+    todo = []
     for shard in range(num_shards):
-        path = out_dir / f"shard_{shard:05d}.npz"
         count = min(configs_per_shard, num_configs - shard * configs_per_shard)
-        if path.is_file():
-            bar.update(count)
-            continue
-        fields, contacts, labels, qs, types, owners = [], [], [], [], [], []
-        for k, batch in enumerate(generator.batches(count, seed=seed * 100_003 + shard)):
-            fields.append(batch["field"][0].numpy().astype(np.float16))
-            contacts.append(np.round(batch["contact"].numpy() * 255).astype(np.uint8))
-            labels.append(batch["labels"].numpy().astype(np.int16))
-            qs.append(batch["q"][0].numpy())
-            types.append(batch["grasp_type"].numpy().astype(np.int16))
-            owners.append(np.full(len(batch["contact"]), k, dtype=np.int32))
-            bar.update(1)
-        _atomic_savez(
-            path,
-            field=np.stack(fields),
-            q=np.stack(qs),
-            contact=np.concatenate(contacts),
-            labels=np.concatenate(labels),
-            grasp_type=np.concatenate(types),
-            config=np.concatenate(owners),
+        if not (out_dir / f"shard_{shard:05d}.npz").is_file():
+            todo.append((shard, count))
+    bar = tqdm(total=num_configs, desc=f"data {generator.gripper.name}", unit="config", disable=not progress)
+    bar.update(num_configs - sum(c for _, c in todo))
+    if workers <= 1 or len(todo) <= 1:
+        for shard, count in todo:
+            _write_shard(generator, out_dir, shard, count, seed, bar.update)
+    else:
+        ctx = multiprocessing.get_context("spawn")
+        spec = (
+            str(generator.gripper.folder),
+            generator.taxonomy.to_json(),
+            generator.basis.cpu(),
+            generator.cfg,
         )
+        with ctx.Pool(workers, initializer=_init_worker, initargs=spec) as pool:
+            for count in pool.imap_unordered(_worker_shard, [(str(out_dir), s, c, seed) for s, c in todo]):
+                bar.update(count)
     bar.close()
     return out_dir
+
+
+def _write_shard(
+    generator: SampleGenerator, out_dir: Path, shard: int, count: int, seed: int, update=lambda n: None
+) -> int:
+    fields, contacts, labels, qs, types, owners = [], [], [], [], [], []
+    for k, batch in enumerate(generator.batches(count, seed=seed * 100_003 + shard)):
+        fields.append(batch["field"][0].numpy().astype(np.float16))
+        contacts.append(np.round(batch["contact"].numpy() * 255).astype(np.uint8))
+        labels.append(batch["labels"].numpy().astype(np.int16))
+        qs.append(batch["q"][0].numpy())
+        types.append(batch["grasp_type"].numpy().astype(np.int16))
+        owners.append(np.full(len(batch["contact"]), k, dtype=np.int32))
+        update(1)
+    _atomic_savez(
+        out_dir / f"shard_{shard:05d}.npz",
+        field=np.stack(fields),
+        q=np.stack(qs),
+        contact=np.concatenate(contacts),
+        labels=np.concatenate(labels),
+        grasp_type=np.concatenate(types),
+        config=np.concatenate(owners),
+    )
+    return count
+
+
+_WORKER: SampleGenerator | None = None
+
+
+def _init_worker(folder: str, taxonomy_json: str, basis: Tensor, cfg: DataConfig) -> None:
+    """Each worker process rebuilds the generator (one torch thread each)."""
+    global _WORKER
+    torch.set_num_threads(1)
+    gripper = Gripper.load(folder)
+    _WORKER = SampleGenerator(gripper, Taxonomy.from_json(taxonomy_json, gripper), basis, cfg)
+
+
+def _worker_shard(task: tuple[str, int, int, int]) -> int:
+    out_dir, shard, count, seed = task
+    assert _WORKER is not None
+    _write_shard(_WORKER, Path(out_dir), shard, count, seed)
+    return count
 
 
 def _jsonable(value: object) -> object:

@@ -14,18 +14,21 @@ Frames and units: targets, hand points and link poses are in the **palm frame** 
 ``T_object_palm`` (B, 4, 4) is the palm pose in the object frame; the object's signed distance Φ is
 evaluated in the object frame [m], positive outside. Joint values [rad or m].
 
-Speed. Per step the optimiser needs one forward kinematics (pytorch-kinematics) and three energies.
-Two exact rewritings keep it cheap without changing any value or gradient:
+Speed. Per step the optimiser needs one forward kinematics (pytorch-kinematics) and the energies;
+on the CPU they cost more than the kinematics unless computed with care. Three exact rewritings
+(same values, same gradients) and one approximation keep them cheap:
 
 - E_dist is computed in the **link frames**: each target is moved into the frame of its assigned
   link (a rigid map, so distances are unchanged) and matched against that link's fixed handprint
-  template, so the 2048-point handprint is never posed. The nearest point is searched without
-  autograd (the gradient of a min is the gradient at the argmin).
-- E_pen first evaluates Φ without autograd on every hand point and then re-evaluates, with autograd,
-  only the points that are inside (the others contribute neither value nor gradient).
-
-And one approximation, set by `OptimizeConfig.penetration_samples`: E_pen uses an evenly spread
-subset of the hand points, rescaled to estimate the sum over all of them.
+  template, so the handprint is never posed. The nearest point is found without autograd (the
+  gradient of a min is the gradient at the argmin) by an incremental search that only searches a
+  target again when it may have changed (`_LinkFrameTargets`).
+- E_pen tests every hand point against a conservative bound read from the SDF grid (one lookup,
+  `_InsideCandidates`) and evaluates Φ, with autograd, only where the point may be inside: the
+  others contribute neither value nor gradient.
+- Hand points are posed by one matrix product over all links (`_PosedTemplate`).
+- Approximation: E_pen uses an evenly spread subset of the hand points
+  (`OptimizeConfig.penetration_samples`), rescaled to estimate the sum over all of them.
 """
 
 from __future__ import annotations
@@ -58,6 +61,8 @@ __all__ = [
 
 _SEARCH_CHUNK = 1 << 20
 """Largest number of target–point pairs held at once by a nearest-point search."""
+_FAR = 1e3
+"""Coordinate of padding points [m], beyond any real distance."""
 
 
 class Energies(NamedTuple):
@@ -141,7 +146,7 @@ def self_penetration_energy(
     if pair.shape[0] == 0:
         return link_poses.new_zeros(link_poses.shape[0])
     k = (link_poses[..., :3, :3] @ centres[..., None]).squeeze(-1) + link_poses[..., :3, 3]
-    distance = torch.linalg.vector_norm(k[:, pair[:, 0]] - k[:, pair[:, 1]], dim=-1)
+    distance = torch.linalg.vector_norm(k.index_select(1, pair[:, 0]) - k.index_select(1, pair[:, 1]), dim=-1)
     return torch.relu(margin - distance).square().sum(1)
 
 
@@ -168,7 +173,11 @@ def link_box_centres(gripper: Gripper) -> Float[Tensor, "L 3"]:
 
 @dataclass(frozen=True)
 class OptimizeConfig:
-    """Settings of `optimize_grasps`; the defaults are those of the paper and its public release."""
+    """Settings of `optimize_grasps`; the defaults are those of the paper and its public release.
+
+    The start is the open hand (`Gripper.open_q`, as in the release) unless ``optimize_grasps`` is
+    given ``q_init``.
+    """
 
     lr: float = 0.02
     """Learning rate of the joint values [rad or m per step, for Adam]."""
@@ -183,8 +192,7 @@ class OptimizeConfig:
     weight_joints: float = 1.0
     """λ_j, weight of the joint-limit violation E_j."""
     optimizer: Literal["adam", "sgd"] = "adam"
-    """``adam`` (the release's choice) or plain ``sgd``. The start is always the open hand
-    (`Gripper.open_q`) unless ``optimize_grasps`` is given ``q_init``."""
+    """``adam`` (the release's choice) or plain ``sgd``."""
     refine_pose: bool = False
     """Also optimise a small palm-pose delta per grasp (a translation and an axis-angle rotation,
     applied in the palm frame: T_object_palm ← T_object_palm · Δ). The release keeps the pose fixed."""
@@ -277,7 +285,7 @@ def optimize_grasps(
         obj: the object, in its own frame (a point cloud is best given a grid first,
             `GraspObject.with_sdf_grid`, since its exact SDF is a nearest-neighbour search).
         T_object_palm: (B, 4, 4) palm poses in the object frame, or one (4, 4) for all.
-        targets: (B, K) contact targets in the palm frame [m].
+        targets: (B, K, 3) contact targets in the palm frame [m].
         target_links: (B, K) link label of each target (index into ``gripper.link_names``).
         target_valid: (B, K) which targets count (padding is False).
         cfg: the optimiser settings.
@@ -434,7 +442,7 @@ class _Problem:
         if pose is not None:
             poses = _pose_delta(pose)[:, None] @ poses
         dist, search = self.targets.squared_distances(poses, search)
-        pen = self.penetration.penetration(self.obj, self.inside, self.T_object_palm[:, None] @ poses)
+        pen = self.penetration.penetration(self.obj, self.inside, self.T_object_palm, poses)
         spen = self_penetration_energy(poses, self.centres, self.pairs, self.margin)
         joints = joint_limit_energy(q, self.gripper.lower, self.gripper.upper)
         total = (
@@ -460,7 +468,7 @@ class _Search(NamedTuple):
     """
 
     candidates: Tensor
-    """(T, m) template indices of each target's m nearest points at its last full search."""
+    """(T, m, 3) each target's m nearest template points (link frame) at its last full search."""
     slack: Tensor
     """(T,) distance to the (m+1)-th nearest point at that search, minus the distance moved since."""
     position: Tensor
@@ -482,8 +490,8 @@ class _LinkFrameTargets:
 
     candidates = 16
     """m, the points kept per target between full searches."""
-    tolerance = 1e-4
-    """Taken off d_{m+1} [m]: covers the rounding of the matrix-product distances of a search."""
+    tolerance = 1e-5
+    """Taken off d_{m+1} [m]: covers rounding."""
 
     def __init__(self, targets: Tensor, links: Tensor, valid: Tensor, handprint: Handprint, num_links: int):
         B = targets.shape[0]
@@ -496,13 +504,19 @@ class _LinkFrameTargets:
         self.flat_link = b * num_links + links[b, k]
         self.count = torch.bincount(b, minlength=B)
         self.template = handprint.points
-        target_link = links[b, k]
-        self.groups: list[tuple[Tensor, Tensor]] = []
-        """Per link with targets: a mask over the targets and the link's template indices."""
-        for link in torch.unique(target_link).tolist():
-            self.groups.append(
-                (target_link == link, (handprint.link_index == link).nonzero(as_tuple=True)[0])
-            )
+        self.link = links[b, k]
+        # Each link's template padded to a common width W with far-away copies of its first point,
+        # so that a search over any set of targets is one batched operation.
+        counts = torch.bincount(handprint.link_index, minlength=num_links)
+        width = max(int(counts.max()), self.candidates + 1)
+        first = torch.cumsum(counts, 0) - counts
+        slot = torch.arange(len(handprint.link_index), device=counts.device) - first[handprint.link_index]
+        self.padded_index = first[:, None].repeat(1, width)
+        self.padded_index[handprint.link_index, slot] = torch.arange(
+            len(handprint.link_index), device=counts.device
+        )
+        self.padded_points = torch.full((num_links, width, 3), _FAR, device=handprint.points.device)
+        self.padded_points[handprint.link_index, slot] = handprint.points
 
     def residuals(self, poses: Tensor, search: _Search | None = None) -> tuple[Tensor, _Search]:
         """(T, 3) offset of each target from its nearest template point, in its link frame, from
@@ -513,34 +527,23 @@ class _LinkFrameTargets:
             position = local.detach()
             m = self.candidates
             if search is None:
-                candidates = torch.zeros(len(position), m, dtype=torch.long, device=position.device)
+                candidates = torch.zeros(len(position), m, 3, device=position.device)
                 slack = torch.full((len(position),), -math.inf, device=position.device)
             else:
                 candidates = search.candidates.clone()
                 slack = search.slack - torch.linalg.vector_norm(position - search.position, dim=-1)
-            distance = torch.linalg.vector_norm(position[:, None] - self.template[candidates], dim=-1)
-            redo = distance.min(dim=1).values > slack
-            if redo.any():
-                for in_group, columns in self.groups:
-                    rows = (redo & in_group).nonzero(as_tuple=True)[0]
-                    if len(rows) == 0:
-                        continue
-                    keep = min(m + 1, len(columns))
-                    step = max(1, _SEARCH_CHUNK // len(columns))
-                    for chunk in rows.split(step):
-                        near = torch.cdist(position[chunk], self.template[columns]).topk(keep, largest=False)
-                        chosen = columns[near.indices]
-                        if keep <= m:
-                            chosen = torch.cat([chosen, chosen[:, :1].expand(-1, m + 1 - keep)], dim=1)
-                            slack[chunk] = math.inf
-                        else:
-                            slack[chunk] = near.values[:, m] - self.tolerance
-                        candidates[chunk] = chosen[:, :m]
-                distance[redo] = torch.linalg.vector_norm(
-                    position[redo, None] - self.template[candidates[redo]], dim=-1
-                )
-            nearest = candidates.gather(1, distance.argmin(dim=1, keepdim=True)).squeeze(1)
-        return local - self.template[nearest], _Search(candidates, slack, position)
+            distance = torch.linalg.vector_norm(position[:, None] - candidates, dim=-1)
+            redo = (distance.min(dim=1).values > slack).nonzero(as_tuple=True)[0]
+            for rows in redo.split(max(1, _SEARCH_CHUNK // self.padded_points.shape[1])):
+                link = self.link[rows]
+                squared = (self.padded_points[link] - position[rows, None]).square().sum(-1)
+                near = squared.topk(m + 1, dim=1, largest=False)
+                candidates[rows] = self.template[self.padded_index[link[:, None], near.indices[:, :m]]]
+                slack[rows] = near.values[:, m].sqrt() - self.tolerance
+                distance[rows] = near.values[:, :m].sqrt()
+            choice = distance.argmin(dim=1)
+            nearest = candidates[torch.arange(len(choice), device=choice.device), choice]
+        return local - nearest, _Search(candidates, slack, position)
 
     def squared_distances(self, poses: Tensor, search: _Search | None = None) -> tuple[Tensor, _Search]:
         """E_dist (B,) from link poses T_palm_link (B, L, 4, 4), and the next search state."""
@@ -582,31 +585,37 @@ class _PosedTemplate:
         rows = poses[:, :, :3, :].permute(0, 2, 1, 3).reshape(B, 3, self.num_links * 4)
         return (rows @ self.matrix).transpose(1, 2)
 
-    def penetration(self, obj: GraspObject, inside: _InsideCandidates, T_object_link: Tensor) -> Tensor:
-        """E_pen (B,) from link poses in the object frame (B, L, 4, 4), scaled by N / n."""
+    def penetration(
+        self, obj: GraspObject, inside: _InsideCandidates, T_object_palm: Tensor, poses: Tensor
+    ) -> Tensor:
+        """E_pen (B,) from palm poses (B, 4, 4) and link poses T_palm_link (B, L, 4, 4), scaled by N / n."""
+        B = poses.shape[0]
         with torch.no_grad():
             if inside.grid_from_object is None:
-                maybe = torch.ones(
-                    T_object_link.shape[0], len(self.points), dtype=torch.bool, device=self.points.device
-                )
+                maybe = torch.ones(B, len(self.points), dtype=torch.bool, device=self.points.device)
             else:
-                maybe = inside(self.posed(inside.grid_from_object @ T_object_link))
+                maybe = inside(
+                    self.posed((inside.grid_from_object @ T_object_palm)[:, None] @ poses.detach())
+                )
             b, j = maybe.nonzero(as_tuple=True)
-        pose = T_object_link.reshape(-1, 4, 4)[b * self.num_links + self.links[j]]
-        x = (pose[:, :3, :3] @ self.points[j][:, :, None]).squeeze(-1) + pose[:, :3, 3]
+        pose = poses.reshape(-1, 4, 4).index_select(0, b * self.num_links + self.links[j])
+        x_palm = (pose[:, :3, :3] @ self.points[j][:, :, None]).squeeze(-1) + pose[:, :3, 3]
+        palm = T_object_palm.index_select(0, b)
+        x = (palm[:, :3, :3] @ x_palm[:, :, None]).squeeze(-1) + palm[:, :3, 3]
         depth = torch.relu(-obj.signed_distance(x))
-        return self.scale * T_object_link.new_zeros(T_object_link.shape[0]).index_add(0, b, depth)
+        return self.scale * poses.new_zeros(B).index_add(0, b, depth)
 
 
 class _InsideCandidates:
     """A cheap, conservative test for points that may lie inside an object (Φ < 0).
 
-    On a grid SDF the trilinear value at x is a convex combination of the corners of x's cell, and
-    each corner is at most one step per axis from the node nearest x, so
-    Φ(x) ≥ v(nearest node) − (Δ_x + Δ_y + Δ_z) with Δ_a the grid's largest difference between
-    neighbours along axis a (outside the grid Φ only grows). Points where ``v ≥ Δ_x + Δ_y + Δ_z``
-    are certainly outside: one gather per point instead of eight and the interpolation. Without a
-    grid (point clouds) there is no test (``grid_from_object`` is None).
+    On a grid SDF, Φ is trilinear in each cell, so its derivative along axis a is a weighted mean
+    of the cell's differences along a, divided by the spacing h_a: ‖∇Φ‖ ≤ G = √Σ_a (Δ_a / h_a)²,
+    with Δ_a the grid's largest difference between neighbours along a. The node nearest x is a
+    corner of x's cell, at most half a cell diagonal r = ½√Σ_a h_a² away, so
+    Φ(x) ≥ v(nearest node) − G r (outside the grid Φ only grows). Points where v ≥ G r are
+    certainly outside: one gather per point instead of eight and the interpolation. Without a grid
+    (point clouds) there is no test (``grid_from_object`` is None).
     """
 
     def __init__(self, obj: GraspObject, device: torch.device):
@@ -616,20 +625,32 @@ class _InsideCandidates:
         if grid is None:
             return
         values = grid.values.astype(np.float64)
-        self.bound = float(sum(np.abs(np.diff(values, axis=a)).max(initial=0.0) for a in range(3)))
+        steps = [np.abs(np.diff(values, axis=a)).max(initial=0.0) / grid.spacing[a] for a in range(3)]
+        self.bound = float(np.linalg.norm(steps) * 0.5 * np.linalg.norm(grid.spacing))
+        # Continuous node index + 0.5, so that flooring rounds to the nearest node.
         index_from_grid = np.diag([*(1.0 / grid.spacing), 1.0])
-        index_from_grid[:3, 3] = -grid.origin / grid.spacing
+        index_from_grid[:3, 3] = 0.5 - grid.origin / grid.spacing
         as_tensor = lambda a: torch.as_tensor(np.ascontiguousarray(a), dtype=torch.float32).to(device)  # noqa: E731
         self.grid_from_object = as_tensor(index_from_grid @ grid.T_grid_object)
         self.values = as_tensor(grid.values).reshape(-1)
         X, Y, Z = grid.values.shape
-        self.upper = as_tensor([X - 1, Y - 1, Z - 1])
-        self.strides = as_tensor([Y * Z, Z, 1])
+        # Clamping to a scalar is much faster than to per-axis bounds (grids are usually cubic).
+        self.upper: float | Tensor = float(X - 1) if X == Y == Z else as_tensor([X - 1, Y - 1, Z - 1])
+        # Flat node indices are exact in float32 below 2^24 nodes; beyond, they are built in int64.
+        self.strides = torch.tensor([Y * Z, Z, 1], device=device)
+        self.float_strides = self.strides.float() if X * Y * Z < 2**24 else None
 
     def __call__(self, u: Tensor) -> Tensor:
-        """(..., 3) continuous node indices → (...) bool, False only where Φ ≥ 0 for sure."""
-        node = torch.round(torch.clamp(u, min=torch.zeros_like(self.upper), max=self.upper))
-        return self.values[(node @ self.strides).long()] < self.bound
+        """(..., 3) continuous node indices + 0.5 → (...) bool, False only where Φ ≥ 0 for sure."""
+        node = torch.clamp(u, min=0.0).floor_()
+        node = (
+            torch.minimum(node, self.upper) if isinstance(self.upper, Tensor) else node.clamp_(max=self.upper)
+        )
+        if self.float_strides is not None:
+            flat = (node @ self.float_strides).long()
+        else:
+            flat = (node.long() * self.strides).sum(-1)
+        return self.values[flat] < self.bound
 
 
 def _nearest_on_links(

@@ -237,19 +237,18 @@ class GraspPlanner:
         """Basis points with ĉ > τ (or the top k), at most ``max_contacts`` per grasp."""
         contact = pred.contact
         threshold = self.cfg.tau
-        # Rows with too few points above τ (and every row under top-k selection) keep their top k:
-        # the contact values are shifted so that the cut falls at τ for select_contact_points.
-        k = min(self.cfg.top_k, contact.shape[1])
-        kth = contact.topk(k, dim=1).values[:, -1:]
-        passing = (contact > threshold).sum(1, keepdim=True)
-        use_topk = (passing < self.cfg.min_contacts) | (self.cfg.selection == "top_k")
-        cut = torch.where(use_topk, kth - 1e-6, torch.full_like(kth, threshold))
-        shifted = contact - cut + threshold
+        # Rows with too few points above τ (and every row under top-k selection) keep their top k.
+        keep = contact > threshold
+        use_topk = (keep.sum(1) < self.cfg.min_contacts) | (self.cfg.selection == "top_k")
+        if bool(use_topk.any()):
+            k = min(self.cfg.top_k, contact.shape[1])
+            top = torch.zeros_like(keep).scatter_(1, contact.topk(k, dim=1).indices, True)
+            keep = torch.where(use_topk[:, None], top, keep)
         sel = select_contact_points(
             self.basis,
-            shifted,
+            keep.float(),
             None,
-            threshold=threshold,
+            threshold=0.5,
             num_points=self.cfg.max_contacts,
             generator=generator,
         )

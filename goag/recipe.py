@@ -45,16 +45,18 @@ class TrainingRecipe:
     """Where training runs (logs, resumable states) go (``<runs_dir>/<gripper>``)."""
     cvae: CVAEConfig = field(default_factory=CVAEConfig)
     """CVAE sizes and loss weights (``num_basis`` is set from the workspace)."""
-    links_mapper: LinksMapperConfig = field(default_factory=lambda: LinksMapperConfig(point_features=1))
+    links_mapper: LinksMapperConfig = field(
+        default_factory=lambda: LinksMapperConfig(point_features=1, num_points=128)
+    )
     """Links-mapper sizes."""
-    cvae_minutes: float = 14.0
-    """Time budget for the CVAE [min]."""
-    cvae_epochs: int = 8
-    """Epochs over the training data for the CVAE (stops earlier at the time budget)."""
-    links_mapper_minutes: float = 6.0
-    """Time budget for the links mapper [min]."""
-    links_mapper_epochs: int = 2
-    """Epochs for the links mapper (stops earlier at the time budget)."""
+    cvae_epochs: int = 3
+    """Epochs over the training data for the CVAE."""
+    cvae_minutes: float = 40.0
+    """Safety cap on the CVAE's training time [min] (a slower machine stops early and says so)."""
+    links_mapper_steps: int = 400
+    """Optimiser steps of the links mapper."""
+    links_mapper_minutes: float = 15.0
+    """Safety cap on the links mapper's training time [min]."""
     batch_size: int = 128
     """Batch size of both networks."""
     seed: int = 0
@@ -149,7 +151,8 @@ def train_gripper(recipe: TrainingRecipe) -> dict[str, Path]:
             f"[goag train] CVAE: {result.steps} steps, {result.wall_time_s / 60:.1f} min, metrics {result.metrics}"
         )
     lm_cfg = TrainConfig(
-        epochs=recipe.links_mapper_epochs,
+        epochs=1,
+        steps_per_epoch=recipe.links_mapper_steps,
         batch_size=recipe.batch_size,
         seed=recipe.seed,
         out_dir=run_dir,

@@ -99,7 +99,7 @@ class Workspace:
         pooled = []
         kept = 0
         bar = tqdm(total=num_configs, desc=f"workspace {gripper.name}: configurations", disable=not progress)
-        per_config = max(1, POOL_POINTS // num_configs)
+        per_config = max(1, min(POOL_POINTS, 50 * num_points) // num_configs)
         with torch.no_grad():
             while kept < num_configs:
                 q = gripper.sample_q(256, gen)

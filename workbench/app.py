@@ -162,6 +162,7 @@ class ClientView:
         self._planner_buttons: list[Any] = []
         self._optimised_buttons: list[Any] = []
         self._closed = False
+        self._sync_lock = threading.Lock()
         with client.atomic():
             self._build_gui()
             self._build_scene()
@@ -179,13 +180,8 @@ class ClientView:
         return self.worker.submit(fn, label=label, busy=busy)
 
     def _on_busy(self, busy: bool, label: str) -> None:
-        if self._closed:
-            return
-        self._sync_buttons()
-        if busy:
-            self.busy_md.content = f"*working: {label}…*"
-        else:
-            self.busy_md.content = "*ready*"
+        if not self._closed:
+            self._sync_buttons(label)
 
     def _on_error(self, label: str, exc: BaseException, trace: str) -> None:
         if isinstance(exc, WorkbenchError | TaxonomyError):
@@ -225,17 +221,23 @@ class ClientView:
             if event.client is not None:
                 self.worker.submit_latest(draw.__name__, draw, label="redraw")
 
-    def _sync_buttons(self) -> None:
-        busy = self.worker.busy
-        session = self.session
-        for button in self._buttons:
-            disabled = busy
-            if button in self._planner_buttons:
-                disabled = disabled or not session.has_planner
-            if button in self._optimised_buttons:
-                disabled = disabled or session.optimisation is None
-            button.disabled = disabled
-        self.upload.disabled = busy
+    def _sync_buttons(self, label: str = "") -> None:
+        """Enable or disable the buttons from the current busy state and what the session has.
+
+        Busy changes are reported from several threads; the lock and reading the state inside
+        it make the last report win with the latest state."""
+        with self._sync_lock:
+            busy = self.worker.busy
+            session = self.session
+            for button in self._buttons:
+                disabled = busy
+                if button in self._planner_buttons:
+                    disabled = disabled or not session.has_planner
+                if button in self._optimised_buttons:
+                    disabled = disabled or session.optimisation is None
+                button.disabled = disabled
+            self.upload.disabled = busy
+            self.busy_md.content = f"*working: {label}…*" if busy else "*ready*"
 
     # GUI ----------------------------------------------------------------------------------------
 
@@ -367,8 +369,9 @@ class ClientView:
     def _build_object_tab(self) -> None:
         gui, s = self.gui, self.session
         demos = list(s.resources.demo_objects())
-        initial = s.object_label if s.object_label in demos else demos[0]
-        self.object_dd = gui.add_dropdown("Demo object", demos, initial_value=initial)
+        if s.object_label not in demos:
+            demos.append(s.object_label)
+        self.object_dd = gui.add_dropdown("Demo object", demos, initial_value=s.object_label)
         self.upload = gui.add_upload_button(
             f"Upload mesh or point cloud (≤ {self.config.max_upload_mb:.0f} MB)", icon=viser.Icon.UPLOAD
         )
@@ -457,7 +460,7 @@ class ClientView:
     def _frame_camera(self) -> None:
         """Look at the middle of the object and the palm from a three-quarter view."""
         target = 0.5 * self.session.T_object_palm[:3, 3]
-        distance = 2.5 * float(np.linalg.norm(self.session.obj.extent)) + 0.15
+        distance = 1.6 * float(np.linalg.norm(self.session.obj.extent)) + 0.12
         self.client.camera.up_direction = (0.0, 0.0, 1.0)
         self.client.camera.position = tuple(target + distance * np.array([0.6, -0.6, 0.5]))
         self.client.camera.look_at = tuple(target)
@@ -572,7 +575,7 @@ class ClientView:
                 "/palm/contacts",
                 p.points.astype(np.float32).reshape(-1, 3),
                 colors.labels_to_colors(p.links, n_links).reshape(-1, 3),
-                point_size=0.006,
+                point_size=0.005,
                 point_shape="diamond",
             )
         self._show_prediction()
@@ -587,6 +590,8 @@ class ClientView:
             self.region_dd.options = s.taxonomy.region_names(s.grasp_type)
             self.region_dd.value = s.region
             self.link_dd.options = s.gripper.link_names
+            if self.link_dd.value not in s.gripper.link_names:
+                self.link_dd.value = s.gripper.link_names[0]
             description = s.taxonomy.grasp_types[s.grasp_type].description
             counts = ", ".join(
                 f"{r} {int(s.taxonomy.region_mask(s.grasp_type, r).sum())}"
@@ -865,10 +870,11 @@ class ClientView:
         self.status("optimisation done: final grasp shown")
 
     def _plot(self, rows: list[dict[str, float]]) -> None:
+        """log10 of each energy term per step (a zero term sits on the floor, -6)."""
         if not rows:
             return
         steps = np.arange(len(rows), dtype=np.float64)
-        columns = [np.maximum(np.array([r[k] for r in rows]), 1e-9) for k in ENERGY_TERMS]
+        columns = [np.log10(np.maximum(np.array([r[k] for r in rows]), 1e-6)) for k in ENERGY_TERMS]
         self.plot.data = (steps, *columns)
 
     def _simulate(self) -> None:
@@ -886,7 +892,7 @@ class ClientView:
     def _export(self) -> None:
         files = self.session.export_grasp()
         for name, content in files.items():
-            self.client.send_file_download(name, content)
+            self.client.send_file_download(name, content, save_immediately=True)
         self.status("exported " + ", ".join(f"`{n}`" for n in files))
 
 

@@ -1,0 +1,1171 @@
+"""``goag benchmark``: success rate, seconds per grasp and diversity, laid out as the paper's Table II.
+
+For every gripper × object × variant the planner produces ``grasps`` grasps (timed: generation only,
+the physics test excluded, as the paper's "Efficiency" metric), then every grasp goes through the
+MuJoCo physics test (:mod:`goag.sim`, protocol ``goag-mj-v1`` by default). Reported per variant:
+
+- success rate, **strict** (a grasp whose initial hand–object penetration exceeds the protocol's
+  ``strict_penetration`` fails; the headline figure, see DESIGN.md "Physics success test") and plain,
+  per gripper (pooled over its objects) and their mean over the grippers;
+- seconds per grasp per gripper: planning wall time of all its objects / grasps planned (after one
+  untimed warm-up call per gripper; building an object's distance field is part of the time);
+- diversity T (m), R (rad), Q (rad) (:func:`goag.metrics.diversity`) over the grasps that pass the
+  strict test, computed per object (poses of different objects are in different frames) and
+  averaged over objects, then over grippers.
+
+Variants (:data:`VARIANTS`): ``goag`` (the method), ``no-fc`` (the paper's "w/o FC" ablation) and
+``random`` (ĉ replaced by random values near the object, the rest of the pipeline unchanged, so the
+learned contact prior's value is measured, not assumed). Every variant of a gripper plans from the
+same palm poses (same seeds), so their rates are paired comparisons.
+
+Outputs in ``--out``: ``grasps.csv`` (one row per grasp), ``objects.csv`` (one row per gripper ×
+variant × object), ``results.json`` (rates, timings, diversity, protocol, command, git revision,
+hardware), ``results.md`` (the tables, then the paper's numbers as a separate reference block),
+``success.png`` (bar chart) and ``grasps/<gripper>/<variant>/<object>.npz`` (the planned grasps,
+:meth:`goag.grasps.Grasps.save`). Our numbers come from another simulator than the paper's
+(MuJoCo, not Isaac Gym): every report names the protocol and its constants.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any, Literal, NamedTuple
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from .datasets import DatasetObject, find_objects, resolve_set_list
+from .errors import GoagError
+from .grasps import Grasps
+from .gripper import GRIPPERS_ROOT, available_grippers
+from .metrics import Diversity, diversity
+from .objects import SUPPORTED_EXTENSIONS, GraspObject, load_object
+from .planner import GraspPlanner
+from .recipe import default_weights
+from .sim import GOAG_MJ_V1, PhysicsProtocol, PhysicsResult, hand_spec, object_spec, simulate_many
+from .sim.mjcf import ObjectSpec
+from .sim.protocol import AXIS_DIRECTIONS, DIRECTION_LABELS
+
+__all__ = [
+    "PAPER_REFERENCE",
+    "PROTOCOLS",
+    "VARIANTS",
+    "BenchmarkCommand",
+    "BenchmarkResults",
+    "CellResult",
+    "GraspRecord",
+    "GripperSummary",
+    "format_object_table",
+    "format_table_ii",
+    "resolve_objects",
+    "run_benchmark",
+    "run_benchmark_command",
+    "wilson_interval",
+    "write_reports",
+]
+
+REPO_ROOT = GRIPPERS_ROOT.parent
+DEFAULT_OBJECTS = REPO_ROOT / "objects" / "demo.txt"
+
+VariantName = Literal["goag", "no-fc", "random"]
+
+
+class Variant(NamedTuple):
+    label: str
+    """Row label in the tables."""
+    description: str
+    overrides: dict[str, Any]
+    """:class:`~goag.planner.PlannerConfig` fields changed from the base planner's config."""
+
+
+VARIANTS: dict[str, Variant] = {
+    "goag": Variant("GOAG", "the full pipeline (force-closure check with resampling)", {}),
+    "no-fc": Variant("GOAG w/o FC", "the paper's ablation: no force-closure check", {"force_closure": False}),
+    "random": Variant(
+        "random contacts",
+        "baseline: ĉ replaced by random values near the object, force closure and optimiser unchanged",
+        {"contact_source": "random"},
+    ),
+}
+"""The planner variants a benchmark can compare."""
+
+PROTOCOLS: dict[str, PhysicsProtocol] = {GOAG_MJ_V1.name: GOAG_MJ_V1}
+"""Physics protocols by name."""
+
+
+class PaperRow(NamedTuple):
+    method: str
+    success: dict[str, float]
+    """Gripper → success rate [%]."""
+    average: float
+    seconds_per_grasp: dict[str, float | None]
+    """Gripper → s/grasp (None: "> 1800")."""
+    diversity: tuple[float, float, float]
+    """T (m), R (rad), Q (rad)."""
+
+
+PAPER_REFERENCE: tuple[PaperRow, ...] = (
+    PaperRow(
+        "GOAG",
+        {"barrett": 87.40, "allegro": 93.20, "shadow": 77.90},
+        86.93,
+        {"barrett": 0.18, "allegro": 0.19, "shadow": 0.20},
+        (0.0479, 1.401, 0.3170),
+    ),
+    PaperRow(
+        "GOAG w/o FC",
+        {"barrett": 86.30, "allegro": 91.20, "shadow": 74.70},
+        84.07,
+        {"barrett": 0.09, "allegro": 0.13, "shadow": 0.15},
+        (0.0480, 1.396, 0.3162),
+    ),
+    PaperRow(
+        "DRO-Grasp",
+        {"barrett": 78.30, "allegro": 75.80, "shadow": 63.30},
+        72.47,
+        {"barrett": 0.88, "allegro": 0.42, "shadow": 1.72},
+        (0.0546, 1.515, 0.2892),
+    ),
+    PaperRow(
+        "GenDexGrasp",
+        {"barrett": 70.26, "allegro": 71.48, "shadow": 71.15},
+        70.96,
+        {"barrett": 9.78, "allegro": 16.45, "shadow": 14.65},
+        (0.0519, 1.416, 0.2567),
+    ),
+)
+"""The paper's Table II (Isaac Gym, MultiDex test set, GPU timings): a reference, never our results."""
+
+PAPER_GRIPPERS = ("barrett", "allegro", "shadow")
+
+
+@dataclass(frozen=True)
+class BenchmarkCommand:
+    """Plan grasps of an object set with each gripper and variant, test them in physics, and report
+    success rate (strict and plain), seconds per grasp and diversity as the paper's Table II."""
+
+    grippers: tuple[str, ...] = ("allegro", "barrett", "shadow")
+    """Registered grippers; those without trained weights are skipped with a message."""
+    objects: Path = DEFAULT_OBJECTS
+    """A folder of meshes (YCB or ContactDB layout, see goag/datasets.py), a set list (paths, or
+    ``<dataset>/<name>`` lines such as ``objects/multidex_test.txt``), or one mesh file."""
+    grasps: int = 100
+    """Grasps planned per gripper × object × variant."""
+    seed: int = 0
+    """Seed of the palm poses and latent samples (the same for every variant)."""
+    variants: tuple[VariantName, ...] = ("goag", "no-fc", "random")
+    """Planner variants: ``goag``, ``no-fc`` (the paper's "w/o FC") and ``random`` (random-contact baseline)."""
+    batch_size: int | None = 10
+    """Grasps per planner call (the paper: 100 grasps in batches of 10); None plans all at once."""
+    workers: int | None = None
+    """Physics processes (default: the usable CPU cores)."""
+    ray_address: str | None = None
+    """Run the physics test as Ray tasks on this cluster (``auto``, ``ray://host:10001``)."""
+    out: Path = Path("runs/benchmark")
+    """Output folder (CSV, JSON, Markdown, PNG, planned grasps)."""
+    protocol: str = GOAG_MJ_V1.name
+    """Physics protocol name (see goag.benchmark.PROTOCOLS)."""
+    ycb_root: Path | None = None
+    """YCB folder for ``ycb/<name>`` set-list entries."""
+    contactdb_root: Path | None = None
+    """ContactDB/MultiDex folder for ``contactdb/<name>`` set-list entries."""
+    dataset_root: Path | None = None
+    """A folder holding one sub-folder per dataset (``contactdb/``, ``ycb/``; e.g. GenDexGrasp's
+    ``data/object``); ``--ycb-root`` and ``--contactdb-root`` take precedence."""
+    only: tuple[str, ...] = ()
+    """Benchmark only the objects with these names."""
+    max_objects: int | None = None
+    """Benchmark only the first N objects of the set (quick runs)."""
+    scale: float | None = None
+    """Uniform scale applied to every object file (0.001 for files in millimetres)."""
+    device: str = "auto"
+    """Planner device: ``cpu``, ``cuda`` or ``auto``."""
+    threads: int | None = None
+    """Torch CPU threads for planning (default: torch's choice); recorded with the hardware."""
+    progress: bool = True
+    """Show progress bars."""
+
+
+@dataclass(frozen=True)
+class GraspRecord:
+    """One planned grasp and its physics verdict."""
+
+    gripper: str
+    variant: str
+    object: str
+    source: str
+    index: int
+    success: bool
+    strict_success: bool
+    initial_penetration: float
+    """[m], from the physics test at t = 0."""
+    max_displacement: float
+    """[m] over the force phases (a lower bound after an early stop)."""
+    settle_displacement: float
+    """[m]."""
+    displacement: tuple[float, ...]
+    """[m] per force direction (NaN after an early stop)."""
+    stable: bool
+    sim_contacts: int
+    force_closure: bool
+    force_closure_tries: int
+    planner_penetration: float
+    """Deepest hand point inside the object after the optimisation (planner's SDF) [m]."""
+    contact_distance: float
+    """Mean contact-to-link distance after the optimisation [m]."""
+    energy_total: float
+    sim_wall_s: float
+
+
+@dataclass(frozen=True)
+class CellResult:
+    """One gripper × variant × object."""
+
+    gripper: str
+    variant: str
+    object: str
+    source: str
+    num_grasps: int
+    plan_wall_s: float
+    """Wall time of planning all its grasps [s] (physics excluded)."""
+    success_rate: float
+    strict_success_rate: float
+    diversity: Diversity
+    """Over the strict successes (NaN with fewer than two)."""
+    diversity_plain: Diversity
+    """Over the plain successes."""
+    mean_initial_penetration: float
+    """[m]."""
+    force_closure_rate: float
+    """Share of grasps whose accepted contacts passed force closure (NaN when not checked)."""
+
+    @property
+    def seconds_per_grasp(self) -> float:
+        return self.plan_wall_s / self.num_grasps if self.num_grasps else math.nan
+
+
+@dataclass(frozen=True)
+class GripperSummary:
+    """One variant on one gripper, over all its objects."""
+
+    success_rate: float
+    strict_success_rate: float
+    seconds_per_grasp: float
+    num_grasps: int
+    num_objects: int
+    diversity: Diversity
+    """Mean over objects of the per-object diversity of the strict successes."""
+    diversity_plain: Diversity
+
+
+@dataclass
+class BenchmarkResults:
+    """Everything a benchmark measured, with what it needs to be reported."""
+
+    grippers: list[str]
+    """Grippers benchmarked (in command order)."""
+    variants: list[str]
+    protocol: PhysicsProtocol
+    cells: list[CellResult]
+    records: list[GraspRecord] = field(default_factory=list)
+    objects: list[DatasetObject] = field(default_factory=list)
+    """Objects benchmarked (loaded successfully)."""
+    skipped_grippers: dict[str, str] = field(default_factory=dict)
+    """Gripper → why it was skipped."""
+    failed_objects: dict[str, str] = field(default_factory=dict)
+    """Object (name or path) → why it could not be loaded or prepared."""
+    hardware: dict[str, Any] = field(default_factory=dict)
+    config: dict[str, Any] = field(default_factory=dict)
+    wall_s: float = math.nan
+
+    def summary(self, variant: str, gripper: str) -> GripperSummary:
+        """Pooled over the gripper's objects: rates weighted by grasps, s/grasp = time / grasps."""
+        cells = [c for c in self.cells if c.variant == variant and c.gripper == gripper]
+        n = sum(c.num_grasps for c in cells)
+        if n == 0:
+            nan = Diversity(math.nan, math.nan, math.nan)
+            return GripperSummary(math.nan, math.nan, math.nan, 0, len(cells), nan, nan)
+        return GripperSummary(
+            success_rate=sum(c.success_rate * c.num_grasps for c in cells) / n,
+            strict_success_rate=sum(c.strict_success_rate * c.num_grasps for c in cells) / n,
+            seconds_per_grasp=sum(c.plan_wall_s for c in cells) / n,
+            num_grasps=n,
+            num_objects=len(cells),
+            diversity=_mean_diversity([c.diversity for c in cells]),
+            diversity_plain=_mean_diversity([c.diversity_plain for c in cells]),
+        )
+
+    def overall(self, variant: str) -> dict[str, Any]:
+        """Means over the grippers (the paper's "Avg."), and diversity averaged over grippers."""
+        s = [self.summary(variant, g) for g in self.grippers]
+        return {
+            "success_rate": _nanmean([x.success_rate for x in s]),
+            "strict_success_rate": _nanmean([x.strict_success_rate for x in s]),
+            "num_grasps": sum(x.num_grasps for x in s),
+            "diversity": _mean_diversity([x.diversity for x in s]),
+            "diversity_plain": _mean_diversity([x.diversity_plain for x in s]),
+        }
+
+
+PlannerFactory = Callable[[str], GraspPlanner]
+"""Gripper name → its base planner (variants change its config); raise GoagError to skip it."""
+
+
+def _nanmean(values: Sequence[float]) -> float:
+    finite = [v for v in values if math.isfinite(v)]
+    return float(np.mean(finite)) if finite else math.nan
+
+
+def wilson_interval(rate: float, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval of a success rate measured on ``n`` grasps (95 % for z = 1.96)."""
+    if n == 0 or not math.isfinite(rate):
+        return (math.nan, math.nan)
+    centre = (rate + z * z / (2 * n)) / (1 + z * z / n)
+    half = z / (1 + z * z / n) * math.sqrt(rate * (1 - rate) / n + z * z / (4 * n * n))
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def _mean_diversity(items: Sequence[Diversity]) -> Diversity:
+    return Diversity(*(_nanmean([d[i] for d in items]) for i in range(3)))
+
+
+# Objects ------------------------------------------------------------------------------------------
+
+
+def _user_path(path: Path) -> Path:
+    """The path as given, or relative to the repository root when it does not exist as given."""
+    path = Path(path).expanduser()
+    if not path.exists() and not path.is_absolute() and (REPO_ROOT / path).exists():
+        return REPO_ROOT / path
+    return path
+
+
+def resolve_objects(
+    objects: Path,
+    ycb_root: Path | None = None,
+    contactdb_root: Path | None = None,
+    dataset_root: Path | None = None,
+) -> list[DatasetObject]:
+    """The objects ``--objects`` names: a folder, a set list (plain or dataset entries) or one file."""
+    path = _user_path(objects)
+    if path.is_dir():
+        found = find_objects(path)
+        if not found:
+            raise GoagError(f"{path}: no mesh files found (extensions {' '.join(SUPPORTED_EXTENSIONS)})")
+        return found
+    if not path.is_file():
+        raise GoagError(f"--objects {objects}: no such folder or file")
+    if path.suffix.lower() in SUPPORTED_EXTENSIONS:
+        return [DatasetObject(path.stem, path, "file")]
+    base = _user_path(dataset_root) if dataset_root is not None else None
+    roots = {
+        "ycb": ycb_root if ycb_root is not None else (base / "ycb" if base else None),
+        "contactdb": contactdb_root if contactdb_root is not None else (base / "contactdb" if base else None),
+    }
+    return resolve_set_list(path, roots)
+
+
+def _labels(objects: Sequence[DatasetObject]) -> list[str]:
+    """Unique object labels: the name, or ``<source>/<name>`` where names collide."""
+    counts: dict[str, int] = {}
+    for o in objects:
+        counts[o.name] = counts.get(o.name, 0) + 1
+    labels = [o.name if counts[o.name] == 1 else f"{o.source}/{o.name}" for o in objects]
+    seen: dict[str, int] = {}
+    out = []
+    for label in labels:
+        seen[label] = seen.get(label, 0) + 1
+        out.append(label if seen[label] == 1 else f"{label}#{seen[label]}")
+    return out
+
+
+class _Prepared(NamedTuple):
+    label: str
+    entry: DatasetObject
+    obj: GraspObject
+    spec: ObjectSpec
+
+
+def _prepare_objects(
+    entries: Sequence[DatasetObject], protocol: PhysicsProtocol, scale: float | None, progress: bool
+) -> tuple[list[_Prepared], dict[str, str]]:
+    prepared, failed = [], {}
+    for label, entry in tqdm(
+        list(zip(_labels(entries), entries, strict=True)),
+        desc="load objects",
+        unit="obj",
+        disable=not progress,
+    ):
+        try:
+            obj = load_object(entry.path, scale=scale, name=label)
+            if obj.mesh is None:
+                raise GoagError("a point cloud has no mesh for the physics test")
+            spec = object_spec(obj.mesh, protocol)
+        except Exception as error:  # a bad file must not end the run: report it and go on
+            failed[label] = f"{entry.path}: {type(error).__name__}: {error}"
+            tqdm.write(f"skipping object {label}: {failed[label]}")
+            continue
+        prepared.append(_Prepared(label, entry, obj, spec))
+    return prepared, failed
+
+
+# Planning -----------------------------------------------------------------------------------------
+
+
+def _pretrained_factory(device: str) -> PlannerFactory:
+    def load(name: str) -> GraspPlanner:
+        # Checked before from_pretrained, which builds (or reads) the workspace first: a gripper
+        # without weights is skipped at once.
+        stems = default_weights(name)
+        missing = [k for k, stem in stems.items() if not stem.with_suffix(".safetensors").is_file()]
+        if missing:
+            folder = next(iter(stems.values())).parent
+            raise GoagError(
+                f"no trained {' and '.join(missing)} weights for gripper '{name}' in {folder}: "
+                f"run `goag train --gripper {name}`"
+            )
+        return GraspPlanner.from_pretrained(name, device=device)
+
+    return load
+
+
+def _with_config(base: GraspPlanner, overrides: dict[str, Any]) -> GraspPlanner:
+    return GraspPlanner(
+        base.gripper,
+        base.workspace,
+        base.cvae,
+        base.links_mapper,
+        replace(base.cfg, **overrides),
+        base.taxonomy,
+        base.cards,
+    )
+
+
+def _batch_seed(seed: int, batch: int) -> int:
+    return int(np.random.SeedSequence([seed, batch]).generate_state(1)[0])
+
+
+def _concatenate(parts: Sequence[Grasps]) -> Grasps:
+    """One :class:`Grasps` from several batches (contact slots padded to the widest batch)."""
+    if len(parts) == 1:
+        return parts[0]
+    width = max(p.contacts.shape[1] for p in parts)
+
+    def pad(a: np.ndarray, value: Any) -> np.ndarray:
+        widths = [(0, 0), (0, width - a.shape[1])] + [(0, 0)] * (a.ndim - 2)
+        return np.pad(a, widths, constant_values=value)
+
+    first = parts[0]
+    timings: dict[str, float] = {}
+    for p in parts:
+        for k, v in p.timings.items():
+            timings[k] = timings.get(k, 0.0) + v
+    return Grasps(
+        gripper=first.gripper,
+        object_name=first.object_name,
+        joint_names=first.joint_names,
+        link_names=first.link_names,
+        T_object_palm=np.concatenate([p.T_object_palm for p in parts]),
+        q=np.concatenate([p.q for p in parts]),
+        contacts=np.concatenate([pad(p.contacts, 0.0) for p in parts]),
+        contact_valid=np.concatenate([pad(p.contact_valid, False) for p in parts]),
+        contact_links=np.concatenate([pad(p.contact_links, -1) for p in parts]),
+        force_closure=np.concatenate([p.force_closure for p in parts]),
+        force_closure_checked=first.force_closure_checked,
+        force_closure_tries=np.concatenate([p.force_closure_tries for p in parts]),
+        energies={k: np.concatenate([p.energies[k] for p in parts]) for k in first.energies},
+        max_penetration=np.concatenate([p.max_penetration for p in parts]),
+        contact_distance=np.concatenate([p.contact_distance for p in parts]),
+        timings=timings,
+    )
+
+
+def _plan(
+    planner: GraspPlanner, obj: GraspObject, n: int, seed: int, batch_size: int | None
+) -> tuple[Grasps, float]:
+    """``n`` grasps and the wall time [s] it took (the returned arrays are on the CPU, so any
+    asynchronous device work is included)."""
+    size = n if batch_size is None else max(1, batch_size)
+    parts = []
+    start = time.perf_counter()
+    for b, first in enumerate(range(0, n, size)):
+        parts.append(planner.plan(obj, min(size, n - first), seed=_batch_seed(seed, b)))
+    if torch.cuda.is_available():
+        torch.cuda.synchronize()
+    return _concatenate(parts), time.perf_counter() - start
+
+
+def _record(
+    gripper: str, variant: str, label: str, source: str, grasps: Grasps, i: int, r: PhysicsResult
+) -> GraspRecord:
+    return GraspRecord(
+        gripper=gripper,
+        variant=variant,
+        object=label,
+        source=source,
+        index=i,
+        success=bool(r.success),
+        strict_success=bool(r.strict_success),
+        initial_penetration=float(r.initial_penetration),
+        max_displacement=float(r.max_displacement),
+        settle_displacement=float(r.settle_displacement),
+        displacement=tuple(float(d) for d in r.displacement),
+        stable=bool(r.stable),
+        sim_contacts=int(r.contacts),
+        force_closure=bool(grasps.force_closure[i]),
+        force_closure_tries=int(grasps.force_closure_tries[i]),
+        planner_penetration=float(grasps.max_penetration[i]),
+        contact_distance=float(grasps.contact_distance[i]),
+        energy_total=float(grasps.energies["total"][i]) if "total" in grasps.energies else math.nan,
+        sim_wall_s=float(r.wall_time),
+    )
+
+
+def _cell(
+    gripper: str,
+    variant: str,
+    label: str,
+    source: str,
+    grasps: Grasps,
+    plan_s: float,
+    results: list[PhysicsResult],
+) -> CellResult:
+    ok = np.array([r.success for r in results], dtype=bool)
+    strict = np.array([r.strict_success for r in results], dtype=bool)
+    n = len(results)
+    nan = Diversity(math.nan, math.nan, math.nan)
+
+    def div(mask: np.ndarray) -> Diversity:
+        return diversity(grasps.T_object_palm[mask], grasps.q[mask]) if mask.sum() >= 2 else nan
+
+    return CellResult(
+        gripper=gripper,
+        variant=variant,
+        object=label,
+        source=source,
+        num_grasps=n,
+        plan_wall_s=plan_s,
+        success_rate=float(ok.mean()) if n else math.nan,
+        strict_success_rate=float(strict.mean()) if n else math.nan,
+        diversity=div(strict),
+        diversity_plain=div(ok),
+        mean_initial_penetration=float(np.mean([r.initial_penetration for r in results])) if n else math.nan,
+        force_closure_rate=float(grasps.force_closure.mean())
+        if grasps.force_closure_checked and n
+        else math.nan,
+    )
+
+
+def run_benchmark(
+    cmd: BenchmarkCommand,
+    planner_factory: PlannerFactory | None = None,
+    grasps_dir: Path | None = None,
+) -> BenchmarkResults:
+    """Measure everything :class:`BenchmarkCommand` asks for (no report written).
+
+    Args:
+        cmd: the benchmark settings.
+        planner_factory: gripper name → base planner (default: the shipped trained weights,
+            :meth:`GraspPlanner.from_pretrained`); a :class:`GoagError` skips that gripper.
+        grasps_dir: where to save the planned grasps (``<gripper>/<variant>/<object>.npz``); None
+            saves nothing.
+    """
+    started = time.perf_counter()
+    if cmd.protocol not in PROTOCOLS:
+        raise GoagError(f"unknown protocol {cmd.protocol!r}; available: {', '.join(PROTOCOLS)}")
+    protocol = PROTOCOLS[cmd.protocol]
+    unknown_variants = [v for v in cmd.variants if v not in VARIANTS]
+    if unknown_variants or not cmd.variants:
+        raise GoagError(
+            f"variants {list(unknown_variants)} unknown or none given; available: {', '.join(VARIANTS)}"
+        )
+    if cmd.grasps < 1:
+        raise GoagError(f"--grasps must be >= 1, got {cmd.grasps}")
+    registered = available_grippers()
+    unknown = [g for g in cmd.grippers if g not in registered]
+    if unknown:
+        raise GoagError(f"unknown gripper(s) {', '.join(unknown)}; registered: {', '.join(registered)}")
+    if cmd.threads is not None:
+        torch.set_num_threads(cmd.threads)
+
+    entries = resolve_objects(cmd.objects, cmd.ycb_root, cmd.contactdb_root, cmd.dataset_root)
+    if cmd.only:
+        missing = sorted(set(cmd.only) - {e.name for e in entries})
+        if missing:
+            raise GoagError(
+                f"--only names objects not in {cmd.objects}: {', '.join(missing)}; "
+                f"available: {', '.join(e.name for e in entries)}"
+            )
+        entries = [e for e in entries if e.name in cmd.only]
+    if cmd.max_objects is not None:
+        entries = entries[: cmd.max_objects]
+    factory = planner_factory or _pretrained_factory(cmd.device)
+    planners: dict[str, GraspPlanner] = {}
+    skipped: dict[str, str] = {}
+    for gripper_name in cmd.grippers:
+        try:
+            planners[gripper_name] = factory(gripper_name)
+        except GoagError as error:
+            skipped[gripper_name] = str(error)
+            tqdm.write(f"skipping gripper {gripper_name}: {error}")
+    if not planners:
+        raise GoagError(
+            "no gripper could be benchmarked: " + "; ".join(f"{g}: {w}" for g, w in skipped.items())
+        )
+
+    prepared, failed = _prepare_objects(entries, protocol, cmd.scale, cmd.progress)
+    if not prepared:
+        raise GoagError(f"none of the {len(entries)} objects could be loaded: " + "; ".join(failed.values()))
+
+    results = BenchmarkResults(
+        grippers=list(planners),
+        variants=list(cmd.variants),
+        protocol=protocol,
+        cells=[],
+        objects=[p.entry for p in prepared],
+        skipped_grippers=skipped,
+        failed_objects=failed,
+        config=_config_dict(cmd),
+    )
+    devices: dict[str, str] = {}
+    for gripper_name, base in planners.items():
+        devices[gripper_name] = str(base.device)
+        # One untimed call first: lazy initialisation (kernels, caches) must not count against the
+        # first variant timed.
+        _with_config(base, {}).plan(prepared[0].obj, 1, seed=cmd.seed)
+        planned: list[tuple[str, _Prepared, Grasps, float]] = []
+        bar = tqdm(
+            total=len(prepared) * len(cmd.variants),
+            desc=f"plan {gripper_name}",
+            unit="set",
+            disable=not cmd.progress,
+        )
+        for p in prepared:
+            for v in cmd.variants:
+                bar.set_postfix_str(f"{p.label} / {v}")
+                grasps, seconds = _plan(
+                    _with_config(base, VARIANTS[v].overrides), p.obj, cmd.grasps, cmd.seed, cmd.batch_size
+                )
+                if grasps_dir is not None:
+                    grasps.save(grasps_dir / gripper_name / v / f"{_file_name(p.label)}.npz")
+                planned.append((v, p, grasps, seconds))
+                bar.update(1)
+        bar.close()
+        sims = simulate_many(
+            hand_spec(base.gripper),
+            [p.spec for _, p, g, _ in planned for _ in range(len(g))],
+            (
+                np.concatenate([g.T_object_palm for _, _, g, _ in planned]),
+                np.concatenate([g.q for _, _, g, _ in planned]),
+            ),
+            protocol,
+            workers=cmd.workers,
+            ray_address=cmd.ray_address,
+            progress=cmd.progress,
+        )
+        offset = 0
+        for v, p, grasps, seconds in planned:
+            part = sims[offset : offset + len(grasps)]
+            offset += len(grasps)
+            results.records.extend(
+                _record(gripper_name, v, p.label, p.entry.source, grasps, i, r) for i, r in enumerate(part)
+            )
+            results.cells.append(_cell(gripper_name, v, p.label, p.entry.source, grasps, seconds, part))
+    results.hardware = _hardware(devices)
+    results.wall_s = time.perf_counter() - started
+    return results
+
+
+def _file_name(label: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in label)
+
+
+# Reports ------------------------------------------------------------------------------------------
+
+
+def _pct(x: float) -> str:
+    return "—" if not math.isfinite(x) else f"{100 * x:.1f}"
+
+
+def _num(x: float, digits: int) -> str:
+    return "—" if not math.isfinite(x) else f"{x:.{digits}f}"
+
+
+def _rate(strict: float, plain: float) -> str:
+    return f"{_pct(strict)} ({_pct(plain)})"
+
+
+def _title(name: str) -> str:
+    return name[:1].upper() + name[1:]
+
+
+def _render(header: list[str], rows: list[list[str]], markdown: bool) -> str:
+    if markdown:
+        lines = [
+            "| " + " | ".join(header) + " |",
+            "|" + "|".join(["---"] + ["---:"] * (len(header) - 1)) + "|",
+        ]
+        lines += ["| " + " | ".join(r) + " |" for r in rows]
+        return "\n".join(lines)
+    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
+
+    def line(r: list[str]) -> str:
+        return "  ".join(
+            c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths, strict=True))
+        )
+
+    return "\n".join([line(header), "  ".join("-" * w for w in widths), *(line(r) for r in rows)])
+
+
+def format_table_ii(results: BenchmarkResults, markdown: bool = False) -> str:
+    """Our results in the layout of the paper's Table II: one row per variant; success % per
+    gripper and their average as ``strict (plain)``, s/grasp per gripper, diversity over the strict
+    successes. Preceded by a line naming the protocol."""
+    g = results.grippers
+    header = (
+        ["method"]
+        + [f"{_title(x)} %" for x in g]
+        + ["Avg. %"]
+        + [f"{_title(x)} s/grasp" for x in g]
+        + ["T (m)", "R (rad)", "Q (rad)"]
+    )
+    rows = []
+    for v in results.variants:
+        s = [results.summary(v, x) for x in g]
+        o = results.overall(v)
+        d = o["diversity"]
+        rows.append(
+            [VARIANTS[v].label]
+            + [_rate(x.strict_success_rate, x.success_rate) for x in s]
+            + [_rate(o["strict_success_rate"], o["success_rate"])]
+            + [_num(x.seconds_per_grasp, 3) for x in s]
+            + [_num(d.T_m, 4), _num(d.R_rad, 3), _num(d.Q_rad, 4)]
+        )
+    note = (
+        f"ours, MuJoCo protocol {results.protocol.name}; success % = strict (plain), strict: initial "
+        f"penetration ≤ {results.protocol.strict_penetration * 1000:g} mm; s/grasp: generation only, "
+        "physics excluded; diversity over strict successes, per object then averaged"
+    )
+    return (
+        ("" if markdown else note + "\n")
+        + _render(header, rows, markdown)
+        + ("\n\n" + note if markdown else "")
+    )
+
+
+def format_object_table(results: BenchmarkResults, markdown: bool = False) -> str:
+    """One row per gripper × object; per variant ``strict (plain)`` success %, and the mean initial
+    penetration of the first variant's grasps."""
+    header = (
+        ["gripper", "object"] + [f"{VARIANTS[v].label} %" for v in results.variants] + ["s/grasp", "pen0 mm"]
+    )
+    by_key = {(c.gripper, c.variant, c.object): c for c in results.cells}
+    rows = []
+    for gripper in results.grippers:
+        objects = list(dict.fromkeys(c.object for c in results.cells if c.gripper == gripper))
+        for obj in objects:
+            cells = [by_key.get((gripper, v, obj)) for v in results.variants]
+            rows.append(
+                [gripper, obj]
+                + [_rate(c.strict_success_rate, c.success_rate) if c else "—" for c in cells]
+                + [
+                    "/".join(_num(c.seconds_per_grasp, 3) for c in cells if c),
+                    "/".join(_num(1000 * c.mean_initial_penetration, 1) for c in cells if c),
+                ]
+            )
+    text = _render(header, rows, markdown)
+    note = "s/grasp and pen0 (mean initial penetration) per variant, in the column order above"
+    return text + ("\n\n" if markdown else "\n") + note
+
+
+def format_paper_reference(markdown: bool = True) -> str:
+    """The paper's Table II as a reference block (Isaac Gym, MultiDex test set, GPU timings)."""
+    header = (
+        ["method"]
+        + [f"{_title(g)} %" for g in PAPER_GRIPPERS]
+        + ["Avg. %", "s/grasp (B/A/S)", "T (m)", "R (rad)", "Q (rad)"]
+    )
+    rows = [
+        [r.method]
+        + [f"{r.success[g]:.2f}" for g in PAPER_GRIPPERS]
+        + [f"{r.average:.2f}", " / ".join(f"{r.seconds_per_grasp[g]:.2f}" for g in PAPER_GRIPPERS)]
+        + [f"{r.diversity[0]:.4f}", f"{r.diversity[1]:.3f}", f"{r.diversity[2]:.4f}"]
+        for r in PAPER_REFERENCE
+    ]
+    return _render(header, rows, markdown)
+
+
+def _json_safe(x: Any) -> Any:
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, Diversity):
+        return {k: _json_safe(v) for k, v in x._asdict().items()}
+    if isinstance(x, dict):
+        return {str(k): _json_safe(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, Path):
+        return str(x)
+    if isinstance(x, np.generic):
+        return _json_safe(x.item())
+    return x
+
+
+def _config_dict(cmd: BenchmarkCommand) -> dict[str, Any]:
+    return _json_safe(dataclasses.asdict(cmd))
+
+
+def _git() -> dict[str, Any]:
+    def git(*args: str) -> str | None:
+        try:
+            out = subprocess.run(
+                ["git", "-C", str(REPO_ROOT), *args], capture_output=True, text=True, timeout=10
+            )
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return out.stdout.strip() if out.returncode == 0 else None
+
+    status = git("status", "--porcelain", "--untracked-files=no")
+    return {"revision": git("rev-parse", "HEAD"), "dirty": None if status is None else bool(status)}
+
+
+def _cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _hardware(devices: dict[str, str]) -> dict[str, Any]:
+    import mujoco
+
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return {
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "cpu": _cpu_name(),
+        "cpu_count": os.cpu_count(),
+        "usable_cores": cores,
+        "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
+        "torch": torch.__version__,
+        "torch_threads": torch.get_num_threads(),
+        "cuda": torch.cuda.get_device_name() if torch.cuda.is_available() else None,
+        "mujoco": mujoco.__version__,
+        "planner_devices": devices,
+    }
+
+
+def results_json(results: BenchmarkResults, argv: Sequence[str] | None = None) -> dict[str, Any]:
+    """The JSON report (schema ``goag-benchmark/1``); non-finite numbers become null."""
+    variants = {}
+    for v in results.variants:
+        per = {}
+        for g in results.grippers:
+            s = results.summary(v, g)
+            per[g] = {
+                "success_rate": s.success_rate,
+                "strict_success_rate": s.strict_success_rate,
+                "strict_success_ci95": wilson_interval(s.strict_success_rate, s.num_grasps),
+                "success_ci95": wilson_interval(s.success_rate, s.num_grasps),
+                "seconds_per_grasp": s.seconds_per_grasp,
+                "num_grasps": s.num_grasps,
+                "num_objects": s.num_objects,
+                "diversity": s.diversity,
+                "diversity_plain": s.diversity_plain,
+            }
+        variants[v] = {
+            "label": VARIANTS[v].label,
+            "description": VARIANTS[v].description,
+            "grippers": per,
+            "overall": results.overall(v),
+        }
+    return _json_safe(
+        {
+            "schema": "goag-benchmark/1",
+            "created": datetime.now(UTC).isoformat(timespec="seconds"),
+            "protocol": {
+                "name": results.protocol.name,
+                "description": results.protocol.describe(),
+                "constants": dataclasses.asdict(results.protocol),
+            },
+            "metrics": {
+                "success_rate": "share of grasps passing the physics test, pooled over the gripper's objects",
+                "strict_success_rate": "the same, a grasp with initial penetration above strict_penetration fails (headline)",
+                "overall": "mean over the benchmarked grippers (the paper's Avg.)",
+                "ci95": "Wilson score interval of the rate over the gripper's grasps (grasps treated as independent)",
+                "seconds_per_grasp": "planning wall time / grasps, physics excluded",
+                "diversity": "std of T [m], R (rotation vector) [rad], Q [rad] over strict successes, per object, averaged",
+            },
+            "variants": variants,
+            "grippers": results.grippers,
+            "skipped_grippers": results.skipped_grippers,
+            "objects": [{"name": o.name, "path": str(o.path), "source": o.source} for o in results.objects],
+            "failed_objects": results.failed_objects,
+            "config": results.config,
+            "command": list(argv) if argv is not None else sys.argv,
+            "git": _git(),
+            "hardware": results.hardware,
+            "wall_s": results.wall_s,
+            "paper_reference_isaac_gym_multidex": {
+                r.method: {
+                    "success_percent": r.success,
+                    "average_percent": r.average,
+                    "seconds_per_grasp_gpu": r.seconds_per_grasp,
+                    "diversity": dict(zip(("T_m", "R_rad", "Q_rad"), r.diversity, strict=True)),
+                }
+                for r in PAPER_REFERENCE
+            },
+        }
+    )
+
+
+GRASP_COLUMNS = (
+    "gripper",
+    "variant",
+    "object",
+    "source",
+    "grasp",
+    "success",
+    "strict_success",
+    "initial_penetration_m",
+    "max_displacement_m",
+    "settle_displacement_m",
+    "stable",
+    "sim_contacts",
+    "force_closure",
+    "force_closure_tries",
+    "planner_penetration_m",
+    "contact_distance_m",
+    "energy_total",
+    "sim_wall_s",
+)
+"""Columns of ``grasps.csv`` (then one ``displacement_<dir>_m`` column per force direction)."""
+
+OBJECT_COLUMNS = (
+    "gripper",
+    "variant",
+    "object",
+    "source",
+    "grasps",
+    "success_rate",
+    "strict_success_rate",
+    "seconds_per_grasp",
+    "plan_wall_s",
+    "diversity_T_m",
+    "diversity_R_rad",
+    "diversity_Q_rad",
+    "diversity_plain_T_m",
+    "diversity_plain_R_rad",
+    "diversity_plain_Q_rad",
+    "mean_initial_penetration_m",
+    "force_closure_rate",
+)
+"""Columns of ``objects.csv``."""
+
+
+def _direction_labels(protocol: PhysicsProtocol) -> list[str]:
+    return [
+        DIRECTION_LABELS[AXIS_DIRECTIONS.index(d)] if d in AXIS_DIRECTIONS else f"d{i}"
+        for i, d in enumerate(protocol.directions)
+    ]
+
+
+def _write_csvs(results: BenchmarkResults, out: Path) -> None:
+    dirs = [f"displacement_{d}_m" for d in _direction_labels(results.protocol)]
+    with open(out / "grasps.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow([*GRASP_COLUMNS, *dirs])
+        for r in results.records:
+            w.writerow(
+                [
+                    r.gripper,
+                    r.variant,
+                    r.object,
+                    r.source,
+                    r.index,
+                    int(r.success),
+                    int(r.strict_success),
+                    r.initial_penetration,
+                    r.max_displacement,
+                    r.settle_displacement,
+                    int(r.stable),
+                    r.sim_contacts,
+                    int(r.force_closure),
+                    r.force_closure_tries,
+                    r.planner_penetration,
+                    r.contact_distance,
+                    r.energy_total,
+                    r.sim_wall_s,
+                    *r.displacement,
+                ]
+            )
+    with open(out / "objects.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(OBJECT_COLUMNS)
+        for c in results.cells:
+            w.writerow(
+                [
+                    c.gripper,
+                    c.variant,
+                    c.object,
+                    c.source,
+                    c.num_grasps,
+                    c.success_rate,
+                    c.strict_success_rate,
+                    c.seconds_per_grasp,
+                    c.plan_wall_s,
+                    *c.diversity,
+                    *c.diversity_plain,
+                    c.mean_initial_penetration,
+                    c.force_closure_rate,
+                ]
+            )
+
+
+def _plot(results: BenchmarkResults, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
+
+    groups = [_title(g) for g in results.grippers] + ["Avg."]
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    width = 0.8 / max(len(results.variants), 1)
+    fig, ax = plt.subplots(figsize=(1.6 + 1.4 * len(groups), 4.2), dpi=120)
+    x = np.arange(len(groups))
+    handles = []
+    for k, v in enumerate(results.variants):
+        summaries = [results.summary(v, g) for g in results.grippers]
+        o = results.overall(v)
+        strict = [100 * s.strict_success_rate for s in summaries] + [100 * o["strict_success_rate"]]
+        plain = [100 * s.success_rate for s in summaries] + [100 * o["success_rate"]]
+        pos = x - 0.4 + width * (k + 0.5)
+        color = colors[k % len(colors)]
+        ax.bar(pos, plain, width, fill=False, edgecolor=color, linestyle="--", linewidth=1.0)
+        ax.bar(pos, strict, width, color=color)
+        for px, value in zip(pos, strict, strict=True):
+            if math.isfinite(value):
+                ax.text(px, value + 1, f"{value:.0f}", ha="center", va="bottom", fontsize=6)
+        handles.append(Patch(color=color, label=f"{VARIANTS[v].label} (strict)"))
+    handles.append(Patch(fill=False, edgecolor="grey", linestyle="--", label="plain rate (outline)"))
+    ax.set_xticks(x, groups)
+    ax.set_ylabel("success rate [%]")
+    ax.set_ylim(0, 105)
+    ax.set_title(f"goag benchmark, ours: MuJoCo {results.protocol.name}", fontsize=10)
+    ax.legend(
+        handles=handles, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2, frameon=False
+    )
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _markdown(results: BenchmarkResults, report: dict[str, Any]) -> str:
+    hw = report["hardware"]
+    git = report["git"]
+    objects = ", ".join(o.name for o in results.objects)
+    cfg = results.config
+    lines = [
+        f"# goag benchmark — ours (MuJoCo, protocol `{results.protocol.name}`)",
+        "",
+        f"- command: `{' '.join(report['command'])}`",
+        f"- git revision: `{git['revision']}`{' (uncommitted changes)' if git['dirty'] else ''}",
+        f"- hardware: {hw.get('cpu')}, {hw.get('usable_cores')} usable cores, torch {hw.get('torch')} "
+        f"({hw.get('torch_threads')} threads), CUDA: {hw.get('cuda') or 'none'}, planner devices "
+        f"{hw.get('planner_devices')}, MuJoCo {hw.get('mujoco')}",
+        f"- objects ({len(results.objects)}, from `{cfg.get('objects')}`): {objects}",
+        f"- {cfg.get('grasps')} grasps per gripper × object × variant, batches of {cfg.get('batch_size') or 'all'}, "
+        f"seed {cfg.get('seed')}; total wall time {results.wall_s:.0f} s",
+        "",
+        "## Protocol",
+        "",
+        results.protocol.describe(),
+        "",
+        "## Results (layout of the paper's Table II)",
+        "",
+        format_table_ii(results, markdown=True),
+        "",
+        "Variants: "
+        + "; ".join(f"**{VARIANTS[v].label}**: {VARIANTS[v].description}" for v in results.variants)
+        + ".",
+        "",
+        "## Per object",
+        "",
+        format_object_table(results, markdown=True),
+        "",
+    ]
+    if results.skipped_grippers or results.failed_objects:
+        lines += ["## Skipped", ""]
+        lines += [f"- gripper {g}: {why}" for g, why in results.skipped_grippers.items()]
+        lines += [f"- object {o}: {why}" for o, why in results.failed_objects.items()]
+        lines += [""]
+    lines += [
+        "## Paper (Isaac Gym, MultiDex) — reference only, not measured here",
+        "",
+        "> The paper's Table II: Isaac Gym (not MuJoCo), the 10 MultiDex test objects, GPU timings "
+        "(RTX 4090 / A100). Not comparable number for number with the rows above: other simulator, "
+        "other protocol details, and other objects unless `--objects objects/multidex_test.txt`.",
+        "",
+        format_paper_reference(markdown=True),
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def write_reports(results: BenchmarkResults, out: Path, argv: Sequence[str] | None = None) -> dict[str, Path]:
+    """Write ``grasps.csv``, ``objects.csv``, ``results.json``, ``results.md`` and ``success.png``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    report = results_json(results, argv)
+    _write_csvs(results, out)
+    (out / "results.json").write_text(json.dumps(report, indent=2, ensure_ascii=False) + "\n")
+    (out / "results.md").write_text(_markdown(results, report), encoding="utf-8")
+    _plot(results, out / "success.png")
+    return {
+        k: out / f
+        for k, f in [
+            ("grasps_csv", "grasps.csv"),
+            ("objects_csv", "objects.csv"),
+            ("json", "results.json"),
+            ("markdown", "results.md"),
+            ("png", "success.png"),
+        ]
+    }
+
+
+def run_benchmark_command(
+    cmd: BenchmarkCommand, planner_factory: PlannerFactory | None = None, argv: Sequence[str] | None = None
+) -> BenchmarkResults:
+    """``goag benchmark``: measure, print the tables, write every report into ``cmd.out``."""
+    results = run_benchmark(cmd, planner_factory, grasps_dir=Path(cmd.out) / "grasps")
+    paths = write_reports(results, cmd.out, argv)
+    print()
+    print(results.protocol.describe())
+    print()
+    print(format_table_ii(results))
+    print()
+    print(format_object_table(results))
+    for g, why in results.skipped_grippers.items():
+        print(f"skipped gripper {g}: {why}")
+    for o, why in results.failed_objects.items():
+        print(f"skipped object {o}: {why}")
+    print(f"\nwrote {', '.join(str(p) for p in paths.values())}")
+    return results

@@ -1,0 +1,96 @@
+"""Start the goag workbench in the browser.
+
+Usage::
+
+    python launch_workbench.py                        # Allegro hand and the demo mug
+    python launch_workbench.py --gripper barrett --object banana
+    python launch_workbench.py --object path/to/scan.ply --port 8081
+    python launch_workbench.py --grippers-root /tmp/my_grippers   # edit a copy of the grippers
+
+then open the printed URL (``http://127.0.0.1:8080`` by default). The server binds to 127.0.0.1;
+pass ``--host 0.0.0.0`` to reach it from other machines. Stop it with Ctrl-C.
+
+What the tabs do:
+
+- **Gripper**: pick a gripper, pose it with the joint sliders, show its handprint (coloured by
+  link) and its workspace basis points.
+- **Taxonomy**: pick a grasp type and see its admissible regions (black; the rest of the handprint
+  blue, the region being edited dark green); resample example contacts (red). Edit: set
+  *Pick points* to ``click`` (toggle the nearest handprint point) or ``rectangle`` (drag a box:
+  the points facing you inside it are added); add or remove the picked points or whole links
+  from a region; create, rename or delete grasp types; *Undo*; *Save taxonomy* writes
+  ``<gripper>/taxonomy.json`` atomically and keeps the previous file as ``taxonomy.json.bak``.
+  Invalid edits are refused with the reason in the status line.
+- **Object**: pick a demo object or upload a mesh / point cloud (OBJ, STL, PLY, OFF, GLB, NPY,
+  NPZ, XYZ; at most ``--max-upload-mb``); *Sample palm pose* puts the palm on the object's
+  dilated hull. Drag the gizmo at the palm to move the hand: the predicted contact field ĉ is
+  recomputed for the new pose (colour map on the basis points above the *Show ĉ above* threshold;
+  the selected contacts as diamonds in their link's colour).
+- **Predict**: *Resample z* draws latents until the contacts pass the force-closure test (at most
+  the planner's ``max_tries``) and says how many it took.
+- **Optimise**: runs the joint optimiser; the hand closes step by step and the energy terms are
+  plotted; then the final energies, penetration and contact distance; *Physics test* runs the
+  MuJoCo success test (protocol goag-mj-v1); *Export grasp* downloads the grasp (NPZ + JSON).
+
+Without trained weights for the gripper the Predict and Optimise tabs say so
+(``goag train --gripper <name>`` makes them); the rest works.
+Each browser tab has its own state; heavy work runs on a worker thread per tab.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import tyro
+
+from goag.gripper import GRIPPERS_ROOT
+from workbench import Workbench, WorkbenchConfig
+from workbench.state import DEMO_OBJECTS
+
+
+@dataclass(frozen=True)
+class LaunchOptions:
+    """Start the goag workbench."""
+
+    gripper: str = "allegro"
+    """Gripper shown first (a folder name under ``--grippers-root``)."""
+    object: str = "mug"
+    """Object shown first: a demo object name (objects/demo.txt) or a mesh / point-cloud path."""
+    host: str = "127.0.0.1"
+    """Interface to serve on; 0.0.0.0 exposes the workbench to the network."""
+    port: int = 8080
+    """Port to serve on."""
+    grippers_root: Path = GRIPPERS_ROOT
+    """Folder of gripper folders (taxonomy edits are saved there)."""
+    objects_list: Path = DEMO_OBJECTS
+    """Object-set file of the demo objects."""
+    max_upload_mb: float = 20.0
+    """Largest accepted upload [MB]."""
+
+
+def main(options: LaunchOptions) -> None:
+    workbench = Workbench(
+        WorkbenchConfig(
+            gripper=options.gripper,
+            object=options.object,
+            host=options.host,
+            port=options.port,
+            grippers_root=options.grippers_root,
+            objects_list=options.objects_list,
+            max_upload_mb=options.max_upload_mb,
+        )
+    )
+    print(f"goag workbench: {workbench.url}  (Ctrl-C to stop)", flush=True)
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        workbench.stop()
+
+
+if __name__ == "__main__":
+    main(tyro.cli(LaunchOptions))

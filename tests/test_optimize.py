@@ -1,0 +1,543 @@
+"""Energies and the batched joint optimiser (goag.optimize)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from goag.errors import GoagError
+from goag.gripper import Gripper
+from goag.objects import GraspObject, SdfGrid, load_object
+from goag.optimize import (
+    Energies,
+    OptimizeConfig,
+    _InsideCandidates,
+    _LinkFrameTargets,
+    _pose_delta,
+    _Problem,
+    contact_distance_energy,
+    joint_limit_energy,
+    link_box_centres,
+    optimize_grasps,
+    penetration_energy,
+    self_penetration_energy,
+)
+
+OBJECTS = Path(__file__).resolve().parent.parent / "objects"
+SPHERE_RADIUS = 0.035
+"""Radius of objects/sphere.obj [m] (an icosphere, so its SDF is within ~0.3 mm of a ball's)."""
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    """Small tensors: several threads only contend on a shared two-core machine."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture(scope="module")
+def sphere() -> GraspObject:
+    """A ball 7 cm across, centred on the origin of its frame."""
+    return load_object(OBJECTS / "sphere.obj")
+
+
+def translation(x: float, y: float = 0.0, z: float = 0.0, batch: int = 1) -> torch.Tensor:
+    T = torch.eye(4).repeat(batch, 1, 1)
+    T[:, :3, 3] = torch.tensor([x, y, z])
+    return T
+
+
+FAR = translation(1.0)
+"""A palm pose 1 m from the object: nothing touches it."""
+
+
+def handprint_targets(
+    gripper: Gripper, q: torch.Tensor, links: list[str]
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """One target per named link: the handprint point of that link nearest its centroid, posed at q
+    (B, D) → targets (B, K, 3), labels (B, K)."""
+    points, _ = gripper.handprint_at(q)
+    rows = []
+    for name in links:
+        link = gripper.link_index(name)
+        columns = (gripper.handprint.link_index == link).nonzero(as_tuple=True)[0]
+        template = gripper.handprint.points[columns]
+        rows.append(columns[(template - template.mean(0)).norm(dim=1).argmin()])
+    index = torch.stack(rows)
+    labels = gripper.handprint.link_index[index].expand(len(q), -1)
+    return points[:, index], labels.clone()
+
+
+# Energies against hand-computed values -----------------------------------------------------------
+
+
+def test_contact_distance_energy_by_hand():
+    hand = torch.tensor([[[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.2, 0.0]]])
+    hand_links = torch.tensor([0, 0, 1])
+    targets = torch.tensor([[[0.09, 0.0, 0.0], [0.0, 0.2, 0.03], [5.0, 5.0, 5.0], [1.0, 0.0, 0.0]]])
+    links = torch.tensor([[0, 1, 0, 2]])
+    valid = torch.tensor([[True, True, False, True]])  # the third is padding, link 2 has no points
+    energy = contact_distance_energy(targets, links, valid, hand, hand_links)
+    assert energy.shape == (1,)
+    torch.testing.assert_close(energy, torch.tensor([0.01**2 + 0.03**2]))
+
+
+def test_contact_distance_uses_only_the_assigned_link():
+    hand = torch.tensor([[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]])
+    targets = torch.tensor([[[0.0, 0.0, 0.0]]])
+    energy = contact_distance_energy(
+        targets, torch.tensor([[1]]), torch.tensor([[True]]), hand, torch.tensor([0, 1])
+    )
+    torch.testing.assert_close(energy, torch.tensor([1.0]))
+
+
+def test_contact_distance_chunked_search_matches_brute_force(monkeypatch):
+    import goag.optimize as optimize
+
+    generator = torch.Generator().manual_seed(0)
+    hand = torch.rand(3, 50, 3, generator=generator)
+    hand_links = torch.randint(0, 4, (50,), generator=generator)
+    targets = torch.rand(3, 20, 3, generator=generator)
+    links = torch.randint(0, 4, (3, 20), generator=generator)
+    valid = torch.rand(3, 20, generator=generator) > 0.2
+    brute = torch.zeros(3)
+    for b in range(3):
+        for k in range(20):
+            if valid[b, k]:
+                on_link = hand[b, hand_links == links[b, k]]
+                brute[b] += ((on_link - targets[b, k]) ** 2).sum(-1).min()
+    monkeypatch.setattr(optimize, "_SEARCH_CHUNK", 7)
+    torch.testing.assert_close(contact_distance_energy(targets, links, valid, hand, hand_links), brute)
+
+
+def test_penetration_energy_by_hand(sphere):
+    # Palm at x = 0.1 in the object frame: palm point (-0.1, 0, 0) is the centre of the ball.
+    T = translation(0.1)
+    hand = torch.tensor([[[-0.1, 0.0, 0.0], [-0.08, 0.0, 0.0], [-0.07, 0.01, 0.0], [0.0, 0.0, 0.0]]])
+    energy = penetration_energy(sphere, T, hand)
+    phi = sphere.signed_distance(hand[0] + torch.tensor([0.1, 0.0, 0.0]))
+    torch.testing.assert_close(energy, torch.relu(-phi).sum()[None])
+    ball = 3 * SPHERE_RADIUS - 0.02 - math.hypot(0.03, 0.01)  # the same for an exact ball
+    torch.testing.assert_close(energy, torch.tensor([ball]), atol=3e-3, rtol=0)
+
+
+def test_penetration_energy_zero_far_and_positive_inside(tiny_hand, sphere):
+    q = tiny_hand.open_q[None]
+    points, _ = tiny_hand.surface_at(q)
+    assert penetration_energy(sphere, FAR, points).item() == 0.0
+    # Put the ball's centre on finger1's tip: that link is inside it.
+    tip = tiny_hand.link_poses(q)[0, tiny_hand.link_index("finger1_tip"), :3, 3]
+    inside = penetration_energy(sphere, translation(*(-tip).tolist()), points)
+    assert inside.item() > 0.01
+
+
+def test_self_penetration_energy_by_hand():
+    poses = torch.eye(4).repeat(1, 3, 1, 1)
+    poses[0, 1, :3, 3] = torch.tensor([0.01, 0.0, 0.0])
+    poses[0, 2, :3, 3] = torch.tensor([0.0, 0.05, 0.0])
+    # Link 2 is turned by 90° about z: its centre (0.05, 0, 0) lands at (0, 0.1, 0).
+    poses[0, 2, :3, :3] = torch.tensor([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    centres = torch.tensor([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.05, 0.0, 0.0]])
+    energy = self_penetration_energy(poses, centres, [(0, 1), (0, 2)], margin=0.03)
+    torch.testing.assert_close(energy, torch.tensor([(0.03 - 0.01) ** 2]))
+    assert self_penetration_energy(poses, centres, [], margin=0.03).item() == 0.0
+
+
+def test_joint_limit_energy_by_hand():
+    lower, upper = torch.zeros(3), torch.ones(3)
+    q = torch.tensor([[2.0, -1.0, 0.5], [3.0, 3.0, 0.5], [0.0, 1.0, 0.5]])
+    torch.testing.assert_close(joint_limit_energy(q, lower, upper), torch.tensor([2.0, math.sqrt(8.0), 0.0]))
+
+
+def test_link_box_centres_are_bounding_box_centres(tiny_hand):
+    centres = link_box_centres(tiny_hand)
+    assert centres.shape == (len(tiny_hand.link_names), 3)
+    # finger1_proximal: a 3 cm box whose origin is shifted 1.5 cm along z.
+    torch.testing.assert_close(
+        centres[tiny_hand.link_index("finger1_proximal")], torch.tensor([0.0, 0.0, 0.015])
+    )
+
+
+# Gradients by finite differences (float64) ------------------------------------------------------
+
+
+def test_contact_distance_gradient():
+    generator = torch.Generator().manual_seed(1)
+    hand = torch.rand(2, 12, 3, generator=generator, dtype=torch.float64, requires_grad=True)
+    targets = torch.rand(2, 5, 3, generator=generator, dtype=torch.float64, requires_grad=True)
+    hand_links = torch.arange(12) % 3
+    links = torch.randint(0, 3, (2, 5), generator=generator)
+    valid = torch.ones(2, 5, dtype=torch.bool)
+    assert torch.autograd.gradcheck(
+        lambda t, h: contact_distance_energy(t, links, valid, h, hand_links), (targets, hand)
+    )
+
+
+def test_penetration_gradient(sphere):
+    generator = torch.Generator().manual_seed(2)
+    hand = (torch.rand(2, 8, 3, generator=generator, dtype=torch.float64) - 0.5) * 0.08
+    hand.requires_grad_(True)
+    T = translation(0.005, 0.002, -0.003, batch=2).double()
+    assert penetration_energy(sphere, T, hand).min() > 0
+    assert torch.autograd.gradcheck(lambda h: penetration_energy(sphere, T, h), (hand,), atol=1e-5)
+
+
+def test_self_penetration_gradient():
+    generator = torch.Generator().manual_seed(3)
+    poses = torch.eye(4, dtype=torch.float64).repeat(2, 4, 1, 1)
+    poses[..., :3, 3] = torch.rand(2, 4, 3, generator=generator, dtype=torch.float64) * 0.03
+    poses.requires_grad_(True)
+    centres = torch.rand(4, 3, generator=generator, dtype=torch.float64) * 0.01
+    pairs = [(0, 1), (0, 2), (1, 3), (2, 3)]
+    assert self_penetration_energy(poses, centres, pairs, 0.04).min() > 0
+    assert torch.autograd.gradcheck(lambda p: self_penetration_energy(p, centres, pairs, 0.04), (poses,))
+
+
+def test_joint_limit_gradient():
+    q = torch.tensor([[2.0, -1.0, 0.5, 1.7], [0.5, 0.2, -0.3, 0.9]], dtype=torch.float64, requires_grad=True)
+    lower, upper = torch.zeros(4, dtype=torch.float64), torch.ones(4, dtype=torch.float64)
+    assert torch.autograd.gradcheck(lambda x: joint_limit_energy(x, lower, upper), (q,))
+    inside = torch.full((1, 4), 0.5, dtype=torch.float64, requires_grad=True)
+    joint_limit_energy(inside, lower, upper).sum().backward()
+    assert torch.equal(inside.grad, torch.zeros_like(inside))  # no NaN from the norm of zero
+
+
+def test_pose_delta_is_the_exponential_map_and_smooth_at_zero():
+    pose = torch.tensor([[0.01, -0.02, 0.03, 0.3, -0.2, 0.5], [0.0] * 6], dtype=torch.float64)
+    delta = _pose_delta(pose)
+    w = pose[0, 3:]
+    skew = torch.tensor([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]], dtype=torch.float64)
+    torch.testing.assert_close(delta[0, :3, :3], torch.linalg.matrix_exp(skew))
+    torch.testing.assert_close(delta[0, :3, 3], pose[0, :3])
+    torch.testing.assert_close(delta[1], torch.eye(4, dtype=torch.float64))
+    assert torch.autograd.gradcheck(_pose_delta, (pose.clone().requires_grad_(True),))
+
+
+# The optimiser's fast paths against the reference energies --------------------------------------
+
+
+def _problem_inputs(gripper: Gripper, batch: int = 3):
+    generator = torch.Generator().manual_seed(4)
+    q = gripper.sample_q(batch, generator)
+    points, _ = gripper.handprint_at(q)
+    index = torch.randint(0, points.shape[1], (batch, 6), generator=generator)
+    targets = points.gather(1, index[..., None].expand(-1, -1, 3)) + 0.01
+    links = gripper.handprint.link_index[index]
+    valid = torch.rand(batch, 6, generator=generator) > 0.3
+    q_eval = gripper.sample_q(batch, generator).requires_grad_(True)
+    return q_eval, targets, links, valid
+
+
+@pytest.mark.parametrize("where", ["surface", "handprint"])
+def test_problem_energies_equal_the_reference_energies(tiny_hand, sphere, where):
+    q, targets, links, valid = _problem_inputs(tiny_hand)
+    tip = tiny_hand.link_poses(q)[:, tiny_hand.link_index("finger1_distal"), :3, 3].detach()
+    T = translation(0.0, batch=3)
+    T[:, :3, 3] = -tip  # the ball around finger1's distal phalanx
+    cfg = OptimizeConfig(penetration_points=where, penetration_samples=None)
+    problem = _Problem(tiny_hand, sphere, T, targets, links, valid, cfg)
+    fast, _ = problem.energies(q, None, None)
+    template = tiny_hand.surface if where == "surface" else tiny_hand.handprint
+    hand = tiny_hand.handprint_at(q)[0]
+    dist = contact_distance_energy(targets, links, valid, hand, tiny_hand.handprint.link_index)
+    points = tiny_hand.surface_at(q)[0] if where == "surface" else hand
+    pen = penetration_energy(sphere, T, points)
+    spen = self_penetration_energy(
+        tiny_hand.link_poses(q), link_box_centres(tiny_hand), tiny_hand.collision_pairs, 0.025
+    )
+    assert pen.min() > 0 and len(template.points) == points.shape[1]
+    for got, want in ((fast.dist, dist), (fast.pen, pen), (fast.spen, spen)):
+        torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-7)
+        (grad_fast,) = torch.autograd.grad(got.sum(), q, retain_graph=True)
+        (grad_ref,) = torch.autograd.grad(want.sum(), q, retain_graph=True)
+        torch.testing.assert_close(grad_fast, grad_ref, rtol=1e-4, atol=1e-6)
+
+
+def test_penetration_subset_is_rescaled(tiny_hand, sphere):
+    q, targets, links, valid = _problem_inputs(tiny_hand)
+    T = translation(-0.03, 0.0, -0.03, batch=3)
+    full = _Problem(tiny_hand, sphere, T, targets, links, valid, OptimizeConfig(penetration_samples=None))
+    part = _Problem(tiny_hand, sphere, T, targets, links, valid, OptimizeConfig(penetration_samples=64))
+    subset = part.penetration
+    assert len(subset.points) == 64 and subset.scale == len(tiny_hand.surface.points) / 64
+    posed = subset.posed(tiny_hand.link_poses(q))
+    want = subset.scale * penetration_energy(sphere, T, posed)
+    torch.testing.assert_close(part.energies(q, None, None)[0].pen, want, rtol=1e-5, atol=1e-7)
+    assert full.energies(q, None, None)[0].pen.sum() > 0
+
+
+def test_incremental_search_equals_fresh_search(tiny_hand):
+    q, targets, links, valid = _problem_inputs(tiny_hand)
+    search_targets = _LinkFrameTargets(targets, links, valid, tiny_hand.handprint, len(tiny_hand.link_names))
+    search = None
+    path = torch.linspace(0, 1, 25)[:, None, None] * (tiny_hand.upper - tiny_hand.lower)
+    for offset in path:
+        poses = tiny_hand.link_poses(tiny_hand.clamp_q(q.detach() * 0.2 + offset))
+        incremental, search = search_targets.residuals(poses, search)
+        fresh, _ = search_targets.residuals(poses, None)
+        torch.testing.assert_close(incremental, fresh)
+
+
+def test_inside_test_on_a_grid_that_is_not_cubic():
+    shape, spacing = (20, 24, 28), np.array([0.004, 0.0035, 0.003])
+    origin = -0.5 * spacing * (np.array(shape) - 1)
+    axes = [origin[a] + spacing[a] * np.arange(shape[a]) for a in range(3)]
+    nodes = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
+    values = (np.linalg.norm(nodes, axis=-1) - 0.02).astype(np.float32)
+    ball = GraspObject(
+        name="ball",
+        points=np.zeros((1, 3), dtype=np.float32),
+        normals=np.ones((1, 3), dtype=np.float32),
+        sdf_grid=SdfGrid(values=values, origin=origin, spacing=spacing),
+    )
+    inside = _InsideCandidates(ball, torch.device("cpu"))
+    assert isinstance(inside.upper, torch.Tensor)
+    x = (torch.rand(20000, 3, generator=torch.Generator().manual_seed(6)) - 0.5) * 0.1
+    grid_from_object = inside.grid_from_object
+    assert grid_from_object is not None
+    maybe = inside(x @ grid_from_object[:3, :3].T + grid_from_object[:3, 3])
+    phi = ball.signed_distance(x)
+    assert (phi < 0).sum() > 100 and maybe[phi < 0].all() and not maybe[phi > 0.01].any()
+
+
+@pytest.mark.parametrize("name", ["sphere", "small_cube", "mug"])
+def test_inside_test_never_misses_a_point_inside(name):
+    T = torch.tensor(
+        [[0.0, -1.0, 0.0, 0.02], [0.6, 0.0, -0.8, -0.01], [0.8, 0.0, 0.6, 0.03], [0.0, 0.0, 0.0, 1.0]]
+    )
+    obj = load_object(OBJECTS / f"{name}.obj").transformed(T)  # a grid seen from a rotated frame
+    generator = torch.Generator().manual_seed(5)
+    surface = torch.as_tensor(obj.points[:2000])
+    x = torch.cat(
+        [
+            surface + 0.004 * torch.randn(2000, 3, generator=generator),
+            surface[:500] * 1.5 + 0.03 * torch.rand(1),
+        ]
+    )
+    inside = _InsideCandidates(obj, torch.device("cpu"))
+    grid_from_object = inside.grid_from_object
+    assert grid_from_object is not None
+    u = x @ grid_from_object[:3, :3].T + grid_from_object[:3, 3]
+    maybe = inside(u)
+    phi = obj.signed_distance(x)
+    assert (phi < 0).sum() > 100
+    assert maybe[phi < 0].all()
+    assert not maybe[phi > 0.02].any()  # and it does cull
+
+
+# The optimiser ----------------------------------------------------------------------------------
+
+
+def test_batched_equals_one_by_one(tiny_hand, sphere):
+    q_start, targets, links, valid = _problem_inputs(tiny_hand)
+    T = translation(-0.02, 0.0, -0.06, batch=3)  # the ball touches the fingers
+    cfg = OptimizeConfig(iterations=25)
+    batched = optimize_grasps(tiny_hand, sphere, T, targets, links, valid, cfg, q_init=q_start.detach())
+    for b in range(3):
+        alone = optimize_grasps(
+            tiny_hand,
+            sphere,
+            T[b : b + 1],
+            targets[b : b + 1],
+            links[b : b + 1],
+            valid[b : b + 1],
+            cfg,
+            q_init=q_start.detach()[b],
+        )
+        torch.testing.assert_close(batched.q[b : b + 1], alone.q, atol=1e-5, rtol=0)
+        torch.testing.assert_close(
+            batched.energies.total[b : b + 1], alone.energies.total, atol=1e-6, rtol=1e-4
+        )
+
+
+def test_reaches_targets_on_the_handprint_of_a_known_configuration(load_gripper, sphere):
+    allegro = load_gripper("allegro")
+    q_star = (0.35 * allegro.lower + 0.65 * allegro.upper)[None]
+    fingers = ["link_3.0", "link_7.0", "link_11.0", "link_15.0", "link_2.0", "link_14.0"]
+    targets, links = handprint_targets(allegro, q_star, fingers)
+    valid = torch.ones(links.shape, dtype=torch.bool)
+    history: list[float] = []
+    result = optimize_grasps(
+        allegro,
+        sphere,
+        FAR,
+        targets,
+        links,
+        valid,
+        OptimizeConfig(record_history=True),
+        callback=lambda step, q, e: history.append(e.dist.item()),
+    )
+    start = optimize_grasps(allegro, sphere, FAR, targets, links, valid, OptimizeConfig(iterations=0))
+    assert start.contact_distance.item() > 0.02
+    assert result.contact_distance.item() < 0.1 * start.contact_distance.item()
+    assert result.contact_distance.item() < 0.005
+    assert result.energies.total.item() < 0.01 * result.history[0].total.item()
+    assert len(history) == len(result.history) == 151
+
+
+def test_joints_stay_within_limits(tiny_hand, sphere):
+    # Targets far beyond reach pull every joint against its limits; the start is outside them.
+    targets = torch.tensor([[[0.5, 0.3, -0.2], [0.5, -0.3, -0.2], [0.5, 0.5, 0.2]]])
+    links = torch.tensor([[tiny_hand.link_index(n) for n in ("finger1_tip", "finger2_tip", "thumb_tip")]])
+    valid = torch.ones(1, 3, dtype=torch.bool)
+    seen = []
+    q_init = torch.tensor([[2.0, -1.0, 0.5, 1.7, 0.3]])
+    result = optimize_grasps(
+        tiny_hand,
+        sphere,
+        FAR,
+        targets,
+        links,
+        valid,
+        OptimizeConfig(iterations=60),
+        q_init=q_init,
+        callback=lambda step, q, e: seen.append(q),
+    )
+    for q in [result.q, *seen]:
+        assert (q >= tiny_hand.lower).all() and (q <= tiny_hand.upper).all()
+    assert result.energies.joints.item() == 0.0
+    unclamped = optimize_grasps(
+        tiny_hand,
+        sphere,
+        FAR,
+        targets,
+        links,
+        valid,
+        OptimizeConfig(iterations=0, clamp_to_limits=False),
+        q_init=q_init,
+    )
+    expected = math.sqrt(0.5**2 + 0.2**2) + 1.0  # limits [0, 1.5]: 0.5 and 0.2 above, 1.0 below
+    torch.testing.assert_close(unclamped.energies.joints, torch.tensor([expected]))
+
+
+def test_pushes_a_penetrating_finger_out(tiny_hand, sphere):
+    q = torch.tensor([[0.3, 0.3, 0.3, 0.3, 0.3]])
+    tip = tiny_hand.link_poses(q)[0, tiny_hand.link_index("finger1_distal"), :3, 3]
+    T = translation(*(-tip + torch.tensor([-0.03, 0.0, 0.0])).tolist())
+    none = torch.zeros(1, 0, dtype=torch.long)
+    result = optimize_grasps(
+        tiny_hand, sphere, T, torch.zeros(1, 0, 3), none, none.bool(), OptimizeConfig(iterations=80), q_init=q
+    )
+    start = optimize_grasps(
+        tiny_hand, sphere, T, torch.zeros(1, 0, 3), none, none.bool(), OptimizeConfig(iterations=0), q_init=q
+    )
+    assert start.max_penetration.item() > 0.005
+    assert result.max_penetration.item() < 0.3 * start.max_penetration.item()
+    assert result.energies.dist.item() == 0.0 and math.isnan(result.contact_distance.item())
+
+
+def test_result_layout_history_and_callback(tiny_hand, sphere):
+    q, targets, links, valid = _problem_inputs(tiny_hand)
+    calls = []
+    result = optimize_grasps(
+        tiny_hand,
+        sphere,
+        FAR[0],
+        targets,
+        links,
+        valid,
+        OptimizeConfig(iterations=5, record_history=True),
+        callback=lambda step, q, e: calls.append((step, q.shape, type(e))),
+    )
+    assert [c[0] for c in calls] == list(range(6)) and all(c[1] == (3, 5) and c[2] is Energies for c in calls)
+    assert len(result.history) == 6 and all(e.total.shape == (3,) for e in result.history)
+    assert set(Energies._fields) == {"total", "dist", "pen", "spen", "joints"}
+    for term in result.energies:
+        assert term.shape == (3,) and not term.requires_grad
+    assert result.q.shape == (3, 5) and result.T_object_palm.shape == (3, 4, 4)
+    assert result.max_penetration.shape == result.contact_distance.shape == result.best_step.shape == (3,)
+    best = torch.stack([e.total for e in result.history]).min(dim=0).values
+    torch.testing.assert_close(result.energies.total, best)
+    quiet = optimize_grasps(tiny_hand, sphere, FAR[0], targets, links, valid, OptimizeConfig(iterations=5))
+    assert quiet.history == []
+    last = optimize_grasps(
+        tiny_hand, sphere, FAR[0], targets, links, valid, OptimizeConfig(iterations=5, keep_best=False)
+    )
+    assert (last.best_step == 5).all()
+
+
+def test_refine_pose_moves_the_palm_rigidly(tiny_hand, sphere):
+    q_star = torch.tensor([[0.6, 0.5, 0.7, 0.6, 0.4]])
+    targets, links = handprint_targets(tiny_hand, q_star, ["finger1_tip", "finger2_tip", "thumb_tip", "palm"])
+    targets = targets + torch.tensor([0.0, 0.0, 0.02])  # 2 cm beyond the joints' reach of the palm
+    valid = torch.ones(links.shape, dtype=torch.bool)
+    fixed = optimize_grasps(tiny_hand, sphere, FAR, targets, links, valid, OptimizeConfig(iterations=60))
+    moved = optimize_grasps(
+        tiny_hand,
+        sphere,
+        FAR,
+        targets,
+        links,
+        valid,
+        OptimizeConfig(iterations=60, refine_pose=True),
+    )
+    R = moved.T_object_palm[0, :3, :3]
+    torch.testing.assert_close(R.T @ R, torch.eye(3), atol=1e-5, rtol=0)
+    assert not torch.allclose(moved.T_object_palm, FAR)
+    assert moved.energies.dist.item() < 0.5 * fixed.energies.dist.item()
+
+
+def test_smoke_every_registered_gripper(registered, sphere):
+    q, targets, links, valid = _problem_inputs(registered, batch=2)
+    result = optimize_grasps(
+        registered,
+        sphere,
+        translation(0.0, 0.0, -0.08, batch=2),
+        targets,
+        links,
+        valid,
+        OptimizeConfig(iterations=3),
+    )
+    assert result.q.shape == (2, registered.num_joints)
+    assert all(torch.isfinite(term).all() for term in result.energies)
+
+
+def test_rejects_bad_input(tiny_hand, sphere):
+    targets, links, valid = (
+        torch.zeros(2, 3, 3),
+        torch.zeros(2, 3, dtype=torch.long),
+        torch.ones(2, 3, dtype=torch.bool),
+    )
+    with pytest.raises(GoagError, match="targets"):
+        optimize_grasps(tiny_hand, sphere, FAR[0], targets[0], links, valid)
+    with pytest.raises(GoagError, match="target_links"):
+        optimize_grasps(tiny_hand, sphere, FAR[0], targets, links + 99, valid)
+    with pytest.raises(GoagError, match="target_valid"):
+        optimize_grasps(tiny_hand, sphere, FAR[0], targets, links, valid.float())
+    with pytest.raises(GoagError, match="T_object_palm"):
+        optimize_grasps(tiny_hand, sphere, torch.eye(4).repeat(3, 1, 1), targets, links, valid)
+    with pytest.raises(GoagError, match="q_init"):
+        optimize_grasps(tiny_hand, sphere, FAR[0], targets, links, valid, q_init=torch.zeros(3, 5))
+    # Padding may carry any label (the data pipeline uses -1).
+    optimize_grasps(
+        tiny_hand, sphere, FAR[0], targets, links - 1, valid & False, OptimizeConfig(iterations=1)
+    )
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"lr": 0.0},
+        {"iterations": -1},
+        {"weight_pen": -1.0},
+        {"optimizer": "lbfgs"},
+        {"penetration_points": "x"},
+        {"penetration_samples": 0},
+        {"self_penetration_margin": -0.1},
+    ],
+)
+def test_config_validation(bad):
+    with pytest.raises(GoagError):
+        OptimizeConfig(**bad)
+
+
+def test_release_defaults():
+    cfg = OptimizeConfig()
+    assert (cfg.lr, cfg.iterations, cfg.optimizer, cfg.refine_pose) == (0.02, 150, "adam", False)
+    assert (cfg.weight_dist, cfg.weight_pen, cfg.weight_spen, cfg.weight_joints) == (1.0, 50.0, 0.1, 1.0)

@@ -1,0 +1,148 @@
+"""The inference pipeline, stage by stage, with small untrained networks (the trained ones are
+checked in tests/test_pretrained.py)."""
+
+import numpy as np
+import pytest
+import torch
+
+from goag.errors import GoagError
+from goag.grasps import Grasps
+from goag.gripper import Gripper
+from goag.models.cvae import CVAE, CVAEConfig
+from goag.models.links_mapper import LinksMapper, LinksMapperConfig
+from goag.objects import GraspObject
+from goag.optimize import OptimizeConfig
+from goag.planner import ContactPrediction, GraspPlanner, ObjectEncoding, PlannerConfig
+from goag.workspace import Workspace
+
+import trimesh
+
+
+@pytest.fixture
+def planner(tiny_hand_folder):
+    torch.manual_seed(0)
+    g = Gripper.load(tiny_hand_folder)
+    ws = Workspace.build(g, num_points=256, num_configs=30, progress=False)
+    cvae = CVAE(CVAEConfig(num_basis=256, latent_dim=8, hidden_dim=32))
+    lm = LinksMapper(LinksMapperConfig(num_links=len(g.link_names), point_features=1, num_points=32))
+    cfg = PlannerConfig(max_contacts=32, top_k=16, max_tries=3, optimizer=OptimizeConfig(iterations=5))
+    return GraspPlanner(g, ws, cvae, lm, cfg)
+
+
+@pytest.fixture(scope="module")
+def sphere():
+    return GraspObject.from_mesh(
+        trimesh.creation.icosphere(radius=0.03), name="sphere", num_points=512, cache_dir=None
+    )
+
+
+def test_stages_have_the_documented_shapes(planner, sphere):
+    T = planner.sample_poses(sphere, 4, seed=0)
+    assert T.shape == (4, 4, 4)
+    enc = planner.encode(sphere, T)
+    assert enc.field.shape == (4, 256) and torch.isfinite(enc.field).all()
+    pred = planner.predict_contacts(enc, torch.Generator().manual_seed(0))
+    assert pred.contact.shape == (4, 256) and pred.z.shape == (4, 8)
+    sel = planner.select_contacts(pred, torch.Generator().manual_seed(0))
+    assert sel.points.shape == (4, 32, 3) and sel.valid.shape == (4, 32)
+    links = planner.map_links(sel)
+    assert links.shape == (4, 32) and (links >= 0).all() and (links < len(planner.gripper.link_names)).all()
+    fc = planner.check_force_closure(sphere, enc, sel, links)
+    assert fc.passed.shape == (4,) and fc.num_links.shape == (4,)
+
+
+def test_palm_centre_is_put_on_the_dilated_hull(planner, sphere):
+    T = planner.sample_poses(sphere, 16, seed=1)
+    centre = torch.tensor(planner.gripper.config.palm_center)
+    on_hull = T[:, :3, :3] @ centre + T[:, :3, 3]
+    assert torch.allclose(on_hull.norm(dim=1), torch.full((16,), 0.033), atol=2e-3)
+
+
+def test_grid_field_matches_the_exact_field(planner, sphere):
+    T = planner.sample_poses(sphere, 3, seed=2)
+    grid = planner.encode(sphere, T).field
+    exact = (
+        GraspPlanner(
+            planner.gripper,
+            planner.workspace,
+            planner.cvae,
+            planner.links_mapper,
+            PlannerConfig(field_method="exact"),
+        )
+        .encode(sphere, T)
+        .field
+    )
+    rel = ((grid - exact).abs() / exact).flatten()
+    assert rel.median() < 0.02
+
+
+def test_threshold_selection_and_top_k_fallback(planner):
+    contact = torch.zeros(2, 256)
+    contact[0, :20] = 0.9  # 20 points above tau
+    contact[1, :3] = 0.9  # too few: falls back to the top k
+    pred = ContactPrediction(contact, torch.zeros(2, 8))
+    sel = planner.select_contacts(pred, torch.Generator().manual_seed(0))
+    assert int(sel.valid[0].sum()) == 20 and set(sel.index[0][sel.valid[0]].tolist()) == set(range(20))
+    assert int(sel.valid[1].sum()) == planner.cfg.top_k
+
+
+def test_resampling_counts_tries_and_only_replaces_failures(planner, sphere):
+    T = planner.sample_poses(sphere, 5, seed=3)
+    enc = planner.encode(sphere, T)
+    pred, sel, links, fc, tries = planner.propose(sphere, enc, torch.Generator().manual_seed(0))
+    assert fc is not None
+    assert ((tries >= 1) & (tries <= planner.cfg.max_tries)).all()
+    # A grasp that passed stopped resampling; one that never passed used every try.
+    assert (tries[~fc.passed] == planner.cfg.max_tries).all()
+
+
+def test_plan_returns_grasps_that_round_trip(planner, sphere, tmp_path):
+    grasps = planner.plan(sphere, num_grasps=3, seed=0)
+    assert len(grasps) == 3 and grasps.q.shape == (3, planner.gripper.num_joints)
+    lower, upper = planner.gripper.lower.numpy(), planner.gripper.upper.numpy()
+    assert (grasps.q >= lower - 1e-6).all() and (grasps.q <= upper + 1e-6).all()
+    assert set(grasps.energies) == {"total", "dist", "pen", "spen", "joints"}
+    assert {"encode", "optimize", "total"} <= set(grasps.timings)
+    grasps.save(tmp_path / "g.npz")
+    back = Grasps.load(tmp_path / "g.npz")
+    assert np.array_equal(back.q, grasps.q) and back.joint_names == grasps.joint_names
+    assert back.joint_values(0) == grasps.joint_values(0)
+    with open(tmp_path / "g.npz", "rb") as f:
+        assert b"pickle" not in f.read(200)
+
+
+def test_plan_with_imposed_poses_keeps_them(planner, sphere):
+    T = planner.sample_poses(sphere, 2, seed=4)
+    grasps = planner.plan(sphere, palm_poses=T, seed=0)
+    assert np.allclose(grasps.T_object_palm, T.numpy(), atol=1e-6)
+    with pytest.raises(ValueError):
+        planner.plan(sphere, palm_poses=torch.zeros(2, 4, 4))
+
+
+def test_without_force_closure_nothing_is_resampled(planner, sphere):
+    planner.cfg = PlannerConfig(
+        force_closure=False, max_contacts=32, top_k=16, optimizer=OptimizeConfig(iterations=2)
+    )
+    grasps = planner.plan(sphere, num_grasps=2)
+    assert not grasps.force_closure_checked and (grasps.force_closure_tries == 1).all()
+
+
+def test_missing_weights_say_how_to_train(tiny_hand_folder):
+    with pytest.raises(GoagError, match="goag train --gripper tiny_hand"):
+        GraspPlanner.from_pretrained("tiny_hand", root=tiny_hand_folder.parent)
+
+
+def test_encoding_is_pose_equivariant(planner, sphere):
+    """Moving the object and the palm pose together leaves the field unchanged."""
+    T = planner.sample_poses(sphere, 2, seed=5)
+    shift = torch.eye(4)
+    shift[:3, 3] = torch.tensor([0.01, -0.02, 0.005])
+    moved = sphere.transformed(shift.numpy())
+    a = planner.encode(sphere, T).field
+    b = (
+        GraspPlanner(planner.gripper, planner.workspace, planner.cvae, planner.links_mapper, planner.cfg)
+        .encode(moved, shift @ T)
+        .field
+    )
+    assert torch.allclose(a, b, rtol=0.05, atol=0.02)
+    assert isinstance(ObjectEncoding(a, T), tuple)

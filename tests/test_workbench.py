@@ -1,0 +1,390 @@
+"""The workbench's state logic (workbench.state, picking, worker, colours), without a browser."""
+
+from __future__ import annotations
+
+import io
+import shutil
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from goag.errors import GoagError, TaxonomyError
+from goag.gripper import GRIPPERS_ROOT, Gripper
+from goag.taxonomy import Taxonomy
+from workbench import colors
+from workbench.picking import CameraView, pick_on_ray, project_to_screen, select_in_rect
+from workbench.state import Resources, Session, WorkbenchError, no_weights_message
+from workbench.worker import SessionWorker
+
+GRIPPER = "allegro"
+OBJECT = "small_cube"
+
+
+def copy_gripper(name: str, root: Path) -> Path:
+    """A copy of a shipped gripper folder without its weights (so edits never touch the repo)."""
+    target = root / name
+    shutil.copytree(GRIPPERS_ROOT / name, target, ignore=shutil.ignore_patterns("weights", "cache"))
+    return target
+
+
+@pytest.fixture(scope="module")
+def grippers_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("grippers")
+    copy_gripper(GRIPPER, root)
+    return root
+
+
+@pytest.fixture(scope="module")
+def resources(grippers_root: Path) -> Resources:
+    """Shared resources without a planner."""
+    return Resources(grippers_root, planner_loader=None)
+
+
+@pytest.fixture
+def session(resources: Resources) -> Session:
+    return Session(resources, GRIPPER, OBJECT)
+
+
+def tiny_planner_loader():
+    """An untrained planner small enough for tests (tiny networks, coarse object field, few steps)."""
+    from goag.models.cvae import CVAEConfig
+    from goag.models.links_mapper import LinksMapperConfig
+    from goag.object_field import ObjectFieldConfig
+    from goag.optimize import OptimizeConfig
+    from goag.planner import PlannerConfig
+    from workbench.untrained import untrained_planner_loader
+
+    return untrained_planner_loader(
+        cvae=CVAEConfig(latent_dim=8, hidden_dim=32),
+        links_mapper=LinksMapperConfig(),
+        planner=PlannerConfig(
+            max_tries=3,
+            optimizer=OptimizeConfig(iterations=8),
+            object_field=ObjectFieldConfig(fine_spacing=0.01, coarse_spacing=0.05, max_points=256),
+        ),
+    )
+
+
+# Gripper and planner availability -------------------------------------------------------------
+
+
+def test_without_weights_the_panel_says_how_to_train(grippers_root: Path) -> None:
+    from workbench.state import load_pretrained_planner
+
+    planner, message = Resources(grippers_root, planner_loader=load_pretrained_planner).planner(GRIPPER)
+    assert planner is None
+    assert message.startswith(no_weights_message(GRIPPER))
+    assert "run `goag train --gripper allegro`" in message
+
+    def failing(gripper: Gripper) -> None:
+        raise GoagError("no trained cvae weights")
+
+    _, message = Resources(grippers_root, planner_loader=failing).planner(GRIPPER)
+    assert message.startswith(no_weights_message(GRIPPER)) and "no trained cvae weights" in message
+
+
+def test_session_without_planner_refuses_predictions(session: Session) -> None:
+    assert not session.has_planner
+    with pytest.raises(WorkbenchError, match="no trained weights for allegro"):
+        session.predict()
+    with pytest.raises(WorkbenchError, match="optimise a grasp first"):
+        session.export_grasp()
+
+
+def test_joint_values_are_clipped_and_the_hand_follows_the_palm(session: Session) -> None:
+    lo, hi = session.limits
+    session.set_q(hi + 1.0)
+    np.testing.assert_allclose(session.q, hi)
+    assert session.link_poses().shape == (len(session.gripper.link_names), 4, 4)
+    with pytest.raises(WorkbenchError, match="joint values"):
+        session.set_q(np.zeros(3))
+    points, normals = session.handprint()
+    world, world_normals = session.handprint_in_world()
+    T = session.T_object_palm
+    np.testing.assert_allclose(world, points @ T[:3, :3].T + T[:3, 3], atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(world_normals, axis=1), 1.0, atol=1e-4)
+
+
+def test_sampled_palm_poses_face_the_object(session: Session) -> None:
+    palm_normal = session.gripper.palm_normal
+    for seed in range(3):
+        T = session.sample_palm_pose(seed)
+        facing = T[:3, :3] @ palm_normal
+        palm_centre = T[:3, :3] @ np.asarray(session.gripper.config.palm_center) + T[:3, 3]
+        assert facing @ -palm_centre > 0
+    wxyz = np.array([np.cos(0.3), 0.0, np.sin(0.3), 0.0])
+    session.set_palm_pose(wxyz, np.array([0.1, 0.0, 0.0]))
+    np.testing.assert_allclose(session.T_object_palm[:3, 3], [0.1, 0.0, 0.0])
+    np.testing.assert_allclose(np.linalg.det(session.T_object_palm[:3, :3]), 1.0, atol=1e-9)
+
+
+# Taxonomy -------------------------------------------------------------------------------------
+
+
+def _points_of_link_outside_region(session: Session, count: int = 5) -> list[int]:
+    outside = np.flatnonzero(~session.region_mask())
+    return outside[:count].tolist()
+
+
+def test_point_edit_undo_save_and_reload(session: Session, grippers_root: Path) -> None:
+    path = grippers_root / GRIPPER / "taxonomy.json"
+    original_text = path.read_text()
+    original = session.taxonomy
+    session.select_type("f34")
+    picked = _points_of_link_outside_region(session)
+    assert session.select_points(picked, "add") == len(picked)
+    session.add_selection_to_region()
+    assert session.region_mask()[picked].all()
+    assert session.taxonomy_dirty and len(session.history) == 1
+    assert not session.selection.any()
+
+    session.undo()
+    assert session.taxonomy == original and not session.taxonomy_dirty
+    with pytest.raises(WorkbenchError, match="nothing to undo"):
+        session.undo()
+
+    session.select_points(picked, "replace")
+    session.add_selection_to_region()
+    saved = session.save_taxonomy()
+    assert saved == path
+    assert (path.parent / "taxonomy.json.bak").read_text() == original_text
+    assert Taxonomy.load(path, session.gripper) == session.taxonomy
+    assert not session.taxonomy_dirty
+
+    reopened = Session(session.resources, GRIPPER, OBJECT)
+    reopened.select_type("f34")
+    reopened.select_region(session.region)
+    assert reopened.region_mask()[picked].all()
+
+    # Put the file back for the other tests (saving again keeps the edited one as the backup).
+    path.write_text(original_text)
+
+
+def test_invalid_edits_are_refused_and_change_nothing(session: Session) -> None:
+    before, undo_steps = session.taxonomy, len(session.history)
+    with pytest.raises(TaxonomyError, match="exists"):
+        session.rename_type(session.taxonomy.grasp_type_names[1])
+    with pytest.raises(TaxonomyError):
+        session.rename_type("not a name!")
+    with pytest.raises(WorkbenchError, match="no handprint points selected"):
+        session.new_type("pinch2")
+    with pytest.raises(WorkbenchError, match="no handprint points selected"):
+        session.add_selection_to_region()
+    with pytest.raises(TaxonomyError):
+        session.add_link_to_region("no_such_link")
+    with pytest.raises(WorkbenchError, match="indices"):
+        session.select_points([10**6])
+    assert session.taxonomy == before and len(session.history) == undo_steps
+
+
+def test_link_and_type_edits(session: Session) -> None:
+    session.select_type("f34")
+    link = next(
+        n
+        for n in session.gripper.link_names
+        if n not in session.taxonomy.grasp_types["f34"].regions[session.region].links
+    )
+    session.add_link_to_region(link)
+    assert link in session.taxonomy.grasp_types["f34"].regions[session.region].links
+    session.remove_link_from_region(link)
+    assert link not in session.taxonomy.grasp_types["f34"].regions[session.region].links
+
+    session.select_points([1, 2, 3], "replace")
+    session.new_type("pinch2")
+    assert session.grasp_type == "pinch2" and session.region == "contact"
+    assert session.region_mask().sum() == 3
+    session.rename_type("pinch3")
+    assert "pinch3" in session.taxonomy.grasp_types and "pinch2" not in session.taxonomy.grasp_types
+    session.delete_type()
+    assert "pinch3" not in session.taxonomy.grasp_types
+    assert len(session.history) == 5
+    session.reload_taxonomy()
+    assert not session.taxonomy_dirty
+
+
+def test_selection_modes(session: Session) -> None:
+    assert session.select_points([1, 2], "add") == 2
+    assert session.select_points([2, 3], "toggle") == 2
+    assert session.select_points([1], "remove") == 1
+    assert session.select_points([7, 8, 9], "replace") == 3
+    session.clear_selection()
+    assert not session.selection.any()
+
+
+def test_example_contacts_lie_in_the_admissible_regions(session: Session) -> None:
+    session.select_type("c6")
+    examples = session.resample_examples()
+    assert len(examples) > 0
+    assert session.type_mask()[examples].all()
+
+
+# Objects --------------------------------------------------------------------------------------
+
+
+def _stl_box() -> bytes:
+    buffer = io.BytesIO()
+    trimesh.creation.box((0.05, 0.04, 0.03)).export(buffer, file_type="stl")
+    return buffer.getvalue()
+
+
+def test_uploads_load_or_are_refused_with_a_message(session: Session) -> None:
+    before = session.obj
+    session.max_upload_bytes = 1000
+    with pytest.raises(WorkbenchError, match="over the upload limit"):
+        session.load_uploaded_object("big.obj", b"v 0 0 0\n" * 200)
+    session.max_upload_bytes = 20 * 2**20
+    for name, content, match in [
+        ("empty.stl", b"", "empty"),
+        ("notes.txt", b"hello", "unsupported file extension"),
+        ("broken.obj", b"this is not a mesh\x00\xff", "broken.obj"),
+        ("tiny.npy", np.zeros(3).tobytes(), "tiny.npy"),
+    ]:
+        with pytest.raises(WorkbenchError, match=match):
+            session.load_uploaded_object(name, content)
+        assert session.obj is before
+
+    session.load_uploaded_object("box.stl", _stl_box())
+    assert session.obj.mesh is not None and session.object_label == "box.stl"
+    np.testing.assert_allclose(sorted(session.obj.extent), [0.03, 0.04, 0.05], atol=1e-6)
+
+    buffer = io.BytesIO()
+    cloud = np.random.default_rng(0).normal(size=(500, 3))
+    np.save(buffer, 0.03 * cloud / np.linalg.norm(cloud, axis=1, keepdims=True))
+    session.load_uploaded_object("ball.npy", buffer.getvalue())
+    assert session.obj.mesh is None and len(session.obj.points) == 500
+    with pytest.raises(WorkbenchError, match="unknown object"):
+        session.load_demo_object("no_such_object")
+    session.load_demo_object(OBJECT)
+
+
+# Picking --------------------------------------------------------------------------------------
+
+# A camera 1 m above the origin looking down (OpenCV axes: x right = world x, y down = world -y).
+TOP_CAMERA = CameraView(np.array([0.0, 1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]), fov=np.pi / 2, aspect=2.0)
+
+
+def test_projection_follows_viser_camera_convention() -> None:
+    points = np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 2.0]])
+    uv, depth = project_to_screen(points, TOP_CAMERA)
+    np.testing.assert_allclose(uv[0], [0.5, 0.5])
+    np.testing.assert_allclose(uv[1], [0.5 + 0.25 / 2.0, 0.5])  # right of centre, aspect-scaled
+    np.testing.assert_allclose(uv[2], [0.5, 0.25])  # world +y is up on the screen
+    np.testing.assert_allclose(depth, [1.0, 1.0, 1.0, -1.0])
+
+
+def test_rectangle_selects_points_in_front_and_facing_the_camera() -> None:
+    points = np.array([[0.0, 0.0, 0.0], [0.01, 0.0, 0.0], [0.5, 0.5, 0.0], [0.0, 0.0, 2.0]])
+    up = np.tile([0.0, 0.0, 1.0], (4, 1))
+    picked = select_in_rect(points, TOP_CAMERA, (0.45, 0.45), (0.55, 0.55))
+    assert picked.tolist() == [0, 1]
+    assert select_in_rect(points, TOP_CAMERA, (0.55, 0.55), (0.45, 0.45), normals=up).tolist() == [0, 1]
+    assert select_in_rect(points, TOP_CAMERA, (0.45, 0.45), (0.55, 0.55), normals=-up).tolist() == []
+
+
+def test_click_ray_picks_the_nearest_point_facing_it() -> None:
+    points = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.1], [0.2, 0.0, 0.0]])
+    normals = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0], [0.0, 0.0, 1.0]])
+    origin, down = np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, -2.0])
+    assert pick_on_ray(points, origin, down, radius=0.01) == 1
+    assert pick_on_ray(points, origin, down, radius=0.01, normals=normals) == 0
+    assert pick_on_ray(points, origin, -down, radius=0.01) is None
+    assert pick_on_ray(points, np.array([0.1, 0.0, 1.0]), down, radius=0.01) is None
+
+
+# Worker and colours ---------------------------------------------------------------------------
+
+
+def test_worker_runs_in_order_coalesces_and_reports() -> None:
+    events: list[tuple[bool, str]] = []
+    errors: list[str] = []
+    worker = SessionWorker(
+        "test", lambda busy, label: events.append((busy, label)), lambda label, exc, tb: errors.append(label)
+    )
+    gate = threading.Event()
+    done: list[int] = []
+    worker.submit(gate.wait, label="block")
+    for i in range(5):
+        worker.submit_latest("pose", lambda i=i: done.append(i))
+    worker.submit(lambda: 1 / 0, label="divide")
+    later = worker.submit(lambda: done.append(99), label="later", busy=False)
+    assert worker.busy
+    gate.set()
+    later.result(timeout=10)
+    assert worker.wait_idle(timeout=10)
+    assert done == [4, 99]  # the queued pose updates collapsed into the last one
+    assert errors == ["divide"]
+    assert events[0] == (True, "block") and events[-1][0] is False and not worker.busy
+    worker.close()
+    assert worker.submit(lambda: None).cancelled()
+
+
+def test_taxonomy_colours() -> None:
+    mask = np.array([True, True, False, False])
+    rgb = colors.taxonomy_colors(
+        mask, np.array([True, False, False, False]), np.array([1]), np.array([0, 0, 0, 1], bool)
+    )
+    assert tuple(rgb[0]) == colors.REGION
+    assert tuple(rgb[1]) == colors.EXAMPLE
+    assert tuple(rgb[2]) == colors.NON_CONTACT
+    assert tuple(rgb[3]) == colors.SELECTED
+    field = colors.field_colors(np.array([0.0, 0.5, 1.0, 2.0]))
+    assert field.dtype == np.uint8 and (field[3] == field[2]).all() and field[0].sum() < field[2].sum()
+    assert tuple(colors.labels_to_colors(np.array([-1]), 3)[0]) == colors.BASIS
+
+
+# Planner stages (an untrained planner: shapes and plumbing, not quality) ----------------------
+
+
+@pytest.fixture(scope="module")
+def planner_session(grippers_root: Path) -> Session:
+    pytest.importorskip("goag.planner")
+    return Session(Resources(grippers_root, planner_loader=tiny_planner_loader()), GRIPPER, OBJECT)
+
+
+def test_prediction_keeps_its_latent_until_resampled(planner_session: Session) -> None:
+    s = planner_session
+    assert s.has_planner and s.planner_message == ""
+    first = s.predict()
+    M = len(s.basis())
+    assert first.contact.shape == (M,) and ((first.contact >= 0) & (first.contact <= 1)).all()
+    assert len(first.index) == len(first.points) == len(first.links) > 0
+    np.testing.assert_allclose(first.points, s.basis()[first.index], atol=1e-6)
+    assert s.predict().digest == first.digest
+    resampled = s.resample_latent()
+    assert 1 <= resampled.tries <= s.planner.cfg.max_tries
+    assert resampled.force_closure is not None and resampled.digest != first.digest
+    checked = s.check_force_closure()
+    assert checked.force_closure is not None and checked.tries >= 1
+
+
+def test_optimise_reports_every_step_and_exports(planner_session: Session, tmp_path: Path) -> None:
+    from goag.grasps import Grasps
+
+    s = planner_session
+    steps: list[int] = []
+    result = s.optimise(lambda step, q, energies: steps.append(step))
+    iterations = s.planner.cfg.optimizer.iterations
+    assert steps == list(range(iterations + 1)) and result.steps == iterations
+    lo, hi = s.limits
+    assert ((result.q >= lo - 1e-6) & (result.q <= hi + 1e-6)).all()
+    np.testing.assert_allclose(s.q, result.q)
+    assert set(result.energies) == {"total", "dist", "pen", "spen", "joints"}
+    assert result.history["total"].shape == (iterations + 1,)
+    assert result.penetration >= 0.0
+
+    files = s.export_grasp()
+    assert sorted(Path(n).suffix for n in files) == [".json", ".npz"]
+    for name, content in files.items():
+        (tmp_path / name).write_bytes(content)
+    grasps = Grasps.load(tmp_path / next(n for n in files if n.endswith(".npz")))
+    assert len(grasps) == 1 and grasps.gripper == GRIPPER
+    np.testing.assert_allclose(grasps.q[0], result.q, atol=1e-6)
+    physics = s.simulate()
+    assert physics.protocol == "goag-mj-v1" and s.optimisation.physics is physics
+    torch.testing.assert_close(
+        torch.as_tensor(grasps.T_object_palm[0]), torch.as_tensor(result.T_object_palm, dtype=torch.float32)
+    )

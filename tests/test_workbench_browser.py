@@ -1,0 +1,314 @@
+"""The workbench in a real browser (Playwright + the system Chromium, headless, SwiftShader WebGL).
+
+One app and one browser page for the whole module (a second page for the multi-tab test); the
+app runs in-process on a free port with a copy of the Allegro folder (taxonomy edits are saved
+there) and an untrained planner (the prediction panels work, their output means nothing).
+Screenshots of the main views go to ``tests/artifacts/``.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import socket
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from goag.gripper import GRIPPERS_ROOT
+from goag.taxonomy import Taxonomy
+
+pytestmark = pytest.mark.browser
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+ARTIFACTS = Path(__file__).resolve().parent / "artifacts"
+GRIPPER = "allegro"
+VIEWPORT = {"width": 1280, "height": 800}
+PANEL_WIDTH = 420
+"""The control panel floats over the right of the canvas; pixel statistics leave it out."""
+
+playwright_sync = pytest.importorskip("playwright.sync_api")
+if not CHROMIUM.is_file():
+    pytest.skip(f"no Chromium at {CHROMIUM}", allow_module_level=True)
+pytest.importorskip("goag.planner")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_until(condition: Callable[[], object], timeout: float = 60.0, what: str = "condition") -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+        time.sleep(0.1)
+
+
+@dataclass
+class App:
+    workbench: object
+    page: object
+    context: object
+    root: Path
+
+    @property
+    def view(self):
+        return self.workbench.views[min(self.workbench.views)]
+
+    def idle(self, timeout: float = 90.0) -> None:
+        for view in list(self.workbench.views.values()):
+            assert view.worker.wait_idle(timeout), "the session worker did not finish"
+
+    def tab(self, name: str) -> None:
+        self.page.get_by_role("tab", name=name).click()
+
+    def button(self, name: str) -> None:
+        self.page.get_by_role("button", name=name, exact=True).click()
+
+    def choose(self, label: str, option: str) -> None:
+        self.page.get_by_label(label, exact=True).click()
+        self.page.get_by_role("option", name=option, exact=True).click()
+
+    def text_input(self, label: str):
+        # viser's text inputs carry a label whose ``for`` is not the input's id: find it by its row.
+        return self.page.locator("label", has_text=label).locator("xpath=ancestor::div[2]//input").first
+
+    def pixel(self, world: np.ndarray) -> np.ndarray:
+        """Page pixel coordinates of world points (N, 3) in this view's camera."""
+        from workbench.picking import CameraView, project_to_screen
+
+        cam = self.view.client.camera
+        uv, _ = project_to_screen(
+            np.atleast_2d(world), CameraView(np.array(cam.wxyz), np.array(cam.position), cam.fov, cam.aspect)
+        )
+        return uv * [cam.image_width, cam.image_height]
+
+    def screenshot(self, name: str) -> np.ndarray:
+        """Save ``tests/artifacts/<name>.png`` and return the canvas part as an RGB array."""
+        from PIL import Image
+
+        ARTIFACTS.mkdir(exist_ok=True)
+        time.sleep(1.5)  # let SwiftShader draw the last scene update
+        path = ARTIFACTS / f"{name}.png"
+        self.page.screenshot(path=str(path))
+        image = np.asarray(Image.open(path).convert("RGB"))
+        return image[:, : image.shape[1] - PANEL_WIDTH]
+
+
+@pytest.fixture(scope="module")
+def app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[App]:
+    from goag.models.cvae import CVAEConfig
+    from goag.models.links_mapper import LinksMapperConfig
+    from goag.object_field import ObjectFieldConfig
+    from goag.optimize import OptimizeConfig
+    from goag.planner import PlannerConfig
+    from workbench import Workbench, WorkbenchConfig
+    from workbench.untrained import untrained_planner_loader
+
+    root = tmp_path_factory.mktemp("grippers")
+    shutil.copytree(
+        GRIPPERS_ROOT / GRIPPER, root / GRIPPER, ignore=shutil.ignore_patterns("weights", "cache")
+    )
+    loader = untrained_planner_loader(
+        cvae=CVAEConfig(latent_dim=16, hidden_dim=64),
+        links_mapper=LinksMapperConfig(),
+        planner=PlannerConfig(
+            max_tries=4,
+            optimizer=OptimizeConfig(iterations=40),
+            object_field=ObjectFieldConfig(fine_spacing=0.008, coarse_spacing=0.04, max_points=512),
+        ),
+    )
+    workbench = Workbench(
+        WorkbenchConfig(gripper=GRIPPER, object="mug", port=_free_port(), grippers_root=root),
+        planner_loader=loader,
+    )
+    with playwright_sync.sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS)
+        context = browser.new_context(viewport=VIEWPORT)
+        page = context.new_page()
+        page.set_default_timeout(90_000)
+        try:
+            page.goto(workbench.url)
+            page.get_by_role("tab", name="Taxonomy").wait_for()
+            wait_until(lambda: workbench.views, what="the tab's session")
+            app = App(workbench, page, context, root)
+            app.idle()
+            page.get_by_text("ready", exact=True).wait_for()
+            close = page.locator(".mantine-Notification-closeButton")
+            if close.count():
+                close.first.click()  # the "software WebGL" notice
+            # The untrained decoder gives ĉ ≈ 0.5 everywhere: show only its top, or it hides the scene.
+            app.view.field_threshold.value = 0.62
+            app.view.worker.submit(app.view._draw_prediction, busy=False).result(timeout=30)
+            yield app
+        finally:
+            context.close()  # before stopping the server, or the stop hangs
+            browser.close()
+            workbench.stop()
+
+
+def test_page_shows_the_hand_and_the_object(app: App) -> None:
+    canvas = app.screenshot("workbench_main")
+    assert canvas.std() > 15, "the 3D view looks blank"
+    assert len(np.unique(canvas.reshape(-1, 3), axis=0)) > 300, "too few colours: no shaded meshes"
+    # Hand and mug both drawn: the pixels around their projections are not the background.
+    session = app.view.session
+    background = canvas[5, canvas.shape[1] // 2].astype(int)
+    for world in (np.zeros(3), session.T_object_palm[:3, 3]):
+        x, y = app.pixel(world)[0].astype(int)
+        patch = canvas[y - 12 : y + 12, x - 12 : x + 12].astype(int)
+        assert np.abs(patch - background).sum(-1).mean() > 30
+    assert "no trained weights" not in app.page.content()
+
+
+def test_resample_z_changes_the_prediction(app: App) -> None:
+    app.tab("Predict")
+    before = app.view.session.prediction.digest
+    app.page.get_by_text(f"Prediction {before}").wait_for()
+    app.button("Resample z")
+    wait_until(lambda: app.view.session.prediction.digest != before, what="a new prediction")
+    app.idle()
+    after = app.view.session.prediction
+    app.page.get_by_text(f"Prediction {after.digest}").wait_for()
+    tries = "try" if after.tries == 1 else "tries"
+    app.page.get_by_text(f"after {after.tries} {tries}").first.wait_for()
+    app.screenshot("workbench_prediction")
+
+
+def test_dragging_the_palm_updates_the_contact_field(app: App) -> None:
+    view = app.view
+    T = view.session.T_object_palm.copy()
+    digest = view.session.prediction.digest
+    latencies = len(view.pose_latencies)
+    start, end = app.pixel(np.stack([T[:3, 3], T[:3, 3] + 0.06 * T[:3, 0]]))
+    app.page.mouse.move(*end)
+    app.page.mouse.down()
+    app.page.mouse.move(end[0] + 50, end[1] + 20, steps=10)
+    app.page.mouse.up()
+    wait_until(lambda: len(view.pose_latencies) > latencies, what="the field update after the drag")
+    app.idle()
+    assert not np.allclose(view.session.T_object_palm, T), "the drag did not move the palm"
+    assert view.session.prediction.digest != digest
+    ARTIFACTS.mkdir(exist_ok=True)
+    (ARTIFACTS / "workbench_latency.json").write_text(
+        json.dumps({"drag_end_to_field_ms": [1000 * t for t in view.pose_latencies]}, indent=2)
+    )
+
+
+def test_optimise_closes_the_hand_and_shows_the_final_grasp(app: App) -> None:
+    app.tab("Optimise")
+    app.button("Optimise")
+    app.page.get_by_text("Final grasp", exact=True).wait_for(timeout=180_000)
+    app.idle()
+    view = app.view
+    result = view.session.optimisation
+    assert result is not None and result.steps == 40
+    assert view.live_frames >= 2, "the optimisation was not shown step by step"
+    app.page.get_by_text("penetration", exact=False).first.wait_for()
+    np.testing.assert_allclose(view.session.q, result.q)
+    app.screenshot("workbench_optimised")
+    with app.page.expect_download() as download:
+        app.button("Export grasp")
+    assert download.value.suggested_filename.startswith("allegro_mug_grasp.")
+
+
+def test_taxonomy_edit_is_saved_to_disk_and_reloads(app: App) -> None:
+    view = app.view
+    path = app.root / GRIPPER / "taxonomy.json"
+    original = path.read_text()
+    app.tab("Taxonomy")
+    app.choose("Grasp type", "f34")
+    wait_until(lambda: view.session.grasp_type == "f34", what="the grasp type")
+    app.choose("Pick points", "rectangle")
+    app.idle()
+    centre = np.median(app.pixel(view.session.handprint_in_world()[0]), axis=0)
+    app.page.mouse.move(*(centre - 35))
+    app.page.mouse.down()
+    app.page.mouse.move(*(centre + 35), steps=8)
+    app.page.mouse.up()
+    wait_until(lambda: view.session.selection.any(), what="picked points")
+    app.idle()
+    picked = np.flatnonzero(view.session.selection)
+    app.page.get_by_text(f"{len(picked)} points selected").wait_for()
+    app.choose("Pick points", "off")
+    app.screenshot("workbench_taxonomy_selection")
+
+    app.button("Add selection to region")
+    wait_until(lambda: view.session.taxonomy_dirty, what="the edit")
+    app.button("Save taxonomy")
+    app.page.get_by_text("taxonomy saved").wait_for()
+    assert (path.parent / "taxonomy.json.bak").read_text() == original
+    saved = Taxonomy.load(path, view.session.gripper)
+    assert saved == view.session.taxonomy
+    assert saved.region_mask("f34", view.session.region)[picked].all()
+
+    # An invalid edit is refused with the reason and changes nothing.
+    app.text_input("Type name").fill("c1")
+    wait_until(lambda: view.type_name_text.value == "c1", what="the typed name")
+    app.button("Rename grasp type")
+    app.page.get_by_text("edit refused").wait_for()
+    app.page.get_by_text("a grasp type 'c1' exists").wait_for()
+    assert Taxonomy.load(path, view.session.gripper) == view.session.taxonomy
+    app.screenshot("workbench_taxonomy")
+
+
+def test_invalid_upload_shows_an_error_and_the_app_keeps_working(app: App, tmp_path: Path) -> None:
+    view = app.view
+    app.tab("Object")
+    bad = tmp_path / "broken.obj"
+    bad.write_bytes(b"this is not a mesh \x00\xff\xfe")
+    before = view.session.obj
+    with app.page.expect_file_chooser() as chooser:
+        app.page.get_by_role("button", name="Upload mesh or point cloud", exact=False).click()
+    chooser.value.set_files(str(bad))
+    app.page.get_by_text("upload refused").wait_for()
+    app.page.get_by_text("broken.obj", exact=False).first.wait_for()
+    app.idle()
+    assert view.session.obj is before
+    T = view.session.T_object_palm.copy()
+    app.button("Sample palm pose")
+    wait_until(lambda: not np.allclose(view.session.T_object_palm, T), what="a new palm pose")
+    app.idle()
+    assert view.session.prediction is not None
+    app.screenshot("workbench_upload_error")
+
+
+def test_two_tabs_do_not_share_state(app: App) -> None:
+    first = app.view
+    second_page = app.context.new_page()
+    second_page.set_default_timeout(90_000)
+    try:
+        second_page.goto(app.workbench.url)
+        second_page.bring_to_front()  # a background page gets no animation frames: clicks never settle
+        wait_until(lambda: len(app.workbench.views) == 2, what="the second tab's session")
+        second = app.workbench.views[max(app.workbench.views)]
+        assert second.session is not first.session
+        second_page.get_by_role("tab", name="Predict").wait_for()
+        assert second.worker.wait_idle(90)
+        digest_first, digest_second = first.session.prediction.digest, second.session.prediction.digest
+        second_page.get_by_role("tab", name="Predict").click()
+        second_page.get_by_role("button", name="Resample z", exact=True).click()
+        wait_until(
+            lambda: second.session.prediction.digest != digest_second, what="the second tab's prediction"
+        )
+        assert first.session.prediction.digest == digest_first
+        assert first.session.taxonomy_dirty is False and not second.session.selection.any()
+    finally:
+        second_page.close()
+        app.page.bring_to_front()
+    wait_until(lambda: len(app.workbench.views) == 1, what="the closed tab's session to end")

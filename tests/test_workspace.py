@@ -1,0 +1,60 @@
+"""Workspace basis: farthest point sampling, determinism, caching and staleness."""
+
+import numpy as np
+import pytest
+import torch
+
+from goag.gripper import Gripper
+from goag.workspace import Workspace, farthest_point_sampling
+
+
+def test_farthest_point_sampling_spreads_points():
+    g = torch.Generator().manual_seed(0)
+    clustered = torch.cat([torch.randn(500, 3, generator=g) * 0.001, torch.tensor([[1.0, 0.0, 0.0]])])
+    idx = farthest_point_sampling(clustered, 2, g)
+    # The isolated point is always one of the two farthest-spread points.
+    assert 500 in idx.tolist()
+    with pytest.raises(ValueError, match="cannot pick"):
+        farthest_point_sampling(clustered, 1000)
+
+
+def test_fps_naive_reference():
+    g = torch.Generator().manual_seed(1)
+    points = torch.rand(200, 3, generator=g)
+    idx = farthest_point_sampling(points, 20, torch.Generator().manual_seed(5)).tolist()
+    # Naive reference: each next point maximises its distance to the chosen set.
+    for k in range(1, 20):
+        chosen = points[idx[:k]]
+        d = torch.cdist(points, chosen).min(dim=1).values
+        assert d[idx[k]] == pytest.approx(d.max().item())
+
+
+def test_workspace_is_deterministic_and_covers_the_handprint(tiny_hand_folder):
+    g = Gripper.load(tiny_hand_folder)
+    a = Workspace.build(g, num_points=128, num_configs=40, progress=False)
+    b = Workspace.build(g, num_points=128, num_configs=40, progress=False)
+    assert torch.equal(a.points, b.points)
+    assert a.hash == b.hash
+    points, _ = g.handprint_at(g.sample_q(20, torch.Generator().manual_seed(3)))
+    lo, hi = points.reshape(-1, 3).min(0).values, points.reshape(-1, 3).max(0).values
+    assert (a.points.min(0).values >= lo - 0.05).all() and (a.points.max(0).values <= hi + 0.05).all()
+
+
+def test_workspace_cache_is_rebuilt_when_the_gripper_changes(tiny_hand_folder):
+    g = Gripper.load(tiny_hand_folder)
+    first = Workspace.for_gripper(g, num_points=64, num_configs=20, progress=False)
+    path = Workspace.cache_path(g, 64)
+    assert path.is_file()
+    with np.load(path) as data:
+        assert str(data["gripper_hash"]) == g.geometry_hash
+    again = Workspace.for_gripper(g, num_points=64, num_configs=20, progress=False)
+    assert torch.equal(first.points, again.points)
+    # Change the handprint threshold: the geometry hash changes and the cache is stale.
+    config = tiny_hand_folder / "gripper.toml"
+    config.write_text(config.read_text().replace("handprint_threshold = 0.2", "handprint_threshold = 0.3"))
+    g2 = Gripper.load(tiny_hand_folder)
+    assert g2.geometry_hash != g.geometry_hash
+    rebuilt = Workspace.for_gripper(g2, num_points=64, num_configs=20, progress=False)
+    with np.load(path) as data:
+        assert str(data["gripper_hash"]) == g2.geometry_hash
+    assert rebuilt.points.shape == (64, 3)
