@@ -82,7 +82,7 @@ class Grasps:
         return (
             f"{n} grasps of {self.object_name} by {self.gripper}: {fc}; median penetration "
             f"{1000 * float(np.median(self.max_penetration)):.1f} mm, median contact distance "
-            f"{1000 * float(np.median(self.contact_distance)):.1f} mm; {t:.2f} s ({t / max(n, 1):.4f} s/grasp)"
+            f"{1000 * float(np.nanmedian(self.contact_distance)):.1f} mm; {t:.2f} s ({t / max(n, 1):.4f} s/grasp)"
         )
 
     def save(self, path: Path | str) -> None:

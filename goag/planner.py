@@ -162,7 +162,6 @@ class GraspPlanner:
     ) -> GraspPlanner:
         """Load a gripper with its shipped (or given) checkpoints; checks that they match it."""
         g = Gripper.from_name(gripper, root=root, device=_device(device))
-        ws = Workspace.for_gripper(g)
         stems = weights or default_weights(g.name if (root / g.name).is_dir() else str(g.folder), root)
         missing = [k for k, s in stems.items() if not s.with_suffix(".safetensors").is_file()]
         if missing:
@@ -170,6 +169,7 @@ class GraspPlanner:
                 f"no trained {' and '.join(missing)} weights for gripper '{g.name}' in {g.folder / 'weights'}: "
                 f"run `goag train --gripper {g.name}`"
             )
+        ws = Workspace.for_gripper(g)
         expected = basis_meta(g, ws)
         cvae, cvae_card = load_cvae(stems["cvae"], expected)
         lm, lm_card = load_links_mapper(stems["links_mapper"], expected)

@@ -4,6 +4,7 @@ checked in tests/test_pretrained.py)."""
 import numpy as np
 import pytest
 import torch
+import trimesh
 
 from goag.errors import GoagError
 from goag.grasps import Grasps
@@ -14,8 +15,6 @@ from goag.objects import GraspObject
 from goag.optimize import OptimizeConfig
 from goag.planner import ContactPrediction, GraspPlanner, ObjectEncoding, PlannerConfig
 from goag.workspace import Workspace
-
-import trimesh
 
 
 @pytest.fixture

@@ -301,8 +301,10 @@ def test_two_tabs_do_not_share_state(app: App) -> None:
         second_page.get_by_role("tab", name="Predict").wait_for()
         assert second.worker.wait_idle(90)
         digest_first, digest_second = first.session.prediction.digest, second.session.prediction.digest
-        second_page.get_by_role("tab", name="Predict").click()
-        second_page.get_by_role("button", name="Resample z", exact=True).click()
+        # Two pages drawing WebGL in software leave too few frames for Playwright's stability
+        # check: click without it.
+        second_page.get_by_role("tab", name="Predict").click(force=True)
+        second_page.get_by_role("button", name="Resample z", exact=True).click(force=True)
         wait_until(
             lambda: second.session.prediction.digest != digest_second, what="the second tab's prediction"
         )

@@ -653,7 +653,11 @@ class ClientView:
 
     def _set_gripper(self, name: str) -> None:
         self.status(f"loading gripper {name}…")
-        self.session.set_gripper(name)
+        try:
+            self.session.set_gripper(name)
+        except Exception:
+            self.gripper_dd.value = self.session.gripper_name
+            raise
         with self.client.atomic():
             self._build_joint_sliders()
             self._draw_all()

@@ -500,6 +500,9 @@ class Session:
                     raise WorkbenchError(
                         f"{base}: could not be loaded ({type(exc).__name__}: {exc})"
                     ) from exc
+                if obj.mesh is None:
+                    # The optimiser queries the SDF at every step: a grid beats a neighbour search.
+                    obj = obj.with_sdf_grid()
         self._set_object(obj, base)
         return [str(w.message).replace(str(path), base) for w in caught]
 

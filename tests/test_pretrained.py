@@ -1,0 +1,55 @@
+"""The shipped checkpoints: they load, match their gripper, and the CVAE is object-agnostic.
+
+Skipped for a gripper whose weights are not shipped."""
+
+import pytest
+import torch
+import trimesh
+
+from goag.gripper import available_grippers
+from goag.objects import GraspObject
+from goag.planner import GraspPlanner
+from goag.recipe import default_weights
+
+TRAINED = [
+    g for g in available_grippers() if default_weights(g)["cvae"].with_suffix(".safetensors").is_file()
+]
+
+
+def _shapes():
+    return {
+        "sphere": trimesh.creation.icosphere(subdivisions=3, radius=0.035),
+        "cylinder": trimesh.creation.cylinder(radius=0.03, height=0.12, sections=48),
+        "box": trimesh.creation.box(extents=(0.05, 0.07, 0.09)),
+    }
+
+
+@pytest.fixture(scope="module", params=TRAINED)
+def planner(request):
+    return GraspPlanner.from_pretrained(request.param, device="cpu")
+
+
+@pytest.mark.skipif(not TRAINED, reason="no shipped weights")
+@pytest.mark.parametrize("shape", ["sphere", "cylinder", "box"])
+def test_predicted_contacts_lie_on_the_object(planner, shape):
+    """Trained on the gripper alone, the decoder's points with ĉ > τ on an unseen primitive lie
+    on or within a few millimetres of its surface, and there are enough to form a grasp."""
+    mesh = _shapes()[shape]
+    obj = GraspObject.from_mesh(mesh, name=shape, num_points=2048, cache_dir=None)
+    T = planner.sample_poses(obj, 16, seed=0)
+    enc = planner.encode(obj, T)
+    pred = planner.predict_contacts(enc, torch.Generator().manual_seed(0))
+    above = pred.contact > planner.cfg.tau
+    counts = above.sum(1)
+    assert counts.float().median() >= 5, f"too few points above tau: {counts.tolist()}"
+    w = planner.basis
+    distances = []
+    for b in range(len(T)):
+        pts = w[above[b]]
+        if len(pts) == 0:
+            continue
+        p_obj = pts @ T[b, :3, :3].T + T[b, :3, 3]
+        distances.append(obj.signed_distance(p_obj).abs())
+    d = torch.cat(distances)
+    # The basis points are about 1 cm apart, so "on the surface" means within half a spacing.
+    assert d.median() < 0.006, f"median distance of predicted contacts to the surface {d.median():.4f} m"
