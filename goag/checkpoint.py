@@ -27,6 +27,7 @@ import torch
 from safetensors.torch import load_file, save_file
 from torch import nn
 
+from .errors import GoagError
 from .models.cvae import CVAE, CVAEConfig
 from .models.links_mapper import LinksMapper, LinksMapperConfig
 
@@ -36,7 +37,7 @@ EXPECTED_KEYS = ("gripper", "joint_names", "link_names", "num_basis", "workspace
 C = TypeVar("C")
 
 
-class CheckpointMismatchError(ValueError):
+class CheckpointMismatchError(GoagError):
     """The checkpoint was made for another gripper, joint/link set or workspace."""
 
     def __init__(self, path: Path, mismatches: list[str]) -> None:

@@ -47,6 +47,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
 from scipy.spatial import KDTree
 
+from .errors import GoagError
+
 MESH_EXTENSIONS: tuple[str, ...] = (".obj", ".stl", ".ply", ".off", ".glb")
 """File extensions read as triangle meshes (a PLY without faces is read as a point cloud)."""
 POINT_CLOUD_EXTENSIONS: tuple[str, ...] = (".ply", ".npy", ".npz", ".xyz")
@@ -68,7 +70,7 @@ _SAMPLE_SPACING = 0.5
 _NEIGHBOUR_SHIFTS = ((1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1))
 
 
-class ObjectLoadError(ValueError):
+class ObjectLoadError(GoagError):
     """An object file or array could not be turned into a `GraspObject`; the message says why."""
 
 

@@ -21,13 +21,14 @@ import numpy as np
 import torch
 import trimesh
 
+from .errors import GoagError
 from .objects import GraspObject
 
 DEFAULT_HULL_DILATION = 1.1
 """The paper's pose-sampling hull: the convex hull scaled to 110 % about its centroid."""
 
 
-class PalmPoseError(ValueError):
+class PalmPoseError(GoagError):
     """A palm pose (or a batch of them) is not a valid rigid transform; the message says why."""
 
 

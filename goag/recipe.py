@@ -53,9 +53,9 @@ class TrainingRecipe:
     """Epochs over the training data for the CVAE."""
     cvae_minutes: float = 40.0
     """Safety cap on the CVAE's training time [min] (a slower machine stops early and says so)."""
-    links_mapper_steps: int = 400
+    links_mapper_steps: int = 250
     """Optimiser steps of the links mapper."""
-    links_mapper_minutes: float = 15.0
+    links_mapper_minutes: float = 8.0
     """Safety cap on the links mapper's training time [min]."""
     batch_size: int = 128
     """Batch size of both networks."""

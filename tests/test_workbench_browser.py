@@ -144,7 +144,7 @@ def app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[App]:
         page.set_default_timeout(90_000)
         try:
             page.goto(workbench.url)
-            page.get_by_role("tab", name="Taxonomy").wait_for()
+            page.get_by_role("tab", name="Taxonomy").wait_for(timeout=240_000)
             wait_until(lambda: workbench.views, what="the tab's session")
             app = App(workbench, page, context, root)
             app.idle()

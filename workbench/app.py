@@ -737,14 +737,13 @@ class ClientView:
             self.scene.on_rect_select()(self._on_rect)
         if mode != "off":
             self.colouring.value = "grasp type"
-            self.status(
-                "picking handprint points: "
-                + (
-                    "click a point to toggle it"
-                    if mode == "click"
-                    else "drag a rectangle to add the points facing you"
-                )
+            self.worker.submit_latest("_draw_handprint", self._draw_handprint, label="redraw")
+            how = (
+                "click a point to toggle it"
+                if mode == "click"
+                else "drag a rectangle to add the points facing you (Pick points: off to orbit again)"
             )
+            self.status(f"picking handprint points: {how}")
 
     def _on_click(self, event: viser.SceneClickEvent) -> None:
         origin, direction = np.array(event.ray_origin), np.array(event.ray_direction)
