@@ -290,27 +290,35 @@ def test_invalid_upload_shows_an_error_and_the_app_keeps_working(app: App, tmp_p
 
 def test_two_tabs_do_not_share_state(app: App) -> None:
     first = app.view
+    first_selection = first.session.selection.copy()
     second_page = app.context.new_page()
-    second_page.set_default_timeout(90_000)
+    second_page.set_default_timeout(120_000)
     try:
         second_page.goto(app.workbench.url)
-        second_page.bring_to_front()  # a background page gets no animation frames: clicks never settle
-        wait_until(lambda: len(app.workbench.views) == 2, what="the second tab's session")
+        wait_until(lambda: len(app.workbench.views) == 2, timeout=120, what="the second tab's session")
         second = app.workbench.views[max(app.workbench.views)]
-        assert second.session is not first.session
+        assert second.session is not first.session and second.client is not first.client
         second_page.get_by_role("tab", name="Predict").wait_for()
-        assert second.worker.wait_idle(90)
-        digest_first, digest_second = first.session.prediction.digest, second.session.prediction.digest
-        # Two pages drawing WebGL in software leave too few frames for Playwright's stability
-        # check: click without it.
-        second_page.get_by_role("tab", name="Predict").click(force=True)
-        second_page.get_by_role("button", name="Resample z", exact=True).click(force=True)
+        assert second.worker.wait_idle(120)
+        app.page.bring_to_front()
+        before_first, before_second = first.session.prediction.digest, second.session.prediction.digest
+        # Both tabs resample at once: the first by a click, the second through its own session
+        # (two pages drawing WebGL in software leave Playwright too few frames to click in both).
+        app.tab("Predict")
+        second.submit(second._resample_z, "Resample z")
+        app.button("Resample z")
+        wait_until(lambda: first.session.prediction.digest != before_first, what="the first tab's prediction")
         wait_until(
-            lambda: second.session.prediction.digest != digest_second, what="the second tab's prediction"
+            lambda: second.session.prediction.digest != before_second, what="the second tab's prediction"
         )
-        assert first.session.prediction.digest == digest_first
-        assert first.session.taxonomy_dirty is False and not second.session.selection.any()
+        app.idle(120)
+        mine, theirs = first.session.prediction.digest, second.session.prediction.digest
+        assert mine != theirs
+        app.page.get_by_text(f"Prediction {mine}").wait_for()
+        assert theirs not in app.page.content()
+        np.testing.assert_array_equal(first.session.selection, first_selection)
+        assert second.session.taxonomy == Taxonomy.for_gripper(second.session.gripper)
+        assert second.session.grasp_type == second.session.taxonomy.grasp_type_names[0]
     finally:
         second_page.close()
-        app.page.bring_to_front()
     wait_until(lambda: len(app.workbench.views) == 1, what="the closed tab's session to end")
