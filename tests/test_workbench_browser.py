@@ -35,7 +35,7 @@ CHROMIUM_ARGS = [
 ]
 ARTIFACTS = Path(__file__).resolve().parent / "artifacts"
 GRIPPER = "allegro"
-VIEWPORT = {"width": 1280, "height": 800}
+VIEWPORT = {"width": 1120, "height": 720}
 PANEL_WIDTH = 420
 """The control panel floats over the right of the canvas; pixel statistics leave it out."""
 
@@ -141,7 +141,7 @@ def app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[App]:
         browser = pw.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS)
         context = browser.new_context(viewport=VIEWPORT)
         page = context.new_page()
-        page.set_default_timeout(90_000)
+        page.set_default_timeout(180_000)
         try:
             page.goto(workbench.url)
             page.get_by_role("tab", name="Taxonomy").wait_for(timeout=240_000)

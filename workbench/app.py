@@ -499,7 +499,7 @@ class ClientView:
         for i, name in enumerate(g.link_names):
             mesh = g.link_meshes[name]
             wxyz, position = _pose(poses[i])
-            colour = tuple(int(c) for c in (0.55 * palette[i] + 0.45 * 235))
+            colour = (0.55 * palette[i] + 0.45 * 235).astype(np.uint8)  # the link colour, paler
             self._link_handles.append(
                 self.scene.add_mesh_simple(
                     f"/palm/links/{i}",
