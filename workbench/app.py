@@ -420,11 +420,8 @@ class ClientView:
                     for term, colour in zip(ENERGY_TERMS, _ENERGY_COLOURS, strict=True)
                 ),
             ),
-            title="Energy terms",
-            scales={
-                "x": viser.uplot.Scale(time=False, auto=True),
-                "y": viser.uplot.Scale(auto=True, distr=3),
-            },
+            title="log10 energy terms per step",
+            scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
             aspect=1.4,
         )
         self.optimise_md = gui.add_markdown("")
