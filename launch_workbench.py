@@ -40,48 +40,14 @@ Each browser tab has its own state; heavy work runs on a worker thread per tab.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
-from pathlib import Path
 
 import tyro
 
-from goag.gripper import GRIPPERS_ROOT
 from workbench import Workbench, WorkbenchConfig
-from workbench.state import DEMO_OBJECTS
 
 
-@dataclass(frozen=True)
-class LaunchOptions:
-    """Start the goag workbench."""
-
-    gripper: str = "allegro"
-    """Gripper shown first (a folder name under ``--grippers-root``)."""
-    object: str = "mug"
-    """Object shown first: a demo object name (objects/demo.txt) or a mesh / point-cloud path."""
-    host: str = "127.0.0.1"
-    """Interface to serve on; 0.0.0.0 exposes the workbench to the network."""
-    port: int = 8080
-    """Port to serve on."""
-    grippers_root: Path = GRIPPERS_ROOT
-    """Folder of gripper folders (taxonomy edits are saved there)."""
-    objects_list: Path = DEMO_OBJECTS
-    """Object-set file of the demo objects."""
-    max_upload_mb: float = 20.0
-    """Largest accepted upload [MB]."""
-
-
-def main(options: LaunchOptions) -> None:
-    workbench = Workbench(
-        WorkbenchConfig(
-            gripper=options.gripper,
-            object=options.object,
-            host=options.host,
-            port=options.port,
-            grippers_root=options.grippers_root,
-            objects_list=options.objects_list,
-            max_upload_mb=options.max_upload_mb,
-        )
-    )
+def main(config: WorkbenchConfig) -> None:
+    workbench = Workbench(config)
     print(f"goag workbench: {workbench.url}  (Ctrl-C to stop)", flush=True)
     try:
         while True:
@@ -93,4 +59,4 @@ def main(options: LaunchOptions) -> None:
 
 
 if __name__ == "__main__":
-    main(tyro.cli(LaunchOptions))
+    main(tyro.cli(WorkbenchConfig, description="Start the goag workbench."))
