@@ -22,8 +22,6 @@ from __future__ import annotations
 
 import json
 import multiprocessing
-import os
-import tempfile
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -36,6 +34,7 @@ from torch.utils.data import Dataset, IterableDataset
 from tqdm.auto import tqdm
 
 from .fields import FieldConfig, contact_from_distance, finish_distance, pair_cost_matrix
+from .files import atomic_write
 from .gripper import Gripper
 from .taxonomy import Taxonomy
 
@@ -238,25 +237,6 @@ def _shuffled(batches: list[dict[str, Tensor]], rng: torch.Generator) -> Iterato
 CACHE_FORMAT = "goag-data/1"
 
 
-def _atomic_savez(path: Path, **arrays: np.ndarray) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    os.close(fd)
-    try:
-        with open(tmp, "wb") as f:
-            np.savez(f, **arrays)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)
-
-
 def build_cache(
     generator: SampleGenerator,
     out_dir: Path,
@@ -297,7 +277,7 @@ def build_cache(
                 f"{out_dir} holds data made with other settings ({', '.join(sorted(different))}); "
                 "use another folder or delete it"
             )
-    _atomic_write_text(manifest_path, json.dumps(manifest, indent=2))
+    atomic_write(manifest_path, lambda f: f.write(json.dumps(manifest, indent=2)), binary=False)
     todo = []
     for shard in range(num_shards):
         count = min(configs_per_shard, num_configs - shard * configs_per_shard)
@@ -335,15 +315,15 @@ def _write_shard(
         types.append(batch["grasp_type"].numpy().astype(np.int16))
         owners.append(np.full(len(batch["contact"]), k, dtype=np.int32))
         update(1)
-    _atomic_savez(
-        out_dir / f"shard_{shard:05d}.npz",
-        field=np.stack(fields),
-        q=np.stack(qs),
-        contact=np.concatenate(contacts),
-        labels=np.concatenate(labels),
-        grasp_type=np.concatenate(types),
-        config=np.concatenate(owners),
-    )
+    arrays = {
+        "field": np.stack(fields),
+        "q": np.stack(qs),
+        "contact": np.concatenate(contacts),
+        "labels": np.concatenate(labels),
+        "grasp_type": np.concatenate(types),
+        "config": np.concatenate(owners),
+    }
+    atomic_write(out_dir / f"shard_{shard:05d}.npz", lambda f: np.savez(f, **arrays))
     return count
 
 

@@ -8,12 +8,12 @@ an NPZ of arrays plus a JSON file of metadata (schema ``goag-grasps/1``).
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from .files import atomic_write
 
 SCHEMA = "goag-grasps/1"
 _ARRAYS = (
@@ -104,8 +104,8 @@ class Grasps:
             "frames": "T_object_palm maps palm-frame points to the object frame; contacts are in the palm frame",
             "units": "m, rad",
         }
-        _atomic(path, lambda f: np.savez(f, **arrays), binary=True)
-        _atomic(path.with_suffix(".json"), lambda f: f.write(json.dumps(meta, indent=2)), binary=False)
+        atomic_write(path, lambda f: np.savez(f, **arrays))
+        atomic_write(path.with_suffix(".json"), lambda f: f.write(json.dumps(meta, indent=2)), binary=False)
 
     @classmethod
     def load(cls, path: Path | str) -> Grasps:
@@ -127,14 +127,3 @@ class Grasps:
             timings=meta["timings_s"],
             **arrays,
         )
-
-
-def _atomic(path: Path, write, binary: bool) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb" if binary else "w") as f:
-            write(f)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)

@@ -11,8 +11,6 @@ link geometry changes.
 from __future__ import annotations
 
 import hashlib
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,6 +19,7 @@ import torch
 from torch import Tensor
 from tqdm.auto import tqdm
 
+from .files import atomic_write
 from .gripper import Gripper
 
 POOL_POINTS = 100_000
@@ -122,18 +121,9 @@ class Workspace:
 
     def save(self, path: Path) -> None:
         """Write atomically (a temporary file renamed into place)."""
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
-        os.close(fd)
-        try:
-            with open(tmp, "wb") as f:
-                np.savez(
-                    f,
-                    points=self.points.cpu().numpy().astype(np.float32),
-                    gripper_hash=np.array(self.gripper_hash),
-                    seed=np.array(self.seed),
-                )
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+        arrays = {
+            "points": self.points.cpu().numpy().astype(np.float32),
+            "gripper_hash": np.array(self.gripper_hash),
+            "seed": np.array(self.seed),
+        }
+        atomic_write(path, lambda f: np.savez(f, **arrays))
