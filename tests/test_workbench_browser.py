@@ -234,14 +234,31 @@ def test_taxonomy_edit_is_saved_to_disk_and_reloads(app: App) -> None:
     app.tab("Taxonomy")
     app.choose("Grasp type", "f34")
     wait_until(lambda: view.session.grasp_type == "f34", what="the grasp type")
+    # Look at the grasping side (earlier tests dragged the palm around), and wait until the
+    # browser reports that camera back: the rectangle is projected with it on both sides.
+    app.button("Face the palm")
+    target = np.median(view.session.handprint_in_world()[0], axis=0)
+    wait_until(
+        lambda: np.allclose(view.client.camera.look_at, target, atol=1e-3), what="the camera on the palm"
+    )
     app.choose("Pick points", "rectangle")
+    # The status line is sent after the pick callback is registered: once the page shows it,
+    # the browser knows that a drag selects instead of orbiting.
+    app.page.get_by_text("drag a rectangle", exact=False).wait_for()
     app.idle()
-    centre = np.median(app.pixel(view.session.handprint_in_world()[0]), axis=0)
-    app.page.mouse.move(*(centre - 35))
-    app.page.mouse.down()
-    app.page.mouse.move(*(centre + 35), steps=8)
-    app.page.mouse.up()
-    wait_until(lambda: view.session.selection.any(), what="picked points")
+    for _attempt in range(3):
+        centre = np.median(app.pixel(view.session.handprint_in_world()[0]), axis=0)
+        assert 0 < centre[0] < VIEWPORT["width"] - PANEL_WIDTH and 0 < centre[1] < VIEWPORT["height"]
+        app.page.mouse.move(*(centre - 35))
+        app.page.mouse.down()
+        app.page.mouse.move(*(centre + 35), steps=8)
+        app.page.mouse.up()
+        try:
+            wait_until(lambda: view.session.selection.any(), timeout=15, what="picked points")
+            break
+        except AssertionError:
+            app.idle()
+    wait_until(lambda: view.session.selection.any(), timeout=15, what="picked points")
     app.idle()
     picked = np.flatnonzero(view.session.selection)
     app.page.get_by_text(f"{len(picked)} points selected").wait_for()

@@ -310,6 +310,7 @@ class ClientView:
         with gui.add_folder("Edit regions"):
             self.pick_mode = gui.add_dropdown("Pick points", PICK_MODES, initial_value="off")
             self.selection_md = gui.add_markdown("0 points selected")
+            self._button("Face the palm", self._face_palm, busy=False)
             self._button("Add selection to region", lambda: self._edit(self.session.add_selection_to_region))
             self._button(
                 "Remove selection from region", lambda: self._edit(self.session.remove_selection_from_region)
@@ -461,6 +462,20 @@ class ClientView:
         self.client.camera.up_direction = (0.0, 0.0, 1.0)
         self.client.camera.position = tuple(target + distance * np.array([0.6, -0.6, 0.5]))
         self.client.camera.look_at = tuple(target)
+
+    def _face_palm(self) -> None:
+        """Look at the hand from its grasping side, where the handprint points face the camera."""
+        normal = self.session.T_object_palm[:3, :3] @ self.session.gripper.palm_normal
+        points, _ = self.session.handprint_in_world()
+        target = np.median(points, axis=0)
+        distance = 2.5 * float(np.linalg.norm(points - target, axis=1).max()) + 0.05
+        tilt = [0.0, 0.0, 0.15] if abs(normal[2]) < 0.95 else [0.15, 0.0, 0.0]
+        view = normal + np.array(tilt)  # a little off the normal, never straight along "up"
+        with self.client.atomic():
+            self.client.camera.up_direction = (0.0, 0.0, 1.0)
+            self.client.camera.position = tuple(target + distance * view / np.linalg.norm(view))
+            self.client.camera.look_at = tuple(target)
+        self.status("camera on the grasping side of the hand")
 
     def _place_palm(self) -> None:
         wxyz, position = _pose(self.session.T_object_palm)
