@@ -20,6 +20,7 @@ Link labels (links-mapper targets): each basis point whose contact value exceeds
 
 from __future__ import annotations
 
+import copy
 import json
 import multiprocessing
 from collections.abc import Iterator
@@ -387,12 +388,28 @@ class CachedDataset(Dataset):
     def __len__(self) -> int:
         return len(self.contacts)
 
+    KEYS = ("field", "contact", "labels", "q", "grasp_type")
+    """What a sample holds (unless narrowed by :meth:`only`)."""
+
+    keys: tuple[str, ...] = KEYS
+
+    def only(self, *keys: str) -> CachedDataset:
+        """The same samples (shared memory) holding only ``keys``: a training step then converts
+        no more than it reads (the CVAE needs no labels, the links mapper no fields)."""
+        unknown = [k for k in keys if k not in self.KEYS]
+        if unknown:
+            raise ValueError(f"unknown sample keys {unknown}; a sample holds {list(self.KEYS)}")
+        view = copy.copy(self)
+        view.keys = tuple(keys)
+        return view
+
     def __getitem__(self, i: int) -> dict[str, Tensor]:
         c = int(self.owner[i])
-        return {
-            "field": self.fields[c].float(),
-            "contact": self.contacts[i].float() / 255.0,
-            "labels": self.labels[i].long(),
-            "q": self.q[c].float(),
-            "grasp_type": self.types[i].long(),
+        make = {
+            "field": lambda: self.fields[c].float(),
+            "contact": lambda: self.contacts[i].float() / 255.0,
+            "labels": lambda: self.labels[i].long(),
+            "q": lambda: self.q[c].float(),
+            "grasp_type": lambda: self.types[i].long(),
         }
+        return {k: make[k]() for k in self.keys}

@@ -52,6 +52,9 @@ __all__ = [
 ]
 
 _WRENCH_DIM = 6
+_OUTSIDE_TOLERANCE = 1e-8
+"""Distance of the origin to the wrench hull [wrench units] above which it is outside for sure
+(far below ``FrictionConfig.tolerance``); closer sets go to Qhull for the exact margin."""
 
 
 @dataclass(frozen=True)
@@ -280,6 +283,11 @@ def is_force_closure(
     w = contact_wrenches(p, n, center, cfg)
     if len(w) <= _WRENCH_DIM or np.linalg.svd(w, compute_uv=False)[-1] <= cfg.tolerance:
         return ForceClosureResult(False, -_distance_to_hull(w), num_contacts)
+    # Most predicted contact sets leave the origin outside: one small least-squares problem says so
+    # (and gives the margin) without building the 6-D hull, which costs 10-100 times more.
+    outside = _distance_to_hull(w)
+    if outside > _OUTSIDE_TOLERANCE:
+        return ForceClosureResult(False, -outside, num_contacts)
     try:
         hull = ConvexHull(w)
     except QhullError:

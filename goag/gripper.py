@@ -36,6 +36,10 @@ GRIPPERS_ROOT = Path(__file__).resolve().parent.parent / "grippers"
 CONFIG_FILE = "gripper.toml"
 
 
+PALM_CLEARANCE_RADIUS = 0.04
+"""Lateral radius around the palm axis [m] in which :meth:`Gripper.palm_clearance` looks."""
+
+
 @dataclass(frozen=True)
 class GripperConfig:
     """Everything specific to one gripper; read from ``grippers/<name>/gripper.toml``."""
@@ -50,7 +54,10 @@ class GripperConfig:
     """Unit direction the palm faces (towards the grasped object), in the palm frame."""
     palm_center: tuple[float, float, float] = (0.0, 0.0, 0.0)
     """Point of the palm surface, in the palm frame [m], that sampled palm poses put on the
-    object's dilated hull (the palm frame's origin is often elsewhere, e.g. at the knuckles)."""
+    object's dilated hull (the palm frame's origin is often elsewhere, e.g. at the knuckles).
+    Put it on the outermost palm-side surface at the open pose (knuckles included), or grasps
+    start inside the object; ``goag gripper check`` reports how far in front of it the hand
+    reaches (:meth:`Gripper.palm_clearance`)."""
     handprint_threshold: float = 0.0
     """Keep handprint points whose normal has a dot product with ``palm_normal`` above this,
     measured at ``reference_pose`` (pads and the inner sides of the fingers)."""
@@ -598,6 +605,25 @@ class Gripper:
     def surface_at(self, q: Tensor) -> tuple[Tensor, Tensor]:
         """Whole-surface samples in the palm frame: (B, D) → points (B, N, 3), normals (B, N, 3)."""
         return self._posed(self.surface, q)
+
+    def palm_clearance(self, radius: float = PALM_CLEARANCE_RADIUS) -> tuple[float, str]:
+        """How far the hand reaches in front of ``palm_center`` at the open pose [m], and the link.
+
+        Only the surface within ``radius`` of the palm axis (the line through ``palm_center``
+        along ``palm_normal``) counts. Sampled palm poses put ``palm_center`` on the object's
+        dilated hull, so a clearance of more than a millimetre or two starts grasps inside the
+        object: move ``palm_center`` forward by it.
+        """
+        with torch.no_grad():
+            points, _ = self.surface_at(self.open_q[None])
+        p = points[0].cpu().double().numpy() - np.asarray(self.config.palm_center)
+        height = p @ self.palm_normal
+        lateral = np.linalg.norm(p - height[:, None] * self.palm_normal, axis=1)
+        height = np.where(lateral < radius, height, -np.inf)
+        i = int(np.argmax(height))
+        if not np.isfinite(height[i]):
+            return 0.0, ""
+        return float(height[i]), self.link_names[int(self.surface.link_index[i])]
 
     def sample_q(self, n: int, generator: torch.Generator | None = None) -> Tensor:
         """(n, D) joint values uniform within the limits."""

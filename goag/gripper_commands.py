@@ -32,6 +32,7 @@ from .errors import GoagError, GripperError, TaxonomyError
 from .gripper import (
     CONFIG_FILE,
     GRIPPERS_ROOT,
+    PALM_CLEARANCE_RADIUS,
     Gripper,
     GripperConfig,
     _check_tree,
@@ -268,6 +269,14 @@ def _describe(gripper: Gripper, bare: bool) -> tuple[list[str], list[str], list[
     with torch.no_grad():
         if bool(gripper.self_collision(gripper.open_q[None])[0]):
             warnings.append("the open pose self-collides")
+    clearance, link = gripper.palm_clearance()
+    lines.append(f"palm clearance: the open hand reaches {1000 * clearance:.1f} mm in front of palm_center")
+    if clearance > 0.002:
+        warnings.append(
+            f"at the open pose {link} reaches {1000 * clearance:.1f} mm in front of palm_center "
+            f"(within {1000 * PALM_CLEARANCE_RADIUS:.0f} mm of the palm axis): sampled palm poses will "
+            f"start grasps inside the object; move palm_center {1000 * clearance:.1f} mm along palm_normal"
+        )
     lines.append(f"workspace: {_workspace_status(gripper)}")
     tax_path = gripper.folder / TAXONOMY_FILE
     if bare:

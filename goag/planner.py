@@ -59,8 +59,9 @@ class PlannerConfig:
     """Points kept by ``top_k`` selection, and the fallback when fewer than ``min_contacts`` pass τ."""
     min_contacts: int = 8
     """Fewest selected points; below it the top ``top_k`` are used instead."""
-    max_contacts: int = 256
-    """Most selected points per grasp (a random subset beyond it), the links mapper's input size."""
+    max_contacts: int = 128
+    """Most selected points per grasp (a random subset beyond it), the links mapper's input size
+    (128, as it was trained; the optimiser's cost grows with it)."""
     friction: FrictionConfig = field(default_factory=FrictionConfig)
     """Friction model of the force-closure check (μ = 0.3, 8 cone edges)."""
     force_closure: bool = True
@@ -81,6 +82,13 @@ class PlannerConfig:
     """Aligned-distance formulas; must match those the CVAE was trained with."""
     contact_source: Literal["cvae", "random"] = "cvae"
     """``random`` replaces ĉ by noise (a baseline measuring what the learned prior adds)."""
+    project_contacts: bool = False
+    """Move each selected basis point onto the nearest sample of the object's surface before the
+    force-closure test and the optimisation (:meth:`GraspPlanner.project_contacts`). The predicted
+    points lie off the surface (median 14 mm for the shipped Allegro CVAE on primitives); projected,
+    they are on it but often out of the fingers' reach from the fixed palm pose (measured: median
+    contact distance 13-44 mm per demo object with it, 24-37 mm without). ``False`` (default):
+    the paper's pipeline, the basis points themselves."""
 
 
 class ObjectEncoding(NamedTuple):
@@ -261,6 +269,23 @@ class GraspPlanner:
         logits = self.links_mapper(sel.points, features)
         return logits.argmax(-1)
 
+    @torch.no_grad()
+    def project_contacts(
+        self, obj: GraspObject, enc: ObjectEncoding, sel: ContactSelection
+    ) -> ContactSelection:
+        """The selection with each point moved onto the nearest object surface sample (palm frame);
+        unchanged when ``cfg.project_contacts`` is off."""
+        if not self.cfg.project_contacts:
+            return sel
+        T = enc.T_object_palm
+        R, t = T[:, :3, :3], T[:, None, :3, 3]
+        p_obj = sel.points @ R.transpose(1, 2) + t  # (B, K, 3)
+        surface = torch.as_tensor(obj.points, dtype=p_obj.dtype, device=p_obj.device)
+        nearest = torch.cat(
+            [torch.cdist(chunk, surface[None]).argmin(-1) for chunk in p_obj.split(16)], dim=0
+        )
+        return sel._replace(points=(surface[nearest] - t) @ R)
+
     # Stage 6 -------------------------------------------------------------------------------------
 
     def check_force_closure(
@@ -322,6 +347,7 @@ class GraspPlanner:
         pred = self.predict_contacts(enc, generator)
         sel = self.select_contacts(pred, generator)
         links = self.map_links(sel)
+        sel = self.project_contacts(obj, enc, sel)
         tries = torch.ones(len(links), dtype=torch.long, device=self.device)
         if not self.cfg.force_closure:
             return pred, sel, links, None, tries
@@ -334,6 +360,7 @@ class GraspPlanner:
             p2 = self.predict_contacts(sub, generator)
             s2 = self.select_contacts(p2, generator)
             l2 = self.map_links(s2)
+            s2 = self.project_contacts(obj, sub, s2)
             f2 = self.check_force_closure(obj, sub, s2, l2)
             tries[todo] += 1
             better = f2.passed

@@ -43,22 +43,28 @@ class TrainingRecipe:
     """Where the data caches go (``<data_dir>/<gripper>/{train,val}``)."""
     runs_dir: Path = Path("runs")
     """Where training runs (logs, resumable states) go (``<runs_dir>/<gripper>``)."""
-    cvae: CVAEConfig = field(default_factory=CVAEConfig)
-    """CVAE sizes and loss weights (``num_basis`` is set from the workspace)."""
+    cvae: CVAEConfig = field(default_factory=lambda: CVAEConfig(free_bits=0.5))
+    """CVAE sizes and loss weights (``num_basis`` is set from the workspace). Free bits 0.5: with
+    the paper's plain KL term the posterior collapses within these few epochs (measured: KL 0.015
+    nats, held-out IoU 0.008; with free bits after 1000 steps KL 49 nats, IoU 0.099)."""
     links_mapper: LinksMapperConfig = field(
         default_factory=lambda: LinksMapperConfig(point_features=1, num_points=128)
     )
     """Links-mapper sizes."""
-    cvae_epochs: int = 3
+    cvae_epochs: int = 5
     """Epochs over the training data for the CVAE."""
+    cvae_lr: float = 2e-3
+    """Peak learning rate of the CVAE (cosine decay)."""
     cvae_minutes: float = 40.0
     """Safety cap on the CVAE's training time [min] (a slower machine stops early and says so)."""
-    links_mapper_steps: int = 250
+    links_mapper_steps: int = 2500
     """Optimiser steps of the links mapper."""
-    links_mapper_minutes: float = 8.0
+    links_mapper_batch_size: int = 32
+    """Batch size of the links mapper (about 5 ms of CPU per sample and step)."""
+    links_mapper_minutes: float = 12.0
     """Safety cap on the links mapper's training time [min]."""
     batch_size: int = 128
-    """Batch size of both networks."""
+    """Batch size of the CVAE."""
     seed: int = 0
     """Seed of data generation and training."""
     install: bool = True
@@ -137,6 +143,7 @@ def train_gripper(recipe: TrainingRecipe) -> dict[str, Path]:
         train_cfg = TrainConfig(
             epochs=recipe.cvae_epochs,
             batch_size=recipe.batch_size,
+            lr=recipe.cvae_lr,
             seed=recipe.seed,
             out_dir=run_dir,
             max_minutes=recipe.cvae_minutes,
@@ -145,7 +152,9 @@ def train_gripper(recipe: TrainingRecipe) -> dict[str, Path]:
             val_batches=10,
             progress=recipe.progress,
         )
-        result = train_cvae(cvae_cfg, train_cfg, train_data, val_data, meta)
+        result = train_cvae(
+            cvae_cfg, train_cfg, train_data.only("field", "contact"), val_data.only("field", "contact"), meta
+        )
         out["cvae"] = _install(result.checkpoint, weights, "cvae", recipe.install)
         say(
             f"[goag train] CVAE: {result.steps} steps, {result.wall_time_s / 60:.1f} min, metrics {result.metrics}"
@@ -153,16 +162,23 @@ def train_gripper(recipe: TrainingRecipe) -> dict[str, Path]:
     lm_cfg = TrainConfig(
         epochs=1,
         steps_per_epoch=recipe.links_mapper_steps,
-        batch_size=recipe.batch_size,
+        batch_size=recipe.links_mapper_batch_size,
         seed=recipe.seed,
         out_dir=run_dir,
         max_minutes=recipe.links_mapper_minutes,
-        val_every=100,
-        checkpoint_every=100,
-        val_batches=10,
+        val_every=500,
+        checkpoint_every=500,
+        val_batches=40,
         progress=recipe.progress,
     )
-    result = train_links_mapper(recipe.links_mapper, lm_cfg, train_data, val_data, meta, workspace.points)
+    result = train_links_mapper(
+        recipe.links_mapper,
+        lm_cfg,
+        train_data.only("contact", "labels"),
+        val_data.only("contact", "labels"),
+        meta,
+        workspace.points,
+    )
     out["links_mapper"] = _install(result.checkpoint, weights, "links_mapper", recipe.install)
     say(f"[goag train] links mapper: {result.steps} steps, metrics {result.metrics}")
     say(f"[goag train] done in {(time.time() - start) / 60:.1f} min; weights in {weights}")

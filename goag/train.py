@@ -51,6 +51,7 @@ from .checkpoint import (
     hardware_string,
     save_checkpoint,
 )
+from .errors import GoagError
 from .models.cvae import CVAE, CVAEConfig, contact_iou, cvae_loss, sample_diversity
 from .models.links_mapper import LinksMapper, LinksMapperConfig, links_mapper_loss, select_contact_points
 
@@ -605,10 +606,37 @@ def _fit_on(
     total_steps = cfg.epochs * steps_per_epoch
 
     step, best, prior_wall = 0, math.inf, 0.0
+    # What a resumed run must share with the saved one (the time budget and logging may change).
+    setup = json.dumps(
+        {
+            "model_config": config_to_dict(model_cfg),
+            "train_config": {
+                k: v
+                for k, v in config_to_dict(cfg).items()
+                if k
+                in ("epochs", "batch_size", "lr", "weight_decay", "lr_schedule", "seed", "steps_per_epoch")
+            },
+        },
+        sort_keys=True,
+    )
     if cfg.resume and state_path.exists():
         state = torch.load(state_path, map_location="cpu", weights_only=True)
         if state["kind"] != kind:
             raise ValueError(f"{state_path} is a {state['kind']} state, not {kind}")
+        saved = state.get("setup")
+        if saved is not None and saved != setup:
+            old, new = json.loads(saved), json.loads(setup)
+            diffs = [
+                f"{group}.{k}: saved {old[group].get(k)!r}, now {new[group].get(k)!r}"
+                for group in new
+                for k in sorted(set(old[group]) | set(new[group]))
+                if old[group].get(k) != new[group].get(k)
+            ]
+            raise GoagError(
+                f"{state_path} was saved by a run with other settings, so it cannot be resumed:\n  - "
+                + "\n  - ".join(diffs)
+                + f"\ndelete {state_path} (or pass another out_dir) to start afresh, or resume=False"
+            )
         model.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
         step, best, prior_wall = int(state["step"]), float(state["best"]), float(state["wall_time_s"])
@@ -720,6 +748,7 @@ def _fit_on(
                 "best": best,
                 "wall_time_s": wall(),
                 "rng": _rng_state(),
+                "setup": setup,
             }
             _atomic_write_bytes(state_path, lambda tmp: torch.save(state, tmp))
             save_checkpoint(latest, model, card(last_metrics))

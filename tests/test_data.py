@@ -85,6 +85,11 @@ def test_cache_round_trip_and_resume(generator, tmp_path):
     assert len(data) == 4 * generator.samples_per_config
     item = data[0]
     assert item["field"].shape == (256,) and item["contact"].dtype == torch.float32
+    narrow = data.only("contact", "labels")
+    assert set(narrow[5]) == {"contact", "labels"} and torch.equal(narrow[5]["labels"], data[5]["labels"])
+    assert set(data[5]) == set(CachedDataset.KEYS)  # the original keeps every key
+    with pytest.raises(ValueError, match="unknown sample keys"):
+        data.only("points")
     # Interrupt (remove one shard) and resume: the same files come back.
     first = np.load(out / "shard_00001.npz")["contact"].copy()
     (out / "shard_00001.npz").unlink()

@@ -273,3 +273,28 @@ def test_barycentres_feed_force_closure() -> None:
     points, normals, links = link_barycentres(contacts, labels, RADIUS * surface, surface)
     assert links.tolist() == [1, 4, 9]
     assert is_force_closure(points, normals, cfg=CFG).passed
+
+
+def test_fast_outside_test_agrees_with_the_wrench_hull():
+    # The least-squares shortcut for sets whose origin is outside must give Qhull's verdict.
+    from scipy.spatial import ConvexHull
+
+    from goag.force_closure import contact_wrenches
+
+    rng = np.random.default_rng(3)
+    passed = 0
+    for _ in range(200):
+        k = int(rng.integers(2, 6))
+        normals = rng.normal(size=(k, 3))
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        points = 0.04 * normals + 0.005 * rng.normal(size=(k, 3))  # on a sphere of 4 cm, roughly
+        result = is_force_closure(points, normals, center=np.zeros(3))
+        w = contact_wrenches(points, normals, np.zeros(3), FrictionConfig())
+        try:
+            offsets = ConvexHull(w).equations[:, -1]
+            expected = bool(np.all(offsets < -FrictionConfig().tolerance))
+        except Exception:
+            expected = False
+        assert result.passed == expected
+        passed += expected
+    assert 20 < passed < 180, "the random sets should mix passes and failures"

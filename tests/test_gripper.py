@@ -352,3 +352,11 @@ def test_vendor_urdf_with_package_and_relative_meshes_and_scale(tmp_path: Path) 
     np.testing.assert_allclose(gripper.link_meshes["finger"].bounds[:, 2], [0.0, 0.04], atol=1e-9)
     tip = gripper.link_poses(torch.tensor([[0.0]]))[0, 1, :3, 3]
     torch.testing.assert_close(tip, torch.tensor([0.0, 0.0, 0.04]))
+
+
+@pytest.mark.parametrize("name", ["allegro", "barrett", "shadow"])
+def test_shipped_palm_centre_is_in_front_of_the_open_hand(name: str) -> None:
+    # Sampled palm poses put palm_center on the object's dilated hull: nothing of the open hand
+    # near the palm axis may reach further forward, or every grasp starts inside the object.
+    clearance, link = Gripper.from_name(name).palm_clearance()
+    assert clearance <= 0.002, f"{link} reaches {1000 * clearance:.1f} mm in front of palm_center"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -140,6 +141,23 @@ def test_cvae_loss_combines_terms():
     assert losses.recon.item() == pytest.approx(0.0, abs=1e-5)
     assert losses.kl.item() == pytest.approx(4.0)
     assert losses.total.item() == pytest.approx(losses.recon.item() + 0.01 * 4.0, abs=1e-6)
+
+
+def test_free_bits_floor_each_latent_dimension():
+    target = torch.rand(4, 64)
+    mean = torch.zeros(4, 8)
+    mean[:, 0] = 2.0  # KL 2 nats in dimension 0, 0 in the other 7
+    out = CVAEOutput(target.clone(), mean, torch.zeros(4, 8))
+    plain = cvae_loss(out, target, TINY_CVAE)
+    floored = cvae_loss(out, target, dataclasses.replace(TINY_CVAE, free_bits=0.5))
+    assert plain.kl.item() == pytest.approx(2.0) and floored.kl.item() == pytest.approx(2.0)
+    assert floored.total.item() == pytest.approx(floored.recon.item() + 0.01 * (2.0 + 7 * 0.5), abs=1e-6)
+    # Below the floor the KL gives no gradient: nothing pushes the posterior back to the prior.
+    mean = torch.full((4, 8), 0.1, requires_grad=True)
+    cvae_loss(
+        CVAEOutput(target, mean, torch.zeros(4, 8)), target, dataclasses.replace(TINY_CVAE, free_bits=0.5)
+    ).total.backward()
+    assert mean.grad is not None and mean.grad.abs().max().item() == 0.0
 
 
 def test_contact_iou_and_diversity():

@@ -1,6 +1,8 @@
 """The inference pipeline, stage by stage, with small untrained networks (the trained ones are
 checked in tests/test_pretrained.py)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -48,6 +50,23 @@ def test_stages_have_the_documented_shapes(planner, sphere):
     assert links.shape == (4, 32) and (links >= 0).all() and (links < len(planner.gripper.link_names)).all()
     fc = planner.check_force_closure(sphere, enc, sel, links)
     assert fc.passed.shape == (4,) and fc.num_links.shape == (4,)
+
+
+def test_projected_contacts_lie_on_the_surface_and_keep_their_order(planner, sphere):
+    T = planner.sample_poses(sphere, 3, seed=4)
+    enc = planner.encode(sphere, T)
+    sel = planner.select_contacts(planner.predict_contacts(enc, torch.Generator().manual_seed(0)))
+    assert planner.project_contacts(sphere, enc, sel) is sel  # off by default (the paper's pipeline)
+    on = dataclasses.replace(planner.cfg, project_contacts=True)
+    projecting = GraspPlanner(planner.gripper, planner.workspace, planner.cvae, planner.links_mapper, on)
+    moved = projecting.project_contacts(sphere, enc, sel)
+    assert torch.equal(moved.index, sel.index) and torch.equal(moved.valid, sel.valid)
+    p_obj = moved.points @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]
+    # On the 3 cm sphere (its surface samples are on it), each moved point is the nearest sample.
+    assert torch.allclose(p_obj.norm(dim=-1), torch.full(p_obj.shape[:2], 0.03), atol=1e-3)
+    before = sel.points @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]
+    radial = before / before.norm(dim=-1, keepdim=True)
+    assert (torch.nn.functional.cosine_similarity(p_obj, radial, dim=-1) > 0.95).all()
 
 
 def test_palm_centre_is_put_on_the_dilated_hull(planner, sphere):

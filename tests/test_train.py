@@ -14,6 +14,7 @@ import pytest
 import torch
 from torch.utils.data import Dataset, IterableDataset
 
+from goag.errors import GoagError
 from goag.models import CVAEConfig, LinksMapperConfig
 from goag.train import TrainConfig, train_cvae, train_links_mapper
 
@@ -150,6 +151,15 @@ def test_resume_continues_from_the_saved_step_exactly(tmp_path):
     assert [int(r["step"]) for r in csv_rows(tmp_path / "cut" / "cvae_metrics.csv")] == [1, 4, 8]
     for a, b in zip(straight.model.state_dict().values(), second.model.state_dict().values(), strict=True):
         assert torch.equal(a, b)
+
+
+def test_resume_with_other_settings_is_refused_with_the_differences(tmp_path):
+    data = Blobs(16)
+    train_cvae(TINY_CVAE, config(tmp_path, max_minutes=0.0), data, None, META)
+    with pytest.raises(GoagError, match=r"(?s)cannot be resumed.*train_config.lr: saved 0.003, now 0.02"):
+        train_cvae(TINY_CVAE, config(tmp_path, lr=2e-2), data, None, META)
+    # The time budget is not part of what must match.
+    assert train_cvae(TINY_CVAE, config(tmp_path, max_minutes=5.0), data, None, META).steps == 8
 
 
 def test_train_links_mapper_on_an_iterable_dataset(tmp_path):

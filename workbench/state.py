@@ -556,6 +556,7 @@ class Session:
             pred = planner.predict_contacts(enc, generator=self.generator, z=z)
             sel = planner.select_contacts(pred, generator=self.generator)
             labels = planner.map_links(sel)
+            sel = planner.project_contacts(self.obj, enc, sel)
         self._z = pred.z
         self.prediction = self._prediction(enc, pred, sel, labels, time.perf_counter() - start)
         return self.prediction

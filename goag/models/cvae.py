@@ -44,6 +44,11 @@ class CVAEConfig:
     """Dropout probability inside the residual blocks."""
     beta: float = 0.01
     """Weight of the KL term in the loss."""
+    free_bits: float = 0.0
+    """KL "free bits" [nats per latent dimension]: the loss counts each dimension's batch-mean KL
+    as at least this, so encoding up to it costs nothing (Kingma et al. 2016). 0 = the paper's
+    plain beta * KL, which collapses the posterior on short CPU runs (z is then ignored and all
+    samples of z give the same contacts); ``goag train`` uses 0.5."""
     alpha: float = 3.0
     """Attention factor of the reconstruction loss: basis point i is weighted by e^(alpha c_i)."""
 
@@ -59,7 +64,7 @@ class CVAEOutput(NamedTuple):
 
 class CVAELoss(NamedTuple):
     total: Tensor
-    """Scalar, recon + beta * kl."""
+    """Scalar, recon + beta * kl (each latent dimension's KL floored at ``free_bits``)."""
     recon: Tensor
     """Scalar, attention-weighted L2 reconstruction loss, mean over the batch."""
     kl: Tensor
@@ -190,10 +195,16 @@ def kl_divergence(mean: Float[Tensor, "B psi"], logvar: Float[Tensor, "B psi"]) 
 
 
 def cvae_loss(output: CVAEOutput, contact: Float[Tensor, "B M"], config: CVAEConfig) -> CVAELoss:
-    """L = mean_b L_recon + beta * mean_b KL (paper Eq. 6)."""
+    """L = mean_b L_recon + beta * mean_b KL (paper Eq. 6), with optional free bits.
+
+    With ``config.free_bits`` > 0 the KL term is sum_d max(mean_b KL_d, free_bits); the
+    reported ``kl`` is always the plain KL.
+    """
     recon = weighted_recon_loss(output.pred, contact, config.alpha).mean()
-    kl = kl_divergence(output.mean, output.logvar).mean()
-    return CVAELoss(recon + config.beta * kl, recon, kl)
+    per_dim = -0.5 * (1.0 + output.logvar - output.mean.square() - output.logvar.exp())  # (B, psi)
+    kl = per_dim.sum(-1).mean()
+    penalty = per_dim.mean(0).clamp_min(config.free_bits).sum() if config.free_bits > 0 else kl
+    return CVAELoss(recon + config.beta * penalty, recon, kl)
 
 
 def contact_iou(
