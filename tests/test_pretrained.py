@@ -43,8 +43,9 @@ def test_enough_predicted_contacts_to_form_a_grasp(planner, shape):
 
 @pytest.mark.skipif(not TRAINED, reason="no shipped weights")
 @pytest.mark.xfail(
-    reason="the shipped CPU checkpoints are undertrained (validation IoU 0.01-0.04 in their model cards): "
-    "their points above tau lie 8-22 mm from the surface; kept so that a better checkpoint passes",
+    reason="the shipped CPU checkpoints (90k samples, 5 epochs; held-out IoU 0.2-0.4) put their points "
+    "above tau a median 10-15 mm from unseen primitives (the Allegro box passes); kept so that a "
+    "better checkpoint passes",
     strict=False,
 )
 @pytest.mark.parametrize("shape", ["sphere", "cylinder", "box"])
