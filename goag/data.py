@@ -405,11 +405,16 @@ class CachedDataset(Dataset):
 
     def __getitem__(self, i: int) -> dict[str, Tensor]:
         c = int(self.owner[i])
-        make = {
-            "field": lambda: self.fields[c].float(),
-            "contact": lambda: self.contacts[i].float() / 255.0,
-            "labels": lambda: self.labels[i].long(),
-            "q": lambda: self.q[c].float(),
-            "grasp_type": lambda: self.types[i].long(),
-        }
-        return {k: make[k]() for k in self.keys}
+        sample = {}
+        for key in self.keys:
+            if key == "field":
+                sample[key] = self.fields[c].float()
+            elif key == "contact":
+                sample[key] = self.contacts[i].float() / 255.0
+            elif key == "labels":
+                sample[key] = self.labels[i].long()
+            elif key == "q":
+                sample[key] = self.q[c].float()
+            else:
+                sample[key] = self.types[i].long()
+        return sample

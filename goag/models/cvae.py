@@ -186,12 +186,17 @@ def weighted_recon_loss(
     return ((pred - target).square() * weights).sum(-1).clamp_min(1e-12).sqrt()
 
 
-def kl_divergence(mean: Float[Tensor, "B psi"], logvar: Float[Tensor, "B psi"]) -> Float[Tensor, " B"]:
-    r"""KL(N(mean, e^logvar) || N(0, I)) per sample, summed over latent dimensions.
+def kl_per_dimension(mean: Float[Tensor, "B psi"], logvar: Float[Tensor, "B psi"]) -> Float[Tensor, "B psi"]:
+    r"""KL(N(mean, e^logvar) || N(0, I)) of each latent dimension, per sample.
 
-    .. math:: KL = -\tfrac12 \sum_d (1 + \log\sigma_d^2 - \mu_d^2 - \sigma_d^2)
+    .. math:: KL_d = -\tfrac12 (1 + \log\sigma_d^2 - \mu_d^2 - \sigma_d^2)
     """
-    return -0.5 * (1.0 + logvar - mean.square() - logvar.exp()).sum(-1)
+    return -0.5 * (1.0 + logvar - mean.square() - logvar.exp())
+
+
+def kl_divergence(mean: Float[Tensor, "B psi"], logvar: Float[Tensor, "B psi"]) -> Float[Tensor, " B"]:
+    """KL(N(mean, e^logvar) || N(0, I)) per sample, summed over latent dimensions."""
+    return kl_per_dimension(mean, logvar).sum(-1)
 
 
 def cvae_loss(output: CVAEOutput, contact: Float[Tensor, "B M"], config: CVAEConfig) -> CVAELoss:
@@ -201,7 +206,7 @@ def cvae_loss(output: CVAEOutput, contact: Float[Tensor, "B M"], config: CVAECon
     reported ``kl`` is always the plain KL.
     """
     recon = weighted_recon_loss(output.pred, contact, config.alpha).mean()
-    per_dim = -0.5 * (1.0 + output.logvar - output.mean.square() - output.logvar.exp())  # (B, psi)
+    per_dim = kl_per_dimension(output.mean, output.logvar)  # (B, psi)
     kl = per_dim.sum(-1).mean()
     penalty = per_dim.mean(0).clamp_min(config.free_bits).sum() if config.free_bits > 0 else kl
     return CVAELoss(recon + config.beta * penalty, recon, kl)
