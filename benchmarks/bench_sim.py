@@ -21,16 +21,16 @@ Run from the repository root::
 from __future__ import annotations
 
 import argparse
-import ast
 import time
 from collections.abc import Callable
 
 import mujoco
 import numpy as np
 import trimesh
+from _shared import parse_protocol_variant
 
 from goag.gripper import Gripper
-from goag.sim import GOAG_MJ_V1, GraspSimulator, HandSpec, PhysicsProtocol, hand_spec
+from goag.sim import GOAG_MJ_V1, GraspSimulator, HandSpec, hand_spec
 from goag.sim.mjcf import OBJECT_JOINT, PALM_PREFIX
 
 OBJECTS: dict[str, Callable[[], trimesh.Trimesh]] = {
@@ -86,15 +86,6 @@ def closed_grasp(
     return np.clip(q + squeeze * np.sign(close - q), lo, hi)
 
 
-def _parse_variant(text: str) -> PhysicsProtocol:
-    changes = {}
-    for item in text.split(";"):
-        key, _, value = item.partition("=")
-        changes[key.strip()] = ast.literal_eval(value.strip())
-    changes.setdefault("name", text)
-    return GOAG_MJ_V1.replace(**changes)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=4, help="grasps per hand and object")
@@ -104,7 +95,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
-    protocols = [GOAG_MJ_V1, *(_parse_variant(v) for v in args.variant)]
+    protocols = [GOAG_MJ_V1, *(parse_protocol_variant(v) for v in args.variant)]
     rng = np.random.default_rng(args.seed)
     cpu_full = {p.name: 0.0 for p in protocols}
     cpu_early = {p.name: 0.0 for p in protocols}

@@ -55,7 +55,16 @@ from .metrics import Diversity, diversity
 from .objects import SUPPORTED_EXTENSIONS, GraspObject, load_object
 from .planner import GraspPlanner
 from .recipe import default_weights
-from .sim import GOAG_MJ_V1, PhysicsProtocol, PhysicsResult, hand_spec, object_spec, simulate_many
+from .sim import (
+    GOAG_MJ_V1,
+    GOAG_MJ_V1_NOSELF,
+    GOAG_MJ_V1_REST,
+    PhysicsProtocol,
+    PhysicsResult,
+    hand_spec,
+    object_spec,
+    simulate_many,
+)
 from .sim.mjcf import ObjectSpec
 from .sim.protocol import AXIS_DIRECTIONS, DIRECTION_LABELS
 
@@ -102,7 +111,7 @@ VARIANTS: dict[str, Variant] = {
 }
 """The planner variants a benchmark can compare."""
 
-PROTOCOLS: dict[str, PhysicsProtocol] = {GOAG_MJ_V1.name: GOAG_MJ_V1}
+PROTOCOLS: dict[str, PhysicsProtocol] = {p.name: p for p in (GOAG_MJ_V1, GOAG_MJ_V1_REST, GOAG_MJ_V1_NOSELF)}
 """Physics protocols by name."""
 
 

@@ -299,6 +299,44 @@ def _sample_surface(
     return points, nrm[face], owner[face]
 
 
+COLLISION_AREA_POINTS = 2048
+"""Area-uniform samples of the collision surface (`Gripper.collision_surface`)."""
+COLLISION_EDGE_SPACING = 0.003
+"""Spacing of the collision surface's points along sharp edges [m]."""
+SHARP_EDGE_ANGLE = np.radians(30.0)
+"""Angle between the normals of two faces above which their shared edge is sharp [rad]."""
+COLLISION_EDGE_POINTS = 8192
+"""Most edge points of the collision surface (the spacing grows beyond it)."""
+
+
+def _sample_sharp_edges(
+    meshes: Sequence[trimesh.Trimesh], spacing: float, limit: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points every ``spacing`` along the sharp edges (and at their ends: the corners) of several
+    meshes: points, normals (mean of the two faces'), mesh index. At most about ``limit`` points."""
+    edges, normals, owners = [], [], []
+    for i, mesh in enumerate(meshes):
+        if len(mesh.faces) == 0:
+            continue
+        sharp = mesh.face_adjacency_angles > SHARP_EDGE_ANGLE
+        pairs = mesh.face_adjacency[sharp]
+        ends = mesh.vertices[mesh.face_adjacency_edges[sharp]]
+        n = mesh.face_normals[pairs[:, 0]] + mesh.face_normals[pairs[:, 1]]
+        edges.append(ends)
+        normals.append(n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12))
+        owners.append(np.full(len(ends), i))
+    if not edges or sum(len(e) for e in edges) == 0:
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
+    ends, nrm, owner = np.concatenate(edges), np.concatenate(normals), np.concatenate(owners)
+    length = np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1)
+    spacing = max(spacing, float(length.sum()) / limit)
+    steps = np.maximum(1, np.ceil(length / spacing).astype(int))
+    edge = np.repeat(np.arange(len(ends)), steps + 1)
+    t = np.concatenate([np.linspace(0.0, 1.0, k + 1) for k in steps])
+    points = ends[edge, 0] + t[:, None] * (ends[edge, 1] - ends[edge, 0])
+    return points, nrm[edge], owner[edge]
+
+
 class Gripper:
     """A gripper loaded from URDF with batched, differentiable forward kinematics.
 
@@ -518,6 +556,14 @@ class Gripper:
         )
         chosen.sort()
         self.handprint = self._template(pts[chosen], nrm[chosen], owner[chosen])
+        # Drawn last, from its own generator, so that the samples above stay those the workspace
+        # and the trained models were built on.
+        area = _sample_surface(mesh_list, COLLISION_AREA_POINTS, np.random.default_rng(cfg.seed + 1))
+        edge = _sample_sharp_edges(mesh_list, COLLISION_EDGE_SPACING, COLLISION_EDGE_POINTS)
+        self.collision_surface = self._template(*(np.concatenate(x) for x in zip(area, edge, strict=True)))
+        """Penetration test points: area samples plus points along the links' sharp edges and
+        corners, where a box or a mesh hull cuts deepest into an object and area samples are
+        sparsest. Not part of the geometry hash (the learned models never see it)."""
 
     def _template(self, points: np.ndarray, normals: np.ndarray, owner: np.ndarray) -> Handprint:
         order = np.argsort(owner, kind="stable")
@@ -605,6 +651,10 @@ class Gripper:
     def surface_at(self, q: Tensor) -> tuple[Tensor, Tensor]:
         """Whole-surface samples in the palm frame: (B, D) → points (B, N, 3), normals (B, N, 3)."""
         return self._posed(self.surface, q)
+
+    def collision_surface_at(self, q: Tensor) -> tuple[Tensor, Tensor]:
+        """Penetration test points (`collision_surface`) in the palm frame: (B, D) → (B, N, 3) twice."""
+        return self._posed(self.collision_surface, q)
 
     def palm_clearance(self, radius: float = PALM_CLEARANCE_RADIUS) -> tuple[float, str]:
         """How far the hand reaches in front of ``palm_center`` at the open pose [m], and the link.

@@ -109,22 +109,24 @@ def penetration_energy(
     obj: GraspObject,
     T_object_palm: Float[Tensor, "B 4 4"],
     hand_points: Float[Tensor, "B N 3"],
+    margin: float = 0.0,
 ) -> Float[Tensor, " B"]:
     """Hand–object penetration E_pen [m] per grasp:
 
-        E_pen = Σ_h max(0, −Φ(T_object_palm h))
+        E_pen = Σ_h max(0, δ − Φ(T_object_palm h))
 
-    with ``hand_points`` h in the palm frame and Φ the object's signed distance (object frame,
-    positive outside). The paper sums over the handprint H(Q); the optimiser passes the whole-surface
-    samples by default (`OptimizeConfig.penetration_points`). Φ is first evaluated without autograd
-    and then, with autograd, only where it is negative: same value and gradient, cheaper.
+    with ``hand_points`` h in the palm frame, Φ the object's signed distance (object frame,
+    positive outside) and δ = ``margin`` [m] (0 in the paper: points inside count by their depth).
+    The paper sums over the handprint H(Q); the optimiser passes the whole-surface samples by
+    default (`OptimizeConfig.penetration_points`). Φ is first evaluated without autograd and then,
+    with autograd, only where it is below δ: same value and gradient, cheaper.
     """
     R, t = T_object_palm[:, :3, :3], T_object_palm[:, :3, 3]
     x = hand_points @ R.transpose(1, 2) + t[:, None]
     with torch.no_grad():
-        inside = obj.signed_distance(x) < 0
+        inside = obj.signed_distance(x) < margin
     b, n = inside.nonzero(as_tuple=True)
-    depth = torch.relu(-obj.signed_distance(x[b, n]))
+    depth = torch.relu(margin - obj.signed_distance(x[b, n]))
     return x.new_zeros(x.shape[0]).index_add(0, b, depth)
 
 
@@ -198,15 +200,29 @@ class OptimizeConfig:
     applied in the palm frame: T_object_palm ← T_object_palm · Δ). The release keeps the pose fixed."""
     pose_lr: float = 0.002
     """Learning rate of the palm-pose delta [m and rad per step, for Adam]."""
-    penetration_points: Literal["surface", "handprint"] = "surface"
-    """Hand points of E_pen. ``surface`` (default): samples over the whole link surfaces, because
-    the backs and sides of the fingers (and the palm's edges) can sink into the object too, and the
-    handprint, which only covers the grasping side, cannot see that. ``handprint``: the handprint
-    H(Q), as the paper writes E_pen."""
+    penetration_points: Literal["surface", "collision", "handprint"] = "surface"
+    """Hand points of E_pen. ``surface`` (default): area samples over the whole link surfaces
+    (`Gripper.surface`), because the backs and sides of the fingers (and the palm's edges) can sink
+    into the object too, and the handprint, which only covers the grasping side, cannot see that.
+    ``collision``: those plus points along the links' sharp edges and corners
+    (`Gripper.collision_surface`); area samples alone (one every ~1 cm on a phalanx) miss the
+    corners of box-shaped links, which then start 1-3 mm inside the object in MuJoCo while the
+    planner measures ~0.1 mm, and that overlap throws the object out while settling (60 % of the
+    Allegro demo grasps, 26 % with ``collision`` and a 1 mm ``penetration_margin``). It is not the
+    default because the success rate did not follow (14 demo objects × 10 grasps, strict success
+    Allegro / Barrett / Shadow: ``surface`` 12.9 / 7.9 / 1.4 %, ``collision`` 11.4 / 2.1 / 1.4 %,
+    ``collision`` + 1 mm margin 12.9 / 2.9 % / not run): fingers that stop exactly at the surface
+    do not squeeze. ``handprint``: the handprint H(Q), as the paper writes E_pen."""
+    penetration_margin: float = 0.0
+    """Clearance δ [m] kept from the object: E_pen sums max(0, δ − Φ) instead of max(0, −Φ). 0 is
+    the paper's energy, whose optimum puts the fingers exactly on the surface; a small δ keeps them
+    off it by about that much, so that the simulator's geometry (the object's convex parts) does
+    not start overlapping the hand. The reported ``max_penetration`` is always the true depth."""
     penetration_samples: int | None = 1024
     """Evenly spread subset of those points used for E_pen during the optimisation (rescaled by
     N / n to estimate the sum over all N); ``None`` uses all. The final ``max_penetration`` always
-    checks the whole surface."""
+    checks all the points (of the collision surface with ``penetration_points="collision"``, else
+    of the surface samples)."""
     self_penetration_margin: float | None = None
     """ε of E_spen [m]; ``None`` takes the gripper's ``self_penetration_margin`` (the release's
     per-hand values; the paper states 0.025 m)."""
@@ -231,12 +247,14 @@ class OptimizeConfig:
             problems.append(f"weights must be >= 0, got {weights}")
         if self.optimizer not in ("adam", "sgd"):
             problems.append(f"optimizer must be 'adam' or 'sgd', got {self.optimizer!r}")
-        if self.penetration_points not in ("surface", "handprint"):
+        if self.penetration_points not in ("surface", "collision", "handprint"):
             problems.append(
-                f"penetration_points must be 'surface' or 'handprint', got {self.penetration_points!r}"
+                f"penetration_points must be 'surface', 'collision' or 'handprint', got {self.penetration_points!r}"
             )
         if self.penetration_samples is not None and self.penetration_samples < 1:
             problems.append(f"penetration_samples must be >= 1 or None, got {self.penetration_samples}")
+        if not self.penetration_margin >= 0:
+            problems.append(f"penetration_margin must be >= 0 [m], got {self.penetration_margin}")
         if self.self_penetration_margin is not None and not self.self_penetration_margin >= 0:
             problems.append(f"self_penetration_margin must be >= 0, got {self.self_penetration_margin}")
         if problems:
@@ -254,7 +272,8 @@ class OptimizationResult:
     energies: Energies
     """Energies of the returned iterate, as optimised (E_pen on the ``penetration_samples``)."""
     max_penetration: Float[Tensor, " B"]
-    """Deepest penetration of the whole hand surface into the object, max_h max(0, −Φ(h)) [m]."""
+    """Deepest penetration of the hand into the object, max_h max(0, −Φ(h)) [m], over the surface
+    samples (the collision surface with ``penetration_points="collision"``)."""
     contact_distance: Float[Tensor, " B"]
     """Mean distance from each valid target to the nearest handprint point of its link [m]; NaN
     where a grasp has no such target."""
@@ -431,10 +450,12 @@ class _Problem:
             else cfg.self_penetration_margin
         )
         self.targets = _LinkFrameTargets(targets, target_links, target_valid, gripper.handprint, L)
-        template = gripper.surface if cfg.penetration_points == "surface" else gripper.handprint
+        templates = {"surface": gripper.surface, "collision": gripper.collision_surface}
+        template = templates.get(cfg.penetration_points, gripper.handprint)
         self.penetration = _PosedTemplate(template, L, cfg.penetration_samples)
-        self.surface = _PosedTemplate(gripper.surface, L, None)
-        self.inside = _InsideCandidates(obj, dev)
+        measured = gripper.collision_surface if cfg.penetration_points == "collision" else gripper.surface
+        self.surface = _PosedTemplate(measured, L, None)
+        self.inside = _InsideCandidates(obj, dev, cfg.penetration_margin)
 
     def energies(self, q: Tensor, pose: Tensor | None, search: _Search | None) -> tuple[Energies, _Search]:
         cfg = self.cfg
@@ -442,7 +463,9 @@ class _Problem:
         if pose is not None:
             poses = _pose_delta(pose)[:, None] @ poses
         dist, search = self.targets.squared_distances(poses, search)
-        pen = self.penetration.penetration(self.obj, self.inside, self.T_object_palm, poses)
+        pen = self.penetration.penetration(
+            self.obj, self.inside, self.T_object_palm, poses, cfg.penetration_margin
+        )
         spen = self_penetration_energy(poses, self.centres, self.pairs, self.margin)
         joints = joint_limit_energy(q, self.gripper.lower, self.gripper.upper)
         total = (
@@ -586,9 +609,15 @@ class _PosedTemplate:
         return (rows @ self.matrix).transpose(1, 2)
 
     def penetration(
-        self, obj: GraspObject, inside: _InsideCandidates, T_object_palm: Tensor, poses: Tensor
+        self,
+        obj: GraspObject,
+        inside: _InsideCandidates,
+        T_object_palm: Tensor,
+        poses: Tensor,
+        margin: float = 0.0,
     ) -> Tensor:
-        """E_pen (B,) from palm poses (B, 4, 4) and link poses T_palm_link (B, L, 4, 4), scaled by N / n."""
+        """E_pen (B,) from palm poses (B, 4, 4) and link poses T_palm_link (B, L, 4, 4), scaled by
+        N / n; points closer to the surface than ``margin`` [m] count by how much closer."""
         B = poses.shape[0]
         with torch.no_grad():
             if inside.grid_from_object is None:
@@ -602,23 +631,24 @@ class _PosedTemplate:
         x_palm = (pose[:, :3, :3] @ self.points[j][:, :, None]).squeeze(-1) + pose[:, :3, 3]
         palm = T_object_palm.index_select(0, b)
         x = (palm[:, :3, :3] @ x_palm[:, :, None]).squeeze(-1) + palm[:, :3, 3]
-        depth = torch.relu(-obj.signed_distance(x))
+        depth = torch.relu(margin - obj.signed_distance(x))
         return self.scale * poses.new_zeros(B).index_add(0, b, depth)
 
 
 class _InsideCandidates:
-    """A cheap, conservative test for points that may lie inside an object (Φ < 0).
+    """A cheap, conservative test for points that may lie inside an object (Φ < δ, the margin).
 
     On a grid SDF, Φ is trilinear in each cell, so its derivative along axis a is a weighted mean
     of the cell's differences along a, divided by the spacing h_a: ‖∇Φ‖ ≤ G = √Σ_a (Δ_a / h_a)²,
     with Δ_a the grid's largest difference between neighbours along a. The node nearest x is a
     corner of x's cell, at most half a cell diagonal r = ½√Σ_a h_a² away, so
     Φ(x) ≥ v(nearest node) − G r (outside the grid Φ only grows). Points where v ≥ G r are
-    certainly outside: one gather per point instead of eight and the interpolation. Without a grid
+    certainly outside (v ≥ G r + δ: farther than δ): one gather per point instead of eight and the
+    interpolation. Without a grid
     (point clouds) there is no test (``grid_from_object`` is None).
     """
 
-    def __init__(self, obj: GraspObject, device: torch.device):
+    def __init__(self, obj: GraspObject, device: torch.device, margin: float = 0.0):
         grid = obj.sdf_grid
         self.grid_from_object: Tensor | None = None
         """(4, 4) affine map from the object frame to continuous node indices."""
@@ -626,7 +656,7 @@ class _InsideCandidates:
             return
         values = grid.values.astype(np.float64)
         steps = [np.abs(np.diff(values, axis=a)).max(initial=0.0) / grid.spacing[a] for a in range(3)]
-        self.bound = float(np.linalg.norm(steps) * 0.5 * np.linalg.norm(grid.spacing))
+        self.bound = float(np.linalg.norm(steps) * 0.5 * np.linalg.norm(grid.spacing)) + margin
         # Continuous node index + 0.5, so that flooring rounds to the nearest node.
         index_from_grid = np.diag([*(1.0 / grid.spacing), 1.0])
         index_from_grid[:3, 3] = 0.5 - grid.origin / grid.spacing
@@ -641,7 +671,7 @@ class _InsideCandidates:
         self.float_strides = self.strides.float() if X * Y * Z < 2**24 else None
 
     def __call__(self, u: Tensor) -> Tensor:
-        """(..., 3) continuous node indices + 0.5 → (...) bool, False only where Φ ≥ 0 for sure."""
+        """(..., 3) continuous node indices + 0.5 → (...) bool, False only where Φ ≥ δ for sure."""
         node = torch.clamp(u, min=0.0).floor_()
         node = (
             torch.minimum(node, self.upper) if isinstance(self.upper, Tensor) else node.clamp_(max=self.upper)

@@ -360,3 +360,20 @@ def test_shipped_palm_centre_is_in_front_of_the_open_hand(name: str) -> None:
     # near the palm axis may reach further forward, or every grasp starts inside the object.
     clearance, link = Gripper.from_name(name).palm_clearance()
     assert clearance <= 0.002, f"{link} reaches {1000 * clearance:.1f} mm in front of palm_center"
+
+
+def test_collision_surface_covers_corners_and_edges(tiny_hand: Gripper) -> None:
+    points = tiny_hand.collision_surface.points.cpu().numpy()
+    owner = tiny_hand.collision_surface.link_index.cpu().numpy()
+    assert len(points) > 2048  # the area samples plus the edge points
+    for i, name in enumerate(tiny_hand.link_names):
+        mesh = tiny_hand.link_meshes[name]
+        mine = points[owner == i]
+        assert len(mine) > 0
+        if len(mesh.vertices) == 8:  # a box: every corner is a test point, every edge ≤ 3 mm apart
+            corners = np.linalg.norm(mine[None] - mesh.vertices[:, None], axis=-1).min(1)
+            assert corners.max() < 1e-6
+            edge = np.linspace(mesh.vertices[0], mesh.vertices[0] + [0.0, 0.0, mesh.extents[2]], 50)
+            assert np.linalg.norm(mine[None] - edge[:, None], axis=-1).min(1).max() < 0.0016
+    # Drawn after the handprint: the handprint and the surface samples stay those of the models.
+    assert len(tiny_hand.surface.points) == tiny_hand.config.surface_points

@@ -127,6 +127,18 @@ def test_penetration_energy_by_hand(sphere):
     torch.testing.assert_close(energy, torch.tensor([ball]), atol=3e-3, rtol=0)
 
 
+def test_penetration_margin_by_hand(sphere):
+    # Points 1 mm outside, on and 2 mm inside the ball, with a clearance of 3 mm.
+    T = translation(0.0)
+    r = SPHERE_RADIUS
+    hand = torch.tensor([[[r + 0.001, 0.0, 0.0], [0.0, r, 0.0], [0.0, 0.0, r - 0.002], [0.2, 0.0, 0.0]]])
+    phi = sphere.signed_distance(hand[0])
+    energy = penetration_energy(sphere, T, hand, margin=0.003)
+    torch.testing.assert_close(energy, torch.relu(0.003 - phi).sum()[None])
+    torch.testing.assert_close(energy, torch.tensor([0.002 + 0.003 + 0.005]), atol=5e-4, rtol=0)
+    assert penetration_energy(sphere, T, hand).item() == pytest.approx(0.002, abs=5e-4)
+
+
 def test_penetration_energy_zero_far_and_positive_inside(tiny_hand, sphere):
     q = tiny_hand.open_q[None]
     points, _ = tiny_hand.surface_at(q)
@@ -234,7 +246,7 @@ def _problem_inputs(gripper: Gripper, batch: int = 3):
     return q_eval, targets, links, valid
 
 
-@pytest.mark.parametrize("where", ["surface", "handprint"])
+@pytest.mark.parametrize("where", ["surface", "collision", "handprint"])
 def test_problem_energies_equal_the_reference_energies(tiny_hand, sphere, where):
     q, targets, links, valid = _problem_inputs(tiny_hand)
     tip = tiny_hand.link_poses(q)[:, tiny_hand.link_index("finger1_distal"), :3, 3].detach()
@@ -243,10 +255,14 @@ def test_problem_energies_equal_the_reference_energies(tiny_hand, sphere, where)
     cfg = OptimizeConfig(penetration_points=where, penetration_samples=None)
     problem = _Problem(tiny_hand, sphere, T, targets, links, valid, cfg)
     fast, _ = problem.energies(q, None, None)
-    template = tiny_hand.surface if where == "surface" else tiny_hand.handprint
+    template = {"surface": tiny_hand.surface, "collision": tiny_hand.collision_surface}.get(
+        where, tiny_hand.handprint
+    )
     hand = tiny_hand.handprint_at(q)[0]
     dist = contact_distance_energy(targets, links, valid, hand, tiny_hand.handprint.link_index)
-    points = tiny_hand.surface_at(q)[0] if where == "surface" else hand
+    points = {"surface": tiny_hand.surface_at(q)[0], "collision": tiny_hand.collision_surface_at(q)[0]}.get(
+        where, hand
+    )
     pen = penetration_energy(sphere, T, points)
     spen = self_penetration_energy(
         tiny_hand.link_poses(q), link_box_centres(tiny_hand), tiny_hand.collision_pairs, 0.025
@@ -257,6 +273,46 @@ def test_problem_energies_equal_the_reference_energies(tiny_hand, sphere, where)
         (grad_fast,) = torch.autograd.grad(got.sum(), q, retain_graph=True)
         (grad_ref,) = torch.autograd.grad(want.sum(), q, retain_graph=True)
         torch.testing.assert_close(grad_fast, grad_ref, rtol=1e-4, atol=1e-6)
+
+
+def test_problem_penetration_with_a_margin_equals_the_reference(tiny_hand, sphere):
+    q, targets, links, valid = _problem_inputs(tiny_hand)
+    tip = tiny_hand.link_poses(q)[:, tiny_hand.link_index("finger1_distal"), :3, 3].detach()
+    T = translation(0.0, batch=3)
+    T[:, :3, 3] = -tip + torch.tensor([0.0, 0.0, SPHERE_RADIUS + 0.004])  # ball just below the tip
+    cfg = OptimizeConfig(penetration_points="collision", penetration_samples=None, penetration_margin=0.01)
+    fast, _ = _Problem(tiny_hand, sphere, T, targets, links, valid, cfg).energies(q, None, None)
+    want = penetration_energy(sphere, T, tiny_hand.collision_surface_at(q)[0], margin=0.01)
+    assert want.min() > 0
+    torch.testing.assert_close(fast.pen, want, rtol=1e-5, atol=1e-7)
+    (grad_fast,) = torch.autograd.grad(fast.pen.sum(), q, retain_graph=True)
+    (grad_ref,) = torch.autograd.grad(want.sum(), q)
+    torch.testing.assert_close(grad_fast, grad_ref, rtol=1e-4, atol=1e-6)
+
+
+def test_penetration_margin_keeps_a_clearance(tiny_hand, sphere):
+    # A target at the centre of a ball in front of finger1 pulls the finger onto the ball: without a
+    # clearance it stops on the surface, with one it stops about that far out.
+    q = tiny_hand.open_q[None]
+    tip = tiny_hand.link_poses(q)[0, tiny_hand.link_index("finger1_distal"), :3, 3]
+    centre = tip + 0.05 * torch.tensor(tiny_hand.config.palm_normal, dtype=torch.float32)
+    T = translation(*(-centre).tolist())
+    link = torch.tensor([[tiny_hand.link_index("finger1_distal")]])
+    closest = []
+    for margin in (0.0, 0.004):
+        cfg = OptimizeConfig(
+            iterations=200,
+            penetration_points="collision",
+            penetration_samples=None,
+            penetration_margin=margin,
+        )
+        result = optimize_grasps(
+            tiny_hand, sphere, T, centre[None, None], link, torch.ones(1, 1, dtype=torch.bool), cfg
+        )
+        x = tiny_hand.collision_surface_at(result.q)[0] @ T[0, :3, :3].T + T[0, :3, 3]
+        closest.append(sphere.signed_distance(x).min().item())
+        assert result.q[0, 0] > 0.05  # the finger did close
+    assert abs(closest[0]) < 0.001 and closest[1] > 0.003
 
 
 def test_penetration_subset_is_rescaled(tiny_hand, sphere):

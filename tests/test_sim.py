@@ -15,6 +15,7 @@ import yourdfpy
 
 from goag.sim import (
     GOAG_MJ_V1,
+    GOAG_MJ_V1_REST,
     GraspSimulator,
     HandSpec,
     PhysicsProtocol,
@@ -318,6 +319,48 @@ def test_reset_variant_runs(pinch, sphere, cache):
     p = GOAG_MJ_V1.replace(name="goag-mj-v1-reset", reset_between_directions=True)
     r = GraspSimulator(pinch, sphere, p, cache_dir=cache).simulate(_sphere_pose(), CLOSED_Q)
     assert r.success and r.protocol == "goag-mj-v1-reset"
+
+
+def test_full_schedule_runs_eight_seconds(sim):
+    r = sim.simulate(_sphere_pose(), CLOSED_Q, early_stop=False)
+    assert r.simulated_time == pytest.approx(GOAG_MJ_V1.settle_time + 6 * GOAG_MJ_V1.force_time)
+    early = sim.simulate(_sphere_pose((0.2, 0.0, 0.0)), CLOSED_Q)
+    assert early.simulated_time < 3.0  # stopped in the first force direction
+
+
+def test_at_rest_shortcut_keeps_the_verdict_and_runs_less(sim, pinch, sphere, cache):
+    assert GOAG_MJ_V1.quiescent_checks == 0 and GOAG_MJ_V1_REST.quiescent_checks == 5
+    fast = GraspSimulator(pinch, sphere, GOAG_MJ_V1_REST, cache_dir=cache)
+    full = sim.simulate(_sphere_pose(), CLOSED_Q, early_stop=False)
+    short = fast.simulate(_sphere_pose(), CLOSED_Q, early_stop=False)
+    assert short.success and short.protocol == "goag-mj-v1-rest"
+    assert short.simulated_time < 0.5 * full.simulated_time
+    assert short.max_displacement == pytest.approx(full.max_displacement, abs=5e-4)
+    assert "rested" in GOAG_MJ_V1_REST.describe() and "rested" not in GOAG_MJ_V1.describe()
+    # A grasp that lets go is still followed until it crosses the threshold.
+    miss = fast.simulate(_sphere_pose((0.2, 0.0, 0.0)), CLOSED_Q)
+    assert not miss.success and miss.max_displacement > GOAG_MJ_V1.max_displacement
+
+
+def test_hand_self_collision_can_be_switched_off(pinch, sphere, cache):
+    p = GOAG_MJ_V1.replace(name="no-self-collision", hand_self_collision=False)
+    m = GraspSimulator(pinch, sphere, p, cache_dir=cache).model
+    hand = [
+        g
+        for g in range(m.ngeom)
+        if (mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "").startswith("hand/")
+    ]
+    obj = [g for g in range(m.ngeom) if g not in hand]
+    assert hand and obj
+    for a in hand:
+        assert all(
+            not (m.geom_contype[a] & m.geom_conaffinity[b] or m.geom_contype[b] & m.geom_conaffinity[a])
+            for b in hand
+        )
+        assert all(
+            m.geom_contype[a] & m.geom_conaffinity[b] or m.geom_contype[b] & m.geom_conaffinity[a]
+            for b in obj
+        )
 
 
 def test_bad_inputs_are_refused(sim):

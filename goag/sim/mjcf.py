@@ -601,6 +601,9 @@ def _hand_xml(
 def _header(protocol: PhysicsProtocol, model_name: str) -> str:
     p = protocol
     multiccd = "enable" if p.multiccd else "disable"
+    # Hand geoms collide with the object (contype/conaffinity 1 by default); without self-collision
+    # two hand geoms share no bit: (2 & 1) | (2 & 1) = 0.
+    self_filter = "" if p.hand_self_collision else ' contype="2" conaffinity="1"'
     return f"""<mujoco model="{model_name}">
   <compiler angle="radian" boundmass="1e-5" boundinertia="1e-10" inertiafromgeom="auto"/>
   <option timestep="{p.timestep:.10g}" gravity="{_fmt(p.gravity)}" integrator="{p.integrator}" solver="{p.solver}"
@@ -611,7 +614,7 @@ def _header(protocol: PhysicsProtocol, model_name: str) -> str:
   <default>
     <geom condim="{p.condim}" friction="{p.friction:.10g} {p.torsional_friction:.10g} 0.0001"
           solref="{_fmt(p.contact_solref)}" solimp="{_fmt(p.contact_solimp)}" margin="{p.margin:.10g}"/>
-    <default class="hand"><geom density="{p.link_density:.10g}"/></default>
+    <default class="hand"><geom density="{p.link_density:.10g}"{self_filter}/></default>
   </default>"""
 
 

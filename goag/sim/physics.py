@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import time
 from collections import OrderedDict
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -36,6 +36,10 @@ from .mjcf import (
     object_spec,
 )
 from .protocol import GOAG_MJ_V1, PhysicsProtocol
+
+_REST_LEVER = 0.01
+"""Lever arm [m] that turns the at-rest speed limit into one for rotations (see
+``PhysicsProtocol.quiescent_speed``)."""
 
 
 @dataclass(frozen=True)
@@ -69,6 +73,9 @@ class PhysicsResult:
     """False when the simulation diverged (NaN or MuJoCo's bad-acceleration warning); such a grasp fails."""
     wall_time: float
     """Wall-clock time of the simulation [s]."""
+    simulated_time: float
+    """Simulated time actually run [s]: 8 s for the full ``goag-mj-v1`` schedule, less after an
+    early stop or the at-rest shortcut."""
     protocol: str
     """Name of the protocol the grasp was tested under."""
 
@@ -155,6 +162,16 @@ class GraspSimulator:
         self._is_obj_geom = np.zeros(m.ngeom, dtype=bool)
         if obj is not None:
             self._is_obj_geom[self._obj_geoms] = True
+        # Speed limits of the at-rest shortcut (protocol.quiescent_speed), one per degree of freedom.
+        slide = np.zeros(m.nv, dtype=bool)
+        for j in range(m.njnt):
+            if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE:
+                slide[m.jnt_dofadr[j]] = True
+        self._rest_speed = np.where(slide, 1.0, 1.0 / _REST_LEVER) * protocol.quiescent_speed
+        if obj is not None:
+            dof = int(m.jnt_dofadr[ident(mujoco.mjtObj.mjOBJ_JOINT, OBJECT_JOINT)])
+            self._rest_speed[dof : dof + 3] = protocol.quiescent_speed
+        self._steps = 0
         self._state_spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self._state = np.zeros(mujoco.mj_stateSize(m, self._state_spec))
 
@@ -203,6 +220,32 @@ class GraspSimulator:
         mask = obj[:, 0] ^ obj[:, 1]
         return np.array(d.contact.dist[:n][mask])
 
+    def _at_rest(self) -> bool:
+        """Every degree of freedom slower than its at-rest limit (see ``quiescent_speed``)."""
+        return bool((np.abs(self.data.qvel) < self._rest_speed).all())
+
+    def _run_phase(self, steps: int, min_steps: int, on_sample: Callable[[], bool] | None) -> bool:
+        """Step up to ``steps``, sampling every ``check_steps``; ``on_sample`` returns True to stop.
+        With the at-rest shortcut the phase also ends once the scene has rested for
+        ``quiescent_checks`` samples after ``min_steps``. Returns False if the simulation diverged."""
+        m, d, p = self.model, self.data, self.protocol
+        check, rest_needed = p.check_steps, p.quiescent_checks
+        done = rested = 0
+        while done < steps:
+            n = min(check, steps - done)
+            mujoco.mj_step(m, d, n)
+            done += n
+            self._steps += n
+            if self._diverged():
+                return False
+            if on_sample is not None and on_sample():
+                return True
+            if rest_needed:
+                rested = rested + 1 if self._at_rest() else 0
+                if rested >= rest_needed and done >= min_steps:
+                    return True
+        return True
+
     def _diverged(self) -> bool:
         d = self.data
         bad = d.warning[int(mujoco.mjtWarning.mjWARN_BADQACC)].number > 0
@@ -231,13 +274,18 @@ class GraspSimulator:
         p = self.protocol
         m, d = self.model, self.data
         start = time.perf_counter()
+        self._steps = 0
         self.reset(T_object_palm, q)
         dist = self.hand_object_contacts()
         penetration = float(max(0.0, -dist.min())) if len(dist) else 0.0
         com0, _ = self._object_pose()
 
-        mujoco.mj_step(m, d, p.settle_steps)
-        stable = not self._diverged()
+        if p.quiescent_checks:
+            stable = self._run_phase(p.settle_steps, 0, None)
+        else:
+            mujoco.mj_step(m, d, p.settle_steps)
+            self._steps += p.settle_steps
+            stable = not self._diverged()
         ref_com, ref_quat = self._object_pose()
         settle_disp = float(np.linalg.norm(ref_com - com0)) if stable else math.inf
         contacts = int((self.hand_object_contacts() < 0).sum()) if stable else 0
@@ -249,7 +297,7 @@ class GraspSimulator:
         rot = [math.nan] * n_dir
         worst = 0.0
         force = p.force_per_mass * self.object_mass
-        check = p.check_steps
+        min_force_steps = round(p.quiescent_time / p.timestep)
         failed = not stable
         for k, direction in enumerate(p.directions):
             if failed and early_stop:
@@ -257,25 +305,13 @@ class GraspSimulator:
             if p.reset_between_directions:
                 mujoco.mj_setState(m, d, self._state, self._state_spec)
             d.xfrc_applied[self._obj_body, :3] = force * np.asarray(direction, dtype=np.float64)
-            phase_disp = phase_rot = 0.0
-            done = 0
-            while done < p.force_steps:
-                n = min(check, p.force_steps - done)
-                mujoco.mj_step(m, d, n)
-                done += n
-                if self._diverged():
-                    stable, failed = False, True
-                    phase_disp = math.inf
-                    break
-                com, quat = self._object_pose()
-                phase_disp = max(phase_disp, float(np.linalg.norm(com - ref_com)))
-                phase_rot = max(phase_rot, _quat_angle(ref_quat, quat))
-                if phase_disp > p.max_displacement:
-                    failed = True
-                    if early_stop:
-                        break
-            disp[k], rot[k] = phase_disp, phase_rot
-            worst = max(worst, phase_disp)
+            phase = _ForcePhase(self, ref_com, ref_quat, stop_on_failure=early_stop)
+            if not self._run_phase(p.force_steps, min_force_steps, phase.sample):
+                stable, failed = False, True
+                phase.displacement = math.inf
+            failed = failed or phase.failed
+            disp[k], rot[k] = phase.displacement, phase.rotation
+            worst = max(worst, phase.displacement)
         d.xfrc_applied[self._obj_body, :3] = 0.0
         success = not failed and stable
         return PhysicsResult(
@@ -289,6 +325,7 @@ class GraspSimulator:
             contacts=contacts,
             stable=stable,
             wall_time=time.perf_counter() - start,
+            simulated_time=self._steps * p.timestep,
             protocol=p.name,
         )
 
@@ -299,6 +336,23 @@ class GraspSimulator:
         if T.ndim != 3 or T.shape[1:] != (4, 4) or Q.ndim != 2 or len(Q) != len(T):
             raise ValueError(f"expected poses (B, 4, 4) and joint values (B, D); got {T.shape} and {Q.shape}")
         return [self.simulate(T[i], Q[i], early_stop=early_stop) for i in range(len(T))]
+
+
+class _ForcePhase:
+    """Largest displacement and rotation of the object during one force direction."""
+
+    def __init__(self, sim: GraspSimulator, ref_com: np.ndarray, ref_quat: np.ndarray, stop_on_failure: bool):
+        self.sim, self.ref_com, self.ref_quat, self.stop = sim, ref_com, ref_quat, stop_on_failure
+        self.displacement = self.rotation = 0.0
+        self.failed = False
+
+    def sample(self) -> bool:
+        """Record the current pose; True when the run should stop (failed, with early stop)."""
+        com, quat = self.sim._object_pose()
+        self.displacement = max(self.displacement, float(np.linalg.norm(com - self.ref_com)))
+        self.rotation = max(self.rotation, _quat_angle(self.ref_quat, quat))
+        self.failed = self.failed or self.displacement > self.sim.protocol.max_displacement
+        return self.failed and self.stop
 
 
 _SIMULATORS: OrderedDict[tuple[int, str, PhysicsProtocol], tuple[Any, GraspSimulator]] = OrderedDict()

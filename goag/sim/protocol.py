@@ -88,6 +88,18 @@ class PhysicsProtocol:
     The Isaac Gym original samples once, at the end of each direction; sampling throughout is
     stricter only for an object that drifts more than 2 cm and comes back."""
 
+    quiescent_speed: float = 0.0
+    """Shortcut, 0 (off) in ``goag-mj-v1``: a phase (settling, or one force direction) ends early
+    once the scene has been at rest for ``quiescent_time``, i.e. at every displacement sample the
+    object's linear speed is below this [m/s], its angular speed and every revolute hand joint's speed below ``quiescent_speed`` / 0.01 m
+    [rad/s] (a point 1 cm out moving that fast) and every prismatic joint's below it [m/s]. A scene at
+    rest under a constant force is in equilibrium and stays there, so the rest of the phase would
+    only repeat the same state: at 1e-4 m/s the object could creep at most 0.1 mm over a skipped
+    second, against the 2 cm threshold. Cuts a holding grasp from 8 s of simulated time to ~2."""
+    quiescent_time: float = 0.1
+    """How long the scene must stay at rest before the shortcut ends a phase [s]; a force phase
+    also always runs at least this long before it may end."""
+
     # Hand servos --------------------------------------------------------------------------
     kp_revolute: float = 5.0
     """Stiffness of a revolute joint's position servo [N·m/rad] (0.1 rad of squeeze: 0.5 N·m,
@@ -141,6 +153,11 @@ class PhysicsProtocol:
     """Several contact points per convex–convex pair (a face contact gets a patch, not one
     point), closer to PhysX's patch contacts."""
 
+    hand_self_collision: bool = True
+    """Whether hand links collide with each other (pairs other than parent/child and those
+    already touching at the reference poses, which never do). False skips every hand–hand pair:
+    the hand's own pairs are most of the collision work, even with a one-box object."""
+
     # Object collision geometry ------------------------------------------------------------
     coacd_threshold: float = 0.05
     """CoACD concavity threshold of the object's convex decomposition."""
@@ -163,6 +180,13 @@ class PhysicsProtocol:
     def check_steps(self) -> int:
         """Integration steps between two displacement samples."""
         return max(1, round(self.check_interval / self.timestep))
+
+    @property
+    def quiescent_checks(self) -> int:
+        """Consecutive displacement samples at rest that end a phase early (0: never)."""
+        if self.quiescent_speed <= 0:
+            return 0
+        return max(1, round(self.quiescent_time / (self.check_steps * self.timestep)))
 
     def replace(self, **changes: object) -> PhysicsProtocol:
         """A copy with some fields changed (give it a new ``name``)."""
@@ -189,10 +213,28 @@ class PhysicsProtocol:
             f"({order}). Success: centre-of-mass displacement from the settled pose ≤ "
             f"{self.max_displacement * 100:g} cm throughout; strict: also initial penetration ≤ "
             f"{self.strict_penetration * 1000:g} mm. Timestep {self.timestep * 1000:g} ms, {self.integrator}, "
-            f"{self.solver} ({self.cone} cone, impratio {self.impratio:g}). Numbers are ours, not the "
-            "paper's Isaac Gym ones."
+            f"{self.solver} ({self.cone} cone, impratio {self.impratio:g})."
+            + (
+                f" A phase ends early once the scene has rested (object < {self.quiescent_speed:g} m/s) "
+                f"for {self.quiescent_time:g} s."
+                if self.quiescent_speed > 0
+                else ""
+            )
+            + " Numbers are ours, not the paper's Isaac Gym ones."
         )
 
 
 GOAG_MJ_V1 = PhysicsProtocol()
-"""The default protocol, ``goag-mj-v1``."""
+"""The reference protocol, ``goag-mj-v1``: every phase runs its full length."""
+
+GOAG_MJ_V1_REST = PhysicsProtocol(name="goag-mj-v1-rest", quiescent_speed=1e-4)
+"""``goag-mj-v1`` with the at-rest shortcut (``quiescent_speed`` 1e-4 m/s for 0.1 s): same scene,
+forces and threshold; a phase stops once nothing moves. Measured verdicts against ``goag-mj-v1``
+in ``benchmarks/bench_sim_planned.py``."""
+
+GOAG_MJ_V1_NOSELF = PhysicsProtocol(name="goag-mj-v1-noself", hand_self_collision=False)
+"""``goag-mj-v1`` without hand–hand collisions. The planner keeps links apart only through its
+coarse self-penetration energy (link box centres), so a planned hand can overlap itself by a
+fraction of a millimetre in MuJoCo's geometry (the Allegro palm and thumb, typically); under
+``goag-mj-v1`` that overlap kicks the finger into the object at t = 0 and throws it out. Measured
+on saved benchmark grasps with ``benchmarks/resimulate.py``."""
