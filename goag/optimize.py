@@ -210,9 +210,9 @@ class OptimizeConfig:
     planner measures ~0.1 mm, and that overlap throws the object out while settling (60 % of the
     Allegro demo grasps, 26 % with ``collision`` and a 1 mm ``penetration_margin``). It is not the
     default because the success rate did not follow (14 demo objects × 10 grasps, strict success
-    Allegro / Barrett / Shadow: ``surface`` 12.9 / 7.9 / 1.4 %, ``collision`` 11.4 / 2.1 / 1.4 %,
-    ``collision`` + 1 mm margin 12.9 / 2.9 % / not run): fingers that stop exactly at the surface
-    do not squeeze. ``handprint``: the handprint H(Q), as the paper writes E_pen."""
+    Allegro / Barrett / Shadow: ``collision`` 11.4 / 2.1 / 1.4 %, ``collision`` + 1 mm margin
+    12.9 / 2.9 % / not run; ``surface`` in the session-2 ablation, other latent samples:
+    12.9 / 7.9 / 1.4 %): fingers that stop exactly at the surface do not squeeze. ``handprint``: the handprint H(Q), as the paper writes E_pen."""
     penetration_margin: float = 0.0
     """Clearance δ [m] kept from the object: E_pen sums max(0, δ − Φ) instead of max(0, −Φ). 0 is
     the paper's energy, whose optimum puts the fingers exactly on the surface; a small δ keeps them
