@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, NamedTuple, Union
 import numpy as np
 from jaxtyping import Float, Int
 from scipy.optimize import nnls
-from scipy.spatial import ConvexHull, QhullError
+from scipy.spatial import ConvexHull, KDTree, QhullError
 
 if TYPE_CHECKING:
     import torch
@@ -327,6 +327,7 @@ def link_barycentres(
     link_labels: Int[ArrayLike, " K"],
     surface_points: Float[ArrayLike, "P 3"],
     surface_normals: Float[ArrayLike, "P 3"],
+    surface_tree: KDTree | None = None,
 ) -> tuple[Float[np.ndarray, "L 3"], Float[np.ndarray, "L 3"], Int[np.ndarray, " L"]]:
     """One contact per link: the barycentre of the link's contacts, snapped to the object surface.
 
@@ -339,6 +340,9 @@ def link_barycentres(
         link_labels: (K,) integer link index of each contact.
         surface_points: (P, 3) object surface samples [m], same frame.
         surface_normals: (P, 3) outward unit normals of the samples.
+        surface_tree: a ``scipy.spatial.KDTree`` of ``surface_points`` (e.g. built once per object
+            and reused for many calls): the same nearest samples, found without comparing every
+            barycentre with every sample; the surface arrays are then trusted as given.
 
     Returns:
         ``(points (L', 3), normals (L', 3), links (L',))`` for the L' distinct labels, sorted by label;
@@ -355,9 +359,6 @@ def link_barycentres(
         if not np.all(np.isfinite(labels)) or not np.all(labels == np.round(labels)):
             raise ValueError("link_labels must be integers")
     labels = labels.astype(np.int64)
-    s, sn = _check_points_normals(surface_points, surface_normals)
-    if len(s) == 0:
-        raise ValueError("surface_points is empty")
 
     keep = labels >= 0
     links, inverse = np.unique(labels[keep], return_inverse=True)
@@ -367,6 +368,13 @@ def link_barycentres(
     np.add.at(sums, inverse, x[keep])
     counts = np.bincount(inverse, minlength=len(links))[:, None]
     barycentres = sums / counts
+    if surface_tree is not None:
+        nearest = np.asarray(surface_tree.query(barycentres)[1])
+        points = np.asarray(surface_points, dtype=np.float64)[nearest]
+        return points, _unit_normals(np.asarray(surface_normals, dtype=np.float64)[nearest]), links
+    s, sn = _check_points_normals(surface_points, surface_normals)
+    if len(s) == 0:
+        raise ValueError("surface_points is empty")
     sq_dist = np.sum((barycentres[:, None, :] - s[None, :, :]) ** 2, axis=-1)  # (L', P)
     nearest = np.argmin(sq_dist, axis=1)
     return s[nearest].copy(), sn[nearest].copy(), links

@@ -378,6 +378,11 @@ class GraspObject:
     def _cloud_tree(self) -> KDTree:
         return KDTree(self.points.astype(np.float64))
 
+    @property
+    def surface_tree(self) -> KDTree:
+        """KD-tree of the surface samples ``points`` (built on first use, then cached)."""
+        return self._cloud_tree
+
     def _surfel_signed_distance(self, x: torch.Tensor) -> torch.Tensor:
         flat = x.reshape(-1, 3)
         all_points, all_normals = self._samples_as_tensors(x.device, x.dtype)

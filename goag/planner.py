@@ -310,7 +310,9 @@ class GraspPlanner:
             ids, counts = np.unique(labels, return_counts=True)
             labels[np.isin(labels, ids[counts < self.cfg.min_points_per_link])] = -1
             p_obj = pts_palm[b][keep] @ T[b, :3, :3].T + T[b, :3, 3]
-            bary, normals, present = link_barycentres(p_obj, labels, obj.points, obj.normals)
+            bary, normals, present = link_barycentres(
+                p_obj, labels, obj.points, obj.normals, obj.surface_tree
+            )
             count[b] = len(present)
             if len(present) < 2:
                 continue

@@ -298,3 +298,20 @@ def test_fast_outside_test_agrees_with_the_wrench_hull():
         assert result.passed == expected
         passed += expected
     assert 20 < passed < 180, "the random sets should mix passes and failures"
+
+
+def test_link_barycentres_with_a_tree_equal_the_brute_force() -> None:
+    from scipy.spatial import KDTree
+
+    rng = np.random.default_rng(5)
+    surface = rng.normal(size=(3000, 3))
+    surface /= np.linalg.norm(surface, axis=1, keepdims=True)
+    normals = surface * rng.uniform(0.5, 2.0, size=(3000, 1))  # not unit: both paths normalise
+    tree = KDTree(surface)
+    for _ in range(20):
+        contacts = rng.normal(scale=0.8, size=(40, 3))
+        labels = rng.integers(-1, 6, size=40)
+        brute = link_barycentres(contacts, labels, surface, normals)
+        fast = link_barycentres(contacts, labels, surface, normals, tree)
+        for a, b in zip(brute, fast, strict=True):
+            np.testing.assert_allclose(a, b, atol=1e-12)
