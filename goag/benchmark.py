@@ -28,6 +28,7 @@ hardware), ``results.md`` (the tables, then the paper's numbers as a separate re
 
 from __future__ import annotations
 
+import ast
 import csv
 import dataclasses
 import json
@@ -53,7 +54,7 @@ from .grasps import Grasps
 from .gripper import GRIPPERS_ROOT, available_grippers
 from .metrics import Diversity, diversity
 from .objects import SUPPORTED_EXTENSIONS, GraspObject, load_object
-from .planner import GraspPlanner
+from .planner import GraspPlanner, PlannerConfig
 from .recipe import default_weights
 from .sim import (
     GOAG_MJ_V1,
@@ -200,6 +201,11 @@ class BenchmarkCommand:
     """Benchmark only the first N objects of the set (quick runs)."""
     scale: float | None = None
     """Uniform scale applied to every object file (0.001 for files in millimetres)."""
+    planner: tuple[str, ...] = ()
+    """Planner settings changed for every variant, as ``field=value`` of ``PlannerConfig`` or
+    ``optimizer.field=value`` of its ``OptimizeConfig`` (values as Python literals, e.g.
+    ``optimizer.penetration_margin=0.001 optimizer.penetration_points='collision'``); recorded in
+    the reports."""
     device: str = "auto"
     """Planner device: ``cpu``, ``cuda`` or ``auto``."""
     threads: int | None = None
@@ -451,6 +457,44 @@ def _pretrained_factory(device: str) -> PlannerFactory:
     return load
 
 
+def planner_changes(items: Sequence[str], cfg: PlannerConfig) -> PlannerConfig:
+    """``cfg`` with the ``field=value`` / ``section.field=value`` changes of ``--planner`` applied.
+
+    Values are Python literals (``0.001``, ``'collision'``, ``True``); a bare word is taken as a
+    string. Unknown fields and invalid values raise a :class:`GoagError` that names them.
+    """
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise GoagError(f"--planner expects field=value, got {item!r}")
+        try:
+            value = ast.literal_eval(text.strip())
+        except (ValueError, SyntaxError):
+            value = text.strip()
+        *sections, name = key.strip().split(".")
+        path, owner = [], cfg
+        for section in sections:
+            if not dataclasses.is_dataclass(getattr(owner, section, None)):
+                raise GoagError(
+                    f"--planner {item!r}: {section!r} is not a settings section of {type(owner).__name__}"
+                )
+            path.append((owner, section))
+            owner = getattr(owner, section)
+        fields = {f.name for f in dataclasses.fields(owner)}  # type: ignore[arg-type]
+        if name not in fields:
+            raise GoagError(
+                f"--planner {item!r}: {type(owner).__name__} has no field {name!r}; fields: {', '.join(sorted(fields))}"
+            )
+        try:
+            changed = replace(owner, **{name: value})  # type: ignore[type-var]
+            for parent, section in reversed(path):
+                changed = replace(parent, **{section: changed})  # type: ignore[type-var]
+        except (GoagError, TypeError, ValueError) as error:
+            raise GoagError(f"--planner {item!r}: {error}") from error
+        cfg = changed  # type: ignore[assignment]
+    return cfg
+
+
 def _with_config(base: GraspPlanner, overrides: dict[str, Any]) -> GraspPlanner:
     return GraspPlanner(
         base.gripper,
@@ -626,8 +670,13 @@ def run_benchmark(
     skipped: dict[str, str] = {}
     for gripper_name in cmd.grippers:
         try:
-            planners[gripper_name] = factory(gripper_name)
+            planner = factory(gripper_name)
+            if cmd.planner:
+                planner.cfg = planner_changes(cmd.planner, planner.cfg)
+            planners[gripper_name] = planner
         except GoagError as error:
+            if cmd.planner and str(error).startswith("--planner"):
+                raise
             skipped[gripper_name] = str(error)
             tqdm.write(f"skipping gripper {gripper_name}: {error}")
     if not planners:
@@ -767,6 +816,11 @@ def format_table_ii(results: BenchmarkResults, markdown: bool = False) -> str:
         f"ours, MuJoCo protocol {results.protocol.name}; success % = strict (plain), strict: initial "
         f"penetration ≤ {results.protocol.strict_penetration * 1000:g} mm; s/grasp: generation only, "
         "physics excluded; diversity over strict successes, per object then averaged"
+        + (
+            f"; planner changes: {' '.join(results.config['planner'])}"
+            if results.config.get("planner")
+            else ""
+        )
     )
     return (
         ("" if markdown else note + "\n")

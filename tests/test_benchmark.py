@@ -23,6 +23,7 @@ from goag.benchmark import (
     format_object_table,
     format_paper_reference,
     format_table_ii,
+    planner_changes,
     resolve_objects,
     results_json,
     run_benchmark_command,
@@ -200,6 +201,29 @@ def _untrained_factory(name: str) -> GraspPlanner:
     )
 
 
+def test_planner_changes_set_nested_fields_and_name_mistakes() -> None:
+    cmd = tyro.cli(
+        BenchmarkCommand,
+        args=[
+            "--planner",
+            "optimizer.penetration_margin=0.001",
+            "optimizer.penetration_points=collision",
+            "tau=0.7",
+        ],
+    )
+    cfg = planner_changes(cmd.planner, PlannerConfig())
+    assert cfg.optimizer.penetration_margin == 0.001 and cfg.optimizer.penetration_points == "collision"
+    assert cfg.tau == 0.7 and cfg.optimizer.lr == OptimizeConfig().lr
+    with pytest.raises(GoagError, match="no field 'penetration_margn'.*penetration_margin"):
+        planner_changes(["optimizer.penetration_margn=0.001"], PlannerConfig())
+    with pytest.raises(GoagError, match="'tau' is not a settings section"):
+        planner_changes(["tau.x=1"], PlannerConfig())
+    with pytest.raises(GoagError, match="penetration_margin must be >= 0"):
+        planner_changes(["optimizer.penetration_margin=-1"], PlannerConfig())
+    with pytest.raises(GoagError, match="expects field=value"):
+        planner_changes(["optimizer.lr"], PlannerConfig())
+
+
 def test_benchmark_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     torch.set_num_threads(1)
     broken = tmp_path / "broken.obj"
@@ -217,12 +241,14 @@ def test_benchmark_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]
         workers=1,
         out=out,
         progress=False,
+        planner=("optimizer.iterations=20",),
     )
     results = run_benchmark_command(
         cmd, planner_factory=_untrained_factory, argv=["goag", "benchmark", "(test)"]
     )
     printed = capsys.readouterr().out
     assert "goag-mj-v1 (MuJoCo)" in printed and "GOAG w/o FC" in printed
+    assert "planner changes: optimizer.iterations=20" in printed
     assert "skipped gripper barrett" in printed and "skipped object broken" in printed
     assert results.grippers == ["allegro"] and "barrett" in results.skipped_grippers
 
@@ -250,6 +276,7 @@ def test_benchmark_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert "barrett" in report["skipped_grippers"] and "broken" in report["failed_objects"]
     assert report["command"] == ["goag", "benchmark", "(test)"] and "revision" in report["git"]
     assert report["hardware"]["planner_devices"] == {"allegro": "cpu"}
+    assert report["config"]["planner"] == ["optimizer.iterations=20"]
 
     md = (out / "results.md").read_text()
     assert "protocol `goag-mj-v1`" in md and "| GOAG w/o FC |" in md
