@@ -80,6 +80,11 @@ class PlannerConfig:
     """Grids of the precomputed object field (``field_method="grid"``)."""
     fields: FieldConfig = field(default_factory=FieldConfig)
     """Aligned-distance formulas; must match those the CVAE was trained with."""
+    surface_gate: float | None = None
+    """Keep ĉ only on the basis points nearest the object: those whose F_O is within this lowest
+    quantile of the grasp's field (e.g. 0.05), as the random-contact baseline does; ``None``
+    (default): the paper's pipeline, ĉ everywhere. A contact must lie on the object, and the
+    shipped CVAEs put some of their points above τ 10-15 mm off it."""
     contact_source: Literal["cvae", "random"] = "cvae"
     """``random`` replaces ĉ by noise (a baseline measuring what the learned prior adds)."""
     project_contacts: bool = False
@@ -89,6 +94,10 @@ class PlannerConfig:
     they are on it but often out of the fingers' reach from the fixed palm pose (measured: median
     contact distance 13-44 mm per demo object with it, 24-37 mm without). ``False`` (default):
     the paper's pipeline, the basis points themselves."""
+
+    def __post_init__(self) -> None:
+        if self.surface_gate is not None and not 0.0 < self.surface_gate <= 1.0:
+            raise GoagError(f"PlannerConfig: surface_gate must be in (0, 1] or None, got {self.surface_gate}")
 
 
 class ObjectEncoding(NamedTuple):
@@ -237,7 +246,10 @@ class GraspPlanner:
             # Random fields are kept where the object is (small F_O), as any contact must be.
             contact = contact * (enc.field < enc.field.quantile(0.05, dim=1, keepdim=True))
             return ContactPrediction(contact, z)
-        return ContactPrediction(self.cvae.decode(enc.field, z), z)
+        contact = self.cvae.decode(enc.field, z)
+        if self.cfg.surface_gate is not None:
+            contact = contact * (enc.field < enc.field.quantile(self.cfg.surface_gate, dim=1, keepdim=True))
+        return ContactPrediction(contact, z)
 
     def select_contacts(
         self, pred: ContactPrediction, generator: torch.Generator | None = None

@@ -69,6 +69,20 @@ def test_projected_contacts_lie_on_the_surface_and_keep_their_order(planner, sph
     assert (torch.nn.functional.cosine_similarity(p_obj, radial, dim=-1) > 0.95).all()
 
 
+def test_surface_gate_keeps_contacts_only_near_the_object(planner, sphere):
+    enc = planner.encode(sphere, planner.sample_poses(sphere, 3, seed=2))
+    z = torch.randn(3, 8, generator=torch.Generator().manual_seed(1))
+    free = planner.predict_contacts(enc, z=z).contact
+    gated_cfg = dataclasses.replace(planner.cfg, surface_gate=0.1)
+    gated = GraspPlanner(planner.gripper, planner.workspace, planner.cvae, planner.links_mapper, gated_cfg)
+    contact = gated.predict_contacts(enc, z=z).contact
+    near = enc.field < enc.field.quantile(0.1, dim=1, keepdim=True)
+    assert torch.equal(contact[near], free[near]) and (contact[~near] == 0).all()
+    assert 0 < near.sum(1).min() and near.sum(1).max() <= 0.1 * enc.field.shape[1] + 1
+    with pytest.raises(GoagError, match="surface_gate"):
+        PlannerConfig(surface_gate=0.0)
+
+
 def test_palm_centre_is_put_on_the_dilated_hull(planner, sphere):
     T = planner.sample_poses(sphere, 16, seed=1)
     centre = torch.tensor(planner.gripper.config.palm_center)
