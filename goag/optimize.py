@@ -209,10 +209,11 @@ class OptimizeConfig:
     corners of box-shaped links, which then start 1-3 mm inside the object in MuJoCo while the
     planner measures ~0.1 mm, and that overlap throws the object out while settling (60 % of the
     Allegro demo grasps, 26 % with ``collision`` and a 1 mm ``penetration_margin``). It is not the
-    default because the success rate did not follow (14 demo objects × 10 grasps, strict success
-    Allegro / Barrett / Shadow: ``collision`` 11.4 / 2.1 / 1.4 %, ``collision`` + 1 mm margin
-    12.9 / 2.9 % / not run; ``surface`` in the session-2 ablation, other latent samples:
-    12.9 / 7.9 / 1.4 %): fingers that stop exactly at the surface do not squeeze. ``handprint``: the handprint H(Q), as the paper writes E_pen."""
+    default because the success rate did not follow: on the 14 demo objects × 10 grasps (`goag
+    benchmark --grasps 10 --variants goag`, same seeds) strict success Allegro / Barrett / Shadow
+    went from 12.9 / 7.9 / 1.4 % to 10.0 / 2.1 / 0.7 % with ``collision`` and a 1 mm margin
+    (``--planner optimizer.penetration_points=collision optimizer.penetration_margin=0.001``):
+    fingers that stop exactly at, or short of, the surface do not squeeze. ``handprint``: the handprint H(Q), as the paper writes E_pen."""
     penetration_margin: float = 0.0
     """Clearance δ [m] kept from the object: E_pen sums max(0, δ − Φ) instead of max(0, −Φ). 0 is
     the paper's energy, whose optimum puts the fingers exactly on the surface; a small δ keeps them
@@ -540,6 +541,9 @@ class _LinkFrameTargets:
         )
         self.padded_points = torch.full((num_links, width, 3), _FAR, device=handprint.points.device)
         self.padded_points[handprint.link_index, slot] = handprint.points
+        # Searches run per link over that link's own width (at least m + 1): the palm holds most
+        # of the handprint, and padding every finger target to its width multiplied the work.
+        self.link_width = counts.clamp(min=self.candidates + 1).tolist()
 
     def residuals(self, poses: Tensor, search: _Search | None = None) -> tuple[Tensor, _Search]:
         """(T, 3) offset of each target from its nearest template point, in its link frame, from
@@ -557,13 +561,16 @@ class _LinkFrameTargets:
                 slack = search.slack - torch.linalg.vector_norm(position - search.position, dim=-1)
             distance = torch.linalg.vector_norm(position[:, None] - candidates, dim=-1)
             redo = (distance.min(dim=1).values > slack).nonzero(as_tuple=True)[0]
-            for rows in redo.split(max(1, _SEARCH_CHUNK // self.padded_points.shape[1])):
-                link = self.link[rows]
-                squared = (self.padded_points[link] - position[rows, None]).square().sum(-1)
-                near = squared.topk(m + 1, dim=1, largest=False)
-                candidates[rows] = self.template[self.padded_index[link[:, None], near.indices[:, :m]]]
-                slack[rows] = near.values[:, m].sqrt() - self.tolerance
-                distance[rows] = near.values[:, :m].sqrt()
+            redo_link = self.link[redo]
+            for link in torch.unique(redo_link).tolist():
+                width = self.link_width[link]
+                points, index = self.padded_points[link, :width], self.padded_index[link, :width]
+                for rows in redo[redo_link == link].split(max(1, _SEARCH_CHUNK // width)):
+                    squared = (points[None] - position[rows, None]).square().sum(-1)
+                    near = squared.topk(m + 1, dim=1, largest=False)
+                    candidates[rows] = self.template[index[near.indices[:, :m]]]
+                    slack[rows] = near.values[:, m].sqrt() - self.tolerance
+                    distance[rows] = near.values[:, :m].sqrt()
             choice = distance.argmin(dim=1)
             nearest = candidates[torch.arange(len(choice), device=choice.device), choice]
         return local - nearest, _Search(candidates, slack, position)

@@ -80,11 +80,13 @@ class PlannerConfig:
     """Grids of the precomputed object field (``field_method="grid"``)."""
     fields: FieldConfig = field(default_factory=FieldConfig)
     """Aligned-distance formulas; must match those the CVAE was trained with."""
-    surface_gate: float | None = None
+    surface_gate: float | None = 0.05
     """Keep ĉ only on the basis points nearest the object: those whose F_O is within this lowest
-    quantile of the grasp's field (e.g. 0.05), as the random-contact baseline does; ``None``
-    (default): the paper's pipeline, ĉ everywhere. A contact must lie on the object, and the
-    shipped CVAEs put some of their points above τ 10-15 mm off it."""
+    quantile of the grasp's field (the same restriction the random-contact baseline has); ``None``:
+    the paper's pipeline, ĉ everywhere. A deviation from the paper, on by default because it is
+    measured: the shipped CVAEs put some of their points above τ 10-40 mm off the object, and on the
+    14 demo objects × 10 grasps (same seeds) strict success went from 12.9 / 7.9 / 1.4 % (Allegro /
+    Barrett / Shadow, ``None``) to 17.1 / 12.1 / 7.1 % with 0.05 (15.7 / 7.9 / 2.9 % with 0.1)."""
     contact_source: Literal["cvae", "random"] = "cvae"
     """``random`` replaces ĉ by noise (a baseline measuring what the learned prior adds)."""
     project_contacts: bool = False

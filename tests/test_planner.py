@@ -72,7 +72,12 @@ def test_projected_contacts_lie_on_the_surface_and_keep_their_order(planner, sph
 def test_surface_gate_keeps_contacts_only_near_the_object(planner, sphere):
     enc = planner.encode(sphere, planner.sample_poses(sphere, 3, seed=2))
     z = torch.randn(3, 8, generator=torch.Generator().manual_seed(1))
-    free = planner.predict_contacts(enc, z=z).contact
+    ungated_cfg = dataclasses.replace(planner.cfg, surface_gate=None)
+    ungated = GraspPlanner(
+        planner.gripper, planner.workspace, planner.cvae, planner.links_mapper, ungated_cfg
+    )
+    free = ungated.predict_contacts(enc, z=z).contact
+    assert PlannerConfig().surface_gate == 0.05 and (free > 0).all()
     gated_cfg = dataclasses.replace(planner.cfg, surface_gate=0.1)
     gated = GraspPlanner(planner.gripper, planner.workspace, planner.cvae, planner.links_mapper, gated_cfg)
     contact = gated.predict_contacts(enc, z=z).contact

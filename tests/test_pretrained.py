@@ -8,7 +8,7 @@ import trimesh
 
 from goag.gripper import available_grippers
 from goag.objects import GraspObject
-from goag.planner import GraspPlanner
+from goag.planner import GraspPlanner, PlannerConfig
 from goag.recipe import default_weights
 
 TRAINED = [
@@ -26,7 +26,8 @@ def _shapes():
 
 @pytest.fixture(scope="module", params=TRAINED)
 def planner(request):
-    return GraspPlanner.from_pretrained(request.param, device="cpu")
+    # The decoder itself is under test: no surface gate (it would keep only near-surface points).
+    return GraspPlanner.from_pretrained(request.param, cfg=PlannerConfig(surface_gate=None), device="cpu")
 
 
 @pytest.mark.skipif(not TRAINED, reason="no shipped weights")

@@ -94,8 +94,9 @@ class PhysicsProtocol:
     object's linear speed is below this [m/s], its angular speed and every revolute hand joint's speed below ``quiescent_speed`` / 0.01 m
     [rad/s] (a point 1 cm out moving that fast) and every prismatic joint's below it [m/s]. A scene at
     rest under a constant force is in equilibrium and stays there, so the rest of the phase would
-    only repeat the same state: at 1e-4 m/s the object could creep at most 0.1 mm over a skipped
-    second, against the 2 cm threshold. Cuts a holding grasp from 8 s of simulated time to ~2."""
+    only repeat the same state: at 0.1 mm/s the object could creep at most 0.1 mm over a skipped
+    second, against the 2 cm threshold. A scene can rest for a moment and then slip, so this is an
+    approximation: see ``GOAG_MJ_V1_REST``."""
     quiescent_time: float = 0.1
     """How long the scene must stay at rest before the shortcut ends a phase [s]; a force phase
     also always runs at least this long before it may end."""
@@ -228,9 +229,11 @@ GOAG_MJ_V1 = PhysicsProtocol()
 """The reference protocol, ``goag-mj-v1``: every phase runs its full length."""
 
 GOAG_MJ_V1_REST = PhysicsProtocol(name="goag-mj-v1-rest", quiescent_speed=1e-4)
-"""``goag-mj-v1`` with the at-rest shortcut (``quiescent_speed`` 1e-4 m/s for 0.1 s): same scene,
-forces and threshold; a phase stops once nothing moves. Measured verdicts against ``goag-mj-v1``
-in ``benchmarks/bench_sim_planned.py``."""
+"""``goag-mj-v1`` with the at-rest shortcut (``quiescent_speed`` 0.1 mm/s for 0.1 s): same scene,
+forces and threshold; a phase stops once nothing moves. Not the same test: the grasps that are
+still creeping when the shortcut fires are the marginal ones, and they pass more often (on the
+4200 grasps of the session-2 Table II at 1 mm/s: Allegro 19.1 % strict instead of 16.5 %). Use it
+for quick comparisons, and report numbers under its name."""
 
 GOAG_MJ_V1_NOSELF = PhysicsProtocol(name="goag-mj-v1-noself", hand_self_collision=False)
 """``goag-mj-v1`` without hand–hand collisions. The planner keeps links apart only through its
