@@ -230,10 +230,12 @@ GOAG_MJ_V1 = PhysicsProtocol()
 
 GOAG_MJ_V1_REST = PhysicsProtocol(name="goag-mj-v1-rest", quiescent_speed=1e-4)
 """``goag-mj-v1`` with the at-rest shortcut (``quiescent_speed`` 0.1 mm/s for 0.1 s): same scene,
-forces and threshold; a phase stops once nothing moves. Not the same test: the grasps that are
-still creeping when the shortcut fires are the marginal ones, and they pass more often (on the
-4200 grasps of the session-2 Table II at 1 mm/s: Allegro 19.1 % strict instead of 16.5 %). Use it
-for quick comparisons, and report numbers under its name."""
+forces and threshold; a phase stops once nothing moves. Not quite the same test: a scene can rest
+for a moment and then slip. Replaying the 4200 grasps of the session-2 Table II
+(``benchmarks/resimulate.py``): strict success 16.6 / 8.4 / 2.1 % against 16.5 / 7.8 / 2.1 % under
+``goag-mj-v1`` (Allegro / Barrett / Shadow); a grasp that holds costs 1.3-1.9 times less
+(``benchmarks/bench_sim_planned.py``). At 1 mm/s it is 2.5-5 times faster but biased (Allegro
+19.1 %). Use it for quick comparisons and report numbers under its name."""
 
 GOAG_MJ_V1_NOSELF = PhysicsProtocol(name="goag-mj-v1-noself", hand_self_collision=False)
 """``goag-mj-v1`` without hand–hand collisions. The planner keeps links apart only through its
