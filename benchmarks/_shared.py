@@ -5,7 +5,24 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
+from goag.benchmark import PROTOCOLS
 from goag.sim import GOAG_MJ_V1, PhysicsProtocol
+
+
+def benchmark_output(out: Path, inside: str) -> Path:
+    """``out/inside`` of a `goag benchmark` run; exits with a message when it is missing."""
+    path = out / inside
+    if not path.exists():
+        raise SystemExit(f"error: {path} not found; pass the --out folder of a `goag benchmark` run")
+    return path
+
+
+def named_protocols(names: list[str]) -> list[PhysicsProtocol]:
+    """The protocols of ``goag.benchmark.PROTOCOLS`` with these names; exits on an unknown one."""
+    unknown = [n for n in names if n not in PROTOCOLS]
+    if unknown:
+        raise SystemExit(f"error: unknown protocols {unknown}; available: {', '.join(PROTOCOLS)}")
+    return [PROTOCOLS[n] for n in names]
 
 
 def parse_protocol_variant(text: str) -> PhysicsProtocol:

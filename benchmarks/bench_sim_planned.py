@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 
 import trimesh
-from _shared import mesh_file, parse_protocol_variant
+from _shared import benchmark_output, mesh_file, named_protocols, parse_protocol_variant
 
 from goag.benchmark import PROTOCOLS
 from goag.grasps import Grasps
@@ -47,13 +47,8 @@ def main() -> None:
     )
     parser.add_argument("--variant", action="append", default=[], help="protocol changes 'field=value;…'")
     args = parser.parse_args()
-    table = args.out / "grasps.csv"
-    if not table.is_file():
-        raise SystemExit(f"error: {table} not found; pass the --out folder of a `goag benchmark` run")
-    unknown = [p for p in args.protocol if p not in PROTOCOLS]
-    if unknown:
-        raise SystemExit(f"error: unknown protocols {unknown}; available: {', '.join(PROTOCOLS)}")
-    protocols = [GOAG_MJ_V1, *(PROTOCOLS[p] for p in args.protocol if p != GOAG_MJ_V1.name)]
+    table = benchmark_output(args.out, "grasps.csv")
+    protocols = [GOAG_MJ_V1, *named_protocols([p for p in args.protocol if p != GOAG_MJ_V1.name])]
     protocols += [parse_protocol_variant(v) for v in args.variant]
     rows = [r for r in csv.DictReader(table.open()) if r["variant"] == args.variant_name]
     for hand in sorted({r["gripper"] for r in rows}):

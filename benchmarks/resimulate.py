@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
-from _shared import mesh_file
+from _shared import benchmark_output, mesh_file, named_protocols
 
 from goag.benchmark import PROTOCOLS
 from goag.grasps import Grasps
@@ -30,17 +30,13 @@ def main() -> None:
     parser.add_argument("--objects-dir", type=Path, default=Path("objects"), help="where the meshes are")
     parser.add_argument("--workers", type=int, default=None, help="physics processes (default: all cores)")
     args = parser.parse_args()
-    root = args.out / "grasps"
-    if not root.is_dir():
-        raise SystemExit(f"error: {root} does not exist; pass the --out folder of a `goag benchmark` run")
-    unknown = [p for p in args.protocol if p not in PROTOCOLS]
-    if unknown:
-        raise SystemExit(f"error: unknown protocols {unknown}; available: {', '.join(PROTOCOLS)}")
+    root = benchmark_output(args.out, "grasps")
+    protocols = named_protocols(args.protocol)
     print(
         f"{'protocol':20s} {'gripper':8s} {'variant':8s} {'grasps':>6s} {'strict %':>8s} {'plain %':>8s} {'thrown %':>8s}"
     )
-    for name in args.protocol:
-        protocol = PROTOCOLS[name]
+    for protocol in protocols:
+        name = protocol.name
         for hand in sorted(p for p in root.iterdir() if p.is_dir()):
             for variant in sorted(p for p in hand.iterdir() if p.is_dir()):
                 files = sorted(variant.glob("*.npz"))

@@ -665,6 +665,7 @@ def run_benchmark(
         entries = [e for e in entries if e.name in cmd.only]
     if cmd.max_objects is not None:
         entries = entries[: cmd.max_objects]
+    planner_changes(cmd.planner, PlannerConfig())  # a bad --planner fails here, before any loading
     factory = planner_factory or _pretrained_factory(cmd.device)
     planners: dict[str, GraspPlanner] = {}
     skipped: dict[str, str] = {}
@@ -675,8 +676,6 @@ def run_benchmark(
                 planner.cfg = planner_changes(cmd.planner, planner.cfg)
             planners[gripper_name] = planner
         except GoagError as error:
-            if cmd.planner and str(error).startswith("--planner"):
-                raise
             skipped[gripper_name] = str(error)
             tqdm.write(f"skipping gripper {gripper_name}: {error}")
     if not planners:

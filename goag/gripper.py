@@ -556,14 +556,18 @@ class Gripper:
         )
         chosen.sort()
         self.handprint = self._template(pts[chosen], nrm[chosen], owner[chosen])
-        # Drawn last, from its own generator, so that the samples above stay those the workspace
-        # and the trained models were built on.
-        area = _sample_surface(mesh_list, COLLISION_AREA_POINTS, np.random.default_rng(cfg.seed + 1))
-        edge = _sample_sharp_edges(mesh_list, COLLISION_EDGE_SPACING, COLLISION_EDGE_POINTS)
-        self.collision_surface = self._template(*(np.concatenate(x) for x in zip(area, edge, strict=True)))
+
+    @cached_property
+    def collision_surface(self) -> Handprint:
         """Penetration test points: area samples plus points along the links' sharp edges and
         corners, where a box or a mesh hull cuts deepest into an object and area samples are
-        sparsest. Not part of the geometry hash (the learned models never see it)."""
+        sparsest. Built on first use (only ``OptimizeConfig(penetration_points="collision")`` needs
+        it), from its own generator, so the surface and handprint samples stay those the workspace
+        and the trained models were built on; not part of the geometry hash."""
+        meshes = [self.link_meshes[n] for n in self.link_names]
+        area = _sample_surface(meshes, COLLISION_AREA_POINTS, np.random.default_rng(self.config.seed + 1))
+        edge = _sample_sharp_edges(meshes, COLLISION_EDGE_SPACING, COLLISION_EDGE_POINTS)
+        return self._template(*(np.concatenate(x) for x in zip(area, edge, strict=True)))
 
     def _template(self, points: np.ndarray, normals: np.ndarray, owner: np.ndarray) -> Handprint:
         order = np.argsort(owner, kind="stable")

@@ -213,7 +213,8 @@ class OptimizeConfig:
     benchmark --grasps 10 --variants goag`, same seeds) strict success Allegro / Barrett / Shadow
     went from 12.9 / 7.9 / 1.4 % to 10.0 / 2.1 / 0.7 % with ``collision`` and a 1 mm margin
     (``--planner optimizer.penetration_points=collision optimizer.penetration_margin=0.001``):
-    fingers that stop exactly at, or short of, the surface do not squeeze. ``handprint``: the handprint H(Q), as the paper writes E_pen."""
+    fingers that stop exactly at, or short of, the surface do not squeeze. ``handprint``: the
+    handprint H(Q), as the paper writes E_pen."""
     penetration_margin: float = 0.0
     """Clearance δ [m] kept from the object: E_pen sums max(0, δ − Φ) instead of max(0, −Φ). 0 is
     the paper's energy, whose optimum puts the fingers exactly on the surface; a small δ keeps them
@@ -651,8 +652,7 @@ class _InsideCandidates:
     corner of x's cell, at most half a cell diagonal r = ½√Σ_a h_a² away, so
     Φ(x) ≥ v(nearest node) − G r (outside the grid Φ only grows). Points where v ≥ G r are
     certainly outside (v ≥ G r + δ: farther than δ): one gather per point instead of eight and the
-    interpolation. Without a grid
-    (point clouds) there is no test (``grid_from_object`` is None).
+    interpolation. Without a grid (point clouds) there is no test (``grid_from_object`` is None).
     """
 
     def __init__(self, obj: GraspObject, device: torch.device, margin: float = 0.0):

@@ -246,11 +246,10 @@ class GraspPlanner:
         if self.cfg.contact_source == "random":
             contact = torch.rand(B, self.basis.shape[0], generator=generator).to(self.device)
             # Random fields are kept where the object is (small F_O), as any contact must be.
-            contact = contact * (enc.field < enc.field.quantile(0.05, dim=1, keepdim=True))
-            return ContactPrediction(contact, z)
+            return ContactPrediction(contact * _near_object(enc.field, 0.05), z)
         contact = self.cvae.decode(enc.field, z)
         if self.cfg.surface_gate is not None:
-            contact = contact * (enc.field < enc.field.quantile(self.cfg.surface_gate, dim=1, keepdim=True))
+            contact = contact * _near_object(enc.field, self.cfg.surface_gate)
         return ContactPrediction(contact, z)
 
     def select_contacts(
@@ -433,6 +432,11 @@ class GraspPlanner:
             contact_distance=result.contact_distance.detach().cpu().numpy(),
             timings=timings,
         )
+
+
+def _near_object(field: Tensor, quantile: float) -> Tensor:
+    """(B, M) bool: the basis points whose F_O is within the lowest ``quantile`` of each grasp's."""
+    return field < field.quantile(quantile, dim=1, keepdim=True)
 
 
 def _put(dst: Tensor, index: Tensor, values: Tensor) -> Tensor:

@@ -230,6 +230,8 @@ class GraspSimulator:
         ``quiescent_checks`` samples after ``min_steps``. Returns False if the simulation diverged."""
         m, d, p = self.model, self.data, self.protocol
         check, rest_needed = p.check_steps, p.quiescent_checks
+        if on_sample is None and not rest_needed:
+            check = max(steps, 1)  # nothing to look at between steps: one call
         done = rested = 0
         while done < steps:
             n = min(check, steps - done)
@@ -280,12 +282,7 @@ class GraspSimulator:
         penetration = float(max(0.0, -dist.min())) if len(dist) else 0.0
         com0, _ = self._object_pose()
 
-        if p.quiescent_checks:
-            stable = self._run_phase(p.settle_steps, 0, None)
-        else:
-            mujoco.mj_step(m, d, p.settle_steps)
-            self._steps += p.settle_steps
-            stable = not self._diverged()
+        stable = self._run_phase(p.settle_steps, 0, None)
         ref_com, ref_quat = self._object_pose()
         settle_disp = float(np.linalg.norm(ref_com - com0)) if stable else math.inf
         contacts = int((self.hand_object_contacts() < 0).sum()) if stable else 0

@@ -91,12 +91,12 @@ class PhysicsProtocol:
     quiescent_speed: float = 0.0
     """Shortcut, 0 (off) in ``goag-mj-v1``: a phase (settling, or one force direction) ends early
     once the scene has been at rest for ``quiescent_time``, i.e. at every displacement sample the
-    object's linear speed is below this [m/s], its angular speed and every revolute hand joint's speed below ``quiescent_speed`` / 0.01 m
-    [rad/s] (a point 1 cm out moving that fast) and every prismatic joint's below it [m/s]. A scene at
-    rest under a constant force is in equilibrium and stays there, so the rest of the phase would
-    only repeat the same state: at 0.1 mm/s the object could creep at most 0.1 mm over a skipped
-    second, against the 2 cm threshold. A scene can rest for a moment and then slip, so this is an
-    approximation: see ``GOAG_MJ_V1_REST``."""
+    object's linear speed is below this [m/s], its angular speed and every revolute hand joint's
+    below ``quiescent_speed`` / 0.01 m [rad/s] (a point 1 cm out moving that fast) and every
+    prismatic joint's below it [m/s]. A scene at rest under a constant force is in equilibrium and
+    stays there, so the rest of the phase would only repeat the same state: at 0.1 mm/s the object
+    could creep at most 0.1 mm over a skipped second, against the 2 cm threshold. A scene can rest
+    for a moment and then slip, so this is an approximation: see ``GOAG_MJ_V1_REST``."""
     quiescent_time: float = 0.1
     """How long the scene must stay at rest before the shortcut ends a phase [s]; a force phase
     also always runs at least this long before it may end."""
@@ -157,7 +157,7 @@ class PhysicsProtocol:
     hand_self_collision: bool = True
     """Whether hand links collide with each other (pairs other than parent/child and those
     already touching at the reference poses, which never do). False skips every hand–hand pair:
-    the hand's own pairs are most of the collision work, even with a one-box object."""
+    with a one-box object those pairs are about half of a step's collision work."""
 
     # Object collision geometry ------------------------------------------------------------
     coacd_threshold: float = 0.05
@@ -240,6 +240,8 @@ for a moment and then slip. Replaying the 4200 grasps of the session-2 Table II
 GOAG_MJ_V1_NOSELF = PhysicsProtocol(name="goag-mj-v1-noself", hand_self_collision=False)
 """``goag-mj-v1`` without hand–hand collisions. The planner keeps links apart only through its
 coarse self-penetration energy (link box centres), so a planned hand can overlap itself by a
-fraction of a millimetre in MuJoCo's geometry (the Allegro palm and thumb, typically); under
-``goag-mj-v1`` that overlap kicks the finger into the object at t = 0 and throws it out. Measured
-on saved benchmark grasps with ``benchmarks/resimulate.py``."""
+fraction of a millimetre in MuJoCo's geometry (the Allegro palm and thumb, typically), which
+can kick a finger into the object at t = 0. It is not what fails most grasps: replaying the
+4200 grasps of the session-2 Table II (``benchmarks/resimulate.py``) gives 14.3 / 8.0 / 2.1 %
+strict success against 16.5 / 7.8 / 2.1 % under ``goag-mj-v1``, and 23 of 187 replayed verdicts
+change (``benchmarks/bench_sim_planned.py``)."""
