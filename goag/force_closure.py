@@ -25,7 +25,9 @@ map); the margin does.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, NamedTuple, Union
 
@@ -49,6 +51,7 @@ __all__ = [
     "friction_cone_edges",
     "is_force_closure",
     "link_barycentres",
+    "link_barycentres_batch",
 ]
 
 _WRENCH_DIM = 6
@@ -215,6 +218,15 @@ def contact_wrenches(
     p, n = _check_points_normals(points, normals)
     c = _reference_point(p, center)
     rho = _torque_scale(p, c, cfg)
+    return _wrench_rows(p, n, np.broadcast_to(c, p.shape), np.full(len(p), rho), cfg).reshape(-1, _WRENCH_DIM)
+
+
+def _wrench_rows(
+    p: np.ndarray, n: np.ndarray, c: np.ndarray, rho: np.ndarray, cfg: FrictionConfig
+) -> np.ndarray:
+    """(K, R, 6) wrenches of K contacts (unit normals ``n``), each with its own reference point
+    ``c`` (K, 3) and torque scale ``rho`` (K,); R = E, or 2 E for soft fingers (row order of
+    :func:`contact_wrenches`)."""
     f = friction_cone_edges(n, cfg.mu, cfg.num_edges)  # (K, E, 3)
     torque = np.cross((p - c)[:, None, :], f)  # (K, E, 3)
     if cfg.torsional_friction > 0.0:
@@ -223,7 +235,8 @@ def contact_wrenches(
         spin = cfg.torsional_friction * normal_force * axis
         torque = np.stack([torque + spin, torque - spin], axis=2)  # (K, E, 2, 3)
         f = np.broadcast_to(f[:, :, None, :], torque.shape)
-    return np.concatenate([f, torque / rho], axis=-1).reshape(-1, _WRENCH_DIM)
+    rows = np.concatenate([f, torque / rho.reshape((-1,) + (1,) * (torque.ndim - 1))], axis=-1)
+    return rows.reshape(len(p), -1, _WRENCH_DIM)
 
 
 def _distance_to_hull(w: np.ndarray) -> float:
@@ -304,7 +317,7 @@ def force_closure_batch(
     centers: Sequence[Float[ArrayLike, " 3"] | None] | None = None,
     cfg: FrictionConfig = FrictionConfig(),
 ) -> list[ForceClosureResult]:
-    """:func:`is_force_closure` on B contact sets whose K may differ.
+    """:func:`is_force_closure` on B contact sets whose K may differ: the same verdicts, faster.
 
     Args:
         contacts: B pairs ``(points (K_b, 3), normals (K_b, 3))``.
@@ -312,13 +325,151 @@ def force_closure_batch(
         cfg: friction model shared by all sets.
 
     Returns:
-        B results, in order. (Qhull is sequential; this is a loop, kept for a single call site.)
+        B results, in order. The wrenches of all sets are built at once and a separating plane is
+        searched for all of them at once (:func:`_separating_planes`); a set with a plane that has
+        every wrench strictly on one side cannot hold the origin, so it fails without its own test,
+        and its margin is ``-`` the plane's distance from the convex hull's nearest wrench, a lower
+        bound of the distance :func:`is_force_closure` reports (their verdicts are equal). The
+        other sets go through :func:`is_force_closure`.
     """
     if centers is not None and len(centers) != len(contacts):
         raise ValueError(f"centers has {len(centers)} entries for {len(contacts)} contact sets")
+    checked = [_check_points_normals(points, normals) for points, normals in contacts]
+    refs = [_reference_point(p, None if centers is None else centers[b]) for b, (p, _) in enumerate(checked)]
+    sizes = np.array([len(p) for p, _ in checked])
+    results: list[ForceClosureResult | None] = [
+        ForceClosureResult(False, -math.inf, 0) if k == 0 else None for k in sizes
+    ]
+    todo = np.flatnonzero(sizes > 0)
+    if len(todo):
+        p = np.concatenate([checked[b][0] for b in todo])
+        n = np.concatenate([checked[b][1] for b in todo])
+        owner = np.repeat(np.arange(len(todo)), sizes[todo])
+        c = np.stack([refs[b] for b in todo])[owner]
+        rho = np.array([_torque_scale(checked[b][0], refs[b], cfg) for b in todo])[owner]
+        rows = _wrench_rows(p, n, c, rho, cfg)  # (sum K, R, 6)
+        slot = np.arange(len(p)) - np.repeat(np.cumsum(sizes[todo]) - sizes[todo], sizes[todo])
+        padded = np.zeros((len(todo), int(sizes.max()), rows.shape[1], _WRENCH_DIM))
+        padded[owner, slot] = rows
+        mask = np.zeros(padded.shape[:3], dtype=bool)
+        mask[owner, slot] = True
+        outside, distance = _separating_planes(
+            padded.reshape(len(todo), -1, _WRENCH_DIM), mask.reshape(len(todo), -1)
+        )
+        for i, b in enumerate(todo):
+            if outside[i]:
+                results[b] = ForceClosureResult(False, -float(distance[i]), int(sizes[b]))
+    exact = [b for b, r in enumerate(results) if r is None]
+    # Qhull releases the GIL: the sets that need the exact test share the cores.
+    workers = min(len(exact) // 4, os.cpu_count() or 1)
+    test = lambda b: is_force_closure(*checked[b], refs[b], cfg)  # noqa: E731
+    if workers > 1:
+        with ThreadPoolExecutor(workers) as pool:
+            done = list(pool.map(test, exact))
+    else:
+        done = [test(b) for b in exact]
+    for b, r in zip(exact, done, strict=True):
+        results[b] = r
+    return [r for r in results if r is not None]
+
+
+_PLANE_ITERATIONS = 64
+"""Steps of the separating-plane search; sets it does not settle go to the exact test."""
+_PLANE_SLACK = 1e-9
+"""Least distance [wrench units] of every wrench from a separating plane for it to count."""
+
+
+def _separating_planes(
+    w: Float[np.ndarray, "B W 6"], mask: Float[np.ndarray, "B W"], iterations: int = _PLANE_ITERATIONS
+) -> tuple[np.ndarray, np.ndarray]:
+    """Which of B padded wrench sets certainly leave the origin outside their convex hull.
+
+    Gilbert's minimum-norm-point iteration, for all sets at once: ``x`` moves within conv(w)
+    towards the origin (``x ← x + t (w_s − x)`` with ``w_s`` the wrench least along ``x`` and
+    the exact line-search ``t``). As soon as ``<w_i, x> / ||x|| > slack`` for every wrench i, the
+    plane through the origin normal to ``x`` has the whole hull strictly on one side: the origin
+    is outside, at least that far. Sets with the origin inside (or on the boundary) are never
+    certified; they are what the exact test is for.
+
+    Returns:
+        ``outside`` (B,) bool and ``distance`` (B,) the certified lower bound of the origin's
+        distance to the hull (0 where not certified).
+    """
+    B = len(w)
+    valid = mask.astype(bool)
+    squared = np.where(valid, np.einsum("bwk,bwk->bw", w, w), np.inf)
+    x = w[np.arange(B), np.argmin(squared, axis=1)]
+    outside = np.zeros(B, dtype=bool)
+    distance = np.zeros(B)
+    active = np.flatnonzero(valid.any(axis=1))
+    for _ in range(iterations):
+        if len(active) == 0:
+            break
+        xa = x[active]
+        along = np.where(valid[active], np.einsum("bwk,bk->bw", w[active], xa), np.inf)
+        s = np.argmin(along, axis=1)
+        least = along[np.arange(len(active)), s]
+        norm = np.linalg.norm(xa, axis=1)
+        done = least > _PLANE_SLACK * np.maximum(norm, 1e-300)
+        outside[active[done]] = True
+        distance[active[done]] = least[done] / norm[done]
+        v = w[active, s] - xa
+        vv = np.einsum("bk,bk->b", v, v)
+        t = np.clip(-np.einsum("bk,bk->b", xa, v) / np.maximum(vv, 1e-300), 0.0, 1.0)
+        x[active] = xa + t[:, None] * v
+        active = active[~done & (vv > 0.0)]
+    return outside, distance
+
+
+def link_barycentres_batch(
+    contact_points: Float[ArrayLike, "B K 3"],
+    link_labels: Int[ArrayLike, "B K"],
+    surface_points: Float[ArrayLike, "P 3"],
+    surface_normals: Float[ArrayLike, "P 3"],
+    surface_tree: KDTree | None = None,
+) -> list[tuple[Float[np.ndarray, "L 3"], Float[np.ndarray, "L 3"], Int[np.ndarray, " L"]]]:
+    """:func:`link_barycentres` for B contact sets at once (padding slots labelled < 0).
+
+    Returns B ``(points, normals, links)`` triples, each as :func:`link_barycentres` gives it.
+    """
+    x = _as_numpy(contact_points, "contact_points")
+    if x.ndim != 3 or x.shape[2] != 3:
+        raise ValueError(f"contact_points must have shape (B, K, 3), got {x.shape}")
+    labels_in = link_labels.detach().cpu().numpy() if hasattr(link_labels, "detach") else link_labels  # type: ignore[union-attr]
+    labels = np.asarray(labels_in)
+    if labels.shape != x.shape[:2]:
+        raise ValueError(f"link_labels must have shape {x.shape[:2]}, got {labels.shape}")
+    if labels.size and not np.issubdtype(labels.dtype, np.integer):
+        if not np.all(np.isfinite(labels)) or not np.all(labels == np.round(labels)):
+            raise ValueError("link_labels must be integers")
+    labels = labels.astype(np.int64)
+    B = len(x)
+    b, k = np.nonzero(labels >= 0)
+    width = int(labels.max(initial=0)) + 1
+    groups, inverse = np.unique(b * width + labels[b, k], return_inverse=True)
+    counts = np.bincount(inverse, minlength=len(groups)).astype(np.float64)
+    barycentres = np.zeros((len(groups), 3))
+    for axis in range(3):
+        barycentres[:, axis] = np.bincount(inverse, weights=x[b, k, axis], minlength=len(groups)) / counts
+    if surface_tree is not None:
+        nearest = np.asarray(surface_tree.query(barycentres)[1], dtype=np.int64).reshape(-1)
+        s = np.asarray(surface_points, dtype=np.float64)
+        sn = np.asarray(surface_normals, dtype=np.float64)
+    else:
+        s, sn = _check_points_normals(surface_points, surface_normals)
+        if len(s) == 0:
+            raise ValueError("surface_points is empty")
+        nearest = np.zeros(len(barycentres), dtype=np.int64)
+        for lo in range(0, len(barycentres), 64):
+            chunk = barycentres[lo : lo + 64]
+            nearest[lo : lo + 64] = np.argmin(((chunk[:, None] - s[None]) ** 2).sum(-1), axis=1)
+    points = s[nearest]
+    normals = _unit_normals(sn[nearest]) if len(nearest) else np.zeros((0, 3))
+    owner, links = groups // width, groups % width
+    bounds = np.searchsorted(owner, np.arange(B + 1))
     return [
-        is_force_closure(points, normals, None if centers is None else centers[b], cfg)
-        for b, (points, normals) in enumerate(contacts)
+        (points[lo:hi].copy(), normals[lo:hi].copy(), links[lo:hi].copy())
+        for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)
     ]
 
 
@@ -351,30 +502,7 @@ def link_barycentres(
     x = _as_numpy(contact_points, "contact_points")
     if x.ndim != 2 or x.shape[1] != 3:
         raise ValueError(f"contact_points must have shape (K, 3), got {x.shape}")
-    labels_in = link_labels.detach().cpu().numpy() if hasattr(link_labels, "detach") else link_labels  # type: ignore[union-attr]
-    labels = np.asarray(labels_in)
+    labels = link_labels.detach().cpu().numpy() if hasattr(link_labels, "detach") else np.asarray(link_labels)  # type: ignore[union-attr]
     if labels.shape != (len(x),):
         raise ValueError(f"link_labels must have shape ({len(x)},), got {labels.shape}")
-    if labels.size and not np.issubdtype(labels.dtype, np.integer):
-        if not np.all(np.isfinite(labels)) or not np.all(labels == np.round(labels)):
-            raise ValueError("link_labels must be integers")
-    labels = labels.astype(np.int64)
-
-    keep = labels >= 0
-    links, inverse = np.unique(labels[keep], return_inverse=True)
-    if len(links) == 0:
-        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
-    sums = np.zeros((len(links), 3))
-    np.add.at(sums, inverse, x[keep])
-    counts = np.bincount(inverse, minlength=len(links))[:, None]
-    barycentres = sums / counts
-    if surface_tree is not None:
-        nearest = np.asarray(surface_tree.query(barycentres)[1])
-        points = np.asarray(surface_points, dtype=np.float64)[nearest]
-        return points, _unit_normals(np.asarray(surface_normals, dtype=np.float64)[nearest]), links
-    s, sn = _check_points_normals(surface_points, surface_normals)
-    if len(s) == 0:
-        raise ValueError("surface_points is empty")
-    sq_dist = np.sum((barycentres[:, None, :] - s[None, :, :]) ** 2, axis=-1)  # (L', P)
-    nearest = np.argmin(sq_dist, axis=1)
-    return s[nearest].copy(), sn[nearest].copy(), links
+    return link_barycentres_batch(x[None], labels[None], surface_points, surface_normals, surface_tree)[0]

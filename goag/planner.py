@@ -20,6 +20,7 @@ its own frame and reads it at the basis points for any pose (:mod:`goag.object_f
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -33,7 +34,7 @@ from torch import Tensor
 from .checkpoint import load_cvae, load_links_mapper
 from .errors import GoagError
 from .fields import FieldConfig, distance_field
-from .force_closure import FrictionConfig, is_force_closure, link_barycentres
+from .force_closure import FrictionConfig, force_closure_batch, link_barycentres_batch
 from .grasps import Grasps
 from .gripper import GRIPPERS_ROOT, Gripper
 from .models.cvae import CVAE
@@ -309,27 +310,22 @@ class GraspPlanner:
         B = links.shape[0]
         passed = torch.zeros(B, dtype=torch.bool)
         margin = torch.full((B,), -float("inf"))
-        count = torch.zeros(B, dtype=torch.long)
-        T = enc.T_object_palm.detach().cpu().numpy()
-        pts_palm = sel.points.detach().cpu().numpy()
-        valid = sel.valid.cpu().numpy()
-        lab = links.cpu().numpy()
+        T = enc.T_object_palm.detach().cpu().numpy().astype(np.float64)
+        p_obj = sel.points.detach().cpu().numpy() @ T[:, :3, :3].transpose(0, 2, 1) + T[:, None, :3, 3]
+        labels = np.where(sel.valid.cpu().numpy(), links.cpu().numpy(), -1)
+        # Links with fewer than min_points_per_link selected points do not count as contacts.
+        num_links = len(self.gripper.link_names)
+        flat = np.arange(B)[:, None] * num_links + labels.clip(min=0)
+        per_link = np.bincount(flat[labels >= 0], minlength=B * num_links)
+        labels[(labels >= 0) & (per_link[flat] < self.cfg.min_points_per_link)] = -1
+        bary = link_barycentres_batch(p_obj, labels, obj.points, obj.normals, obj.surface_tree)
+        count = torch.tensor([len(links_b) for _, _, links_b in bary], dtype=torch.long)
+        tested = [b for b in range(B) if count[b] >= 2]
         center = obj.points.mean(0)
-        for b in range(B):
-            keep = valid[b]
-            labels = lab[b][keep].copy()
-            if keep.sum() == 0:
-                continue
-            ids, counts = np.unique(labels, return_counts=True)
-            labels[np.isin(labels, ids[counts < self.cfg.min_points_per_link])] = -1
-            p_obj = pts_palm[b][keep] @ T[b, :3, :3].T + T[b, :3, 3]
-            bary, normals, present = link_barycentres(
-                p_obj, labels, obj.points, obj.normals, obj.surface_tree
-            )
-            count[b] = len(present)
-            if len(present) < 2:
-                continue
-            res = is_force_closure(bary, normals, center=center, cfg=self.cfg.friction)
+        results = force_closure_batch(
+            [bary[b][:2] for b in tested], [center] * len(tested), self.cfg.friction
+        )
+        for b, res in zip(tested, results, strict=True):
             passed[b] = res.passed
             margin[b] = res.margin
         return ForceClosureCheck(passed.to(self.device), margin.to(self.device), count.to(self.device))
@@ -435,8 +431,11 @@ class GraspPlanner:
 
 
 def _near_object(field: Tensor, quantile: float) -> Tensor:
-    """(B, M) bool: the basis points whose F_O is within the lowest ``quantile`` of each grasp's."""
-    return field < field.quantile(quantile, dim=1, keepdim=True)
+    """(B, M) bool: the basis points whose F_O is within the lowest ``quantile`` of each grasp's
+    (``F_O < torch.quantile(F_O, quantile)``, found by one order statistic instead of a sort)."""
+    position = quantile * (field.shape[1] - 1)
+    kth = field.kthvalue(math.floor(position) + 1, dim=1, keepdim=True).values
+    return field <= kth if position > math.floor(position) else field < kth
 
 
 def _put(dst: Tensor, index: Tensor, values: Tensor) -> Tensor:

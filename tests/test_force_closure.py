@@ -185,7 +185,7 @@ def test_contact_wrenches_torque_is_r_cross_f() -> None:
 def test_batch_equals_loop_and_accepts_torch() -> None:
     sets = [(p, n) for p, n, _ in CASES.values()]
     batch = force_closure_batch([(torch.as_tensor(p), torch.as_tensor(n)) for p, n in sets], cfg=CFG)
-    assert batch == [is_force_closure(p, n, cfg=CFG) for p, n in sets]
+    _assert_batch_matches(batch, [is_force_closure(p, n, cfg=CFG) for p, n in sets])
     with pytest.raises(ValueError, match="centers"):
         force_closure_batch(sets, centers=[None], cfg=CFG)
 
@@ -315,3 +315,37 @@ def test_link_barycentres_with_a_tree_equal_the_brute_force() -> None:
         fast = link_barycentres(contacts, labels, surface, normals, tree)
         for a, b in zip(brute, fast, strict=True):
             np.testing.assert_allclose(a, b, atol=1e-12)
+
+
+def _assert_batch_matches(batch: list[ForceClosureResult], loop: list[ForceClosureResult]) -> None:
+    """Same verdicts and sizes; a set the batch rejected by a separating plane reports a margin
+    between the loop's (minus the exact distance) and 0."""
+    assert [r.passed for r in batch] == [r.passed for r in loop]
+    assert [r.num_contacts for r in batch] == [r.num_contacts for r in loop]
+    for fast, exact in zip(batch, loop, strict=True):
+        if fast.passed or fast.margin == pytest.approx(exact.margin, abs=1e-12):
+            assert fast.margin == pytest.approx(exact.margin, abs=1e-12)
+        else:
+            assert exact.margin - 1e-9 <= fast.margin < 0.0
+
+
+@pytest.mark.parametrize("torsional", [0.0, 0.004])
+def test_batch_agrees_with_the_loop_on_random_sets(torsional: float) -> None:
+    rng = np.random.default_rng(4)
+    cfg = replace(CFG, torsional_friction=torsional)
+    sets, centers = [], []
+    for _ in range(300):
+        k = int(rng.integers(0, 7))
+        normals = rng.normal(size=(k, 3))
+        normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-9)
+        sets.append((0.04 * normals + 0.005 * rng.normal(size=(k, 3)), normals))
+        centers.append(rng.normal(scale=0.005, size=3) if k % 2 else None)
+    batch = force_closure_batch(sets, centers, cfg)
+    loop = [is_force_closure(p, n, c, cfg) for (p, n), c in zip(sets, centers, strict=True)]
+    _assert_batch_matches(batch, loop)
+    rejected_fast = sum(
+        not f.passed and f.margin != pytest.approx(e.margin, abs=1e-12)
+        for f, e in zip(batch, loop, strict=True)
+    )
+    assert 20 < sum(r.passed for r in loop) < 280, "the random sets should mix passes and failures"
+    assert rejected_fast > 50, "the separating-plane search should settle most failures"

@@ -15,7 +15,7 @@ from goag.models.cvae import CVAE, CVAEConfig
 from goag.models.links_mapper import LinksMapper, LinksMapperConfig
 from goag.objects import GraspObject
 from goag.optimize import OptimizeConfig
-from goag.planner import ContactPrediction, GraspPlanner, ObjectEncoding, PlannerConfig
+from goag.planner import ContactPrediction, GraspPlanner, ObjectEncoding, PlannerConfig, _near_object
 from goag.workspace import Workspace
 
 
@@ -86,6 +86,14 @@ def test_surface_gate_keeps_contacts_only_near_the_object(planner, sphere):
     assert 0 < near.sum(1).min() and near.sum(1).max() <= 0.1 * enc.field.shape[1] + 1
     with pytest.raises(GoagError, match="surface_gate"):
         PlannerConfig(surface_gate=0.0)
+
+
+@pytest.mark.parametrize("size", [7, 1000, 8192])
+@pytest.mark.parametrize("quantile", [0.05, 1 / 6, 0.5, 1.0])
+def test_near_object_mask_equals_the_quantile_test(size, quantile):
+    field = torch.rand(20, size, generator=torch.Generator().manual_seed(size))
+    expected = field < field.quantile(quantile, dim=1, keepdim=True)
+    assert torch.equal(_near_object(field, quantile), expected)
 
 
 def test_palm_centre_is_put_on_the_dilated_hull(planner, sphere):
