@@ -4,14 +4,19 @@
 
 Times are wall-clock on this machine, generation only (pose sampling, encoding, contact
 prediction with force-closure resampling, joint optimisation); the object's field grid is built
-once per object and reported separately, as the workbench and benchmarks reuse it.
+once per object and reported separately, as the workbench and benchmarks reuse it. Each size is
+run ``--repeats`` times (same seed, same grasps); the best run is shown with the median beside it,
+and the share of CPU time the hypervisor took from this machine during the runs ("steal", from
+/proc/stat on Linux) says how far a shared VM's timings can be trusted.
 """
 
 from __future__ import annotations
 
 import argparse
 import resource
+import statistics
 import time
+from pathlib import Path
 
 import torch
 
@@ -26,6 +31,7 @@ def main() -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=[1, 10, 100, 1000])
     parser.add_argument("--no-force-closure", action="store_true")
     parser.add_argument("--device", default="auto")
+    parser.add_argument("--repeats", type=int, default=3, help="runs per size; the best is shown")
     args = parser.parse_args()
     cfg = PlannerConfig(force_closure=not args.no_force_closure)
     planner = GraspPlanner.from_pretrained(args.gripper, cfg, device=args.device)
@@ -35,15 +41,32 @@ def main() -> None:
     print(f"{args.gripper} on {obj.name}, device {planner.device}, torch threads {torch.get_num_threads()}")
     print(f"object field grid (once per object): {time.perf_counter() - start:.2f} s")
     planner.plan(obj, num_grasps=2, seed=123)  # warm-up
-    header = f"{'grasps':>7} {'total s':>8} {'s/grasp':>8}  stages (s)"
+    header = f"{'grasps':>7} {'best s':>8} {'median':>8} {'s/grasp':>8}  stages of the best run (s)"
     print(header)
+    steal_start = _cpu_steal()
     for n in args.sizes:
-        grasps = planner.plan(obj, num_grasps=n, seed=0)
-        t = grasps.timings
+        runs = [planner.plan(obj, num_grasps=n, seed=0).timings for _ in range(max(1, args.repeats))]
+        t = min(runs, key=lambda r: r["total"])
+        median = statistics.median(r["total"] for r in runs)
         stages = ", ".join(f"{k} {v:.3f}" for k, v in t.items() if k != "total")
-        print(f"{n:>7} {t['total']:>8.3f} {t['total'] / n:>8.4f}  {stages}")
+        print(f"{n:>7} {t['total']:>8.3f} {median:>8.3f} {t['total'] / n:>8.4f}  {stages}")
+    steal_end = _cpu_steal()
+    if steal_start is not None and steal_end is not None:
+        busy = steal_end[1] - steal_start[1]
+        print(
+            f"CPU steal during the runs: {100 * (steal_end[0] - steal_start[0]) / max(busy, 1):.0f} % of CPU time"
+        )
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak memory (max RSS): {peak:.0f} MB")
+
+
+def _cpu_steal() -> tuple[int, int] | None:
+    """(steal, total) jiffies of all CPUs since boot, or None where /proc/stat is missing."""
+    stat = Path("/proc/stat")
+    if not stat.is_file():
+        return None
+    fields = [int(v) for v in stat.read_text().split("\n", 1)[0].split()[1:]]
+    return (fields[7] if len(fields) > 7 else 0), sum(fields)
 
 
 if __name__ == "__main__":
