@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import shutil
 import time
 from dataclasses import dataclass, field
@@ -58,7 +59,8 @@ class TrainingRecipe:
     cvae_minutes: float = 40.0
     """Safety cap on the CVAE's training time [min] (a slower machine stops early and says so)."""
     links_mapper_steps: int = 2500
-    """Optimiser steps of the links mapper."""
+    """Optimiser steps of the links mapper (over several epochs when more than one pass over the
+    training data)."""
     links_mapper_batch_size: int = 32
     """Batch size of the links mapper (about 5 ms of CPU per sample and step)."""
     links_mapper_minutes: float = 12.0
@@ -159,9 +161,12 @@ def train_gripper(recipe: TrainingRecipe) -> dict[str, Path]:
         say(
             f"[goag train] CVAE: {result.steps} steps, {result.wall_time_s / 60:.1f} min, metrics {result.metrics}"
         )
+    lm_epochs, lm_steps = epochs_for_steps(
+        recipe.links_mapper_steps, len(train_data), recipe.links_mapper_batch_size
+    )
     lm_cfg = TrainConfig(
-        epochs=1,
-        steps_per_epoch=recipe.links_mapper_steps,
+        epochs=lm_epochs,
+        steps_per_epoch=lm_steps,
         batch_size=recipe.links_mapper_batch_size,
         seed=recipe.seed,
         out_dir=run_dir,
@@ -183,6 +188,16 @@ def train_gripper(recipe: TrainingRecipe) -> dict[str, Path]:
     say(f"[goag train] links mapper: {result.steps} steps, metrics {result.metrics}")
     say(f"[goag train] done in {(time.time() - start) / 60:.1f} min; weights in {weights}")
     return out
+
+
+def epochs_for_steps(steps: int, samples: int, batch_size: int) -> tuple[int, int]:
+    """(epochs, steps per epoch) for a run of about ``steps`` optimiser steps over ``samples``
+    samples: an epoch is at most one pass over the data (the trainer caps it there), so a longer
+    run takes several epochs of equal length, ``epochs × steps per epoch`` ≥ ``steps`` and less
+    than ``steps + epochs``."""
+    per_pass = max(samples // batch_size, 1)
+    epochs = max(math.ceil(steps / per_pass), 1)
+    return epochs, math.ceil(steps / epochs)
 
 
 def _install(checkpoint: Path | None, weights: Path, kind: str, install: bool) -> Path:

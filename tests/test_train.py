@@ -218,3 +218,15 @@ def test_torchrun_two_processes_on_gloo(tmp_path):
     assert [int(r["step"]) for r in rows] == [2, 4]  # only rank 0 logs
     card = json.loads((out / "cvae.json").read_text())
     assert "2 processes" in card["hardware"] and card["data"]["samples_seen"] == 32
+
+
+@pytest.mark.parametrize(
+    ("steps", "samples", "batch", "expected"),
+    [(2500, 90_000, 32, (1, 2500)), (9000, 90_000, 32, (4, 2250)), (10, 5, 32, (10, 1)), (7, 64, 32, (4, 2))],
+)
+def test_links_mapper_runs_longer_than_one_pass_take_several_epochs(steps, samples, batch, expected):
+    from goag.recipe import epochs_for_steps
+
+    epochs, per_epoch = epochs_for_steps(steps, samples, batch)
+    assert (epochs, per_epoch) == expected
+    assert per_epoch <= max(samples // batch, 1) and steps <= epochs * per_epoch < steps + epochs
