@@ -496,15 +496,8 @@ def planner_changes(items: Sequence[str], cfg: PlannerConfig) -> PlannerConfig:
 
 
 def _with_config(base: GraspPlanner, overrides: dict[str, Any]) -> GraspPlanner:
-    return GraspPlanner(
-        base.gripper,
-        base.workspace,
-        base.cvae,
-        base.links_mapper,
-        replace(base.cfg, **overrides),
-        base.taxonomy,
-        base.cards,
-    )
+    # with_config keeps the factory's planner as it is (a subclass and its state included).
+    return base.with_config(replace(base.cfg, **overrides))
 
 
 def _batch_seed(seed: int, batch: int) -> int:

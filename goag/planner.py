@@ -20,6 +20,7 @@ its own frame and reads it at the basis points for any pose (:mod:`goag.object_f
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from collections.abc import Callable
@@ -45,7 +46,7 @@ from .optimize import OptimizationResult, OptimizeConfig, optimize_grasps
 from .palm_poses import sample_palm_poses, validate_palm_poses
 from .recipe import basis_meta, default_weights
 from .taxonomy import Taxonomy
-from .workspace import Workspace
+from .workspace import Workspace, reach_table
 
 
 @dataclass(frozen=True)
@@ -88,6 +89,12 @@ class PlannerConfig:
     measured: the shipped CVAEs put some of their points above τ 10-40 mm off the object, and on the
     14 demo objects × 10 grasps (same seeds) strict success went from 12.9 / 7.9 / 1.4 % (Allegro /
     Barrett / Shadow, ``None``) to 17.1 / 12.1 / 7.1 % with 0.05 (15.7 / 7.9 / 2.9 % with 0.1)."""
+    reach_mask: bool = False
+    """Let the links mapper choose, for each point, only among the links that can reach that basis
+    point at all (:func:`goag.workspace.reach_table`, built from the gripper on first use, ~10 s).
+    Off by default (the paper's pipeline): on the 14 demo objects it helped Allegro (strict (plain)
+    success 20.4 (27.7) → 21.6 (29.6) % with 100 grasps each, 17.1 → 23.6 % with 10) and not
+    Barrett (12.1 → 11.4 %, 10 grasps) or Shadow (7.1 → 3.6 %, 10 grasps)."""
     contact_source: Literal["cvae", "random"] = "cvae"
     """``random`` replaces ĉ by noise (a baseline measuring what the learned prior adds)."""
     project_contacts: bool = False
@@ -170,6 +177,7 @@ class GraspPlanner:
         self._basis_np = workspace.points.cpu().numpy().astype(np.float64)
         self._field: ObjectField | None = None
         self._field_for: GraspObject | None = None
+        self._reach: dict[str, Tensor] = {}
 
     @classmethod
     def from_pretrained(
@@ -196,6 +204,14 @@ class GraspPlanner:
         return cls(
             g, ws, cvae, lm, cfg, Taxonomy.for_gripper(g), {"cvae": cvae_card, "links_mapper": lm_card}
         )
+
+    def with_config(self, cfg: PlannerConfig) -> GraspPlanner:
+        """This planner with other settings: a shallow copy (same class, networks and any state a
+        subclass added) whose object-field cache starts empty."""
+        planner = copy.copy(self)
+        planner.cfg = cfg
+        planner._field, planner._field_for = None, None
+        return planner
 
     # Stage 1 -------------------------------------------------------------------------------------
 
@@ -281,7 +297,23 @@ class GraspPlanner:
         """(B, K) link label of each selected point (index into ``gripper.link_names``)."""
         features = sel.values[..., None] if self.links_mapper.config.point_features else None
         logits = self.links_mapper(sel.points, features)
+        if self.cfg.reach_mask:
+            allowed = self.reach[sel.index]  # (B, K, L)
+            allowed = allowed | ~allowed.any(-1, keepdim=True)  # a point no link reaches: unmasked
+            logits = logits.masked_fill(~allowed, -torch.inf)
         return logits.argmax(-1)
+
+    @property
+    def reach(self) -> Tensor:
+        """(M, L) bool: the links that can reach each basis point (:func:`goag.workspace.reach_table`),
+        built on first use and shared with the planners :meth:`with_config` derives."""
+        if "table" not in self._reach:
+            self._reach["table"] = reach_table(self.gripper, self.basis)
+        return self._reach["table"]
+
+    @reach.setter
+    def reach(self, table: Tensor) -> None:
+        self._reach["table"] = table
 
     @torch.no_grad()
     def project_contacts(

@@ -191,3 +191,41 @@ def test_encoding_is_pose_equivariant(planner, sphere):
     )
     assert torch.allclose(a, b, rtol=0.05, atol=0.02)
     assert isinstance(ObjectEncoding(a, T), tuple)
+
+
+def test_with_config_keeps_the_planner_and_its_state(planner, sphere):
+    class Marked(GraspPlanner):
+        mark = "subclass state"
+
+    marked = Marked(planner.gripper, planner.workspace, planner.cvae, planner.links_mapper, planner.cfg)
+    marked.extra = [1, 2]
+    marked.object_field(sphere)
+    changed = marked.with_config(dataclasses.replace(planner.cfg, force_closure=False))
+    assert isinstance(changed, Marked) and changed.extra is marked.extra and changed.mark == "subclass state"
+    assert not changed.cfg.force_closure and marked.cfg.force_closure
+    assert changed._field is None and marked._field is not None
+    # The benchmark's variants are built this way, so a planner factory's subclass is what runs.
+    from goag.benchmark import _with_config
+
+    assert isinstance(_with_config(marked, {"contact_source": "random"}), Marked)
+
+
+def test_reach_mask_restricts_labels_to_links_that_reach_the_point(planner, sphere):
+    from goag.workspace import reach_table
+
+    table = reach_table(planner.gripper, planner.basis, num_configs=40, radius=0.02)
+    assert (
+        table.shape == (planner.basis.shape[0], len(planner.gripper.link_names)) and table.dtype == torch.bool
+    )
+    assert table.any(1).float().mean() > 0.5  # the basis came from the same handprints
+    assert torch.equal(table, reach_table(planner.gripper, planner.basis, num_configs=40, radius=0.02))
+
+    enc = planner.encode(sphere, planner.sample_poses(sphere, 4, seed=1))
+    sel = planner.select_contacts(planner.predict_contacts(enc, torch.Generator().manual_seed(0)))
+    masked = planner.with_config(dataclasses.replace(planner.cfg, reach_mask=True))
+    only = torch.zeros_like(table)
+    only[:, 1] = True  # pretend only link 1 reaches anything
+    masked.reach = only
+    assert (masked.map_links(sel) == 1).all()
+    only[:, 1] = False  # no link reaches: the links mapper's own choice stands
+    assert torch.equal(masked.map_links(sel), planner.map_links(sel))

@@ -13,6 +13,8 @@ import math
 import multiprocessing as mp
 import os
 from collections.abc import Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +22,7 @@ import numpy as np
 import trimesh
 from tqdm.auto import tqdm
 
+from ..errors import GoagError
 from .decomposition import mesh_hash
 from .mjcf import GripperLike, HandSpec, ObjectSpec, _as_numpy, hand_spec, object_spec
 from .physics import GraspSimulator, PhysicsResult
@@ -213,16 +216,24 @@ def simulate_many(
             finally:
                 _init_worker(hand, {}, protocol, early_stop)
         else:
-            ctx = mp.get_context("spawn")
-            with ctx.Pool(
+            # An executor, not multiprocessing.Pool: a worker that dies (killed, out of memory, a
+            # crash inside MuJoCo) breaks it with an error, where a Pool waits for the lost task forever.
+            with ProcessPoolExecutor(
                 min(workers, len(tasks)),
+                mp_context=mp.get_context("spawn"),
                 initializer=_init_worker,
                 initargs=(hand, specs, protocol, early_stop),
             ) as pool:
-                for out in pool.imap_unordered(_run_task, tasks):
-                    for i, r in out:
-                        results[i] = r
-                        bar.update(1)
+                try:
+                    for future in as_completed([pool.submit(_run_task, task) for task in tasks]):
+                        for i, r in future.result():
+                            results[i] = r
+                            bar.update(1)
+                except BrokenProcessPool as exc:
+                    raise GoagError(
+                        "a physics worker process died (killed, out of memory, or crashed in MuJoCo) "
+                        f"after {bar.n} of {n} grasps; rerun with workers=1 to find the grasp"
+                    ) from exc
     finally:
         bar.close()
     assert all(r is not None for r in results)
