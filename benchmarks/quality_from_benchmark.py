@@ -44,12 +44,9 @@ def main() -> None:
         passed = sum(int(g.force_closure.sum()) for g in grasps)
         tries = np.concatenate([g.force_closure_tries for g in grasps])
         objects: dict[str, GraspObject] = {}
-        split = [
-            projected_distances(
-                gripper, g, objects.setdefault(g.object_name, load_object(resolve_object_path(g.object_name)))
-            )
-            for g in grasps
-        ]
+        for name in {g.object_name for g in grasps}:
+            objects[name] = load_object(resolve_object_path(name))
+        split = [projected_distances(gripper, g, objects[g.object_name]) for g in grasps]
         depth = np.concatenate([d for d, _ in split])
         reach = np.concatenate([r for _, r in split])
         print(
