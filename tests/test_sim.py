@@ -441,3 +441,30 @@ def test_coacd_timeout_falls_back_to_the_hull(tmp_path):
 def test_coacd_splits_a_ring(tmp_path):
     dec = convex_decomposition(_ring(), timeout=60, cache_dir=tmp_path)
     assert dec.method == "coacd" and 2 <= len(dec) <= GOAG_MJ_V1.coacd_max_parts
+
+
+@pytest.mark.slow
+def test_simulate_many_from_an_unguarded_script_says_what_to_fix(tmp_path, cache):
+    # Spawned workers re-import the main module: a script without a __main__ guard starts
+    # simulate_many again inside each worker. That must end in an error that names the fix.
+    import subprocess
+    import sys
+
+    script = tmp_path / "unguarded.py"
+    script.write_text(
+        "import numpy as np, trimesh\n"
+        "from goag.sim import simulate_many\n"
+        "sphere = trimesh.creation.icosphere(radius=0.03)\n"
+        "grasps = [(np.eye(4), np.zeros(4))] * 4\n"
+        f"simulate_many('barrett', sphere, grasps, workers=2, progress=False, cache_dir={str(cache)!r})\n"
+    )
+    run = subprocess.run(
+        [sys.executable, str(script)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=Path(__file__).parents[1],
+    )
+    assert run.returncode != 0
+    assert 'if __name__ == "__main__":' in run.stderr
+    assert "GoagError" in run.stderr

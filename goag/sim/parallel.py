@@ -171,6 +171,12 @@ def simulate_many(
             raise ValueError(f"{len(per_grasp)} objects for {n} grasps; give one object or one per grasp")
     if n == 0:
         return []
+    if getattr(mp.current_process(), "_inheriting", False):
+        raise GoagError(
+            "simulate_many was called while a physics worker process was starting up: the script "
+            "that called it runs its code at import time. Put that code under "
+            '`if __name__ == "__main__":` (workers are started with spawn, which re-imports the main module)'
+        )
     hand = _hand(gripper)
     ray = _import_ray() if ray_address is not None else None
 
@@ -232,7 +238,10 @@ def simulate_many(
                 except BrokenProcessPool as exc:
                     raise GoagError(
                         "a physics worker process died (killed, out of memory, or crashed in MuJoCo) "
-                        f"after {bar.n} of {n} grasps; rerun with workers=1 to find the grasp"
+                        f"after {bar.n} of {n} grasps; rerun with workers=1 to find the grasp. If this "
+                        "was called from a script, check that the script's top-level code is under "
+                        '`if __name__ == "__main__":` (workers are started with spawn, which '
+                        "re-imports the main module)"
                     ) from exc
     finally:
         bar.close()
