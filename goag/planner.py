@@ -278,10 +278,11 @@ class GraspPlanner:
         # Rows with too few points above τ (and every row under top-k selection) keep their top k.
         keep = contact > threshold
         use_topk = (keep.sum(1) < self.cfg.min_contacts) | (self.cfg.selection == "top_k")
-        if bool(use_topk.any()):
+        rows = use_topk.nonzero().squeeze(1)
+        if len(rows) > 0:
             k = min(self.cfg.top_k, contact.shape[1])
-            top = torch.zeros_like(keep).scatter_(1, contact.topk(k, dim=1).indices, True)
-            keep = torch.where(use_topk[:, None], top, keep)
+            top = torch.zeros_like(keep[rows]).scatter_(1, contact[rows].topk(k, dim=1).indices, True)
+            keep = keep.index_put((rows,), top)
         sel = select_contact_points(
             self.basis,
             keep.float(),
