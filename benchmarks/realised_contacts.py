@@ -1,0 +1,121 @@
+"""Where the optimised hands actually touch the object, and how that predicts the physics test.
+
+    python benchmarks/realised_contacts.py runs/benchmark --touch-mm 2 5 10
+
+Reads a `goag benchmark` run (``<out>/grasps.csv`` and ``<out>/grasps/<gripper>/<variant>/*.npz``);
+plans and simulates nothing. For every grasp it poses the gripper's surface samples at the
+optimised joint values, takes each link with a sample within ``--touch-mm`` of the object (signed
+distance below it) as a realised contact, puts one contact per such link at the nearest object
+surface sample to that link's touching samples (with its outward normal), and runs the planner's
+own force-closure test on them (μ = 0.3, 8 edges, as `goag.force_closure.FrictionConfig`).
+
+Printed per gripper and variant and per threshold: the mean number of touching links, the share of
+grasps whose realised contacts are in force closure, and the strict and plain success rates of the
+grasps that are and that are not. The planner checks force closure on the barycentres of the
+*predicted* contacts before it optimises; this says whether the hand it returns realises them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+
+import numpy as np
+import torch
+from _shared import benchmark_output
+
+from goag.force_closure import FrictionConfig, force_closure_batch
+from goag.grasps import Grasps
+from goag.gripper import Gripper
+from goag.objects import GraspObject, load_object
+from goag.planner import resolve_object_path
+
+
+def realised_contacts(
+    gripper: Gripper, grasps: Grasps, obj: GraspObject, touch: float
+) -> tuple[list[tuple[np.ndarray, np.ndarray]], np.ndarray]:
+    """Per grasp: (points (K, 3), normals (K, 3)) of one contact per touching link (object frame),
+    and the number of touching links (B,)."""
+    link_of = gripper.surface.link_index
+    with torch.no_grad():
+        poses = gripper.link_poses(torch.as_tensor(grasps.q, dtype=torch.float32, device=gripper.device))
+        pose = poses[:, link_of]  # (B, N, 4, 4)
+        palm = (pose[..., :3, :3] @ gripper.surface.points[:, :, None]).squeeze(-1) + pose[..., :3, 3]
+        T = torch.as_tensor(grasps.T_object_palm, dtype=torch.float32, device=gripper.device)
+        x = palm @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]
+        phi = obj.signed_distance(x).cpu().numpy()
+    x_np, links = x.cpu().numpy(), link_of.cpu().numpy()
+    sets, counts = [], np.zeros(len(x_np), dtype=int)
+    for b in range(len(x_np)):
+        touching = phi[b] < touch
+        points, normals = [], []
+        for link in np.unique(links[touching]):
+            centre = x_np[b][touching & (links == link)].mean(0)
+            nearest = int(obj.surface_tree.query(centre)[1])
+            points.append(obj.points[nearest])
+            normals.append(obj.normals[nearest])
+        counts[b] = len(points)
+        sets.append((np.asarray(points).reshape(-1, 3), np.asarray(normals).reshape(-1, 3)))
+    return sets, counts
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("out", type=Path, help="the --out folder of a `goag benchmark` run")
+    parser.add_argument("--touch-mm", type=float, nargs="+", default=[2.0, 5.0, 10.0])
+    args = parser.parse_args()
+    root = benchmark_output(args.out, "grasps")
+    table = benchmark_output(args.out, "grasps.csv")
+    outcome: dict[tuple[str, str, str, int], tuple[int, int]] = {}
+    with table.open() as f:
+        for row in csv.DictReader(f):
+            key = (row["gripper"], row["variant"], row["object"], int(row["grasp"]))
+            outcome[key] = (int(row["strict_success"]), int(row["success"]))
+    objects: dict[str, GraspObject] = {}
+    print(
+        f"{'gripper':8s} {'variant':10s} {'touch mm':>8s} {'grasps':>6s} {'links':>6s} {'FC %':>6s} "
+        f"{'strict|FC':>9s} {'plain|FC':>9s} {'strict|¬FC':>10s} {'plain|¬FC':>10s}"
+    )
+    for hand in sorted(p for p in root.iterdir() if p.is_dir()):
+        gripper = Gripper.from_name(hand.name)
+        for variant in sorted(p for p in hand.iterdir() if p.is_dir()):
+            files = sorted(variant.glob("*.npz"))
+            for touch_mm in args.touch_mm:
+                passed, counts, strict, plain = [], [], [], []
+                for file in files:
+                    grasps = Grasps.load(file)
+                    if grasps.object_name not in objects:
+                        objects[grasps.object_name] = load_object(resolve_object_path(grasps.object_name))
+                    obj = objects[grasps.object_name]
+                    sets, n = realised_contacts(gripper, grasps, obj, touch_mm / 1000)
+                    tested = [b for b in range(len(sets)) if n[b] >= 2]
+                    results = force_closure_batch(
+                        [sets[b] for b in tested], [obj.points.mean(0)] * len(tested), FrictionConfig()
+                    )
+                    fc = np.zeros(len(sets), dtype=bool)
+                    fc[tested] = [r.passed for r in results]
+                    for b in range(len(sets)):
+                        s, p = outcome[(hand.name, variant.name, grasps.object_name, b)]
+                        strict.append(s)
+                        plain.append(p)
+                    passed.append(fc)
+                    counts.append(n)
+                if not passed:
+                    continue
+                fc_all, n_all = np.concatenate(passed), np.concatenate(counts)
+                s_all, p_all = np.asarray(strict, dtype=float), np.asarray(plain, dtype=float)
+
+                def rate(values: np.ndarray, mask: np.ndarray) -> str:
+                    return f"{100 * values[mask].mean():.1f}" if mask.any() else "-"
+
+                print(
+                    f"{hand.name:8s} {variant.name:10s} {touch_mm:8.1f} {len(fc_all):6d} {n_all.mean():6.2f} "
+                    f"{100 * fc_all.mean():6.1f} {rate(s_all, fc_all):>9s} {rate(p_all, fc_all):>9s} "
+                    f"{rate(s_all, ~fc_all):>10s} {rate(p_all, ~fc_all):>10s}",
+                    flush=True,
+                )
+
+
+if __name__ == "__main__":
+    main()
