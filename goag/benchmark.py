@@ -28,7 +28,6 @@ hardware), ``results.md`` (the tables, then the paper's numbers as a separate re
 
 from __future__ import annotations
 
-import ast
 import csv
 import dataclasses
 import json
@@ -54,7 +53,7 @@ from .grasps import Grasps
 from .gripper import GRIPPERS_ROOT, available_grippers
 from .metrics import Diversity, diversity
 from .objects import SUPPORTED_EXTENSIONS, GraspObject, load_object
-from .planner import GraspPlanner, PlannerConfig
+from .planner import GraspPlanner, PlannerConfig, planner_changes
 from .recipe import default_weights
 from .sim import (
     GOAG_MJ_V1,
@@ -455,44 +454,6 @@ def _pretrained_factory(device: str) -> PlannerFactory:
         return GraspPlanner.from_pretrained(name, device=device)
 
     return load
-
-
-def planner_changes(items: Sequence[str], cfg: PlannerConfig) -> PlannerConfig:
-    """``cfg`` with the ``field=value`` / ``section.field=value`` changes of ``--planner`` applied.
-
-    Values are Python literals (``0.001``, ``'collision'``, ``True``); a bare word is taken as a
-    string. Unknown fields and invalid values raise a :class:`GoagError` that names them.
-    """
-    for item in items:
-        key, sep, text = item.partition("=")
-        if not sep or not key.strip():
-            raise GoagError(f"--planner expects field=value, got {item!r}")
-        try:
-            value = ast.literal_eval(text.strip())
-        except (ValueError, SyntaxError):
-            value = text.strip()
-        *sections, name = key.strip().split(".")
-        path, owner = [], cfg
-        for section in sections:
-            if not dataclasses.is_dataclass(getattr(owner, section, None)):
-                raise GoagError(
-                    f"--planner {item!r}: {section!r} is not a settings section of {type(owner).__name__}"
-                )
-            path.append((owner, section))
-            owner = getattr(owner, section)
-        fields = {f.name for f in dataclasses.fields(owner)}  # type: ignore[arg-type]
-        if name not in fields:
-            raise GoagError(
-                f"--planner {item!r}: {type(owner).__name__} has no field {name!r}; fields: {', '.join(sorted(fields))}"
-            )
-        try:
-            changed = replace(owner, **{name: value})  # type: ignore[type-var]
-            for parent, section in reversed(path):
-                changed = replace(parent, **{section: changed})  # type: ignore[type-var]
-        except (GoagError, TypeError, ValueError) as error:
-            raise GoagError(f"--planner {item!r}: {error}") from error
-        cfg = changed  # type: ignore[assignment]
-    return cfg
 
 
 def _with_config(base: GraspPlanner, overrides: dict[str, Any]) -> GraspPlanner:

@@ -20,10 +20,12 @@ its own frame and reads it at the basis points for any pose (:mod:`goag.object_f
 
 from __future__ import annotations
 
+import ast
 import copy
+import dataclasses
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Literal, NamedTuple
@@ -477,6 +479,44 @@ def _put(dst: Tensor, index: Tensor, values: Tensor) -> Tensor:
     return out
 
 
+def planner_changes(items: Sequence[str], cfg: PlannerConfig) -> PlannerConfig:
+    """``cfg`` with the ``field=value`` / ``section.field=value`` changes of ``--planner`` applied.
+
+    Values are Python literals (``0.001``, ``'collision'``, ``True``); a bare word is taken as a
+    string. Unknown fields and invalid values raise a :class:`GoagError` that names them.
+    """
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise GoagError(f"--planner expects field=value, got {item!r}")
+        try:
+            value = ast.literal_eval(text.strip())
+        except (ValueError, SyntaxError):
+            value = text.strip()
+        *sections, name = key.strip().split(".")
+        path, owner = [], cfg
+        for section in sections:
+            if not dataclasses.is_dataclass(getattr(owner, section, None)):
+                raise GoagError(
+                    f"--planner {item!r}: {section!r} is not a settings section of {type(owner).__name__}"
+                )
+            path.append((owner, section))
+            owner = getattr(owner, section)
+        fields = {f.name for f in dataclasses.fields(owner)}  # type: ignore[arg-type]
+        if name not in fields:
+            raise GoagError(
+                f"--planner {item!r}: {type(owner).__name__} has no field {name!r}; fields: {', '.join(sorted(fields))}"
+            )
+        try:
+            changed = replace(owner, **{name: value})  # type: ignore[type-var]
+            for parent, section in reversed(path):
+                changed = replace(parent, **{section: changed})  # type: ignore[type-var]
+        except (GoagError, TypeError, ValueError) as error:
+            raise GoagError(f"--planner {item!r}: {error}") from error
+        cfg = changed  # type: ignore[assignment]
+    return cfg
+
+
 @dataclass(frozen=True)
 class PlanCommand:
     """Plan grasps of one object and save them (NPZ + JSON)."""
@@ -495,6 +535,10 @@ class PlanCommand:
     """Skip the force-closure check (the paper's "w/o FC" ablation)."""
     device: str = "auto"
     """``cpu``, ``cuda`` or ``auto`` (CUDA when present)."""
+    planner: tuple[str, ...] = ()
+    """Planner settings changed from the defaults, as ``field=value`` of ``PlannerConfig`` or
+    ``optimizer.field=value`` of its ``OptimizeConfig`` (values as Python literals, e.g.
+    ``tau=0.7 optimizer.iterations=300``), as ``goag benchmark --planner`` takes them."""
 
 
 def resolve_object_path(name: Path | str) -> Path:
@@ -509,8 +553,8 @@ def resolve_object_path(name: Path | str) -> Path:
 
 
 def run_plan_command(cmd: PlanCommand) -> None:
+    cfg = planner_changes(cmd.planner, PlannerConfig(force_closure=not cmd.no_force_closure))
     obj = load_object(resolve_object_path(cmd.object))
-    cfg = PlannerConfig(force_closure=not cmd.no_force_closure)
     planner = GraspPlanner.from_pretrained(cmd.gripper, cfg, device=cmd.device)
     grasps = planner.plan(obj, cmd.num, seed=cmd.seed)
     grasps.save(cmd.out)
