@@ -1,6 +1,7 @@
 """Planning speed: seconds per grasp and a per-stage breakdown at 1, 10, 100 and 1000 grasps.
 
     python benchmarks/bench_plan.py --gripper allegro --object mug --sizes 1 10 100 1000
+    python benchmarks/bench_plan.py --sizes 100 --planner optimizer.iterations=75 max_tries=10
 
 Times are wall-clock on this machine, generation only (pose sampling, encoding, contact
 prediction with force-closure resampling, joint optimisation); the object's field grid is built
@@ -20,8 +21,9 @@ from pathlib import Path
 
 import torch
 
+from goag.errors import GoagError
 from goag.objects import load_object
-from goag.planner import GraspPlanner, PlannerConfig, resolve_object_path
+from goag.planner import GraspPlanner, PlannerConfig, planner_changes, resolve_object_path
 
 
 def main() -> None:
@@ -32,13 +34,22 @@ def main() -> None:
     parser.add_argument("--no-force-closure", action="store_true")
     parser.add_argument("--device", default="auto")
     parser.add_argument("--repeats", type=int, default=3, help="runs per size; the best is shown")
+    parser.add_argument(
+        "--planner", nargs="*", default=[], help="PlannerConfig changes, field=value (as goag plan --planner)"
+    )
     args = parser.parse_args()
-    cfg = PlannerConfig(force_closure=not args.no_force_closure)
+    try:
+        cfg = planner_changes(args.planner, PlannerConfig(force_closure=not args.no_force_closure))
+    except GoagError as error:
+        raise SystemExit(f"error: {error}") from None
     planner = GraspPlanner.from_pretrained(args.gripper, cfg, device=args.device)
     obj = load_object(resolve_object_path(args.object))
     start = time.perf_counter()
     planner.object_field(obj)
-    print(f"{args.gripper} on {obj.name}, device {planner.device}, torch threads {torch.get_num_threads()}")
+    changes = f", planner {' '.join(args.planner)}" if args.planner else ""
+    print(
+        f"{args.gripper} on {obj.name}, device {planner.device}, torch threads {torch.get_num_threads()}{changes}"
+    )
     print(f"object field grid (once per object): {time.perf_counter() - start:.2f} s")
     planner.plan(obj, num_grasps=2, seed=123)  # warm-up
     header = f"{'grasps':>7} {'best s':>8} {'median':>8} {'s/grasp':>8}  stages of the best run (s)"
