@@ -32,26 +32,33 @@ from goag.objects import GraspObject, load_object
 from goag.planner import resolve_object_path
 
 
-def realised_contacts(
-    gripper: Gripper, grasps: Grasps, obj: GraspObject, touch: float
-) -> tuple[list[tuple[np.ndarray, np.ndarray]], np.ndarray]:
-    """Per grasp: (points (K, 3), normals (K, 3)) of one contact per touching link (object frame),
-    and the number of touching links (B,)."""
-    link_of = gripper.surface.link_index
+def touch_distances(gripper: Gripper, grasps: Grasps, obj: GraspObject) -> tuple[np.ndarray, np.ndarray]:
+    """The gripper's surface samples posed at each grasp, in the object frame (B, N, 3), and their
+    signed distances to the object (B, N) [m]."""
     with torch.no_grad():
-        poses = gripper.link_poses(torch.as_tensor(grasps.q, dtype=torch.float32, device=gripper.device))
-        pose = poses[:, link_of]  # (B, N, 4, 4)
-        palm = (pose[..., :3, :3] @ gripper.surface.points[:, :, None]).squeeze(-1) + pose[..., :3, 3]
+        palm, _ = gripper.surface_at(torch.as_tensor(grasps.q, dtype=torch.float32, device=gripper.device))
         T = torch.as_tensor(grasps.T_object_palm, dtype=torch.float32, device=gripper.device)
         x = palm @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]
-        phi = obj.signed_distance(x).cpu().numpy()
-    x_np, links = x.cpu().numpy(), link_of.cpu().numpy()
-    sets, counts = [], np.zeros(len(x_np), dtype=int)
-    for b in range(len(x_np)):
+        return x.cpu().numpy(), obj.signed_distance(x).cpu().numpy()
+
+
+def realised_contacts(
+    gripper: Gripper,
+    obj: GraspObject,
+    x: np.ndarray,
+    phi: np.ndarray,
+    touch: float,
+) -> tuple[list[tuple[np.ndarray, np.ndarray]], np.ndarray]:
+    """Per grasp: (points (K, 3), normals (K, 3)) of one contact per link with a surface sample
+    closer to the object than ``touch`` [m] (object frame), and the number of such links (B,);
+    ``x``, ``phi`` as :func:`touch_distances` gives them."""
+    links = gripper.surface.link_index.cpu().numpy()
+    sets, counts = [], np.zeros(len(x), dtype=int)
+    for b in range(len(x)):
         touching = phi[b] < touch
         points, normals = [], []
         for link in np.unique(links[touching]):
-            centre = x_np[b][touching & (links == link)].mean(0)
+            centre = x[b][touching & (links == link)].mean(0)
             nearest = int(obj.surface_tree.query(centre)[1])
             points.append(obj.points[nearest])
             normals.append(obj.normals[nearest])
@@ -80,39 +87,42 @@ def main() -> None:
     for hand in sorted(p for p in root.iterdir() if p.is_dir()):
         gripper = Gripper.from_name(hand.name)
         for variant in sorted(p for p in hand.iterdir() if p.is_dir()):
-            files = sorted(variant.glob("*.npz"))
+            # Each file is loaded and posed once; the thresholds only change which samples touch.
+            posed = []
+            for file in sorted(variant.glob("*.npz")):
+                grasps = Grasps.load(file)
+                if grasps.object_name not in objects:
+                    objects[grasps.object_name] = load_object(resolve_object_path(grasps.object_name))
+                obj = objects[grasps.object_name]
+                results = [
+                    outcome[(hand.name, variant.name, grasps.object_name, b)] for b in range(len(grasps))
+                ]
+                posed.append((obj, *touch_distances(gripper, grasps, obj), results))
+            if not posed:
+                continue
+            strict = np.array([s for *_, results in posed for s, _ in results], dtype=float)
+            plain = np.array([p for *_, results in posed for _, p in results], dtype=float)
             for touch_mm in args.touch_mm:
-                passed, counts, strict, plain = [], [], [], []
-                for file in files:
-                    grasps = Grasps.load(file)
-                    if grasps.object_name not in objects:
-                        objects[grasps.object_name] = load_object(resolve_object_path(grasps.object_name))
-                    obj = objects[grasps.object_name]
-                    sets, n = realised_contacts(gripper, grasps, obj, touch_mm / 1000)
+                passed, counts = [], []
+                for obj, x, phi, _ in posed:
+                    sets, n = realised_contacts(gripper, obj, x, phi, touch_mm / 1000)
                     tested = [b for b in range(len(sets)) if n[b] >= 2]
-                    results = force_closure_batch(
+                    checks = force_closure_batch(
                         [sets[b] for b in tested], [obj.points.mean(0)] * len(tested), FrictionConfig()
                     )
                     fc = np.zeros(len(sets), dtype=bool)
-                    fc[tested] = [r.passed for r in results]
-                    for b in range(len(sets)):
-                        s, p = outcome[(hand.name, variant.name, grasps.object_name, b)]
-                        strict.append(s)
-                        plain.append(p)
+                    fc[tested] = [r.passed for r in checks]
                     passed.append(fc)
                     counts.append(n)
-                if not passed:
-                    continue
                 fc_all, n_all = np.concatenate(passed), np.concatenate(counts)
-                s_all, p_all = np.asarray(strict, dtype=float), np.asarray(plain, dtype=float)
 
                 def rate(values: np.ndarray, mask: np.ndarray) -> str:
                     return f"{100 * values[mask].mean():.1f}" if mask.any() else "-"
 
                 print(
                     f"{hand.name:8s} {variant.name:10s} {touch_mm:8.1f} {len(fc_all):6d} {n_all.mean():6.2f} "
-                    f"{100 * fc_all.mean():6.1f} {rate(s_all, fc_all):>9s} {rate(p_all, fc_all):>9s} "
-                    f"{rate(s_all, ~fc_all):>10s} {rate(p_all, ~fc_all):>10s}",
+                    f"{100 * fc_all.mean():6.1f} {rate(strict, fc_all):>9s} {rate(plain, fc_all):>9s} "
+                    f"{rate(strict, ~fc_all):>10s} {rate(plain, ~fc_all):>10s}",
                     flush=True,
                 )
 

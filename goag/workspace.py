@@ -142,13 +142,13 @@ def reach_table(
     at least one of ``num_configs`` collision-free configurations drawn uniformly within the
     limits (seeded, so the table is deterministic). Built from the gripper alone, like W.
     """
-    from scipy.spatial import cKDTree
+    from scipy.spatial import KDTree
 
     if basis.ndim != 2 or basis.shape[1] != 3:
         raise ValueError(f"basis must have shape (M, 3), got {tuple(basis.shape)}")
     generator = torch.Generator().manual_seed(seed)
     points_np = basis.detach().cpu().numpy().astype(np.float64)
-    tree = cKDTree(points_np)
+    tree = KDTree(points_np)
     table = np.zeros((len(points_np), len(gripper.link_names)), dtype=bool)
     link = gripper.handprint.link_index.cpu().numpy()
     done = 0

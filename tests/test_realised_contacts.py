@@ -15,7 +15,7 @@ from goag.gripper import Gripper
 from goag.objects import GraspObject
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
-from realised_contacts import realised_contacts  # noqa: E402
+from realised_contacts import realised_contacts, touch_distances  # noqa: E402
 
 RADIUS = 0.02
 
@@ -38,12 +38,7 @@ def _grasps(hand: Gripper, gap: float) -> SimpleNamespace:
     normal /= np.linalg.norm(normal)
     q = hand.open_q[None]
     with torch.no_grad():
-        pose = hand.link_poses(q)[0, hand.surface.link_index]
-        x = (
-            ((pose[:, :3, :3] @ hand.surface.points[:, :, None]).squeeze(-1) + pose[:, :3, 3])
-            .double()
-            .numpy()
-        )
+        x = hand.surface_at(q)[0][0].double().cpu().numpy()
     offset = x - np.asarray(hand.config.palm_center)
     height = offset @ normal
     near_axis = np.linalg.norm(offset - height[:, None] * normal, axis=1) < 0.01
@@ -54,8 +49,13 @@ def _grasps(hand: Gripper, gap: float) -> SimpleNamespace:
     return SimpleNamespace(q=q.cpu().numpy(), T_object_palm=T[None])
 
 
+def _contacts(hand: Gripper, ball: GraspObject, gap: float):
+    x, phi = touch_distances(hand, _grasps(hand, gap), ball)  # type: ignore[arg-type]
+    return realised_contacts(hand, ball, x, phi, touch=0.003)
+
+
 def test_a_ball_against_the_palm_is_touched_on_its_surface(hand, ball):
-    sets, counts = realised_contacts(hand, _grasps(hand, gap=0.0005), ball, touch=0.003)  # type: ignore[arg-type]
+    sets, counts = _contacts(hand, ball, gap=0.0005)
     assert counts[0] >= 1
     points, normals = sets[0]
     assert points.shape == normals.shape == (counts[0], 3)
@@ -64,5 +64,5 @@ def test_a_ball_against_the_palm_is_touched_on_its_surface(hand, ball):
 
 
 def test_a_ball_far_from_the_hand_is_not_touched(hand, ball):
-    sets, counts = realised_contacts(hand, _grasps(hand, gap=0.3), ball, touch=0.003)  # type: ignore[arg-type]
+    sets, counts = _contacts(hand, ball, gap=0.3)
     assert counts[0] == 0 and sets[0][0].shape == (0, 3)

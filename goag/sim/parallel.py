@@ -119,6 +119,12 @@ def _hand(gripper: str | HandSpec | GripperLike) -> HandSpec:
     return hand_spec(gripper)  # type: ignore[arg-type]
 
 
+_MAIN_GUARD = (
+    '`if __name__ == "__main__":` (workers are started with spawn, which re-imports the main module)'
+)
+"""The fix for a script that starts workers from its top-level code, named in both errors about it."""
+
+
 def _default_workers() -> int:
     if hasattr(os, "sched_getaffinity"):
         return max(1, len(os.sched_getaffinity(0)))
@@ -174,8 +180,7 @@ def simulate_many(
     if getattr(mp.current_process(), "_inheriting", False):
         raise GoagError(
             "simulate_many was called while a physics worker process was starting up: the script "
-            "that called it runs its code at import time. Put that code under "
-            '`if __name__ == "__main__":` (workers are started with spawn, which re-imports the main module)'
+            f"that called it runs its code at import time. Put that code under {_MAIN_GUARD}"
         )
     hand = _hand(gripper)
     ray = _import_ray() if ray_address is not None else None
@@ -239,9 +244,7 @@ def simulate_many(
                     raise GoagError(
                         "a physics worker process died (killed, out of memory, or crashed in MuJoCo) "
                         f"after {bar.n} of {n} grasps; rerun with workers=1 to find the grasp. If this "
-                        "was called from a script, check that the script's top-level code is under "
-                        '`if __name__ == "__main__":` (workers are started with spawn, which '
-                        "re-imports the main module)"
+                        f"was called from a script, check that the script's top-level code is under {_MAIN_GUARD}"
                     ) from exc
     finally:
         bar.close()
