@@ -6,6 +6,7 @@ Usage::
     python launch_workbench.py --gripper barrett --object banana
     python launch_workbench.py --object path/to/scan.ply --port 8081
     python launch_workbench.py --grippers-root /tmp/my_grippers   # edit a copy of the grippers
+    python launch_workbench.py --planner link_assignment=configurations   # any PlannerConfig field
 
 then open the printed URL (``http://127.0.0.1:8080`` by default). The server binds to 127.0.0.1;
 pass ``--host 0.0.0.0`` to reach it from other machines. Stop it with Ctrl-C.
@@ -43,11 +44,15 @@ import time
 
 import tyro
 
+from goag.errors import GoagError
 from workbench import Workbench, WorkbenchConfig
 
 
 def main(config: WorkbenchConfig) -> None:
-    workbench = Workbench(config)
+    try:
+        workbench = Workbench(config)
+    except GoagError as error:  # a bad gripper, object or --planner setting: say which, no trace
+        raise SystemExit(f"error: {error}") from None
     print(f"goag workbench: {workbench.url}  (Ctrl-C to stop)", flush=True)
     try:
         while True:

@@ -40,6 +40,7 @@ from .fields import FieldConfig, distance_field
 from .force_closure import FrictionConfig, force_closure_batch, link_barycentres_batch
 from .grasps import Grasps
 from .gripper import GRIPPERS_ROOT, Gripper
+from .hand_library import ConfigurationLibrary, LibraryConfig
 from .models.cvae import CVAE
 from .models.links_mapper import LinksMapper, select_contact_points
 from .object_field import ObjectField, ObjectFieldConfig
@@ -91,12 +92,22 @@ class PlannerConfig:
     measured: the shipped CVAEs put some of their points above τ 10-40 mm off the object, and on the
     14 demo objects × 10 grasps (same seeds) strict success went from 12.9 / 7.9 / 1.4 % (Allegro /
     Barrett / Shadow, ``None``) to 17.1 / 12.1 / 7.1 % with 0.05 (15.7 / 7.9 / 2.9 % with 0.1)."""
+    inside_gate: float | None = None
+    """Drop ĉ on the basis points more than this far inside the object [m] (its signed distance at
+    each palm pose): no link can touch there. ``None``: the paper's pipeline, no such test."""
     reach_mask: bool = False
     """Let the links mapper choose, for each point, only among the links that can reach that basis
     point at all (:func:`goag.workspace.reach_table`, built from the gripper on first use, ~10 s).
     Off by default (the paper's pipeline): on the 14 demo objects it helped Allegro (strict (plain)
     success 20.4 (27.7) → 21.6 (29.6) % with 100 grasps each, 17.1 → 23.6 % with 10) and not
     Barrett (12.1 → 11.4 %, 10 grasps) or Shadow (7.1 → 3.6 %, 10 grasps)."""
+    link_assignment: Literal["links_mapper", "configurations"] = "links_mapper"
+    """How the selected points get their links. ``links_mapper``: the paper's, each point labelled
+    by the links mapper, the optimiser starting from the open hand. ``configurations``: the
+    configuration of the gripper's own library (:mod:`goag.hand_library`) whose handprint comes
+    closest to the selected points without entering the object labels them, and is the start."""
+    library: LibraryConfig = field(default_factory=LibraryConfig)
+    """The configuration library of ``link_assignment="configurations"``."""
     contact_source: Literal["cvae", "random"] = "cvae"
     """``random`` replaces ĉ by noise (a baseline measuring what the learned prior adds)."""
     project_contacts: bool = False
@@ -119,6 +130,9 @@ class ObjectEncoding(NamedTuple):
     """(B, M) aligned distance field F_O on the basis points."""
     T_object_palm: Tensor
     """(B, 4, 4) palm poses in the object frame."""
+    inside: Tensor | None = None
+    """(B, M) bool: basis points deeper inside the object than ``PlannerConfig.inside_gate``
+    (None when that gate is off)."""
 
 
 class ContactPrediction(NamedTuple):
@@ -139,6 +153,13 @@ class ContactSelection(NamedTuple):
     """(B, K) their ĉ."""
 
 
+class LinkAssignment(NamedTuple):
+    links: Tensor
+    """(B, K) link label of each selected point (index into ``gripper.link_names``)."""
+    q_init: Tensor | None
+    """(B, D) the optimiser's start, or None for the open hand."""
+
+
 class ForceClosureCheck(NamedTuple):
     passed: Tensor
     """(B,) bool."""
@@ -146,6 +167,21 @@ class ForceClosureCheck(NamedTuple):
     """(B,) wrench-space margin (> 0 inside)."""
     num_links: Tensor
     """(B,) links in contact (barycentres)."""
+
+
+class Proposal(NamedTuple):
+    """What :meth:`GraspPlanner.propose` accepted for each grasp."""
+
+    prediction: ContactPrediction
+    selection: ContactSelection
+    links: Tensor
+    """(B, K) link labels."""
+    force_closure: ForceClosureCheck | None
+    """None when the check is off."""
+    tries: Tensor
+    """(B,) latent samples tried."""
+    q_init: Tensor | None
+    """(B, D) the optimiser's start, None for the open hand."""
 
 
 def _device(device: str | torch.device) -> torch.device:
@@ -180,6 +216,7 @@ class GraspPlanner:
         self._field: ObjectField | None = None
         self._field_for: GraspObject | None = None
         self._reach: dict[str, Tensor] = {}
+        self._library: dict[LibraryConfig, ConfigurationLibrary] = {}
 
     @classmethod
     def from_pretrained(
@@ -241,8 +278,17 @@ class GraspPlanner:
             nrm = torch.as_tensor(obj.normals, device=self.device)
             p_palm = (pts[None] - T[:, None, :3, 3]) @ Rt.transpose(1, 2)
             n_palm = nrm[None] @ Rt.transpose(1, 2)
-            return ObjectEncoding(distance_field(p_palm, -n_palm, self.basis, self.cfg.fields), T)
-        return ObjectEncoding(self.object_field(obj)(T, self.basis), T)
+            field = distance_field(p_palm, -n_palm, self.basis, self.cfg.fields)
+        else:
+            field = self.object_field(obj)(T, self.basis)
+        return ObjectEncoding(field, T, self._inside(obj, T))
+
+    @torch.no_grad()
+    def _inside(self, obj: GraspObject, T: Tensor) -> Tensor | None:
+        if self.cfg.inside_gate is None:
+            return None
+        x = self.basis @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]
+        return obj.signed_distance(x) < -self.cfg.inside_gate
 
     def object_field(self, obj: GraspObject) -> ObjectField:
         """The object's precomputed field (built on first use, then reused for every pose)."""
@@ -269,6 +315,8 @@ class GraspPlanner:
         contact = self.cvae.decode(enc.field, z)
         if self.cfg.surface_gate is not None:
             contact = contact * _near_object(enc.field, self.cfg.surface_gate)
+        if enc.inside is not None:
+            contact = contact.masked_fill(enc.inside, 0.0)
         return ContactPrediction(contact, z)
 
     def select_contacts(
@@ -299,12 +347,30 @@ class GraspPlanner:
     def map_links(self, sel: ContactSelection) -> Tensor:
         """(B, K) link label of each selected point (index into ``gripper.link_names``)."""
         features = sel.values[..., None] if self.links_mapper.config.point_features else None
-        logits = self.links_mapper(sel.points, features)
+        logits = self.links_mapper(sel.points, features, sel.valid)
         if self.cfg.reach_mask:
             allowed = self.reach[sel.index]  # (B, K, L)
             allowed = allowed | ~allowed.any(-1, keepdim=True)  # a point no link reaches: unmasked
             logits = logits.masked_fill(~allowed, -torch.inf)
         return logits.argmax(-1)
+
+    def assign_links(self, obj: GraspObject, enc: ObjectEncoding, sel: ContactSelection) -> LinkAssignment:
+        """Links of the selected points and the optimiser's start, as ``cfg.link_assignment`` says:
+        the links mapper's labels and the open hand, or a library configuration's."""
+        if self.cfg.link_assignment == "links_mapper":
+            return LinkAssignment(self.map_links(sel), None)
+        match = self.library.match(obj, enc.T_object_palm, sel.points, sel.index, sel.valid)
+        return LinkAssignment(match.links, match.q if self.cfg.library.start == "configuration" else None)
+
+    @property
+    def library(self) -> ConfigurationLibrary:
+        """The gripper's configuration library for ``cfg.library`` (built on first use, shared with
+        the planners :meth:`with_config` derives)."""
+        if self.cfg.library not in self._library:
+            self._library[self.cfg.library] = ConfigurationLibrary.for_gripper(
+                self.gripper, self.basis, self.cfg.library
+            )
+        return self._library[self.cfg.library]
 
     @property
     def reach(self) -> Tensor:
@@ -374,38 +440,40 @@ class GraspPlanner:
         sel: ContactSelection,
         links: Tensor,
         callback: Callable[[int, Tensor, object], None] | None = None,
+        q_init: Tensor | None = None,
     ) -> OptimizationResult:
-        """Joint values that put the assigned links on the selected points, for all grasps at once."""
+        """Joint values that put the assigned links on the selected points, for all grasps at once,
+        from ``q_init`` (B, D) or the open hand."""
         cfg = self.cfg.optimizer
         if cfg.self_penetration_margin is None:
             cfg = replace(cfg, self_penetration_margin=self.gripper.config.self_penetration_margin)
         return optimize_grasps(
-            self.gripper, obj, enc.T_object_palm, sel.points, links, sel.valid, cfg, callback=callback
+            self.gripper, obj, enc.T_object_palm, sel.points, links, sel.valid, cfg, q_init, callback
         )
 
     # All stages ----------------------------------------------------------------------------------
 
-    def propose(
-        self, obj: GraspObject, enc: ObjectEncoding, generator: torch.Generator
-    ) -> tuple[ContactPrediction, ContactSelection, Tensor, ForceClosureCheck | None, Tensor]:
-        """Stages 3–6 with resampling: returns the accepted prediction, selection, links, the
+    def propose(self, obj: GraspObject, enc: ObjectEncoding, generator: torch.Generator) -> Proposal:
+        """Stages 3–6 with resampling: the accepted prediction, selection, links and start, the
         force-closure check and the number of tries per grasp (B,)."""
         pred = self.predict_contacts(enc, generator)
         sel = self.select_contacts(pred, generator)
-        links = self.map_links(sel)
+        links, q_init = self.assign_links(obj, enc, sel)
         sel = self.project_contacts(obj, enc, sel)
         tries = torch.ones(len(links), dtype=torch.long, device=self.device)
         if not self.cfg.force_closure:
-            return pred, sel, links, None, tries
+            return Proposal(pred, sel, links, None, tries, q_init)
         fc = self.check_force_closure(obj, enc, sel, links)
         for _ in range(self.cfg.max_tries - 1):
             todo = (~fc.passed).nonzero().squeeze(1)
             if len(todo) == 0:
                 break
-            sub = ObjectEncoding(enc.field[todo], enc.T_object_palm[todo])
+            sub = ObjectEncoding(
+                enc.field[todo], enc.T_object_palm[todo], None if enc.inside is None else enc.inside[todo]
+            )
             p2 = self.predict_contacts(sub, generator)
             s2 = self.select_contacts(p2, generator)
-            l2 = self.map_links(s2)
+            l2, q2 = self.assign_links(obj, sub, s2)
             s2 = self.project_contacts(obj, sub, s2)
             f2 = self.check_force_closure(obj, sub, s2, l2)
             tries[todo] += 1
@@ -418,8 +486,10 @@ class GraspPlanner:
             )
             sel = ContactSelection(*(_put(a, upd, b[better]) for a, b in zip(sel, s2, strict=True)))
             links = _put(links, upd, l2[better])
+            if q_init is not None and q2 is not None:
+                q_init = _put(q_init, upd, q2[better])
             fc = ForceClosureCheck(*(_put(a, upd, b[better]) for a, b in zip(fc, f2, strict=True)))
-        return pred, sel, links, fc, tries
+        return Proposal(pred, sel, links, fc, tries, q_init)
 
     def plan(
         self,
@@ -440,9 +510,9 @@ class GraspPlanner:
         timings["poses"], t = time.perf_counter() - t, time.perf_counter()
         enc = self.encode(obj, T)
         timings["encode"], t = time.perf_counter() - t, time.perf_counter()
-        pred, sel, links, fc, tries = self.propose(obj, enc, generator)
+        pred, sel, links, fc, tries, q_init = self.propose(obj, enc, generator)
         timings["contacts_and_force_closure"], t = time.perf_counter() - t, time.perf_counter()
-        result = self.optimize(obj, enc, sel, links, callback)
+        result = self.optimize(obj, enc, sel, links, callback, q_init)
         timings["optimize"] = time.perf_counter() - t
         timings["total"] = time.perf_counter() - t_all
         return Grasps(

@@ -11,6 +11,7 @@ link geometry changes.
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,6 +41,22 @@ def farthest_point_sampling(points: Tensor, m: int, generator: torch.Generator |
         dist = torch.minimum(dist, d)
         current = int(torch.argmax(dist))
     return chosen
+
+
+def collision_free_batches(
+    gripper: Gripper, num_configs: int, generator: torch.Generator, batch: int = 256
+) -> Iterator[Tensor]:
+    """``num_configs`` joint configurations drawn uniformly within the limits, those that
+    self-collide rejected, in batches of at most ``batch`` (B, D); lazily, so the caller may draw
+    from ``generator`` between batches."""
+    done = 0
+    while done < num_configs:
+        q = gripper.sample_q(batch, generator)
+        q = q[~gripper.self_collision(q)][: num_configs - done]
+        if len(q) == 0:
+            continue
+        done += len(q)
+        yield q
 
 
 @dataclass(frozen=True)
@@ -96,19 +113,13 @@ class Workspace:
         """Farthest point sampling over the pooled handprints of ``num_configs`` valid configurations."""
         gen = torch.Generator().manual_seed(gripper.config.seed)
         pooled = []
-        kept = 0
         bar = tqdm(total=num_configs, desc=f"workspace {gripper.name}: configurations", disable=not progress)
         per_config = max(1, min(POOL_POINTS, 50 * num_points) // num_configs)
         with torch.no_grad():
-            while kept < num_configs:
-                q = gripper.sample_q(256, gen)
-                q = q[~gripper.self_collision(q)][: num_configs - kept]
-                if len(q) == 0:
-                    continue
+            for q in collision_free_batches(gripper, num_configs, gen):
                 points, _ = gripper.handprint_at(q)
                 pick = torch.randint(points.shape[1], (len(q), per_config), generator=gen).to(points.device)
                 pooled.append(torch.gather(points, 1, pick[..., None].expand(-1, -1, 3)).reshape(-1, 3).cpu())
-                kept += len(q)
                 bar.update(len(q))
         bar.close()
         pool = torch.cat(pooled)
@@ -151,15 +162,11 @@ def reach_table(
     tree = KDTree(points_np)
     table = np.zeros((len(points_np), len(gripper.link_names)), dtype=bool)
     link = gripper.handprint.link_index.cpu().numpy()
-    done = 0
-    while done < num_configs:
-        q = gripper.sample_q(256, generator)
-        q = q[~gripper.self_collision(q)][: num_configs - done]
+    for q in collision_free_batches(gripper, num_configs, generator):
         with torch.no_grad():
             hand, _ = gripper.handprint_at(q)
         _, index = tree.query(hand.reshape(-1, 3).cpu().numpy(), k=8, distance_upper_bound=radius)
         hit = index < len(points_np)
         links = np.broadcast_to(np.tile(link, len(q))[:, None], index.shape)
         table[index[hit], links[hit]] = True
-        done += len(q)
     return torch.as_tensor(table, device=basis.device)

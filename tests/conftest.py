@@ -96,6 +96,16 @@ def tiny_hand_folder(tmp_path: Path) -> Path:
     return folder
 
 
+@pytest.fixture(scope="module")
+def tiny_hand_folder_module(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The tiny hand's folder, shared by one test module (treat as read-only)."""
+    folder = tmp_path_factory.mktemp("grippers") / "tiny_hand"
+    folder.mkdir()
+    (folder / "tiny_hand.urdf").write_text(TINY_HAND_URDF)
+    (folder / "gripper.toml").write_text(TINY_HAND_TOML)
+    return folder
+
+
 @pytest.fixture
 def tiny_hand(tiny_hand_folder: Path) -> Gripper:
     """The tiny hand, loaded."""

@@ -294,3 +294,40 @@ def test_links_mapper_overfits_a_tiny_labelled_set():
     with torch.no_grad():
         accuracy = links_mapper_loss(model(points), labels).accuracy.item()
     assert accuracy > 0.9
+
+
+def test_shared_mlp_in_evaluation_folds_batch_norm_without_changing_the_output():
+    """Evaluation multiplies by the batch norm folded into each linear layer: the same map as
+    running the layers one by one."""
+    from goag.models.links_mapper import SharedMLP
+
+    torch.manual_seed(0)
+    mlp = SharedMLP(5, (7, 3))
+    for layer in mlp.layers:  # trained-looking statistics and affine parameters
+        if isinstance(layer, torch.nn.BatchNorm1d):
+            layer.running_mean.uniform_(-1, 1)
+            layer.running_var.uniform_(0.5, 2)
+            torch.nn.init.uniform_(layer.weight, 0.5, 1.5)
+            torch.nn.init.uniform_(layer.bias, -0.5, 0.5)
+    x = torch.randn(4, 6, 5)
+    mlp.eval()
+    layered = x.reshape(-1, 5)
+    for layer in mlp.layers:
+        layered = layer(layered)
+    assert torch.allclose(mlp(x), layered.view(4, 6, 3), atol=1e-6)
+    mlp.train()
+    assert not torch.allclose(mlp(x), layered.view(4, 6, 3), atol=1e-3)  # batch statistics in training
+
+
+def test_links_mapper_with_a_valid_mask_gives_the_same_logits_on_valid_points():
+    torch.manual_seed(0)
+    model = LinksMapper(TINY_MAPPER).eval()
+    points = torch.rand(3, 32, 3) * 0.2 - 0.1
+    valid = torch.rand(3, 32) > 0.4
+    with torch.no_grad():
+        full = model(points)
+        masked = model(points, valid=valid)
+    assert torch.allclose(masked[valid], full[valid], atol=1e-5)
+    assert (masked[~valid] == 0).all()
+    with pytest.raises(ValueError, match="valid"):
+        model(points, valid=valid[:, :5])

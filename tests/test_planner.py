@@ -134,7 +134,7 @@ def test_threshold_selection_and_top_k_fallback(planner):
 def test_resampling_counts_tries_and_only_replaces_failures(planner, sphere):
     T = planner.sample_poses(sphere, 5, seed=3)
     enc = planner.encode(sphere, T)
-    pred, sel, links, fc, tries = planner.propose(sphere, enc, torch.Generator().manual_seed(0))
+    pred, sel, links, fc, tries, _ = planner.propose(sphere, enc, torch.Generator().manual_seed(0))
     assert fc is not None
     assert ((tries >= 1) & (tries <= planner.cfg.max_tries)).all()
     # A grasp that passed stopped resampling; one that never passed used every try.

@@ -49,8 +49,9 @@ def session(resources: Resources) -> Session:
     return Session(resources, GRIPPER, OBJECT)
 
 
-def tiny_planner_loader():
-    """An untrained planner small enough for tests (tiny networks, coarse object field, few steps)."""
+def tiny_planner_loader(**changes):
+    """An untrained planner small enough for tests (tiny networks, coarse object field, few steps);
+    ``changes`` are further ``PlannerConfig`` fields."""
     from goag.models.cvae import CVAEConfig
     from goag.models.links_mapper import LinksMapperConfig
     from goag.object_field import ObjectFieldConfig
@@ -65,6 +66,7 @@ def tiny_planner_loader():
             max_tries=3,
             optimizer=OptimizeConfig(iterations=8),
             object_field=ObjectFieldConfig(fine_spacing=0.01, coarse_spacing=0.05, max_points=256),
+            **changes,
         ),
     )
 
@@ -343,6 +345,30 @@ def test_taxonomy_colours() -> None:
 def planner_session(grippers_root: Path) -> Session:
     pytest.importorskip("goag.planner")
     return Session(Resources(grippers_root, planner_loader=tiny_planner_loader()), GRIPPER, OBJECT)
+
+
+def test_library_assignment_starts_the_optimiser_at_its_configuration(grippers_root: Path) -> None:
+    from goag.hand_library import LibraryConfig
+
+    loader = tiny_planner_loader(
+        link_assignment="configurations", library=LibraryConfig(num_configs=24, surface_points=32)
+    )
+    s = Session(Resources(grippers_root, planner_loader=loader), GRIPPER, OBJECT)
+    prediction = s.predict()
+    q_init = prediction.stages[-1]
+    assert q_init is not None and q_init.shape == (1, s.gripper.num_joints)
+    steps: list[np.ndarray] = []
+    s.optimise(lambda step, q, energies: steps.append(q) if step == 0 else None)
+    np.testing.assert_allclose(steps[0], q_init[0].numpy(), atol=1e-6)
+
+
+def test_pretrained_loader_takes_planner_settings_and_refuses_bad_ones() -> None:
+    from workbench.state import pretrained_planner_loader
+
+    planner = pretrained_planner_loader(["tau=0.7"])(Gripper.from_name(GRIPPER))
+    assert planner.cfg.tau == 0.7
+    with pytest.raises(GoagError, match="no field 'nosuch'"):
+        pretrained_planner_loader(["nosuch=1"])
 
 
 def test_prediction_keeps_its_latent_until_resampled(planner_session: Session) -> None:

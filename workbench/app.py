@@ -39,7 +39,7 @@ from .state import (
     Resources,
     Session,
     WorkbenchError,
-    load_pretrained_planner,
+    pretrained_planner_loader,
 )
 from .worker import SessionWorker
 
@@ -74,6 +74,9 @@ class WorkbenchConfig:
     """Least time between two redraws of the energy plot during an optimisation [s]."""
     seed: int = 0
     """Seed of each tab's latent and palm-pose samples."""
+    planner: tuple[str, ...] = ()
+    """Planner settings changed from the defaults, as ``goag plan --planner`` takes them
+    (``field=value``, e.g. ``link_assignment=configurations``)."""
 
 
 def _pose(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -93,7 +96,9 @@ class Workbench:
     ):
         self.config = config
         self.resources = Resources(
-            config.grippers_root, config.objects_list, planner_loader or load_pretrained_planner
+            config.grippers_root,
+            config.objects_list,
+            planner_loader or pretrained_planner_loader(config.planner),
         )
         # Fail early (before serving) on a bad gripper or object name.
         self.resources.gripper(config.gripper)

@@ -21,7 +21,7 @@ import tempfile
 import threading
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -59,11 +59,22 @@ PlannerLoader = Callable[[Gripper], Any]
 """Builds the planner of a gripper (raises when there are no weights)."""
 
 
-def load_pretrained_planner(gripper: Gripper) -> Any:
-    """``GraspPlanner.from_pretrained`` with the weights in the gripper's folder (``weights/``)."""
-    from goag.planner import GraspPlanner
+def load_pretrained_planner(gripper: Gripper, changes: Sequence[str] = ()) -> Any:
+    """``GraspPlanner.from_pretrained`` with the weights in the gripper's folder (``weights/``) and
+    the planner settings changed as ``goag plan --planner`` takes them (``field=value``)."""
+    from goag.planner import GraspPlanner, PlannerConfig, planner_changes
 
-    return GraspPlanner.from_pretrained(gripper.name, root=gripper.folder.parent)
+    cfg = planner_changes(changes, PlannerConfig())
+    return GraspPlanner.from_pretrained(gripper.name, cfg, root=gripper.folder.parent)
+
+
+def pretrained_planner_loader(changes: Sequence[str] = ()) -> PlannerLoader:
+    """A ``planner_loader`` for :func:`load_pretrained_planner` with these settings; a bad setting
+    raises a ``GoagError`` here, before anything is served."""
+    from goag.planner import PlannerConfig, planner_changes
+
+    planner_changes(changes, PlannerConfig())
+    return lambda gripper: load_pretrained_planner(gripper, changes)
 
 
 def _fingerprint(values: np.ndarray) -> str:
@@ -176,7 +187,8 @@ class Prediction:
     tries: int = 0
     """Latent samples drawn for the verdict (0: not checked)."""
     stages: tuple[Any, ...] = field(default=(), repr=False)
-    """The planner's raw (encoding, prediction, selection, labels), for the next stages."""
+    """The planner's raw (encoding, prediction, selection, labels, optimiser start or None), for the
+    next stages."""
 
     @property
     def digest(self) -> str:
@@ -555,13 +567,15 @@ class Session:
             z = None if resample_z or self._z is None else self._z
             pred = planner.predict_contacts(enc, generator=self.generator, z=z)
             sel = planner.select_contacts(pred, generator=self.generator)
-            labels = planner.map_links(sel)
+            labels, q_init = planner.assign_links(self.obj, enc, sel)
             sel = planner.project_contacts(self.obj, enc, sel)
         self._z = pred.z
-        self.prediction = self._prediction(enc, pred, sel, labels, time.perf_counter() - start)
+        self.prediction = self._prediction(enc, pred, sel, labels, q_init, time.perf_counter() - start)
         return self.prediction
 
-    def _prediction(self, enc: Any, pred: Any, sel: Any, labels: Any, latency: float) -> Prediction:
+    def _prediction(
+        self, enc: Any, pred: Any, sel: Any, labels: Any, q_init: Any, latency: float
+    ) -> Prediction:
         valid = sel.valid[0].cpu().numpy().astype(bool)
         return Prediction(
             contact=pred.contact[0].detach().cpu().numpy(),
@@ -569,14 +583,14 @@ class Session:
             points=sel.points[0].detach().cpu().numpy()[valid],
             links=labels[0].cpu().numpy()[valid],
             latency=latency,
-            stages=(enc, pred, sel, labels),
+            stages=(enc, pred, sel, labels, q_init),
         )
 
     def check_force_closure(self) -> Prediction:
         """Force-closure verdict of the current prediction (one try)."""
         planner = self._need_planner()
         prediction = self.prediction or self.predict()
-        enc, _, sel, labels = prediction.stages
+        enc, _, sel, labels, _ = prediction.stages
         check = planner.check_force_closure(self.obj, enc, sel, labels)
         prediction.force_closure = bool(check.passed[0])
         prediction.margin = float(check.margin[0])
@@ -590,9 +604,9 @@ class Session:
         start = time.perf_counter()
         with torch.no_grad():
             enc = self._encode(planner)
-            pred, sel, labels, check, tries = planner.propose(self.obj, enc, self.generator)
+            pred, sel, labels, check, tries, q_init = planner.propose(self.obj, enc, self.generator)
         self._z = pred.z
-        prediction = self._prediction(enc, pred, sel, labels, time.perf_counter() - start)
+        prediction = self._prediction(enc, pred, sel, labels, q_init, time.perf_counter() - start)
         prediction.tries = int(tries[0])
         if check is not None:
             prediction.force_closure = bool(check.passed[0])
@@ -603,13 +617,14 @@ class Session:
     def optimise(
         self, callback: Callable[[int, np.ndarray, dict[str, float]], None] | None = None
     ) -> Optimisation:
-        """Run the joint optimiser from the open hand towards the selected contacts.
+        """Run the joint optimiser towards the selected contacts, from the start the planner chose
+        (the open hand, or the configuration that labelled the contacts).
 
         ``callback(step, q (D,), energies)`` sees every iterate (the view throttles its redraws).
         """
         planner = self._need_planner()
         prediction = self.prediction or self.predict()
-        enc, _, sel, labels = prediction.stages
+        enc, _, sel, labels, q_init = prediction.stages
         rows: list[dict[str, float]] = []
 
         def on_step(step: int, q: torch.Tensor, energies: Any) -> None:
@@ -619,7 +634,7 @@ class Session:
                 callback(int(step), q[0].detach().cpu().numpy().astype(np.float64), row)
 
         start = time.perf_counter()
-        result = planner.optimize(self.obj, enc, sel, labels, callback=on_step)
+        result = planner.optimize(self.obj, enc, sel, labels, callback=on_step, q_init=q_init)
         seconds = time.perf_counter() - start
         q = result.q[0].detach().cpu().numpy().astype(np.float64)
         T = result.T_object_palm[0].detach().cpu().numpy().astype(np.float64)
@@ -662,7 +677,7 @@ class Session:
         from goag.grasps import Grasps
 
         opt, p = self.optimisation, self.optimisation.prediction
-        _, _, sel, labels = p.stages
+        _, _, sel, labels, _ = p.stages
         result = opt.result
         return Grasps(
             gripper=self.gripper.name,

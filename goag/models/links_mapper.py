@@ -179,9 +179,30 @@ class SharedMLP(nn.Module):
     def forward(self, x: Tensor) -> Tensor:
         shape = x.shape[:-1]
         x = x.reshape(-1, x.shape[-1])
-        for layer in self.layers:
-            x = layer(x)
+        if self.training:
+            for layer in self.layers:
+                x = layer(x)
+        else:
+            # In evaluation the batch norm is affine: folded into the linear layer, one product.
+            for i in range(0, len(self.layers), 3):
+                linear, norm = self.layers[i], self.layers[i + 1]
+                assert isinstance(linear, nn.Linear) and isinstance(norm, nn.BatchNorm1d)
+                x = torch.relu(F.linear(x, *_fold_batch_norm(linear, norm)))
         return x.view(*shape, -1)
+
+
+def _fold_batch_norm(linear: nn.Linear, norm: nn.BatchNorm1d) -> tuple[Tensor, Tensor]:
+    """Weight and bias of ``norm(linear(x))`` in evaluation mode as one linear map."""
+    assert norm.running_mean is not None and norm.running_var is not None
+    scale = torch.rsqrt(norm.running_var + norm.eps)
+    if norm.weight is not None:
+        scale = scale * norm.weight
+    bias = -norm.running_mean * scale
+    if norm.bias is not None:
+        bias = bias + norm.bias
+    if linear.bias is not None:
+        bias = bias + linear.bias * scale
+    return linear.weight * scale[:, None], bias
 
 
 class SetAbstraction(nn.Module):
@@ -208,12 +229,16 @@ class FeaturePropagation(nn.Module):
         self.mlp = SharedMLP(in_features, tuple(mlp))
 
     def forward(self, xyz_dense: Tensor, xyz_sparse: Tensor, dense: Tensor, sparse: Tensor) -> Tensor:
+        return self.mlp(self.inputs(xyz_dense, xyz_sparse, dense, sparse))
+
+    def inputs(self, xyz_dense: Tensor, xyz_sparse: Tensor, dense: Tensor, sparse: Tensor) -> Tensor:
+        """The per-point input of the shared MLP: interpolated sparse features and the skip link."""
         k = min(3, xyz_sparse.shape[1])
         d, index = torch.cdist(xyz_dense, xyz_sparse).square().topk(k, dim=-1, largest=False)
         w = 1.0 / (d + 1e-8)
         w = w / w.sum(-1, keepdim=True)
         interpolated = (_gather(sparse, index) * w[..., None]).sum(2)
-        return self.mlp(torch.cat([interpolated, dense], dim=-1))
+        return torch.cat([interpolated, dense], dim=-1)
 
 
 class LinksMapper(nn.Module):
@@ -225,6 +250,7 @@ class LinksMapper(nn.Module):
         if num_links is None or num_links < 1:
             raise ValueError("LinksMapperConfig.num_links must be set (the gripper's number of links)")
         self.config = config
+        self.num_links = num_links
         c = config
         in_features = 3 + c.point_features
         self.sa1 = SetAbstraction(c.sa1_points, c.sa1_radius, c.sa1_samples, in_features, c.sa1_mlp)
@@ -243,9 +269,18 @@ class LinksMapper(nn.Module):
         )
 
     def forward(
-        self, points: Float[Tensor, "B P 3"], features: Float[Tensor, "B P F"] | None = None
+        self,
+        points: Float[Tensor, "B P 3"],
+        features: Float[Tensor, "B P F"] | None = None,
+        valid: Bool[Tensor, "B P"] | None = None,
     ) -> Float[Tensor, "B P L"]:
-        """Link logits for every input point. ``features``: (B, P, point_features) or None."""
+        """Link logits for every input point. ``features``: (B, P, point_features) or None.
+
+        ``valid`` (evaluation only): the logits are needed at these points alone. Every point
+        still shapes the others' features, but the last per-point layers (feature propagation to
+        the input points and the classifier) skip the rest, whose logits are then 0. The valid
+        points' logits are those of a call without ``valid``.
+        """
         if points.ndim != 3 or points.shape[-1] != 3:
             raise ValueError(f"points must have shape (B, P, 3), got {tuple(points.shape)}")
         nf = self.config.point_features
@@ -259,6 +294,13 @@ class LinksMapper(nn.Module):
         xyz1, x1 = self.sa1(points, x0)
         xyz2, x2 = self.sa2(xyz1, x1)
         x1 = self.fp2(xyz1, xyz2, x1, x2)
+        if valid is not None and not self.training:
+            if valid.shape != points.shape[:2]:
+                raise ValueError(f"valid must have shape {tuple(points.shape[:2])}, got {tuple(valid.shape)}")
+            rows = self.fp1.inputs(points, xyz1, x0, x1)[valid]
+            logits = rows.new_zeros(*points.shape[:2], self.num_links)
+            logits[valid] = self.head(self.fp1.mlp(rows))
+            return logits
         x0 = self.fp1(points, xyz1, x0, x1)
         b, p, _ = x0.shape
         return self.head(x0.reshape(b * p, -1)).view(b, p, -1)
