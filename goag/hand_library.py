@@ -7,13 +7,13 @@ per-point labels by a whole configuration that touches the selected points:
 
 1. built from the gripper alone (as the workspace W is): ``num_configs`` collision-free joint
    configurations Q_j drawn uniformly within the limits, and for each one, per basis point m, the
-   distance d_jm from W_m to the nearest point of the handprint H(Q_j) (capped at ``cap``);
+   distance d_jm from W_m to the nearest point of the handprint H(Q_j) (capped at ``cap``) and
+   that point's link l_jm;
 2. per grasp, the configurations are ranked by how close their handprint comes to the selected
    points, ``coverage_j = mean_k min(d_{j m_k}, cap)``; the ``candidates`` best are posed at the
    palm pose and scored with the deepest point of their surface inside the object,
    ``score_j = coverage_j + penetration_weight · max_h max(0, −Φ(h))``;
-3. the best one gives every selected point the link of its nearest handprint point, and is the
-   optimiser's start.
+3. the best one gives every selected point m its link l_jm, and is the optimiser's start.
 
 This is not in the paper (which uses the links mapper's labels and the open hand); it is
 ``PlannerConfig(link_assignment="configurations")``.
@@ -72,6 +72,10 @@ class LibraryConfig:
             )
 
 
+_ARRAYS = ("q", "distance", "links", "surface")
+"""The arrays of a cached library file."""
+
+
 class LibraryMatch(NamedTuple):
     config: Tensor
     """(B,) index of the chosen configuration."""
@@ -88,13 +92,23 @@ class LibraryMatch(NamedTuple):
 class ConfigurationLibrary:
     """Configurations of one gripper with their handprint distance on every basis point."""
 
-    def __init__(self, gripper: Gripper, q: Tensor, distance: Tensor, surface: Tensor, cfg: LibraryConfig):
+    def __init__(
+        self,
+        gripper: Gripper,
+        q: Tensor,
+        distance: Tensor,
+        links: Tensor,
+        surface: Tensor,
+        cfg: LibraryConfig,
+    ):
         self.gripper = gripper
         self.q = q
         """(N, D) joint values."""
         self.distance = distance
         """(M, N) float32 capped distance from each basis point to each configuration's handprint [m]
         (basis points as rows, so that a grasp's selected points are whole rows)."""
+        self.links = links
+        """(M, N) int16 link of the handprint point nearest each basis point (uncapped)."""
         self.surface = surface
         """(N, S, 3) whole-surface samples in the palm frame [m]."""
         self.cfg = cfg
@@ -105,7 +119,7 @@ class ConfigurationLibrary:
         digest = hashlib.sha256()
         digest.update(gripper.geometry_hash.encode())
         digest.update(basis.detach().cpu().numpy().astype(np.float32).tobytes())
-        digest.update(repr((cfg.num_configs, cfg.cap, cfg.surface_points, cfg.seed)).encode())
+        digest.update(repr((_ARRAYS, cfg.num_configs, cfg.cap, cfg.surface_points, cfg.seed)).encode())
         return digest.hexdigest()[:16]
 
     @classmethod
@@ -125,8 +139,8 @@ class ConfigurationLibrary:
         if path.is_file():
             try:
                 with np.load(path, allow_pickle=False) as data:
-                    arrays = [torch.as_tensor(data[k], device=device) for k in ("q", "distance", "surface")]
-                return cls(gripper, arrays[0], arrays[1].float(), arrays[2], cfg)
+                    arrays = [torch.as_tensor(data[k], device=device) for k in _ARRAYS]
+                return cls(gripper, arrays[0], arrays[1].float(), arrays[2], arrays[3], cfg)
             except (OSError, ValueError, KeyError) as error:
                 warnings.warn(
                     f"configuration library cache {path} unreadable ({error}); rebuilding", stacklevel=2
@@ -135,6 +149,7 @@ class ConfigurationLibrary:
         arrays = {
             "q": library.q.cpu().numpy(),
             "distance": library.distance.cpu().numpy().astype(np.float16),
+            "links": library.links.cpu().numpy(),
             "surface": library.surface.cpu().numpy(),
         }
         try:
@@ -156,15 +171,17 @@ class ConfigurationLibrary:
         keep = (
             np.linspace(0, surface_count - 1, min(cfg.surface_points, surface_count)).round().astype(np.int64)
         )
-        qs, distances, surfaces = [], [], []
+        link_of = gripper.handprint.link_index.cpu().numpy().astype(np.int16)
+        qs, distances, links, surfaces = [], [], [], []
         bar = tqdm(total=cfg.num_configs, desc=f"{gripper.name}: configuration library", disable=not progress)
         for q in collision_free_batches(gripper, cfg.num_configs, generator):
             with torch.no_grad():
                 hand, _ = gripper.handprint_at(q)
                 surface, _ = gripper.surface_at(q)
             for h in hand.cpu().numpy().astype(np.float64):
-                d, _ = KDTree(h).query(basis_np, distance_upper_bound=cfg.cap)
+                d, i = KDTree(h).query(basis_np)
                 distances.append(np.minimum(d, cfg.cap).astype(np.float32))
+                links.append(link_of[i])
             qs.append(q.cpu())
             surfaces.append(surface[:, keep].cpu())
             bar.update(len(q))
@@ -174,16 +191,15 @@ class ConfigurationLibrary:
             gripper,
             torch.cat(qs).to(device),
             torch.as_tensor(np.stack(distances, axis=1), device=device),
+            torch.as_tensor(np.stack(links, axis=1), device=device),
             torch.cat(surfaces).to(device),
             cfg,
         )
 
     @torch.no_grad()
-    def match(
-        self, obj: GraspObject, T_object_palm: Tensor, points: Tensor, index: Tensor, valid: Tensor
-    ) -> LibraryMatch:
-        """The best configuration for each grasp's selected basis points ``index`` (B, K) at
-        ``points`` (B, K, 3), palm frame, and the link of each point's nearest handprint point."""
+    def match(self, obj: GraspObject, T_object_palm: Tensor, index: Tensor, valid: Tensor) -> LibraryMatch:
+        """The best configuration for each grasp's selected basis points ``index`` (B, K), and the
+        link of each point's nearest handprint point in it."""
         B = index.shape[0]
         weight = valid.to(torch.float32)
         weight = weight / weight.sum(1, keepdim=True).clamp(min=1.0)
@@ -200,7 +216,5 @@ class ConfigurationLibrary:
         choice = score.argmin(1)
         rows = torch.arange(B, device=index.device)
         config = best[rows, choice]
-        hand, _ = self.gripper.handprint_at(self.q[config])
-        nearest = torch.cdist(points, hand).argmin(-1)
-        links = self.gripper.handprint.link_index[nearest]
+        links = self.links[index, config[:, None]].long()
         return LibraryMatch(config, self.q[config], links, coverage[rows, choice], depth[rows, choice])

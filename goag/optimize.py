@@ -63,9 +63,6 @@ _SEARCH_CHUNK = 1 << 20
 """Largest number of target–point pairs held at once by a nearest-point search."""
 _FAR = 1e3
 """Coordinate of padding points [m], beyond any real distance."""
-_EXPANSION_ERROR = 1e-6
-"""Bound on the relative rounding error of a float32 squared distance computed as
-‖h‖² − 2 p·h + ‖p‖² (a few operations of 6e-8 each), relative to ‖p‖² + ‖h‖²."""
 
 
 class Energies(NamedTuple):
@@ -545,10 +542,6 @@ class _LinkFrameTargets:
         )
         self.padded_points = torch.full((num_links, width, 3), _FAR, device=handprint.points.device)
         self.padded_points[handprint.link_index, slot] = handprint.points
-        self.padded_squares = self.padded_points.square().sum(-1)
-        self.template_square_max = (
-            float(handprint.points.square().sum(-1).max()) if len(handprint.points) else 0.0
-        )
         # Searches run per link over that link's own width (at least m + 1): the palm holds most
         # of the handprint, and padding every finger target to its width multiplied the work.
         self.link_width = counts.clamp(min=self.candidates + 1).tolist()
@@ -573,21 +566,12 @@ class _LinkFrameTargets:
             for link in torch.unique(redo_link).tolist():
                 width = self.link_width[link]
                 points, index = self.padded_points[link, :width], self.padded_index[link, :width]
-                points_t, points_sq = points.T, self.padded_squares[link, :width]
                 for rows in redo[redo_link == link].split(max(1, _SEARCH_CHUNK // width)):
-                    # ‖p − h‖² = ‖h‖² − 2 p·h + ‖p‖²: one product instead of a (rows, W, 3) difference.
-                    # Its rounding error is below _EXPANSION_ERROR (‖p‖² + max ‖h‖²), taken off d²_{m+1}
-                    # so that the slack stays a lower bound; the kept candidates' distances are
-                    # recomputed exactly below.
-                    p = position[rows]
-                    p_sq = p.square().sum(-1, keepdim=True)
-                    squared = torch.addmm(points_sq[None], p, points_t, alpha=-2.0).add_(p_sq)
+                    squared = (points[None] - position[rows, None]).square().sum(-1)
                     near = squared.topk(m + 1, dim=1, largest=False)
-                    kept = self.template[index[near.indices[:, :m]]]
-                    candidates[rows] = kept
-                    error = _EXPANSION_ERROR * (p_sq[:, 0] + self.template_square_max)
-                    slack[rows] = (near.values[:, m] - error).clamp(min=0.0).sqrt() - self.tolerance
-                    distance[rows] = torch.linalg.vector_norm(p[:, None] - kept, dim=-1)
+                    candidates[rows] = self.template[index[near.indices[:, :m]]]
+                    slack[rows] = near.values[:, m].sqrt() - self.tolerance
+                    distance[rows] = near.values[:, :m].sqrt()
             choice = distance.argmin(dim=1)
             nearest = candidates[torch.arange(len(choice), device=choice.device), choice]
         return local - nearest, _Search(candidates, slack, position)

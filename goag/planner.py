@@ -347,7 +347,7 @@ class GraspPlanner:
     def map_links(self, sel: ContactSelection) -> Tensor:
         """(B, K) link label of each selected point (index into ``gripper.link_names``)."""
         features = sel.values[..., None] if self.links_mapper.config.point_features else None
-        logits = self.links_mapper(sel.points, features, sel.valid)
+        logits = self.links_mapper(sel.points, features)
         if self.cfg.reach_mask:
             allowed = self.reach[sel.index]  # (B, K, L)
             allowed = allowed | ~allowed.any(-1, keepdim=True)  # a point no link reaches: unmasked
@@ -359,7 +359,7 @@ class GraspPlanner:
         the links mapper's labels and the open hand, or a library configuration's."""
         if self.cfg.link_assignment == "links_mapper":
             return LinkAssignment(self.map_links(sel), None)
-        match = self.library.match(obj, enc.T_object_palm, sel.points, sel.index, sel.valid)
+        match = self.library.match(obj, enc.T_object_palm, sel.index, sel.valid)
         return LinkAssignment(match.links, match.q if self.cfg.library.start == "configuration" else None)
 
     @property

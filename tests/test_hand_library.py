@@ -49,8 +49,10 @@ def test_table_holds_the_capped_distance_to_each_handprint(hand, basis, library)
     assert not hand.self_collision(library.q).any()
     for j in (0, 17, N - 1):
         points, _ = hand.handprint_at(library.q[j : j + 1])
-        exact = (basis[:, None] - points[0][None]).norm(dim=-1).min(dim=1).values.clamp(max=SMALL.cap)
-        assert torch.allclose(library.distance[:, j], exact, atol=1e-6)
+        distance, nearest = (basis[:, None] - points[0][None]).norm(dim=-1).min(dim=1)
+        assert torch.allclose(library.distance[:, j], distance.clamp(max=SMALL.cap), atol=1e-6)
+        agree = library.links[:, j] == hand.handprint.link_index[nearest]
+        assert agree.float().mean() > 0.99  # up to ties between equidistant points
 
 
 def test_match_finds_the_configuration_whose_handprint_touches_the_points(hand, basis, library):
@@ -59,12 +61,12 @@ def test_match_finds_the_configuration_whose_handprint_touches_the_points(hand, 
     assert len(near) >= 4
     index = near[None]
     valid = torch.ones_like(index, dtype=torch.bool)
-    match = library.match(far_ball(), torch.eye(4)[None], basis[index], index, valid)
+    match = library.match(far_ball(), torch.eye(4)[None], index, valid)
     assert match.penetration.item() == 0.0
     # The chosen one covers the points at least as well as configuration j, which covers them within 4 mm.
     assert match.coverage.item() <= library.distance[near, j].mean().item() + 1e-6
     hand_points, _ = hand.handprint_at(match.q)
-    nearest = torch.cdist(basis[index][0], hand_points[0]).argmin(-1)
+    nearest = (basis[index][0][:, None] - hand_points[0][None]).norm(dim=-1).argmin(-1)
     assert torch.equal(match.links[0], hand.handprint.link_index[nearest])
 
 
@@ -72,8 +74,8 @@ def test_match_weighs_only_valid_points(basis, library):
     index = torch.tensor([[3, 5, 7, 9]])
     padded = torch.tensor([[3, 5, 7, 9, 100, 200]])
     obj, T = far_ball(), torch.eye(4)[None]
-    a = library.match(obj, T, basis[index], index, torch.ones(1, 4, dtype=torch.bool))
-    b = library.match(obj, T, basis[padded], padded, torch.tensor([[True] * 4 + [False] * 2]))
+    a = library.match(obj, T, index, torch.ones(1, 4, dtype=torch.bool))
+    b = library.match(obj, T, padded, torch.tensor([[True] * 4 + [False] * 2]))
     assert torch.equal(a.config, b.config) and torch.allclose(a.coverage, b.coverage)
 
 
@@ -81,17 +83,19 @@ def test_match_avoids_configurations_inside_the_object(hand, basis, library):
     """A box filling the space of the best-covering hand pushes the choice to one outside it."""
     index = (library.distance[:, 5] < 0.004).nonzero().squeeze(1)[:12][None]
     valid = torch.ones_like(index, dtype=torch.bool)
-    free = library.match(far_ball(), torch.eye(4)[None], basis[index], index, valid)
+    free = library.match(far_ball(), torch.eye(4)[None], index, valid)
     surface, _ = hand.surface_at(free.q)
     lo, hi = surface[0].min(0).values.numpy(), surface[0].max(0).values.numpy()
     box = trimesh.creation.box(extents=hi - lo)
     box.apply_translation((hi + lo) / 2)
     obj = GraspObject.from_mesh(box, name="box", num_points=512, cache_dir=None).with_sdf_grid()
-    blocked = library.match(obj, torch.eye(4)[None], basis[index], index, valid)
+    blocked = library.match(obj, torch.eye(4)[None], index, valid)
     assert blocked.penetration.item() < 0.5 * float(np.min(hi - lo))
     weighted = dataclasses.replace(SMALL, penetration_weight=0.0)
-    unweighted = ConfigurationLibrary(hand, library.q, library.distance, library.surface, weighted)
-    assert unweighted.match(obj, torch.eye(4)[None], basis[index], index, valid).penetration.item() > 0.0
+    unweighted = ConfigurationLibrary(
+        hand, library.q, library.distance, library.links, library.surface, weighted
+    )
+    assert unweighted.match(obj, torch.eye(4)[None], index, valid).penetration.item() > 0.0
 
 
 def test_library_is_cached_by_what_it_depends_on(hand, basis, tmp_path):
@@ -145,7 +149,7 @@ def test_planner_takes_links_and_start_from_the_library(planner, library):
     enc = planner.encode(ball, T)
     sel = planner.select_contacts(planner.predict_contacts(enc, torch.Generator().manual_seed(0)))
     assignment = planner.assign_links(ball, enc, sel)
-    match = library.match(ball, enc.T_object_palm, sel.points, sel.index, sel.valid)
+    match = library.match(ball, enc.T_object_palm, sel.index, sel.valid)
     assert torch.equal(assignment.links, match.links) and torch.equal(assignment.q_init, match.q)
     proposal = planner.propose(ball, enc, torch.Generator().manual_seed(1))
     assert proposal.q_init is not None and proposal.q_init.shape == (3, planner.gripper.num_joints)

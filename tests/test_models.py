@@ -317,17 +317,3 @@ def test_shared_mlp_in_evaluation_folds_batch_norm_without_changing_the_output()
     assert torch.allclose(mlp(x), layered.view(4, 6, 3), atol=1e-6)
     mlp.train()
     assert not torch.allclose(mlp(x), layered.view(4, 6, 3), atol=1e-3)  # batch statistics in training
-
-
-def test_links_mapper_with_a_valid_mask_gives_the_same_logits_on_valid_points():
-    torch.manual_seed(0)
-    model = LinksMapper(TINY_MAPPER).eval()
-    points = torch.rand(3, 32, 3) * 0.2 - 0.1
-    valid = torch.rand(3, 32) > 0.4
-    with torch.no_grad():
-        full = model(points)
-        masked = model(points, valid=valid)
-    assert torch.allclose(masked[valid], full[valid], atol=1e-5)
-    assert (masked[~valid] == 0).all()
-    with pytest.raises(ValueError, match="valid"):
-        model(points, valid=valid[:, :5])

@@ -229,16 +229,12 @@ class FeaturePropagation(nn.Module):
         self.mlp = SharedMLP(in_features, tuple(mlp))
 
     def forward(self, xyz_dense: Tensor, xyz_sparse: Tensor, dense: Tensor, sparse: Tensor) -> Tensor:
-        return self.mlp(self.inputs(xyz_dense, xyz_sparse, dense, sparse))
-
-    def inputs(self, xyz_dense: Tensor, xyz_sparse: Tensor, dense: Tensor, sparse: Tensor) -> Tensor:
-        """The per-point input of the shared MLP: interpolated sparse features and the skip link."""
         k = min(3, xyz_sparse.shape[1])
         d, index = torch.cdist(xyz_dense, xyz_sparse).square().topk(k, dim=-1, largest=False)
         w = 1.0 / (d + 1e-8)
         w = w / w.sum(-1, keepdim=True)
         interpolated = (_gather(sparse, index) * w[..., None]).sum(2)
-        return torch.cat([interpolated, dense], dim=-1)
+        return self.mlp(torch.cat([interpolated, dense], dim=-1))
 
 
 class LinksMapper(nn.Module):
@@ -250,7 +246,6 @@ class LinksMapper(nn.Module):
         if num_links is None or num_links < 1:
             raise ValueError("LinksMapperConfig.num_links must be set (the gripper's number of links)")
         self.config = config
-        self.num_links = num_links
         c = config
         in_features = 3 + c.point_features
         self.sa1 = SetAbstraction(c.sa1_points, c.sa1_radius, c.sa1_samples, in_features, c.sa1_mlp)
@@ -269,18 +264,9 @@ class LinksMapper(nn.Module):
         )
 
     def forward(
-        self,
-        points: Float[Tensor, "B P 3"],
-        features: Float[Tensor, "B P F"] | None = None,
-        valid: Bool[Tensor, "B P"] | None = None,
+        self, points: Float[Tensor, "B P 3"], features: Float[Tensor, "B P F"] | None = None
     ) -> Float[Tensor, "B P L"]:
-        """Link logits for every input point. ``features``: (B, P, point_features) or None.
-
-        ``valid`` (evaluation only): the logits are needed at these points alone. Every point
-        still shapes the others' features, but the last per-point layers (feature propagation to
-        the input points and the classifier) skip the rest, whose logits are then 0. The valid
-        points' logits are those of a call without ``valid``.
-        """
+        """Link logits for every input point. ``features``: (B, P, point_features) or None."""
         if points.ndim != 3 or points.shape[-1] != 3:
             raise ValueError(f"points must have shape (B, P, 3), got {tuple(points.shape)}")
         nf = self.config.point_features
@@ -294,13 +280,6 @@ class LinksMapper(nn.Module):
         xyz1, x1 = self.sa1(points, x0)
         xyz2, x2 = self.sa2(xyz1, x1)
         x1 = self.fp2(xyz1, xyz2, x1, x2)
-        if valid is not None and not self.training:
-            if valid.shape != points.shape[:2]:
-                raise ValueError(f"valid must have shape {tuple(points.shape[:2])}, got {tuple(valid.shape)}")
-            rows = self.fp1.inputs(points, xyz1, x0, x1)[valid]
-            logits = rows.new_zeros(*points.shape[:2], self.num_links)
-            logits[valid] = self.head(self.fp1.mlp(rows))
-            return logits
         x0 = self.fp1(points, xyz1, x0, x1)
         b, p, _ = x0.shape
         return self.head(x0.reshape(b * p, -1)).view(b, p, -1)
