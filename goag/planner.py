@@ -311,10 +311,11 @@ class GraspPlanner:
         if self.cfg.contact_source == "random":
             contact = torch.rand(B, self.basis.shape[0], generator=generator).to(self.device)
             # Random fields are kept where the object is (small F_O), as any contact must be.
-            return ContactPrediction(contact * _near_object(enc.field, 0.05), z)
-        contact = self.cvae.decode(enc.field, z)
-        if self.cfg.surface_gate is not None:
-            contact = contact * _near_object(enc.field, self.cfg.surface_gate)
+            contact = contact * _near_object(enc.field, 0.05)
+        else:
+            contact = self.cvae.decode(enc.field, z)
+            if self.cfg.surface_gate is not None:
+                contact = contact * _near_object(enc.field, self.cfg.surface_gate)
         if enc.inside is not None:
             contact = contact.masked_fill(enc.inside, 0.0)
         return ContactPrediction(contact, z)

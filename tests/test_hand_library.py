@@ -174,4 +174,6 @@ def test_inside_gate_drops_contacts_deep_inside_the_object(planner):
     assert torch.equal(enc.inside, ball.signed_distance(x) < -0.002)
     pred = gated.predict_contacts(enc, torch.Generator().manual_seed(0))
     assert (pred.contact[enc.inside] == 0).all()
+    random = gated.with_config(dataclasses.replace(gated.cfg, contact_source="random"))
+    assert (random.predict_contacts(enc, torch.Generator().manual_seed(0)).contact[enc.inside] == 0).all()
     assert planner.encode(ball, T).inside is None  # off by default
