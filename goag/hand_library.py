@@ -140,7 +140,7 @@ class ConfigurationLibrary:
             try:
                 with np.load(path, allow_pickle=False) as data:
                     arrays = [torch.as_tensor(data[k], device=device) for k in _ARRAYS]
-                return cls(gripper, arrays[0], arrays[1].float(), arrays[2], arrays[3], cfg)
+                return cls(gripper, arrays[0], arrays[1].float(), arrays[2].to(torch.int16), arrays[3], cfg)
             except (OSError, ValueError, KeyError) as error:
                 warnings.warn(
                     f"configuration library cache {path} unreadable ({error}); rebuilding", stacklevel=2
@@ -149,11 +149,13 @@ class ConfigurationLibrary:
         arrays = {
             "q": library.q.cpu().numpy(),
             "distance": library.distance.cpu().numpy().astype(np.float16),
-            "links": library.links.cpu().numpy(),
+            "links": library.links.cpu()
+            .numpy()
+            .astype(np.int8 if len(gripper.link_names) <= 127 else np.int16),
             "surface": library.surface.cpu().numpy(),
         }
         try:
-            atomic_write(path, lambda f: np.savez(f, **arrays))
+            atomic_write(path, lambda f: np.savez_compressed(f, **arrays))
         except OSError as error:
             warnings.warn(f"could not cache the configuration library at {path}: {error}", stacklevel=2)
         return library
@@ -179,7 +181,7 @@ class ConfigurationLibrary:
                 hand, _ = gripper.handprint_at(q)
                 surface, _ = gripper.surface_at(q)
             for h in hand.cpu().numpy().astype(np.float64):
-                d, i = KDTree(h).query(basis_np)
+                d, i = KDTree(h).query(basis_np, workers=-1)
                 distances.append(np.minimum(d, cfg.cap).astype(np.float32))
                 links.append(link_of[i])
             qs.append(q.cpu())

@@ -501,6 +501,8 @@ class GraspPlanner:
         callback: Callable[[int, Tensor, object], None] | None = None,
     ) -> Grasps:
         """``num_grasps`` grasps of ``obj`` (palm poses sampled on its hull unless imposed)."""
+        if self.cfg.link_assignment == "configurations":
+            self.library  # noqa: B018 - loaded (or built) once per gripper, outside the timings
         timings: dict[str, float] = {}
         t_all = t = time.perf_counter()
         generator = torch.Generator().manual_seed(seed)
