@@ -94,7 +94,9 @@ class PlannerConfig:
     Barrett / Shadow, ``None``) to 17.1 / 12.1 / 7.1 % with 0.05 (15.7 / 7.9 / 2.9 % with 0.1)."""
     inside_gate: float | None = None
     """Drop ĉ on the basis points more than this far inside the object [m] (its signed distance at
-    each palm pose): no link can touch there. ``None``: the paper's pipeline, no such test."""
+    each palm pose): no link can touch there. ``None``: the paper's pipeline, no such test. Alone
+    it lowered Allegro's strict success (21.1 → 17.0 %, 14 demo objects × 50 grasps); it is meant
+    for ``link_assignment="configurations"``."""
     reach_mask: bool = False
     """Let the links mapper choose, for each point, only among the links that can reach that basis
     point at all (:func:`goag.workspace.reach_table`, built from the gripper on first use, ~10 s).
@@ -105,7 +107,13 @@ class PlannerConfig:
     """How the selected points get their links. ``links_mapper``: the paper's, each point labelled
     by the links mapper, the optimiser starting from the open hand. ``configurations``: the
     configuration of the gripper's own library (:mod:`goag.hand_library`) whose handprint comes
-    closest to the selected points without entering the object labels them, and is the start."""
+    closest to the selected points without entering the object labels them, and is the start
+    (``library.start="open"``: the labels only). Off by default because success did not follow
+    (README, "Jointly reachable labels"): with ``inside_gate=0.002`` and the open start, 14 demo
+    objects × 100 grasps, strict success 19.6 / 15.0 / 6.6 % against 20.4 / 15.9 / 5.6 % (Allegro /
+    Barrett / Shadow; median contact distance 13 / 28 / 14 mm against 25 / 44 / 20 mm); with the
+    random contacts (``contact_source="random"``) it raised Allegro's from 23.0 to 29.6 % and lowered
+    Barrett's from 21.5 to 17.4 % (Shadow 13.9 → 12.6 %)."""
     library: LibraryConfig = field(default_factory=LibraryConfig)
     """The configuration library of ``link_assignment="configurations"``."""
     contact_source: Literal["cvae", "random"] = "cvae"
