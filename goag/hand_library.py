@@ -60,6 +60,11 @@ class LibraryConfig:
     start: Literal["configuration", "open"] = "configuration"
     """The optimiser's start: the chosen configuration, or the open hand (labels only)."""
 
+    @property
+    def tables(self) -> tuple[int, float, int, int]:
+        """The settings the tables are built from (the others only steer the search)."""
+        return (self.num_configs, self.cap, self.surface_points, self.seed)
+
     def __post_init__(self) -> None:
         if self.num_configs < 1 or self.candidates < 1 or self.surface_points < 1:
             raise GoagError(
@@ -113,13 +118,24 @@ class ConfigurationLibrary:
         """(N, S, 3) whole-surface samples in the palm frame [m]."""
         self.cfg = cfg
 
+    def searched_with(self, cfg: LibraryConfig) -> ConfigurationLibrary:
+        """This library (the same tables, not copied) searched with the settings of ``cfg``, which
+        must build the same tables."""
+        if cfg.tables != self.cfg.tables:
+            raise GoagError(f"LibraryConfig {cfg} builds other tables than this library's {self.cfg}")
+        return (
+            self
+            if cfg == self.cfg
+            else ConfigurationLibrary(self.gripper, self.q, self.distance, self.links, self.surface, cfg)
+        )
+
     @staticmethod
     def cache_key(gripper: Gripper, basis: Tensor, cfg: LibraryConfig) -> str:
         """Hash of everything the tables depend on: the gripper's geometry, W and the build settings."""
         digest = hashlib.sha256()
         digest.update(gripper.geometry_hash.encode())
         digest.update(basis.detach().cpu().numpy().astype(np.float32).tobytes())
-        digest.update(repr((_ARRAYS, cfg.num_configs, cfg.cap, cfg.surface_points, cfg.seed)).encode())
+        digest.update(repr((_ARRAYS, cfg.tables)).encode())
         return digest.hexdigest()[:16]
 
     @classmethod

@@ -224,7 +224,7 @@ class GraspPlanner:
         self._field: ObjectField | None = None
         self._field_for: GraspObject | None = None
         self._reach: dict[str, Tensor] = {}
-        self._library: dict[LibraryConfig, ConfigurationLibrary] = {}
+        self._library: dict[tuple, ConfigurationLibrary] = {}
 
     @classmethod
     def from_pretrained(
@@ -373,13 +373,13 @@ class GraspPlanner:
 
     @property
     def library(self) -> ConfigurationLibrary:
-        """The gripper's configuration library for ``cfg.library`` (built on first use, shared with
-        the planners :meth:`with_config` derives)."""
-        if self.cfg.library not in self._library:
-            self._library[self.cfg.library] = ConfigurationLibrary.for_gripper(
-                self.gripper, self.basis, self.cfg.library
-            )
-        return self._library[self.cfg.library]
+        """The gripper's configuration library for ``cfg.library`` (loaded or built on first use;
+        its tables are shared with the planners :meth:`with_config` derives, whatever their search
+        settings)."""
+        key = self.cfg.library.tables
+        if key not in self._library:
+            self._library[key] = ConfigurationLibrary.for_gripper(self.gripper, self.basis, self.cfg.library)
+        return self._library[key].searched_with(self.cfg.library)
 
     @property
     def reach(self) -> Tensor:

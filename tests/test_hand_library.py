@@ -91,10 +91,7 @@ def test_match_avoids_configurations_inside_the_object(hand, basis, library):
     obj = GraspObject.from_mesh(box, name="box", num_points=512, cache_dir=None).with_sdf_grid()
     blocked = library.match(obj, torch.eye(4)[None], index, valid)
     assert blocked.penetration.item() < 0.5 * float(np.min(hi - lo))
-    weighted = dataclasses.replace(SMALL, penetration_weight=0.0)
-    unweighted = ConfigurationLibrary(
-        hand, library.q, library.distance, library.links, library.surface, weighted
-    )
+    unweighted = library.searched_with(dataclasses.replace(SMALL, penetration_weight=0.0))
     assert unweighted.match(obj, torch.eye(4)[None], index, valid).penetration.item() > 0.0
 
 
@@ -137,7 +134,7 @@ def planner(hand, basis, library):
         library=SMALL,
     )
     planner = GraspPlanner(hand, ws, cvae, lm, cfg)
-    planner._library[SMALL] = library
+    planner._library[SMALL.tables] = library
     return planner
 
 
@@ -177,3 +174,13 @@ def test_inside_gate_drops_contacts_deep_inside_the_object(planner):
     random = gated.with_config(dataclasses.replace(gated.cfg, contact_source="random"))
     assert (random.predict_contacts(enc, torch.Generator().manual_seed(0)).contact[enc.inside] == 0).all()
     assert planner.encode(ball, T).inside is None  # off by default
+
+
+def test_planners_with_other_search_settings_share_the_tables(planner, library):
+    other = planner.with_config(
+        dataclasses.replace(planner.cfg, library=dataclasses.replace(SMALL, candidates=2, start="open"))
+    )
+    assert other.library.distance is library.distance and other.library.cfg.candidates == 2
+    assert planner.library is library
+    with pytest.raises(GoagError, match="other tables"):
+        library.searched_with(dataclasses.replace(SMALL, seed=1))
