@@ -509,6 +509,7 @@ class Gripper:
             raise GripperError(f"geometry must be 'collision' or 'visual', got '{cfg.geometry}'")
         resolver = _MeshResolver(self.urdf_path)
         meshes: dict[str, trimesh.Trimesh] = {}
+        self._mesh_files: dict[str, list[Path]] = {}
         for link in self.urdf.robot.links:
             if link.name in cfg.ignored_links:
                 continue
@@ -522,6 +523,10 @@ class Gripper:
             for k, element in enumerate(elements):
                 where = f"{self.urdf_path.name}: link '{link.name}' geometry {k}"
                 mesh = _geometry_mesh(element.geometry, resolver, where)
+                if element.geometry.mesh is not None:
+                    source = resolver.resolve(element.geometry.mesh.filename)
+                    assert source is not None  # _geometry_mesh has found it
+                    self._mesh_files.setdefault(link.name, []).append(source)
                 mesh.apply_transform(_origin_matrix(element.origin))
                 parts.append(mesh)
             if parts:
@@ -788,15 +793,22 @@ class Gripper:
 
     @cached_property
     def geometry_hash(self) -> str:
-        """Hash of everything the workspace and the learned models depend on: the URDF, the link
-        geometry and the config fields that shape the handprint and the workspace."""
-        h = hashlib.sha256()
+        """Hash of everything the workspace and the learned models depend on: the URDF (with its
+        primitive shapes), the mesh files it uses and the config fields that shape the handprint
+        and the workspace.
+
+        It hashes these inputs rather than the meshes built from them: the triangles that trimesh
+        and the boolean engine make of the same shapes change between their versions (manifold3d 4
+        triangulates the Shadow hand's capsules differently from 3.2, with the same area and
+        volume), and that must not make a shipped workspace and its checkpoints stale.
+        """
+        h = hashlib.sha256(_GEOMETRY_HASH_VERSION)
         h.update(self.urdf_path.read_bytes())
         h.update(repr(sorted((k, v) for k, v in vars(self.config).items() if k in _GEOMETRY_FIELDS)).encode())
         for name in self.link_names:
-            mesh = self.link_meshes[name]
             h.update(name.encode())
-            h.update(np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes())
+            for path in self._mesh_files.get(name, []):
+                h.update(path.read_bytes())
         return h.hexdigest()[:16]
 
     def to(self, device: torch.device | str) -> Gripper:
@@ -809,6 +821,9 @@ class Gripper:
             f"{len(self.link_names)} links, handprint N={len(self.handprint.points)})"
         )
 
+
+_GEOMETRY_HASH_VERSION = b"goag-geometry-2"
+"""Bumped when the way geometry is built from the URDF changes (primitive tessellation, merging)."""
 
 _GEOMETRY_FIELDS = frozenset(
     {

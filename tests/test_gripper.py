@@ -352,6 +352,30 @@ def test_vendor_urdf_with_package_and_relative_meshes_and_scale(tmp_path: Path) 
     np.testing.assert_allclose(gripper.link_meshes["finger"].bounds[:, 2], [0.0, 0.04], atol=1e-9)
     tip = gripper.link_poses(torch.tensor([[0.0]]))[0, 1, :3, 3]
     torch.testing.assert_close(tip, torch.tensor([0.0, 0.0, 0.04]))
+    # The geometry hash follows the mesh files' content, not how they are triangulated once loaded.
+    before = gripper.geometry_hash
+    assert (
+        Gripper.from_urdf(
+            urdf, palm_normal=(1.0, 0.0, 0.0), handprint_points=256, surface_points=128
+        ).geometry_hash
+        == before
+    )
+    trimesh.creation.box(extents=(16.0, 16.0, 42.0)).export(meshes / "finger.obj")
+    changed = Gripper.from_urdf(urdf, palm_normal=(1.0, 0.0, 0.0), handprint_points=256, surface_points=128)
+    assert changed.geometry_hash != before
+
+
+def test_geometry_hash_ignores_the_triangulation_of_primitives(tiny_hand_folder: Path, monkeypatch) -> None:
+    # A newer trimesh or boolean engine may triangulate the same spheres, cylinders and unions
+    # differently; the shipped workspaces and checkpoints must stay valid.
+    before = Gripper.load(tiny_hand_folder)
+    finer = trimesh.creation.icosphere
+    monkeypatch.setattr(trimesh.creation, "icosphere", lambda **kw: finer(**{**kw, "subdivisions": 3}))
+    after = Gripper.load(tiny_hand_folder)
+    assert sum(len(m.faces) for m in after.link_meshes.values()) != sum(
+        len(m.faces) for m in before.link_meshes.values()
+    )
+    assert after.geometry_hash == before.geometry_hash
 
 
 @pytest.mark.parametrize("name", ["allegro", "barrett", "shadow"])
