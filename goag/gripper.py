@@ -523,7 +523,7 @@ class Gripper:
             for k, element in enumerate(elements):
                 where = f"{self.urdf_path.name}: link '{link.name}' geometry {k}"
                 mesh = _geometry_mesh(element.geometry, resolver, where)
-                if element.geometry.mesh is not None:
+                if element.geometry is not None and element.geometry.mesh is not None:
                     source = resolver.resolve(element.geometry.mesh.filename)
                     assert source is not None  # _geometry_mesh has found it
                     self._mesh_files.setdefault(link.name, []).append(source)
@@ -540,6 +540,9 @@ class Gripper:
         self.link_names: list[str] = order
         self.link_meshes: dict[str, trimesh.Trimesh] = {n: meshes[n] for n in order}
         self._link_col = {n: i for i, n in enumerate(order)}
+        frame_index = getattr(self._chain, "frame_to_idx", {})
+        self._link_frames = torch.tensor([frame_index.get(n, -1) for n in order], device=self.device)
+        self._palm_frame = int(frame_index.get(cfg.palm_link, -1))
 
         rng = np.random.default_rng(cfg.seed)
         mesh_list = [self.link_meshes[n] for n in order]
@@ -638,9 +641,16 @@ class Gripper:
     def link_poses(self, q: Tensor) -> Tensor:
         """T_palm_link of every link in ``link_names``: (B, D) → (B, L, 4, 4), differentiable."""
         q = self.check_q(q) if not isinstance(q, Tensor) or q.ndim != 2 else q
-        frames = self._chain.forward_kinematics(self.full_joint_values(q))
-        T_root_palm = frames[self.config.palm_link].get_matrix()
-        stacked = torch.stack([frames[n].get_matrix() for n in self.link_names], dim=1)
+        joint_values = self.full_joint_values(q)
+        if hasattr(self._chain, "forward_kinematics_tensor"):  # pytorch-kinematics >= 0.10
+            # (frames, B, 4, 4) at once, without a Transform3d per frame.
+            every = self._chain.forward_kinematics_tensor(joint_values)
+            stacked = every.index_select(0, self._link_frames).transpose(0, 1)
+            T_root_palm = every[self._palm_frame]
+        else:
+            frames = self._chain.forward_kinematics(joint_values)
+            T_root_palm = frames[self.config.palm_link].get_matrix()
+            stacked = torch.stack([frames[n].get_matrix() for n in self.link_names], dim=1)
         if self.config.palm_link == self.root_link:
             return stacked
         return torch.linalg.inv(T_root_palm)[:, None] @ stacked

@@ -130,6 +130,24 @@ class SdfGrid:
         outside = torch.linalg.vector_norm((u - u_in) * spacing, dim=-1)
         return _trilinear(values, u_in) + outside
 
+    def value_and_gradient(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Signed distance (...) [m] and its gradient with respect to ``x`` (..., 3), object frame,
+        written out (no autograd): the same values and gradients as autograd through ``self(x)``."""
+        values, origin, spacing, rot, trans = self._as_tensors(x.device, x.dtype)
+        x_grid = x @ rot.T + trans
+        upper = torch.tensor(self.values.shape, device=x.device, dtype=x.dtype) - 1
+        u = (x_grid - origin) / spacing
+        u_in = torch.minimum(torch.clamp(u, min=0.0), upper)
+        beyond = (u - u_in) * spacing
+        outside = torch.linalg.vector_norm(beyond, dim=-1)
+        inner, d_inner = _trilinear_and_gradient(values, u_in)
+        # The clamp passes the interpolation's gradient only along axes within the grid; beyond it,
+        # the distance to the grid's box takes over.
+        within = (u >= 0.0) & (u <= upper)
+        d_outside = beyond * spacing / outside.clamp(min=1e-30)[..., None]
+        d_u = torch.where(within, d_inner, 0.0) + torch.where(outside[..., None] > 0, d_outside, 0.0)
+        return inner + outside, (d_u / spacing) @ rot
+
     def transformed(self, T_new_old: np.ndarray) -> SdfGrid:
         """The same grid seen from a new object frame (``T_new_old`` rigid (4, 4))."""
         return SdfGrid(
@@ -333,6 +351,19 @@ class GraspObject:
         if self.sdf_grid is not None:
             return self.sdf_grid(x)
         return self._surfel_signed_distance(x)
+
+    def signed_distance_and_gradient(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """`signed_distance` at ``x`` (..., 3) and its gradient (..., 3) with respect to ``x``; on a
+        grid both are computed directly, for surfels through autograd."""
+        if x.shape[-1] != 3:
+            raise ValueError(f"signed_distance expects points (..., 3), got {tuple(x.shape)}")
+        if self.sdf_grid is not None:
+            return self.sdf_grid.value_and_gradient(x)
+        with torch.enable_grad():
+            leaf = x.detach().requires_grad_(True)
+            value = self._surfel_signed_distance(leaf)
+            (gradient,) = torch.autograd.grad(value.sum(), leaf)
+        return value.detach(), gradient
 
     def transformed(self, T_new_old: np.ndarray | torch.Tensor) -> GraspObject:
         """The same object expressed in a new frame; ``T_new_old`` (4, 4) is rigid (old -> new)."""
@@ -771,6 +802,34 @@ def _trilinear(values: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
     c10 = torch.lerp(corner[0, 1, 0], corner[1, 1, 0], fx)
     c11 = torch.lerp(corner[0, 1, 1], corner[1, 1, 1], fx)
     return torch.lerp(torch.lerp(c00, c10, fy), torch.lerp(c01, c11, fy), fz)
+
+
+def _trilinear_and_gradient(values: torch.Tensor, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """`_trilinear` and its gradient with respect to u (..., 3), computed directly."""
+    size_x, size_y, size_z = values.shape
+    upper = torch.tensor([size_x - 2, size_y - 2, size_z - 2], device=u.device)
+    base = torch.minimum(u.floor().long().clamp(min=0), upper)
+    frac = u - base.to(u.dtype)
+    flat = values.reshape(-1)
+    index = (base[..., 0] * size_y + base[..., 1]) * size_z + base[..., 2]
+    fx, fy, fz = frac[..., 0], frac[..., 1], frac[..., 2]
+    corner = {
+        (i, j, k): flat[index + (i * size_y + j) * size_z + k] for i in (0, 1) for j in (0, 1) for k in (0, 1)
+    }
+    # Along x first (c_jk), then y (c_k), then z, as `_trilinear`; each derivative is the
+    # difference along its axis interpolated along the other two.
+    c = {(j, k): torch.lerp(corner[0, j, k], corner[1, j, k], fx) for j in (0, 1) for k in (0, 1)}
+    d_x = {(j, k): corner[1, j, k] - corner[0, j, k] for j in (0, 1) for k in (0, 1)}
+    c0, c1 = torch.lerp(c[0, 0], c[1, 0], fy), torch.lerp(c[0, 1], c[1, 1], fy)
+    gradient = torch.stack(
+        [
+            torch.lerp(torch.lerp(d_x[0, 0], d_x[1, 0], fy), torch.lerp(d_x[0, 1], d_x[1, 1], fy), fz),
+            torch.lerp(c[1, 0] - c[0, 0], c[1, 1] - c[0, 1], fz),
+            c1 - c0,
+        ],
+        dim=-1,
+    )
+    return torch.lerp(c0, c1, fz), gradient
 
 
 def _clean_mesh(vertices: np.ndarray, faces: np.ndarray, label: str) -> trimesh.Trimesh:

@@ -15,7 +15,7 @@ Frames and units: targets, hand points and link poses are in the **palm frame** 
 evaluated in the object frame [m], positive outside. Joint values [rad or m].
 
 Speed. Per step the optimiser needs one forward kinematics (pytorch-kinematics) and the energies;
-on the CPU they cost more than the kinematics unless computed with care. Three exact rewritings
+on the CPU they cost more than the kinematics unless computed with care. Four exact rewritings
 (same values, same gradients) and one approximation keep them cheap:
 
 - E_dist is computed in the **link frames**: each target is moved into the frame of its assigned
@@ -24,9 +24,13 @@ on the CPU they cost more than the kinematics unless computed with care. Three e
   gradient of a min is the gradient at the argmin) by an incremental search that only searches a
   target again when it may have changed (`_LinkFrameTargets`).
 - E_pen tests every hand point against a conservative bound read from the SDF grid (one lookup,
-  `_InsideCandidates`) and evaluates Φ, with autograd, only where the point may be inside: the
+  `_InsideCandidates`) and evaluates Φ and its gradient only where the point may be inside: the
   others contribute neither value nor gradient.
 - Hand points are posed by one matrix product over all links (`_PosedTemplate`).
+- E_dist and E_pen are computed without autograd, and their gradients with respect to the link
+  poses are written out (`_KnownGradient`); autograd then only runs back through the forward
+  kinematics (analytic in pytorch-kinematics) and the two small terms E_spen and E_j. On a grid,
+  Φ's gradient is the trilinear interpolant's, also written out (`SdfGrid.value_and_gradient`).
 - Approximation: E_pen uses an evenly spread subset of the hand points
   (`OptimizeConfig.penetration_samples`), rescaled to estimate the sum over all of them.
 """
@@ -464,7 +468,7 @@ class _Problem:
         poses = self.gripper.link_poses(q)
         if pose is not None:
             poses = _pose_delta(pose)[:, None] @ poses
-        dist, search = self.targets.squared_distances(poses, search)
+        dist, search = self.targets.energy(poses, search)
         pen = self.penetration.penetration(
             self.obj, self.inside, self.T_object_palm, poses, cfg.penetration_margin
         )
@@ -510,7 +514,11 @@ class _LinkFrameTargets:
     The search is incremental and exact: a full search keeps each target's m nearest points and the
     distance d_{m+1} to the next one. After the target has moved by δ in total, every other point is
     at least d_{m+1} − δ away (triangle inequality), so while the best of the m candidates is closer
-    than that, it is the nearest point; otherwise that target is searched again.
+    than that, it is the nearest point; otherwise that target is searched again. Links are searched
+    in a few buckets of similar template size (`_width_buckets`), one batched search per bucket.
+
+    The gradient is written out rather than taped (`energy`): with r = Rᵀ(p − t) − h the residual,
+    ∂‖r‖²/∂R = (p − t) (2r)ᵀ and ∂‖r‖²/∂t = −R 2r, summed per link pose by one scatter.
     """
 
     candidates = 16
@@ -520,73 +528,141 @@ class _LinkFrameTargets:
 
     def __init__(self, targets: Tensor, links: Tensor, valid: Tensor, handprint: Handprint, num_links: int):
         B = targets.shape[0]
-        has_points = torch.bincount(handprint.link_index, minlength=num_links) > 0
-        kept = valid & has_points[links.clamp(0, num_links - 1)]
+        device = handprint.points.device
+        counts = torch.bincount(handprint.link_index, minlength=num_links)
+        kept = valid & (counts > 0)[links.clamp(0, num_links - 1)]
         b, k = kept.nonzero(as_tuple=True)
-        self.batch_size = B
+        self.batch_size, self.num_links = B, num_links
         self.batch = b
         self.points = targets[b, k]
         self.flat_link = b * num_links + links[b, k]
         self.count = torch.bincount(b, minlength=B)
-        self.template = handprint.points
-        self.link = links[b, k]
-        # Each link's template padded to a common width W with far-away copies of its first point,
-        # so that a search over any set of targets is one batched operation.
-        counts = torch.bincount(handprint.link_index, minlength=num_links)
-        width = max(int(counts.max()), self.candidates + 1)
+        # Each bucket holds its links' templates padded to the bucket's width with far-away points
+        # (`points`, searched) whose stand-in is the link's first point (`stand_in`, returned).
         first = torch.cumsum(counts, 0) - counts
-        slot = torch.arange(len(handprint.link_index), device=counts.device) - first[handprint.link_index]
-        self.padded_index = first[:, None].repeat(1, width)
-        self.padded_index[handprint.link_index, slot] = torch.arange(
-            len(handprint.link_index), device=counts.device
-        )
-        self.padded_points = torch.full((num_links, width, 3), _FAR, device=handprint.points.device)
-        self.padded_points[handprint.link_index, slot] = handprint.points
-        # Searches run per link over that link's own width (at least m + 1): the palm holds most
-        # of the handprint, and padding every finger target to its width multiplied the work.
-        self.link_width = counts.clamp(min=self.candidates + 1).tolist()
+        bucket_of = torch.zeros(num_links, dtype=torch.long, device=device)
+        slot_of = torch.zeros(num_links, dtype=torch.long, device=device)
+        self.buckets: list[tuple[Tensor, Tensor]] = []
+        for i, members in enumerate(_width_buckets(counts.tolist(), self.candidates + 1)):
+            width = max(max(int(counts[link]) for link in members), self.candidates + 1)
+            points = torch.full((len(members), width, 3), _FAR, device=device)
+            stand_in = torch.empty(len(members), width, 3, device=device)
+            for s, link in enumerate(members):
+                n, f = int(counts[link]), int(first[link])
+                points[s, :n] = handprint.points[f : f + n]
+                stand_in[s] = handprint.points[f]
+                stand_in[s, :n] = handprint.points[f : f + n]
+                bucket_of[link], slot_of[link] = i, s
+            self.buckets.append((points, stand_in))
+        target_link = links[b, k]
+        self.bucket = bucket_of[target_link]
+        self.slot = slot_of[target_link]
 
+    def _local(self, poses: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """Each target in its link's frame (T, 3), with p − t (T, 3) and R (T, 3, 3)."""
+        pose = poses.reshape(-1, 4, 4).index_select(0, self.flat_link)
+        rotation = pose[:, :3, :3]
+        offset = self.points - pose[:, :3, 3]
+        return (offset[:, None, :] @ rotation).squeeze(1), offset, rotation
+
+    def _nearest(self, position: Tensor, search: _Search | None) -> tuple[Tensor, _Search]:
+        """Nearest template point (T, 3) of each link-frame target position (T, 3), exact."""
+        m = self.candidates
+        if search is None:
+            candidates = torch.zeros(len(position), m, 3, device=position.device)
+            slack = torch.full((len(position),), -math.inf, device=position.device)
+        else:
+            candidates = search.candidates.clone()
+            slack = search.slack - torch.linalg.vector_norm(position - search.position, dim=-1)
+        distance = _distances(position, candidates)
+        redo = (distance.min(dim=1).values > slack).nonzero(as_tuple=True)[0]
+        redo_bucket = self.bucket[redo]
+        for i, (points, stand_in) in enumerate(self.buckets):
+            rows_in = redo[redo_bucket == i] if len(self.buckets) > 1 else redo
+            for rows in rows_in.split(max(1, _SEARCH_CHUNK // points.shape[1])):
+                slot = self.slot[rows]
+                near = _distances(position[rows], points[slot]).topk(m + 1, dim=1, largest=False)
+                candidates[rows] = stand_in[slot[:, None], near.indices[:, :m]]
+                slack[rows] = near.values[:, m] - self.tolerance
+                distance[rows] = near.values[:, :m]
+        choice = distance.argmin(dim=1)
+        nearest = candidates[torch.arange(len(choice), device=choice.device), choice]
+        return nearest, _Search(candidates, slack, position)
+
+    @torch.no_grad()
     def residuals(self, poses: Tensor, search: _Search | None = None) -> tuple[Tensor, _Search]:
         """(T, 3) offset of each target from its nearest template point, in its link frame, from
         link poses T_palm_link (B, L, 4, 4); and the search state for the next call."""
-        pose = poses.reshape(-1, 4, 4)[self.flat_link]
-        local = ((self.points - pose[:, :3, 3])[:, None, :] @ pose[:, :3, :3]).squeeze(1)
-        with torch.no_grad():
-            position = local.detach()
-            m = self.candidates
-            if search is None:
-                candidates = torch.zeros(len(position), m, 3, device=position.device)
-                slack = torch.full((len(position),), -math.inf, device=position.device)
-            else:
-                candidates = search.candidates.clone()
-                slack = search.slack - torch.linalg.vector_norm(position - search.position, dim=-1)
-            distance = torch.linalg.vector_norm(position[:, None] - candidates, dim=-1)
-            redo = (distance.min(dim=1).values > slack).nonzero(as_tuple=True)[0]
-            redo_link = self.link[redo]
-            for link in torch.unique(redo_link).tolist():
-                width = self.link_width[link]
-                points, index = self.padded_points[link, :width], self.padded_index[link, :width]
-                for rows in redo[redo_link == link].split(max(1, _SEARCH_CHUNK // width)):
-                    squared = (points[None] - position[rows, None]).square().sum(-1)
-                    near = squared.topk(m + 1, dim=1, largest=False)
-                    candidates[rows] = self.template[index[near.indices[:, :m]]]
-                    slack[rows] = near.values[:, m].sqrt() - self.tolerance
-                    distance[rows] = near.values[:, :m].sqrt()
-            choice = distance.argmin(dim=1)
-            nearest = candidates[torch.arange(len(choice), device=choice.device), choice]
-        return local - nearest, _Search(candidates, slack, position)
+        local, _, _ = self._local(poses)
+        nearest, search = self._nearest(local, search)
+        return local - nearest, search
 
-    def squared_distances(self, poses: Tensor, search: _Search | None = None) -> tuple[Tensor, _Search]:
-        """E_dist (B,) from link poses T_palm_link (B, L, 4, 4), and the next search state."""
-        residuals, search = self.residuals(poses, search)
-        squared = residuals.square().sum(-1)
-        return poses.new_zeros(self.batch_size).index_add(0, self.batch, squared), search
+    def energy(self, poses: Tensor, search: _Search | None = None) -> tuple[Tensor, _Search]:
+        """E_dist (B,) from link poses T_palm_link (B, L, 4, 4), differentiable in the poses, and
+        the next search state."""
+        differentiable = _needs_gradient(poses)
+        with torch.no_grad():
+            local, offset, rotation = self._local(poses.detach())
+            nearest, search = self._nearest(local, search)
+            residual = local - nearest
+            value = poses.new_zeros(self.batch_size).index_add_(0, self.batch, residual.square().sum(-1))
+            if not differentiable:
+                return value, search
+            twice = 2 * residual
+            d_rotation = offset[:, :, None] * twice[:, None, :]
+            d_translation = -(rotation @ twice[:, :, None]).squeeze(-1)
+            per_target = torch.cat([d_rotation, d_translation[:, :, None]], dim=2).reshape(-1, 12)
+            gradient = poses.new_zeros(self.batch_size * self.num_links, 12).index_add_(
+                0, self.flat_link, per_target
+            )
+        return _KnownGradient.apply(poses, value, gradient.view(*poses.shape[:2], 3, 4)), search
 
     def mean_distance(self, poses: Tensor) -> Tensor:
         """Mean target-to-nearest-point distance (B,) [m]; NaN for grasps without targets."""
         distance = torch.linalg.vector_norm(self.residuals(poses)[0], dim=-1)
         total = poses.new_zeros(self.batch_size).index_add(0, self.batch, distance)
         return torch.where(self.count > 0, total / self.count.clamp(min=1), torch.full_like(total, math.nan))
+
+
+def _width_buckets(widths: list[int], least: int) -> list[list[int]]:
+    """Links with points grouped for batched searches: sorted by template width (at least
+    ``least``), a new bucket starts where a link has under half the bucket's widest, so padding
+    at most doubles a bucket's work."""
+    order = sorted((i for i, w in enumerate(widths) if w > 0), key=lambda i: -widths[i])
+    buckets: list[list[int]] = []
+    for link in order:
+        if buckets and 2 * max(widths[link], least) >= max(widths[buckets[-1][0]], least):
+            buckets[-1].append(link)
+        else:
+            buckets.append([link])
+    return buckets
+
+
+def _distances(points: Tensor, sets: Tensor) -> Tensor:
+    """(T, n) distances from each point (T, 3) to its own set of points (T, n, 3), computed
+    directly (not through the expansion ‖a‖² − 2a·b + ‖b‖², which loses digits)."""
+    return torch.cdist(points[:, None], sets, compute_mode="donot_use_mm_for_euclid_dist").squeeze(1)
+
+
+def _needs_gradient(poses: Tensor) -> bool:
+    return torch.is_grad_enabled() and poses.requires_grad
+
+
+class _KnownGradient(torch.autograd.Function):
+    """A per-grasp value (B,) of the link poses (B, L, 4, 4), computed without autograd, joined to
+    the graph with its gradient ∂value_b/∂poses_b[..., :3, :] (B, L, 3, 4): the backward pass is
+    one product instead of the reverse of every gather and sum that made the value."""
+
+    @staticmethod
+    def forward(ctx, poses: Tensor, value: Tensor, gradient: Tensor) -> Tensor:  # noqa: ARG004
+        ctx.save_for_backward(gradient)
+        return value.clone()
+
+    @staticmethod
+    def backward(ctx, grad_value: Tensor) -> tuple[Tensor, None, None]:  # type: ignore[override]
+        (gradient,) = ctx.saved_tensors
+        grad = grad_value[:, None, None, None] * gradient
+        return torch.nn.functional.pad(grad, (0, 0, 0, 1)), None, None
 
 
 class _PosedTemplate:
@@ -625,22 +701,41 @@ class _PosedTemplate:
         margin: float = 0.0,
     ) -> Tensor:
         """E_pen (B,) from palm poses (B, 4, 4) and link poses T_palm_link (B, L, 4, 4), scaled by
-        N / n; points closer to the surface than ``margin`` [m] count by how much closer."""
+        N / n; points closer to the surface than ``margin`` [m] count by how much closer.
+
+        Differentiable in the link poses. Only the points that may be inside are evaluated, and Φ's
+        gradient g (object frame) is taken on those alone; with R_p the palm's rotation and h a
+        point in its link's frame, ∂E/∂R_link = (R_pᵀ g) hᵀ and ∂E/∂t_link = R_pᵀ g.
+        """
         B = poses.shape[0]
+        differentiable = _needs_gradient(poses)
         with torch.no_grad():
+            fixed = poses.detach()
             if inside.grid_from_object is None:
                 maybe = torch.ones(B, len(self.points), dtype=torch.bool, device=self.points.device)
             else:
-                maybe = inside(
-                    self.posed((inside.grid_from_object @ T_object_palm)[:, None] @ poses.detach())
-                )
+                maybe = inside(self.posed((inside.grid_from_object @ T_object_palm)[:, None] @ fixed))
             b, j = maybe.nonzero(as_tuple=True)
-        pose = poses.reshape(-1, 4, 4).index_select(0, b * self.num_links + self.links[j])
-        x_palm = (pose[:, :3, :3] @ self.points[j][:, :, None]).squeeze(-1) + pose[:, :3, 3]
-        palm = T_object_palm.index_select(0, b)
-        x = (palm[:, :3, :3] @ x_palm[:, :, None]).squeeze(-1) + palm[:, :3, 3]
-        depth = torch.relu(margin - obj.signed_distance(x))
-        return self.scale * poses.new_zeros(B).index_add(0, b, depth)
+            flat = b * self.num_links + self.links[j]
+            pose = fixed.reshape(-1, 4, 4).index_select(0, flat)
+            h = self.points[j]
+            x_palm = (pose[:, :3, :3] @ h[:, :, None]).squeeze(-1) + pose[:, :3, 3]
+            palm = T_object_palm.index_select(0, b)
+            x = (palm[:, :3, :3] @ x_palm[:, :, None]).squeeze(-1) + palm[:, :3, 3]
+        if not differentiable or len(b) == 0:
+            with torch.no_grad():
+                depth = torch.relu(margin - obj.signed_distance(x))
+                return self.scale * poses.new_zeros(B).index_add_(0, b, depth)
+        with torch.no_grad():
+            distance, d_distance = obj.signed_distance_and_gradient(x)
+            depth = torch.relu(margin - distance)
+            d_object = torch.where((depth > 0)[:, None], -d_distance, 0.0)
+            value = self.scale * poses.new_zeros(B).index_add_(0, b, depth)
+            d_palm = (d_object[:, None, :] @ palm[:, :3, :3]).squeeze(1)  # R_pᵀ g
+            per_point = torch.cat([d_palm[:, :, None] * h[:, None, :], d_palm[:, :, None]], dim=2)
+            gradient = poses.new_zeros(B * self.num_links, 12).index_add_(0, flat, per_point.reshape(-1, 12))
+            gradient *= self.scale
+        return _KnownGradient.apply(poses, value, gradient.view(B, self.num_links, 3, 4))
 
 
 class _InsideCandidates:

@@ -174,6 +174,25 @@ def test_grid_interpolation_passes_gradcheck(objects: dict[str, GraspObject]) ->
     assert torch.autograd.gradcheck(grid, (x,), eps=1e-7, atol=1e-5, fast_mode=True)
 
 
+@pytest.mark.parametrize("name", ["box", "sphere", "sphere_cloud"])
+def test_written_out_sdf_gradient_equals_autograd(objects: dict[str, GraspObject], name: str) -> None:
+    # Inside, near the surface and beyond the grid (where the distance to its box takes over); the
+    # grid is turned so that its frame differs from the object's.
+    obj = objects[name]
+    T = trimesh.transformations.random_rotation_matrix(np.random.default_rng(5).random(3))
+    obj = obj.transformed(T) if obj.sdf_grid is not None else obj
+    x = (torch.rand(3000, 3, generator=torch.Generator().manual_seed(1)) - 0.5) * 0.5
+    leaf = x.clone().requires_grad_(True)
+    want = obj.signed_distance(leaf)
+    (want_gradient,) = torch.autograd.grad(want.sum(), leaf)
+    value, gradient = obj.signed_distance_and_gradient(x)
+    assert (want < 0).any() and (want > 0.1).any()
+    torch.testing.assert_close(value, want.detach(), rtol=0, atol=1e-7)
+    torch.testing.assert_close(gradient, want_gradient, rtol=1e-5, atol=1e-6)
+    with pytest.raises(ValueError, match="points"):
+        obj.signed_distance_and_gradient(x[:, :2])
+
+
 @pytest.mark.parametrize("name", ["box", "box_cloud"])
 def test_transformed_object_has_the_same_sdf(objects: dict[str, GraspObject], name: str) -> None:
     obj = objects[name]
