@@ -785,18 +785,24 @@ def _write_cache(cache_file: Path, key: str, grid: SdfGrid) -> None:
         )
 
 
-def _trilinear(values: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
-    """Trilinear interpolation of values (X, Y, Z) at continuous node indices u (..., 3) inside the grid."""
+def _cell(values: torch.Tensor, u: torch.Tensor) -> tuple[dict, tuple[torch.Tensor, ...]]:
+    """The eight node values of the grid cell around each u (..., 3) (continuous node indices inside
+    the grid), keyed (i, j, k) ∈ {0, 1}³, and u's fractions (fx, fy, fz) within the cell."""
     size_x, size_y, size_z = values.shape
     upper = torch.tensor([size_x - 2, size_y - 2, size_z - 2], device=u.device)
     base = torch.minimum(u.detach().floor().long().clamp(min=0), upper)
     frac = u - base.to(u.dtype)
     flat = values.reshape(-1)
     index = (base[..., 0] * size_y + base[..., 1]) * size_z + base[..., 2]
-    fx, fy, fz = frac[..., 0], frac[..., 1], frac[..., 2]
     corner = {
         (i, j, k): flat[index + (i * size_y + j) * size_z + k] for i in (0, 1) for j in (0, 1) for k in (0, 1)
     }
+    return corner, (frac[..., 0], frac[..., 1], frac[..., 2])
+
+
+def _trilinear(values: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+    """Trilinear interpolation of values (X, Y, Z) at continuous node indices u (..., 3) inside the grid."""
+    corner, (fx, fy, fz) = _cell(values, u)
     c00 = torch.lerp(corner[0, 0, 0], corner[1, 0, 0], fx)
     c01 = torch.lerp(corner[0, 0, 1], corner[1, 0, 1], fx)
     c10 = torch.lerp(corner[0, 1, 0], corner[1, 1, 0], fx)
@@ -806,17 +812,8 @@ def _trilinear(values: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
 
 def _trilinear_and_gradient(values: torch.Tensor, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """`_trilinear` and its gradient with respect to u (..., 3), computed directly."""
-    size_x, size_y, size_z = values.shape
-    upper = torch.tensor([size_x - 2, size_y - 2, size_z - 2], device=u.device)
-    base = torch.minimum(u.floor().long().clamp(min=0), upper)
-    frac = u - base.to(u.dtype)
-    flat = values.reshape(-1)
-    index = (base[..., 0] * size_y + base[..., 1]) * size_z + base[..., 2]
-    fx, fy, fz = frac[..., 0], frac[..., 1], frac[..., 2]
-    corner = {
-        (i, j, k): flat[index + (i * size_y + j) * size_z + k] for i in (0, 1) for j in (0, 1) for k in (0, 1)
-    }
-    # Along x first (c_jk), then y (c_k), then z, as `_trilinear`; each derivative is the
+    corner, (fx, fy, fz) = _cell(values, u)
+    # Along x first (c_jk), then y (c0, c1), then z, as `_trilinear`; each derivative is the
     # difference along its axis interpolated along the other two.
     c = {(j, k): torch.lerp(corner[0, j, k], corner[1, j, k], fx) for j in (0, 1) for k in (0, 1)}
     d_x = {(j, k): corner[1, j, k] - corner[0, j, k] for j in (0, 1) for k in (0, 1)}
