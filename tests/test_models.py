@@ -317,3 +317,31 @@ def test_shared_mlp_in_evaluation_folds_batch_norm_without_changing_the_output()
     assert torch.allclose(mlp(x), layered.view(4, 6, 3), atol=1e-6)
     mlp.train()
     assert not torch.allclose(mlp(x), layered.view(4, 6, 3), atol=1e-3)  # batch statistics in training
+
+
+@pytest.mark.parametrize("point_features", [0, 1])
+def test_links_mapper_evaluation_path_equals_the_layer_by_layer_network(point_features):
+    """In evaluation the set abstractions apply their first layer per point before grouping, the
+    feature propagations before interpolating, and the head folds its batch norm: the same logits
+    as the training-mode code run with the batch norms' running statistics and no dropout."""
+    torch.manual_seed(0)
+    model = LinksMapper(LinksMapperConfig(num_links=5, point_features=point_features))
+    for layer in model.modules():  # trained-looking statistics and affine parameters
+        if isinstance(layer, torch.nn.BatchNorm1d):
+            layer.running_mean.uniform_(-1, 1)
+            layer.running_var.uniform_(0.5, 2)
+            torch.nn.init.uniform_(layer.weight, 0.5, 1.5)
+            torch.nn.init.uniform_(layer.bias, -0.5, 0.5)
+    points = torch.randn(3, 128, 3) * 0.04
+    points[:, 100:] = points[:, :28]  # padding repeats points, as the selection does
+    features = torch.rand(3, 128, 1) if point_features else None
+    model.train()
+    for layer in model.modules():
+        if isinstance(layer, (torch.nn.BatchNorm1d, torch.nn.Dropout)):
+            layer.eval()
+    with torch.no_grad():
+        layered = model(points, features)
+        model.eval()
+        fast = model(points, features)
+    torch.testing.assert_close(fast, layered, rtol=1e-4, atol=1e-4)
+    assert fast.argmax(-1).eq(layered.argmax(-1)).float().mean() > 0.99

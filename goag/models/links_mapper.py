@@ -131,9 +131,10 @@ def farthest_point_sampling(points: Float[Tensor, "B P 3"], num_samples: int) ->
     nearest = torch.full((b, p), float("inf"), device=points.device, dtype=points.dtype)
     current = torch.zeros(b, dtype=torch.long, device=points.device)
     rows = torch.arange(b, device=points.device)
+    planar = points.permute(2, 0, 1).contiguous()  # (3, B, P): the distance sums over a leading axis
     for i in range(num_samples):
         index[:, i] = current
-        d = (points - points[rows, current][:, None, :]).square().sum(-1)
+        d = (planar - planar[:, rows, current][..., None]).square().sum(0)
         nearest = torch.minimum(nearest, d)
         current = nearest.argmax(-1)
     return index
@@ -157,11 +158,11 @@ def ball_query(
 
 
 def _gather(x: Tensor, index: Tensor) -> Tensor:
-    """x (B, P, C), index (B, *S) -> (B, *S, C)."""
-    b = x.shape[0]
-    flat = index.reshape(b, -1)
-    out = x.gather(1, flat[..., None].expand(-1, -1, x.shape[-1]))
-    return out.view(*index.shape, x.shape[-1])
+    """x (B, P, C), index (B, *S) -> (B, *S, C): whole rows, one index per row (much faster on the
+    CPU than `torch.gather`'s index per element)."""
+    b, p, c = x.shape
+    offset = torch.arange(b, device=index.device).mul_(p).view(b, *([1] * (index.ndim - 1)))
+    return x.reshape(b * p, c).index_select(0, (index + offset).reshape(-1)).view(*index.shape, c)
 
 
 class SharedMLP(nn.Module):
@@ -184,10 +185,26 @@ class SharedMLP(nn.Module):
                 x = layer(x)
         else:
             # In evaluation the batch norm is affine: folded into the linear layer, one product.
-            for i in range(0, len(self.layers), 3):
-                linear, norm = self.layers[i], self.layers[i + 1]
-                assert isinstance(linear, nn.Linear) and isinstance(norm, nn.BatchNorm1d)
-                x = torch.relu(F.linear(x, *_fold_batch_norm(linear, norm)))
+            for weight, bias in self.folded():
+                x = torch.relu_(F.linear(x, weight, bias))
+        return x.view(*shape, -1)
+
+    def folded(self) -> list[tuple[Tensor, Tensor]]:
+        """Evaluation-mode layers as (weight, bias), each batch norm folded into its linear layer."""
+        pairs = []
+        for i in range(0, len(self.layers), 3):
+            linear, norm = self.layers[i], self.layers[i + 1]
+            assert isinstance(linear, nn.Linear) and isinstance(norm, nn.BatchNorm1d)
+            pairs.append(_fold_batch_norm(linear, norm))
+        return pairs
+
+    def after_first(self, pre: Tensor, folded: list[tuple[Tensor, Tensor]]) -> Tensor:
+        """Evaluation mode, from the first layer's pre-activation (..., widths[0]) on, with the
+        layers as `folded` gives them."""
+        shape = pre.shape[:-1]
+        x = torch.relu(pre.reshape(-1, pre.shape[-1]))
+        for weight, bias in folded[1:]:
+            x = torch.relu_(F.linear(x, weight, bias))
         return x.view(*shape, -1)
 
 
@@ -216,6 +233,16 @@ class SetAbstraction(nn.Module):
     def forward(self, xyz: Tensor, features: Tensor) -> tuple[Tensor, Tensor]:
         centroids = _gather(xyz, farthest_point_sampling(xyz, min(self.num_points, xyz.shape[1])))
         group = ball_query(xyz, centroids, self.radius, self.num_samples)
+        if not self.training:
+            # The first layer is linear in [(x - c) / r, f]: applied to each point once, before
+            # grouping repeats it, and the centroid's share is taken off per group. Same result.
+            folded = self.mlp.folded()
+            weight, bias = folded[0]
+            position, feature = weight[:, :3] / self.radius, weight[:, 3:]
+            per_point = F.linear(xyz, position) + F.linear(features, feature)
+            per_centroid = F.linear(centroids, position, -bias)
+            pre = _gather(per_point, group) - per_centroid[:, :, None, :]
+            return centroids, self.mlp.after_first(pre, folded).amax(dim=2)
         local = (_gather(xyz, group) - centroids[:, :, None, :]) / self.radius
         grouped = torch.cat([local, _gather(features, group)], dim=-1)  # (B, S, K, 3 + C)
         return centroids, self.mlp(grouped).amax(dim=2)
@@ -233,6 +260,15 @@ class FeaturePropagation(nn.Module):
         d, index = torch.cdist(xyz_dense, xyz_sparse).square().topk(k, dim=-1, largest=False)
         w = 1.0 / (d + 1e-8)
         w = w / w.sum(-1, keepdim=True)
+        if not self.training:
+            # The first layer is linear in the interpolated features: it is applied to the fewer
+            # sparse points and the results are interpolated instead. Same result.
+            folded = self.mlp.folded()
+            weight, bias = folded[0]
+            width = sparse.shape[-1]
+            projected = F.linear(sparse, weight[:, :width])
+            pre = (_gather(projected, index) * w[..., None]).sum(2) + F.linear(dense, weight[:, width:], bias)
+            return self.mlp.after_first(pre, folded)
         interpolated = (_gather(sparse, index) * w[..., None]).sum(2)
         return self.mlp(torch.cat([interpolated, dense], dim=-1))
 
@@ -282,7 +318,15 @@ class LinksMapper(nn.Module):
         x1 = self.fp2(xyz1, xyz2, x1, x2)
         x0 = self.fp1(points, xyz1, x0, x1)
         b, p, _ = x0.shape
-        return self.head(x0.reshape(b * p, -1)).view(b, p, -1)
+        x0 = x0.reshape(b * p, -1)
+        if self.training:
+            return self.head(x0).view(b, p, -1)
+        hidden, norm, _, _, out = self.head
+        assert (
+            isinstance(hidden, nn.Linear) and isinstance(norm, nn.BatchNorm1d) and isinstance(out, nn.Linear)
+        )
+        x0 = torch.relu_(F.linear(x0, *_fold_batch_norm(hidden, norm)))
+        return out(x0).view(b, p, -1)
 
 
 def links_mapper_loss(
