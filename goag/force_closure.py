@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING, NamedTuple, Union
 
 import numpy as np
 from jaxtyping import Float, Int
-from scipy.optimize import nnls
+from scipy.optimize import linprog, nnls
 from scipy.spatial import ConvexHull, KDTree, QhullError
 
 if TYPE_CHECKING:
@@ -256,6 +256,47 @@ def _distance_to_hull(w: np.ndarray) -> float:
     return float(np.linalg.norm(w.T @ (lam / total)))
 
 
+def _inside_bound(w: np.ndarray, smallest: float) -> float:
+    """A lower bound of the origin's margin inside conv(w) for (W, 6) wrenches ``w`` whose
+    smallest singular value is ``smallest``; ≤ 0 when it proves nothing.
+
+    The linear programme max t s.t. Σ λ_i w_i = 0, Σ λ_i = 1, λ_i ≥ t finds the most even convex
+    combination of the wrenches that gives the origin; t > 0 only if the origin is interior. Then
+    for any unit direction u, with a_i = <w_i, u> (so that ‖a‖ ≥ σ_6 = ``smallest``) and M = max_i
+    a_i, Σ λ_i (M − a_i) = M − <e, u> for the solver's residual e = Σ λ_i w_i, and every term is at
+    least t (M − a_i) ≥ 0. If M ≤ −min_i a_i, the smallest a_i is ≤ −σ_6/√W and M ≥ t σ_6/√W − ‖e‖;
+    otherwise M ≥ ‖a‖/√W ≥ σ_6/√W. So the support of the hull in every direction, hence the
+    margin, is at least t σ_6/√W − ‖e‖ (t, e recomputed from the returned λ).
+    """
+    count = len(w)
+    cost = np.zeros(count + 1)
+    cost[-1] = -1.0
+    equalities = np.zeros((_WRENCH_DIM + 1, count + 1))
+    equalities[:_WRENCH_DIM, :count] = w.T
+    equalities[_WRENCH_DIM, :count] = 1.0
+    targets = np.zeros(_WRENCH_DIM + 1)
+    targets[-1] = 1.0
+    evenness = np.hstack([-np.eye(count), np.ones((count, 1))])
+    bounds = [(0.0, None)] * count + [(None, None)]
+    solution = linprog(
+        cost,
+        A_ub=evenness,
+        b_ub=np.zeros(count),
+        A_eq=equalities,
+        b_eq=targets,
+        bounds=bounds,
+        method="highs",
+    )
+    if solution.status != 0 or solution.x is None:
+        return -math.inf
+    weights = np.clip(solution.x[:count], 0.0, None)
+    if weights.sum() <= 0.0:
+        return -math.inf
+    weights /= weights.sum()
+    residual = float(np.linalg.norm(w.T @ weights))
+    return float(weights.min()) * smallest / math.sqrt(count) - residual
+
+
 def is_force_closure(
     points: Float[ArrayLike, "K 3"],
     normals: Float[ArrayLike, "K 3"],
@@ -290,17 +331,36 @@ def is_force_closure(
         False
     """
     p, n = _check_points_normals(points, normals)
+    return _wrench_test(p, n, center, cfg, certify=False)
+
+
+def _wrench_test(
+    p: np.ndarray,
+    n: np.ndarray,
+    center: np.ndarray | Sequence[float] | None,
+    cfg: FrictionConfig,
+    certify: bool,
+) -> ForceClosureResult:
+    """`is_force_closure` on checked arrays; ``certify`` lets a linear programme accept a set
+    without its hull (`_inside_bound`), with a lower bound of its margin."""
     num_contacts = len(p)
     if num_contacts == 0:
         return ForceClosureResult(False, -math.inf, 0)
     w = contact_wrenches(p, n, center, cfg)
-    if len(w) <= _WRENCH_DIM or np.linalg.svd(w, compute_uv=False)[-1] <= cfg.tolerance:
+    if len(w) <= _WRENCH_DIM:
+        return ForceClosureResult(False, -_distance_to_hull(w), num_contacts)
+    smallest = float(np.linalg.svd(w, compute_uv=False)[-1])
+    if smallest <= cfg.tolerance:
         return ForceClosureResult(False, -_distance_to_hull(w), num_contacts)
     # Most predicted contact sets leave the origin outside: one small least-squares problem says so
     # (and gives the margin) without building the 6-D hull, which costs 10-100 times more.
     outside = _distance_to_hull(w)
     if outside > _OUTSIDE_TOLERANCE:
         return ForceClosureResult(False, -outside, num_contacts)
+    if certify:
+        bound = _inside_bound(w, smallest)
+        if bound > cfg.tolerance:
+            return ForceClosureResult(True, bound, num_contacts)
     try:
         hull = ConvexHull(w)
     except QhullError:
@@ -330,7 +390,12 @@ def force_closure_batch(
         every wrench strictly on one side cannot hold the origin, so it fails without its own test,
         and its margin is ``-`` the plane's distance from the convex hull's nearest wrench, a lower
         bound of the distance :func:`is_force_closure` reports (their verdicts are equal). The
-        other sets go through :func:`is_force_closure`.
+        other sets go through :func:`is_force_closure`'s tests, except that before building a hull
+        a linear programme may prove the origin inside by more than the tolerance
+        (:func:`_inside_bound`, about 2 ms against about 10 ms for a 6-D hull of 36 wrenches): the
+        set passes, and its margin is that proof's lower bound of the exact one. A set Qhull cannot
+        build (a precision error, which :func:`is_force_closure` counts as a failure) would also
+        pass if the programme proves it inside; the sets tested never showed one.
     """
     if centers is not None and len(centers) != len(contacts):
         raise ValueError(f"centers has {len(centers)} entries for {len(contacts)} contact sets")
@@ -362,7 +427,7 @@ def force_closure_batch(
     exact = [b for b, r in enumerate(results) if r is None]
     # Qhull releases the GIL: the sets that need the exact test share the cores.
     workers = min(len(exact) // 4, os.cpu_count() or 1)
-    test = lambda b: is_force_closure(*checked[b], refs[b], cfg)  # noqa: E731
+    test = lambda b: _wrench_test(*checked[b], refs[b], cfg, certify=True)  # noqa: E731
     if workers > 1:
         with ThreadPoolExecutor(workers) as pool:
             done = list(pool.map(test, exact))

@@ -318,13 +318,16 @@ def test_link_barycentres_with_a_tree_equal_the_brute_force() -> None:
 
 
 def _assert_batch_matches(batch: list[ForceClosureResult], loop: list[ForceClosureResult]) -> None:
-    """Same verdicts and sizes; a set the batch rejected by a separating plane reports a margin
-    between the loop's (minus the exact distance) and 0."""
+    """Same verdicts and sizes. A set the batch rejected by a separating plane reports a margin
+    between the loop's (minus the exact distance) and 0; a set it accepted by the linear programme,
+    one between the tolerance and the loop's exact margin."""
     assert [r.passed for r in batch] == [r.passed for r in loop]
     assert [r.num_contacts for r in batch] == [r.num_contacts for r in loop]
     for fast, exact in zip(batch, loop, strict=True):
-        if fast.passed or fast.margin == pytest.approx(exact.margin, abs=1e-12):
-            assert fast.margin == pytest.approx(exact.margin, abs=1e-12)
+        if fast.margin == pytest.approx(exact.margin, abs=1e-12):
+            continue
+        if fast.passed:
+            assert CFG.tolerance < fast.margin <= exact.margin + 1e-9
         else:
             assert exact.margin - 1e-9 <= fast.margin < 0.0
 
