@@ -337,7 +337,7 @@ def is_force_closure(
 def _wrench_test(
     p: np.ndarray,
     n: np.ndarray,
-    center: np.ndarray | Sequence[float] | None,
+    center: Float[ArrayLike, " 3"] | Sequence[float] | None,
     cfg: FrictionConfig,
     certify: bool,
 ) -> ForceClosureResult:
@@ -427,7 +427,7 @@ def force_closure_batch(
     exact = [b for b, r in enumerate(results) if r is None]
     # Qhull releases the GIL: the sets that need the exact test share the cores.
     workers = min(len(exact) // 4, os.cpu_count() or 1)
-    test = lambda b: _wrench_test(*checked[b], refs[b], cfg, certify=True)  # noqa: E731
+    test = lambda b: _wrench_test(checked[b][0], checked[b][1], refs[b], cfg, certify=True)  # noqa: E731
     if workers > 1:
         with ThreadPoolExecutor(workers) as pool:
             done = list(pool.map(test, exact))
