@@ -288,7 +288,8 @@ class GraspPlanner:
             n_palm = nrm[None] @ Rt.transpose(1, 2)
             field = distance_field(p_palm, -n_palm, self.basis, self.cfg.fields)
         else:
-            field = self.object_field(obj)(T, self.basis)
+            lookup = self.object_field(obj)
+            field = torch.cat([lookup(T[rows], self.basis) for rows in _batches(len(T), _FIELD_BATCH)])
         return ObjectEncoding(field, T, self._inside(obj, T))
 
     @torch.no_grad()
@@ -356,7 +357,12 @@ class GraspPlanner:
     def map_links(self, sel: ContactSelection) -> Tensor:
         """(B, K) link label of each selected point (index into ``gripper.link_names``)."""
         features = sel.values[..., None] if self.links_mapper.config.point_features else None
-        logits = self.links_mapper(sel.points, features)
+        logits = torch.cat(
+            [
+                self.links_mapper(sel.points[rows], None if features is None else features[rows])
+                for rows in _batches(len(sel.points))
+            ]
+        )
         if self.cfg.reach_mask:
             allowed = self.reach[sel.index]  # (B, K, L)
             allowed = allowed | ~allowed.any(-1, keepdim=True)  # a point no link reaches: unmasked
@@ -552,6 +558,19 @@ def _near_object(field: Tensor, quantile: float) -> Tensor:
     position = quantile * (field.shape[1] - 1)
     kth = field.kthvalue(math.floor(position) + 1, dim=1, keepdim=True).values
     return field <= kth if position > math.floor(position) else field < kth
+
+
+_NETWORK_BATCH = 64
+"""Grasps per pass through the links mapper. Past about a hundred its time per grasp grows with
+the batch, as the activations outgrow the caches: 0.8-0.9 ms per grasp at 50-100, 1.5 ms at 400
+and 2.0 ms at 1000 (Allegro, P = 128, this 2-core VM)."""
+_FIELD_BATCH = 128
+"""Palm poses per object-field lookup (M points each), for the same reason."""
+
+
+def _batches(count: int, size: int = _NETWORK_BATCH) -> list[slice]:
+    """Consecutive slices of at most ``size`` covering ``range(count)`` (one, empty, for 0)."""
+    return [slice(start, start + size) for start in range(0, max(count, 1), size)]
 
 
 def _put(dst: Tensor, index: Tensor, values: Tensor) -> Tensor:
