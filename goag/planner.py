@@ -357,9 +357,16 @@ class GraspPlanner:
     def map_links(self, sel: ContactSelection) -> Tensor:
         """(B, K) link label of each selected point (index into ``gripper.link_names``)."""
         features = sel.values[..., None] if self.links_mapper.config.point_features else None
+        # The selection pads each row by repeating its points in order: slot s copies s mod count
+        # (a row with no point selected holds distinct points).
+        slots = torch.arange(sel.points.shape[1], device=sel.points.device)
+        count = sel.valid.sum(1, keepdim=True)
+        copy_of = torch.where(sel.valid | (count == 0), slots, slots % count.clamp(min=1))
         logits = torch.cat(
             [
-                self.links_mapper(sel.points[rows], None if features is None else features[rows])
+                self.links_mapper(
+                    sel.points[rows], None if features is None else features[rows], copy_of[rows]
+                )
                 for rows in _batches(len(sel.points))
             ]
         )

@@ -345,3 +345,23 @@ def test_links_mapper_evaluation_path_equals_the_layer_by_layer_network(point_fe
         fast = model(points, features)
     torch.testing.assert_close(fast, layered, rtol=1e-4, atol=1e-4)
     assert fast.argmax(-1).eq(layered.argmax(-1)).float().mean() > 0.99
+
+
+def test_links_mapper_runs_its_last_layers_once_per_distinct_point():
+    """Rows padded by repeating their points (as the selection pads them) give the same logits
+    with ``copy_of`` as without, and a wrong shape is refused."""
+    torch.manual_seed(1)
+    model = LinksMapper(LinksMapperConfig(num_links=5, point_features=1)).eval()
+    points, features = torch.randn(4, 64, 3) * 0.04, torch.rand(4, 64, 1)
+    slots = torch.arange(64)
+    copy_of = torch.stack([slots, slots % 10, slots % 37, slots % 1])
+    points, features = (
+        points.gather(1, copy_of[..., None].expand(-1, -1, 3)),
+        features.gather(1, copy_of[..., None]),
+    )
+    with torch.no_grad():
+        torch.testing.assert_close(
+            model(points, features, copy_of), model(points, features), rtol=0, atol=1e-6
+        )
+    with pytest.raises(ValueError, match="copy_of"):
+        model(points, features, copy_of[:, :10])

@@ -255,7 +255,11 @@ class FeaturePropagation(nn.Module):
         super().__init__()
         self.mlp = SharedMLP(in_features, tuple(mlp))
 
-    def forward(self, xyz_dense: Tensor, xyz_sparse: Tensor, dense: Tensor, sparse: Tensor) -> Tensor:
+    def forward(
+        self, xyz_dense: Tensor, xyz_sparse: Tensor, dense: Tensor, sparse: Tensor, rows: Tensor | None = None
+    ) -> Tensor:
+        """Features (B, P, C) of the dense points; in evaluation with ``rows`` (flat indices into
+        B × P), only those points' features, (len(rows), C)."""
         k = min(3, xyz_sparse.shape[1])
         d, index = torch.cdist(xyz_dense, xyz_sparse).square().topk(k, dim=-1, largest=False)
         w = 1.0 / (d + 1e-8)
@@ -265,10 +269,17 @@ class FeaturePropagation(nn.Module):
             # sparse points and the results are interpolated instead. Same result.
             folded = self.mlp.folded()
             weight, bias = folded[0]
+            b, p, s = index.shape[0], index.shape[1], sparse.shape[1]
             width = sparse.shape[-1]
-            projected = F.linear(sparse, weight[:, :width])
-            pre = (_gather(projected, index) * w[..., None]).sum(2) + F.linear(dense, weight[:, width:], bias)
-            return self.mlp.after_first(pre, folded)
+            projected = F.linear(sparse, weight[:, :width]).reshape(b * s, -1)
+            flat = index + (torch.arange(b, device=index.device) * s)[:, None, None]
+            w, flat, dense = w.reshape(b * p, k), flat.reshape(b * p, k), dense.reshape(b * p, -1)
+            if rows is not None:
+                w, flat, dense = w[rows], flat[rows], dense[rows]
+            near = projected.index_select(0, flat.reshape(-1)).view(*flat.shape, -1)
+            pre = (near * w[..., None]).sum(1) + F.linear(dense, weight[:, width:], bias)
+            x = self.mlp.after_first(pre, folded)
+            return x if rows is not None else x.view(b, p, -1)
         interpolated = (_gather(sparse, index) * w[..., None]).sum(2)
         return self.mlp(torch.cat([interpolated, dense], dim=-1))
 
@@ -300,9 +311,17 @@ class LinksMapper(nn.Module):
         )
 
     def forward(
-        self, points: Float[Tensor, "B P 3"], features: Float[Tensor, "B P F"] | None = None
+        self,
+        points: Float[Tensor, "B P 3"],
+        features: Float[Tensor, "B P F"] | None = None,
+        copy_of: Int[Tensor, "B P"] | None = None,
     ) -> Float[Tensor, "B P L"]:
-        """Link logits for every input point. ``features``: (B, P, point_features) or None."""
+        """Link logits for every input point. ``features``: (B, P, point_features) or None.
+
+        ``copy_of`` (evaluation only): for each point, the index of a point of its row with the
+        same coordinates and features (itself if none), as `select_contact_points` pads rows. The
+        network's output is the same at both, so the last layers run once per distinct point.
+        """
         if points.ndim != 3 or points.shape[-1] != 3:
             raise ValueError(f"points must have shape (B, P, 3), got {tuple(points.shape)}")
         nf = self.config.point_features
@@ -316,17 +335,27 @@ class LinksMapper(nn.Module):
         xyz1, x1 = self.sa1(points, x0)
         xyz2, x2 = self.sa2(xyz1, x1)
         x1 = self.fp2(xyz1, xyz2, x1, x2)
-        x0 = self.fp1(points, xyz1, x0, x1)
-        b, p, _ = x0.shape
-        x0 = x0.reshape(b * p, -1)
+        b, p, _ = points.shape
         if self.training:
-            return self.head(x0).view(b, p, -1)
+            return self.head(self.fp1(points, xyz1, x0, x1).reshape(b * p, -1)).view(b, p, -1)
+        rows = None
+        if copy_of is not None:
+            if copy_of.shape != (b, p):
+                raise ValueError(f"copy_of must have shape {(b, p)}, got {tuple(copy_of.shape)}")
+            slots = torch.arange(p, device=points.device)
+            rows = (copy_of == slots).reshape(-1).nonzero().squeeze(1)
+        x0 = self.fp1(points, xyz1, x0, x1, rows)
         hidden, norm, _, _, out = self.head
         assert (
             isinstance(hidden, nn.Linear) and isinstance(norm, nn.BatchNorm1d) and isinstance(out, nn.Linear)
         )
-        x0 = torch.relu_(F.linear(x0, *_fold_batch_norm(hidden, norm)))
-        return out(x0).view(b, p, -1)
+        logits = out(torch.relu_(F.linear(x0.reshape(-1, x0.shape[-1]), *_fold_batch_norm(hidden, norm))))
+        if rows is None:
+            return logits.view(b, p, -1)
+        assert copy_of is not None
+        # Each distinct point's logits at its slot, then every copy takes its original's.
+        distinct = logits.new_zeros(b * p, logits.shape[-1]).index_copy_(0, rows, logits).view(b, p, -1)
+        return distinct.gather(1, copy_of[..., None].expand(-1, -1, logits.shape[-1]))
 
 
 def links_mapper_loss(
