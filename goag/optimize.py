@@ -28,8 +28,8 @@ on the CPU they cost more than the kinematics unless computed with care. Four ex
   others contribute neither value nor gradient.
 - Hand points are posed by one matrix product over all links (`_PosedTemplate`).
 - E_dist and E_pen are computed without autograd, and their gradients with respect to the link
-  poses are written out (`_KnownGradient`); autograd then only runs back through the forward
-  kinematics (analytic in pytorch-kinematics) and the two small terms E_spen and E_j. On a grid,
+  poses are written out (`_KnownGradient`), and so are E_spen's; autograd then only runs back
+  through the forward kinematics (analytic in pytorch-kinematics) and E_j. On a grid,
   Φ's gradient is the trilinear interpolant's, also written out (`SdfGrid.value_and_gradient`).
 - Approximation: E_pen uses an evenly spread subset of the hand points
   (`OptimizeConfig.penetration_samples`), rescaled to estimate the sum over all of them.
@@ -472,7 +472,7 @@ class _Problem:
         pen = self.penetration.penetration(
             self.obj, self.inside, self.T_object_palm, poses, cfg.penetration_margin
         )
-        spen = self_penetration_energy(poses, self.centres, self.pairs, self.margin)
+        spen = _self_penetration(poses, self.centres, self.pairs, self.margin)
         joints = joint_limit_energy(q, self.gripper.lower, self.gripper.upper)
         total = (
             cfg.weight_dist * dist
@@ -622,6 +622,29 @@ class _LinkFrameTargets:
         distance = torch.linalg.vector_norm(self.residuals(poses)[0], dim=-1)
         total = poses.new_zeros(self.batch_size).index_add(0, self.batch, distance)
         return torch.where(self.count > 0, total / self.count.clamp(min=1), torch.full_like(total, math.nan))
+
+
+def _self_penetration(poses: Tensor, centres: Tensor, pairs: Tensor, margin: float) -> Tensor:
+    """`self_penetration_energy` (B,) with its gradient written out: with d = k_i − k_j and
+    s = max(0, ε − ‖d‖), ∂E/∂k_i = −2 s d / ‖d‖ = −∂E/∂k_j, and k = R c + t gives ∂E/∂R = (∂E/∂k) cᵀ,
+    ∂E/∂t = ∂E/∂k. ``pairs`` is a (P, 2) tensor."""
+    differentiable = _needs_gradient(poses)
+    B, L = poses.shape[:2]
+    with torch.no_grad():
+        if pairs.shape[0] == 0:
+            return poses.new_zeros(B)
+        fixed = poses.detach()
+        k = (fixed[..., :3, :3] @ centres[..., None]).squeeze(-1) + fixed[..., :3, 3]
+        offset = k.index_select(1, pairs[:, 0]) - k.index_select(1, pairs[:, 1])
+        distance = torch.linalg.vector_norm(offset, dim=-1)
+        short = torch.relu(margin - distance)
+        value = short.square().sum(1)
+        if not differentiable:
+            return value
+        push = (-2.0 * short / distance.clamp(min=1e-12))[..., None] * offset
+        d_centre = poses.new_zeros(B, L, 3).index_add_(1, pairs[:, 0], push).index_add_(1, pairs[:, 1], -push)
+        gradient = torch.cat([d_centre[..., :, None] * centres[:, None, :], d_centre[..., None]], dim=-1)
+    return _KnownGradient.apply(poses, value, gradient)
 
 
 def _width_buckets(widths: list[int], least: int) -> list[list[int]]:
