@@ -58,3 +58,16 @@ def test_workspace_cache_is_rebuilt_when_the_gripper_changes(tiny_hand_folder):
     with np.load(path) as data:
         assert str(data["gripper_hash"]) == g2.geometry_hash
     assert rebuilt.points.shape == (64, 3)
+
+
+@pytest.mark.parametrize("name", ["allegro", "barrett", "shadow"])
+def test_shipped_workspace_is_current_for_its_gripper(name: str) -> None:
+    # A stale key would make Workspace.for_gripper rebuild (and overwrite) the shipped basis, and
+    # the shipped checkpoints would then refuse to load. Read the key without building anything.
+    gripper = Gripper.from_name(name)
+    with np.load(Workspace.cache_path(gripper)) as data:
+        stored = str(data["gripper_hash"])
+    assert stored == gripper.geometry_hash, (
+        f"grippers/{name}/workspace_8192.npz is keyed {stored}, the gripper hashes to {gripper.geometry_hash}: "
+        "the URDF, its mesh files, the geometry settings or the hash itself changed"
+    )
