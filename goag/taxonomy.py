@@ -35,9 +35,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import re
-import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -48,6 +46,7 @@ import torch
 from torch import Tensor
 
 from .errors import TaxonomyError
+from .files import atomic_write
 from .gripper import Gripper
 
 FORMAT = "goag-taxonomy/1"
@@ -220,19 +219,8 @@ class Taxonomy:
     def save(self, path: Path | str) -> None:
         """Write atomically (a temporary file renamed into place). A taxonomy loaded from a file
         and not edited is written back byte for byte; otherwise in the canonical form."""
-        path = Path(path)
         text = self._source if self._source is not None else self.to_json()
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
-                f.write(text)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+        atomic_write(Path(path), lambda f: f.write(text), binary=False)
 
     # Queries ----------------------------------------------------------------------------------
 
