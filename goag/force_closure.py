@@ -376,6 +376,7 @@ def force_closure_batch(
     contacts: Sequence[tuple[Float[ArrayLike, "K 3"], Float[ArrayLike, "K 3"]]],
     centers: Sequence[Float[ArrayLike, " 3"] | None] | None = None,
     cfg: FrictionConfig = FrictionConfig(),
+    exact_margins: bool = False,
 ) -> list[ForceClosureResult]:
     """:func:`is_force_closure` on B contact sets whose K may differ: the same verdicts, faster.
 
@@ -383,6 +384,8 @@ def force_closure_batch(
         contacts: B pairs ``(points (K_b, 3), normals (K_b, 3))``.
         centers: B torque reference points (3,) or ``None`` each; ``None``: every set uses its mean.
         cfg: friction model shared by all sets.
+        exact_margins: test every set with :func:`is_force_closure` itself, so that every margin is
+            the exact one (for showing a few sets; the verdicts are the same either way).
 
     Returns:
         B results, in order. The wrenches of all sets are built at once and a separating plane is
@@ -399,6 +402,11 @@ def force_closure_batch(
     """
     if centers is not None and len(centers) != len(contacts):
         raise ValueError(f"centers has {len(centers)} entries for {len(contacts)} contact sets")
+    if exact_margins:
+        return [
+            is_force_closure(points, normals, None if centers is None else centers[b], cfg)
+            for b, (points, normals) in enumerate(contacts)
+        ]
     checked = [_check_points_normals(points, normals) for points, normals in contacts]
     refs = [_reference_point(p, None if centers is None else centers[b]) for b, (p, _) in enumerate(checked)]
     sizes = np.array([len(p) for p, _ in checked])

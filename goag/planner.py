@@ -426,10 +426,16 @@ class GraspPlanner:
     # Stage 6 -------------------------------------------------------------------------------------
 
     def check_force_closure(
-        self, obj: GraspObject, enc: ObjectEncoding, sel: ContactSelection, links: Tensor
+        self,
+        obj: GraspObject,
+        enc: ObjectEncoding,
+        sel: ContactSelection,
+        links: Tensor,
+        exact_margins: bool = False,
     ) -> ForceClosureCheck:
         """Per grasp: contacts grouped by link, one barycentre per link projected on the object
-        surface (its outward normal), then the wrench-hull test of :mod:`goag.force_closure`."""
+        surface (its outward normal), then the wrench-hull test of :mod:`goag.force_closure`.
+        The margins are exact with ``exact_margins``, else some are bounds (`force_closure_batch`)."""
         B = links.shape[0]
         passed = torch.zeros(B, dtype=torch.bool)
         margin = torch.full((B,), -float("inf"))
@@ -446,7 +452,7 @@ class GraspPlanner:
         tested = [b for b in range(B) if count[b] >= 2]
         center = obj.points.mean(0)
         results = force_closure_batch(
-            [bary[b][:2] for b in tested], [center] * len(tested), self.cfg.friction
+            [bary[b][:2] for b in tested], [center] * len(tested), self.cfg.friction, exact_margins
         )
         for b, res in zip(tested, results, strict=True):
             passed[b] = res.passed

@@ -346,6 +346,7 @@ def test_batch_agrees_with_the_loop_on_random_sets(torsional: float) -> None:
     batch = force_closure_batch(sets, centers, cfg)
     loop = [is_force_closure(p, n, c, cfg) for (p, n), c in zip(sets, centers, strict=True)]
     _assert_batch_matches(batch, loop)
+    assert force_closure_batch(sets, centers, cfg, exact_margins=True) == loop
     rejected_fast = sum(
         not f.passed and f.margin != pytest.approx(e.margin, abs=1e-12)
         for f, e in zip(batch, loop, strict=True)

@@ -591,7 +591,7 @@ class Session:
         planner = self._need_planner()
         prediction = self.prediction or self.predict()
         enc, _, sel, labels, _ = prediction.stages
-        check = planner.check_force_closure(self.obj, enc, sel, labels)
+        check = planner.check_force_closure(self.obj, enc, sel, labels, exact_margins=True)
         prediction.force_closure = bool(check.passed[0])
         prediction.margin = float(check.margin[0])
         prediction.tries = max(prediction.tries, 1)
@@ -609,6 +609,8 @@ class Session:
         prediction = self._prediction(enc, pred, sel, labels, q_init, time.perf_counter() - start)
         prediction.tries = int(tries[0])
         if check is not None:
+            # The batch test may report a bound of the margin; the exact one, for the one shown.
+            check = planner.check_force_closure(self.obj, enc, sel, labels, exact_margins=True)
             prediction.force_closure = bool(check.passed[0])
             prediction.margin = float(check.margin[0])
         self.prediction = prediction
