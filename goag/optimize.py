@@ -333,12 +333,12 @@ def optimize_grasps(
     if cfg.clamp_to_limits:
         q0 = gripper.clamp_q(q0)
     q = q0.detach().clone().requires_grad_(True)
-    groups: list[dict] = [{"params": [q], "lr": cfg.lr}]
+    groups: list[tuple[Tensor, float]] = [(q, cfg.lr)]
     pose: Tensor | None = None
     if cfg.refine_pose:
         pose = torch.zeros(B, 6, device=gripper.device, requires_grad=True)
-        groups.append({"params": [pose], "lr": cfg.pose_lr})
-    optimizer = torch.optim.Adam(groups) if cfg.optimizer == "adam" else torch.optim.SGD(groups)
+        groups.append((pose, cfg.pose_lr))
+    optimizer = _Steps(groups, adam=cfg.optimizer == "adam")
 
     best_total = torch.full((B,), math.inf, device=gripper.device)
     best_q = q0.detach().clone()
@@ -368,7 +368,7 @@ def optimize_grasps(
             callback(step, q.detach().clone(), seen)
         if last:
             break
-        optimizer.zero_grad(set_to_none=True)
+        optimizer.zero_grad()
         if energies.total.requires_grad:
             energies.total.sum().backward()
         optimizer.step()
@@ -391,6 +391,42 @@ def optimize_grasps(
         best_step=best_step,
         history=history,
     )
+
+
+class _Steps:
+    """Adam with torch's defaults (β = (0.9, 0.999), ε = 1e-8, no weight decay), or plain SGD, on
+    a few tensors with a learning rate each: the same arithmetic as ``torch.optim.Adam`` and
+    ``torch.optim.SGD`` on the CPU, step for step. Written out because building a process's first
+    ``torch.optim`` optimiser imports ``torch._dynamo``, about 1.1 s here, paid by every ``goag
+    plan`` and the workbench's first optimisation."""
+
+    betas = (0.9, 0.999)
+    eps = 1e-8
+
+    def __init__(self, groups: list[tuple[Tensor, float]], adam: bool = True):
+        self.groups = groups
+        self.adam = adam
+        self.step_count = 0
+        self.moments = [(torch.zeros_like(p), torch.zeros_like(p)) for p, _ in groups]
+
+    def zero_grad(self) -> None:
+        for p, _ in self.groups:
+            p.grad = None
+
+    @torch.no_grad()
+    def step(self) -> None:
+        self.step_count += 1
+        beta1, beta2 = self.betas
+        for (p, lr), (mean, square) in zip(self.groups, self.moments, strict=True):
+            if p.grad is None:
+                continue
+            if not self.adam:
+                p.add_(p.grad, alpha=-lr)
+                continue
+            mean.lerp_(p.grad, 1 - beta1)
+            square.mul_(beta2).addcmul_(p.grad, p.grad, value=1 - beta2)
+            denom = (square.sqrt() / (1 - beta2**self.step_count) ** 0.5).add_(self.eps)
+            p.addcdiv_(mean, denom, value=-lr / (1 - beta1**self.step_count))
 
 
 class _Problem:

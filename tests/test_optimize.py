@@ -19,6 +19,7 @@ from goag.optimize import (
     _LinkFrameTargets,
     _pose_delta,
     _Problem,
+    _Steps,
     contact_distance_energy,
     joint_limit_energy,
     link_box_centres,
@@ -597,3 +598,26 @@ def test_release_defaults():
     cfg = OptimizeConfig()
     assert (cfg.lr, cfg.iterations, cfg.optimizer, cfg.refine_pose) == (0.02, 150, "adam", False)
     assert (cfg.weight_dist, cfg.weight_pen, cfg.weight_spen, cfg.weight_joints) == (1.0, 50.0, 0.1, 1.0)
+
+
+@pytest.mark.parametrize("adam", [True, False])
+def test_written_out_steps_equal_torch_optim(adam: bool) -> None:
+    """`_Steps` takes the same steps as torch.optim.Adam / SGD, bit for bit, with one learning
+    rate per tensor."""
+    generator = torch.Generator().manual_seed(0)
+    a, c = torch.randn(20, 16, generator=generator), torch.randn(20, 6, generator=generator)
+    mine = [a.clone().requires_grad_(True), c.clone().requires_grad_(True)]
+    theirs = [a.clone().requires_grad_(True), c.clone().requires_grad_(True)]
+    steps = _Steps([(mine[0], 0.02), (mine[1], 0.002)], adam=adam)
+    groups = [{"params": [theirs[0]], "lr": 0.02}, {"params": [theirs[1]], "lr": 0.002}]
+    reference = torch.optim.Adam(groups) if adam else torch.optim.SGD(groups)
+    for _ in range(60):
+        grads = [torch.randn(20, 16, generator=generator), torch.randn(20, 6, generator=generator)]
+        steps.zero_grad()
+        reference.zero_grad(set_to_none=True)
+        for x, y, g in zip(mine, theirs, grads, strict=True):
+            x.grad, y.grad = g.clone(), g.clone()
+        steps.step()
+        reference.step()
+    for x, y in zip(mine, theirs, strict=True):
+        assert torch.equal(x, y)
