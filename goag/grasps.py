@@ -62,7 +62,9 @@ class Grasps:
     contact_distance: np.ndarray
     """(B,) mean distance from each contact to its assigned link [m]."""
     timings: dict[str, float] = field(default_factory=dict)
-    """Wall time per stage [s]."""
+    """Wall time per stage [s]: ``prepare_object`` (the object's hull, field and surface tree, built
+    once per object and then reused, 0 when they were), ``poses``, ``encode``,
+    ``contacts_and_force_closure``, ``optimize``, and ``total`` (all of them)."""
 
     def __len__(self) -> int:
         return len(self.q)
@@ -79,10 +81,13 @@ class Grasps:
             else "no FC"
         )
         t = self.timings.get("total", float("nan"))
+        once = self.timings.get("prepare_object", 0.0)
+        prepared = f" after {once:.2f} s preparing the object, once per object" if once >= 0.01 else ""
         return (
             f"{n} grasps of {self.object_name} by {self.gripper}: {fc}; median penetration "
             f"{1000 * float(np.median(self.max_penetration)):.1f} mm, median contact distance "
-            f"{1000 * float(np.nanmedian(self.contact_distance)):.1f} mm; {t:.2f} s ({t / max(n, 1):.4f} s/grasp)"
+            f"{1000 * float(np.nanmedian(self.contact_distance)):.1f} mm; {t:.2f} s "
+            f"({(t - once) / max(n, 1):.4f} s/grasp{prepared})"
         )
 
     def save(self, path: Path | str) -> None:

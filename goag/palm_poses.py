@@ -121,7 +121,10 @@ def palm_pose_from(
     approach_norm = torch.linalg.vector_norm(approach, dim=-1, keepdim=True)
     if bool((approach_norm < 1e-9).any()) or float(torch.linalg.vector_norm(palm)) < 1e-9:
         raise ValueError("approach and palm_normal must be non-zero vectors")
-    batch = torch.broadcast_shapes(position.shape[:-1], approach.shape[:-1], roll.shape)
+    # numpy's rule, as torch.broadcast_shapes (whose first call imports sympy, about 0.8 s)
+    batch = tuple(
+        np.broadcast_shapes(tuple(position.shape[:-1]), tuple(approach.shape[:-1]), tuple(roll.shape))
+    )
     a = (approach / approach_norm).expand(*batch, 3)
     p = (palm / torch.linalg.vector_norm(palm)).expand(*batch, 3)
     rotation = _axis_angle_matrix(a, roll.expand(batch)) @ _align(p, a)

@@ -299,6 +299,15 @@ class GraspPlanner:
         x = self.basis @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]
         return obj.signed_distance(x) < -self.cfg.inside_gate
 
+    def prepare(self, obj: GraspObject) -> None:
+        """Build what planning needs of ``obj`` once (its convex hull, its object field, its surface
+        tree); later calls, and the stages, reuse them."""
+        obj.convex_hull  # noqa: B018 - cached on the object
+        if self.cfg.field_method != "exact":
+            self.object_field(obj)
+        if self.cfg.force_closure or self.cfg.project_contacts:
+            obj.surface_tree  # noqa: B018 - cached on the object
+
     def object_field(self, obj: GraspObject) -> ObjectField:
         """The object's precomputed field (built on first use, then reused for every pose)."""
         if self._field_for is not obj:
@@ -532,6 +541,8 @@ class GraspPlanner:
             self.library  # noqa: B018 - loaded (or built) once per gripper, outside the timings
         timings: dict[str, float] = {}
         t_all = t = time.perf_counter()
+        self.prepare(obj)
+        timings["prepare_object"], t = time.perf_counter() - t, time.perf_counter()
         generator = torch.Generator().manual_seed(seed)
         if palm_poses is None:
             T = self.sample_poses(obj, num_grasps, seed)
