@@ -202,15 +202,20 @@ def _load_mesh_file(path: Path) -> trimesh.Trimesh:
     return loaded
 
 
-def _geometry_mesh(geometry: yourdfpy.Geometry, resolver: _MeshResolver, where: str) -> trimesh.Trimesh:
+def _geometry_mesh(
+    geometry: yourdfpy.Geometry, resolver: _MeshResolver, where: str
+) -> tuple[trimesh.Trimesh, Path | None]:
+    """The mesh of one URDF geometry element, and the mesh file it was read from (None for the
+    primitive shapes, which the URDF itself describes)."""
     if geometry.box is not None:
-        return trimesh.creation.box(extents=np.asarray(geometry.box.size, dtype=float))
+        return trimesh.creation.box(extents=np.asarray(geometry.box.size, dtype=float)), None
     if geometry.cylinder is not None:
-        return trimesh.creation.cylinder(
+        cylinder = trimesh.creation.cylinder(
             radius=float(geometry.cylinder.radius), height=float(geometry.cylinder.length), sections=24
         )
+        return cylinder, None
     if geometry.sphere is not None:
-        return trimesh.creation.icosphere(subdivisions=2, radius=float(geometry.sphere.radius))
+        return trimesh.creation.icosphere(subdivisions=2, radius=float(geometry.sphere.radius)), None
     if geometry.mesh is not None:
         path = resolver.resolve(geometry.mesh.filename)
         if path is None:
@@ -222,7 +227,7 @@ def _geometry_mesh(geometry: yourdfpy.Geometry, resolver: _MeshResolver, where: 
         if geometry.mesh.scale is not None:
             scale = np.broadcast_to(np.asarray(geometry.mesh.scale, dtype=float), (3,))
             mesh.apply_scale(scale)
-        return mesh
+        return mesh, path
     raise GripperError(f"{where}: geometry has no box, cylinder, sphere or mesh")
 
 
@@ -522,10 +527,8 @@ class Gripper:
             parts = []
             for k, element in enumerate(elements):
                 where = f"{self.urdf_path.name}: link '{link.name}' geometry {k}"
-                mesh = _geometry_mesh(element.geometry, resolver, where)
-                if element.geometry is not None and element.geometry.mesh is not None:
-                    source = resolver.resolve(element.geometry.mesh.filename)
-                    assert source is not None  # _geometry_mesh has found it
+                mesh, source = _geometry_mesh(element.geometry, resolver, where)
+                if source is not None:
                     self._mesh_files.setdefault(link.name, []).append(source)
                 mesh.apply_transform(_origin_matrix(element.origin))
                 parts.append(mesh)
@@ -540,9 +543,8 @@ class Gripper:
         self.link_names: list[str] = order
         self.link_meshes: dict[str, trimesh.Trimesh] = {n: meshes[n] for n in order}
         self._link_col = {n: i for i, n in enumerate(order)}
-        frame_index = getattr(self._chain, "frame_to_idx", {})
-        self._link_frames = torch.tensor([frame_index.get(n, -1) for n in order], device=self.device)
-        self._palm_frame = int(frame_index.get(cfg.palm_link, -1))
+        self._link_frames = self._chain.get_frame_indices(*order).to(self.device)
+        self._palm_frame = int(self._chain.frame_to_idx[cfg.palm_link])
 
         rng = np.random.default_rng(cfg.seed)
         mesh_list = [self.link_meshes[n] for n in order]
@@ -641,19 +643,12 @@ class Gripper:
     def link_poses(self, q: Tensor) -> Tensor:
         """T_palm_link of every link in ``link_names``: (B, D) → (B, L, 4, 4), differentiable."""
         q = self.check_q(q) if not isinstance(q, Tensor) or q.ndim != 2 else q
-        joint_values = self.full_joint_values(q)
-        if hasattr(self._chain, "forward_kinematics_tensor"):  # pytorch-kinematics >= 0.10
-            # (frames, B, 4, 4) at once, without a Transform3d per frame.
-            every = self._chain.forward_kinematics_tensor(joint_values)
-            stacked = every.index_select(0, self._link_frames).transpose(0, 1)
-            T_root_palm = every[self._palm_frame]
-        else:
-            frames = self._chain.forward_kinematics(joint_values)
-            T_root_palm = frames[self.config.palm_link].get_matrix()
-            stacked = torch.stack([frames[n].get_matrix() for n in self.link_names], dim=1)
+        # Every frame at once, (frames, B, 4, 4), without a Transform3d per frame.
+        every = self._chain.forward_kinematics_tensor(self.full_joint_values(q))
+        stacked = every.index_select(0, self._link_frames).transpose(0, 1)
         if self.config.palm_link == self.root_link:
             return stacked
-        return torch.linalg.inv(T_root_palm)[:, None] @ stacked
+        return torch.linalg.inv(every[self._palm_frame])[:, None] @ stacked
 
     def _posed(self, template: Handprint, q: Tensor) -> tuple[Tensor, Tensor]:
         poses = self.link_poses(q)

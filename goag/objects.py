@@ -122,23 +122,14 @@ class SdfGrid:
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
         """Signed distance at ``x`` (..., 3) in the object frame [m] -> (...) [m], differentiable in x."""
-        values, origin, spacing, rot, trans = self._as_tensors(x.device, x.dtype)
-        x_grid = x @ rot.T + trans
-        upper = torch.tensor(self.values.shape, device=x.device, dtype=x.dtype) - 1
-        u = (x_grid - origin) / spacing
-        u_in = torch.minimum(torch.clamp(u, min=0.0), upper)
-        outside = torch.linalg.vector_norm((u - u_in) * spacing, dim=-1)
-        return _trilinear(values, u_in) + outside
+        values, _, u, u_in, beyond = self._node_coordinates(x)
+        return _trilinear(values, u_in) + torch.linalg.vector_norm(beyond, dim=-1)
 
     def value_and_gradient(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Signed distance (...) [m] and its gradient with respect to ``x`` (..., 3), object frame,
         written out (no autograd): the same values and gradients as autograd through ``self(x)``."""
-        values, origin, spacing, rot, trans = self._as_tensors(x.device, x.dtype)
-        x_grid = x @ rot.T + trans
-        upper = torch.tensor(self.values.shape, device=x.device, dtype=x.dtype) - 1
-        u = (x_grid - origin) / spacing
-        u_in = torch.minimum(torch.clamp(u, min=0.0), upper)
-        beyond = (u - u_in) * spacing
+        values, upper, u, u_in, beyond = self._node_coordinates(x)
+        _, _, spacing, rot, _ = self._as_tensors(x.device, x.dtype)
         outside = torch.linalg.vector_norm(beyond, dim=-1)
         inner, d_inner = _trilinear_and_gradient(values, u_in)
         # The clamp passes the interpolation's gradient only along axes within the grid; beyond it,
@@ -147,6 +138,16 @@ class SdfGrid:
         d_outside = beyond * spacing / outside.clamp(min=1e-30)[..., None]
         d_u = torch.where(within, d_inner, 0.0) + torch.where(outside[..., None] > 0, d_outside, 0.0)
         return inner + outside, (d_u / spacing) @ rot
+
+    def _node_coordinates(self, x: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """For object-frame points x (..., 3): the grid values, the largest node index (3,), the
+        continuous node indices u, u clamped into the grid, and the offset beyond the grid's box
+        [m] (zero inside it)."""
+        values, origin, spacing, rot, trans = self._as_tensors(x.device, x.dtype)
+        upper = torch.tensor(self.values.shape, device=x.device, dtype=x.dtype) - 1
+        u = (x @ rot.T + trans - origin) / spacing
+        u_in = torch.minimum(torch.clamp(u, min=0.0), upper)
+        return values, upper, u, u_in, (u - u_in) * spacing
 
     def transformed(self, T_new_old: np.ndarray) -> SdfGrid:
         """The same grid seen from a new object frame (``T_new_old`` rigid (4, 4))."""

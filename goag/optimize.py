@@ -679,8 +679,15 @@ def _self_penetration(poses: Tensor, centres: Tensor, pairs: Tensor, margin: flo
             return value
         push = (-2.0 * short / distance.clamp(min=1e-12))[..., None] * offset
         d_centre = poses.new_zeros(B, L, 3).index_add_(1, pairs[:, 0], push).index_add_(1, pairs[:, 1], -push)
-        gradient = torch.cat([d_centre[..., :, None] * centres[:, None, :], d_centre[..., None]], dim=-1)
+        gradient = _point_pose_gradient(d_centre, centres)
     return _KnownGradient.apply(poses, value, gradient)
+
+
+def _point_pose_gradient(d_point: Tensor, local: Tensor) -> Tensor:
+    """Gradient (..., 3, 4) with respect to a link pose [R | t] of a value whose gradient with
+    respect to the posed point x = R h + t is ``d_point`` (..., 3), h = ``local`` (..., 3) in the
+    link frame: ∂/∂R = (∂/∂x) hᵀ, ∂/∂t = ∂/∂x."""
+    return torch.cat([d_point[..., :, None] * local[..., None, :], d_point[..., None]], dim=-1)
 
 
 def _width_buckets(widths: list[int], least: int) -> list[list[int]]:
@@ -781,18 +788,16 @@ class _PosedTemplate:
             x_palm = (pose[:, :3, :3] @ h[:, :, None]).squeeze(-1) + pose[:, :3, 3]
             palm = T_object_palm.index_select(0, b)
             x = (palm[:, :3, :3] @ x_palm[:, :, None]).squeeze(-1) + palm[:, :3, 3]
-        if not differentiable or len(b) == 0:
-            with torch.no_grad():
+            if not differentiable or len(b) == 0:
                 depth = torch.relu(margin - obj.signed_distance(x))
                 return self.scale * poses.new_zeros(B).index_add_(0, b, depth)
-        with torch.no_grad():
             distance, d_distance = obj.signed_distance_and_gradient(x)
             depth = torch.relu(margin - distance)
             d_object = torch.where((depth > 0)[:, None], -d_distance, 0.0)
             value = self.scale * poses.new_zeros(B).index_add_(0, b, depth)
             d_palm = (d_object[:, None, :] @ palm[:, :3, :3]).squeeze(1)  # R_pᵀ g
-            per_point = torch.cat([d_palm[:, :, None] * h[:, None, :], d_palm[:, :, None]], dim=2)
-            gradient = poses.new_zeros(B * self.num_links, 12).index_add_(0, flat, per_point.reshape(-1, 12))
+            per_point = _point_pose_gradient(d_palm, h).reshape(-1, 12)
+            gradient = poses.new_zeros(B * self.num_links, 12).index_add_(0, flat, per_point)
             gradient *= self.scale
         return _KnownGradient.apply(poses, value, gradient.view(B, self.num_links, 3, 4))
 

@@ -490,9 +490,12 @@ class GraspPlanner:
 
     # All stages ----------------------------------------------------------------------------------
 
-    def propose(self, obj: GraspObject, enc: ObjectEncoding, generator: torch.Generator) -> Proposal:
+    def propose(
+        self, obj: GraspObject, enc: ObjectEncoding, generator: torch.Generator, exact_margins: bool = False
+    ) -> Proposal:
         """Stages 3–6 with resampling: the accepted prediction, selection, links and start, the
-        force-closure check and the number of tries per grasp (B,)."""
+        force-closure check and the number of tries per grasp (B,); ``exact_margins`` as for
+        :meth:`check_force_closure`."""
         pred = self.predict_contacts(enc, generator)
         sel = self.select_contacts(pred, generator)
         links, q_init = self.assign_links(obj, enc, sel)
@@ -500,7 +503,7 @@ class GraspPlanner:
         tries = torch.ones(len(links), dtype=torch.long, device=self.device)
         if not self.cfg.force_closure:
             return Proposal(pred, sel, links, None, tries, q_init)
-        fc = self.check_force_closure(obj, enc, sel, links)
+        fc = self.check_force_closure(obj, enc, sel, links, exact_margins)
         for _ in range(self.cfg.max_tries - 1):
             todo = (~fc.passed).nonzero().squeeze(1)
             if len(todo) == 0:
@@ -512,7 +515,7 @@ class GraspPlanner:
             s2 = self.select_contacts(p2, generator)
             l2, q2 = self.assign_links(obj, sub, s2)
             s2 = self.project_contacts(obj, sub, s2)
-            f2 = self.check_force_closure(obj, sub, s2, l2)
+            f2 = self.check_force_closure(obj, sub, s2, l2, exact_margins)
             tries[todo] += 1
             better = f2.passed
             upd = todo[better]

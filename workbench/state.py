@@ -604,13 +604,14 @@ class Session:
         start = time.perf_counter()
         with torch.no_grad():
             enc = self._encode(planner)
-            pred, sel, labels, check, tries, q_init = planner.propose(self.obj, enc, self.generator)
+            # Exact margins: the batch test may report bounds, and this one is shown.
+            pred, sel, labels, check, tries, q_init = planner.propose(
+                self.obj, enc, self.generator, exact_margins=True
+            )
         self._z = pred.z
         prediction = self._prediction(enc, pred, sel, labels, q_init, time.perf_counter() - start)
         prediction.tries = int(tries[0])
         if check is not None:
-            # The batch test may report a bound of the margin; the exact one, for the one shown.
-            check = planner.check_force_closure(self.obj, enc, sel, labels, exact_margins=True)
             prediction.force_closure = bool(check.passed[0])
             prediction.margin = float(check.margin[0])
         self.prediction = prediction
