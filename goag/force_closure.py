@@ -256,18 +256,28 @@ def _distance_to_hull(w: np.ndarray) -> float:
     return float(np.linalg.norm(w.T @ (lam / total)))
 
 
-def _inside_bound(w: np.ndarray, smallest: float) -> float:
+def _inside_bound(w: np.ndarray, smallest: float, tolerance: float) -> float:
     """A lower bound of the origin's margin inside conv(w) for (W, 6) wrenches ``w`` whose
     smallest singular value is ``smallest``; ≤ 0 when it proves nothing.
 
-    The linear programme max t s.t. Σ λ_i w_i = 0, Σ λ_i = 1, λ_i ≥ t finds the most even convex
-    combination of the wrenches that gives the origin; t > 0 only if the origin is interior. Then
-    for any unit direction u, with a_i = <w_i, u> (so that ‖a‖ ≥ σ_6 = ``smallest``) and M = max_i
-    a_i, Σ λ_i (M − a_i) = M − <e, u> for the solver's residual e = Σ λ_i w_i, and every term is at
-    least t (M − a_i) ≥ 0. If M ≤ −min_i a_i, the smallest a_i is ≤ −σ_6/√W and M ≥ t σ_6/√W − ‖e‖;
-    otherwise M ≥ ‖a‖/√W ≥ σ_6/√W. So the support of the hull in every direction, hence the
-    margin, is at least t σ_6/√W − ‖e‖ (t, e recomputed from the returned λ).
+    Any convex combination Σ λ_i w_i = e with every λ_i ≥ t > 0 bounds the margin: for any unit
+    direction u, with a_i = <w_i, u> (so that ‖a‖ ≥ σ_6 = ``smallest``) and M = max_i a_i,
+    Σ λ_i (M − a_i) = M − <e, u>, and every term is at least t (M − a_i) ≥ 0. If M ≤ −min_i a_i,
+    the smallest a_i is ≤ −σ_6/√W and M ≥ t σ_6/√W − ‖e‖; otherwise M ≥ ‖a‖/√W ≥ σ_6/√W. So the
+    support of the hull in every direction, hence the margin, is at least t σ_6/√W − ‖e‖, with t
+    and e recomputed from the weights, whichever way they were found (`_bound_from_weights`).
+
+    Two searches for such weights, the cheap one first: the analytic centre of
+    {λ ≥ 0, Σ λ_i w_i = 0, Σ λ_i = 1} (`_analytic_centre`, about 0.3 ms), which lies well inside
+    that polytope when it has an interior; if its bound does not exceed ``tolerance``, the linear
+    programme max t s.t. Σ λ_i w_i = 0, Σ λ_i = 1, λ_i ≥ t (HiGHS, about 2 ms), the most even
+    combination, whose t > 0 only if the origin is interior.
     """
+    centre = _analytic_centre(w)
+    if centre is not None:
+        bound = _bound_from_weights(w, centre, smallest)
+        if bound > tolerance:
+            return bound
     count = len(w)
     cost = np.zeros(count + 1)
     cost[-1] = -1.0
@@ -289,12 +299,52 @@ def _inside_bound(w: np.ndarray, smallest: float) -> float:
     )
     if solution.status != 0 or solution.x is None:
         return -math.inf
-    weights = np.clip(solution.x[:count], 0.0, None)
-    if weights.sum() <= 0.0:
+    return _bound_from_weights(w, solution.x[:count], smallest)
+
+
+def _bound_from_weights(w: np.ndarray, weights: np.ndarray, smallest: float) -> float:
+    """t σ_6/√W − ‖e‖ of `_inside_bound` for (W,) weights (clipped at 0 and normalised first)."""
+    weights = np.clip(weights, 0.0, None)
+    total = float(weights.sum())
+    if not total > 0.0:
         return -math.inf
-    weights /= weights.sum()
+    weights = weights / total
     residual = float(np.linalg.norm(w.T @ weights))
-    return float(weights.min()) * smallest / math.sqrt(count) - residual
+    return float(weights.min()) * smallest / math.sqrt(len(w)) - residual
+
+
+_CENTRE_ITERATIONS = 20
+"""Newton steps of `_analytic_centre`; 10 already certified 73 of the 74 sets a 100-grasp mug run
+passed (the linear programme all 74)."""
+
+
+def _analytic_centre(w: np.ndarray) -> np.ndarray | None:
+    """Weights λ (W,) near the analytic centre of {λ > 0, A λ = b} (A = [wᵀ; 1ᵀ], b = [0; 1]),
+    the maximiser of Σ log λ_i, by Newton's method from the uniform weights with infeasible
+    starts allowed (Boyd & Vandenberghe, §10.3); None when a step cannot be solved.
+
+    With D = diag(λ²) and r = A λ − b, the Newton system of −Σ log λ_i under A λ = b reduces to
+    (A D Aᵀ) ν = r + A λ and Δλ = λ − D Aᵀ ν; each step is cut to keep λ positive. The result
+    need not be exact: the bound is recomputed from whatever weights come back.
+    """
+    count = len(w)
+    A = np.vstack([w.T, np.ones((1, count))])
+    b = np.zeros(_WRENCH_DIM + 1)
+    b[-1] = 1.0
+    lam = np.full(count, 1.0 / count)
+    for _ in range(_CENTRE_ITERATIONS):
+        squared = lam * lam
+        try:
+            nu = np.linalg.solve((A * squared) @ A.T, A @ lam - b + A @ lam)
+        except np.linalg.LinAlgError:
+            return None
+        step = lam - squared * (A.T @ nu)
+        shrinking = step < 0.0
+        scale = min(1.0, 0.99 * float(np.min(-lam[shrinking] / step[shrinking]))) if shrinking.any() else 1.0
+        lam = lam + scale * step
+        if not np.all(np.isfinite(lam)):
+            return None
+    return lam
 
 
 def is_force_closure(
@@ -341,7 +391,7 @@ def _wrench_test(
     cfg: FrictionConfig,
     certify: bool,
 ) -> ForceClosureResult:
-    """`is_force_closure` on checked arrays; ``certify`` lets a linear programme accept a set
+    """`is_force_closure` on checked arrays; ``certify`` lets a convex combination of the wrenches accept a set
     without its hull (`_inside_bound`), with a lower bound of its margin."""
     num_contacts = len(p)
     if num_contacts == 0:
@@ -358,7 +408,7 @@ def _wrench_test(
     if outside > _OUTSIDE_TOLERANCE:
         return ForceClosureResult(False, -outside, num_contacts)
     if certify:
-        bound = _inside_bound(w, smallest)
+        bound = _inside_bound(w, smallest, cfg.tolerance)
         if bound > cfg.tolerance:
             return ForceClosureResult(True, bound, num_contacts)
     try:
@@ -394,11 +444,12 @@ def force_closure_batch(
         and its margin is ``-`` the plane's distance from the convex hull's nearest wrench, a lower
         bound of the distance :func:`is_force_closure` reports (their verdicts are equal). The
         other sets go through :func:`is_force_closure`'s tests, except that before building a hull
-        a linear programme may prove the origin inside by more than the tolerance
-        (:func:`_inside_bound`, about 2 ms against about 10 ms for a 6-D hull of 36 wrenches): the
-        set passes, and its margin is that proof's lower bound of the exact one. A set Qhull cannot
-        build (a precision error, which :func:`is_force_closure` counts as a failure) would also
-        pass if the programme proves it inside; the sets tested never showed one.
+        a convex combination of the wrenches may prove the origin inside by more than the tolerance
+        (:func:`_inside_bound`: an analytic centre, about 0.3 ms, else a linear programme, about
+        2 ms, against about 10 ms for a 6-D hull of 36 wrenches): the set passes, and its margin is
+        that proof's lower bound of the exact one. A set Qhull cannot build (a precision error,
+        which :func:`is_force_closure` counts as a failure) would also pass if the proof holds;
+        the sets tested never showed one.
     """
     if centers is not None and len(centers) != len(contacts):
         raise ValueError(f"centers has {len(centers)} entries for {len(contacts)} contact sets")

@@ -353,3 +353,41 @@ def test_batch_agrees_with_the_loop_on_random_sets(torsional: float) -> None:
     )
     assert 20 < sum(r.passed for r in loop) < 280, "the random sets should mix passes and failures"
     assert rejected_fast > 50, "the separating-plane search should settle most failures"
+
+
+def test_interior_certificates_bound_the_exact_margin() -> None:
+    # Weights from the analytic centre, and from the linear programme where the centre proves
+    # nothing, must give lower bounds of the hull's margin; on sets in force closure the centre
+    # alone usually suffices, and a set whose origin lies on the hull's boundary is never certified.
+    from scipy.spatial import ConvexHull
+
+    from goag.force_closure import _analytic_centre, _bound_from_weights, _inside_bound
+
+    rng = np.random.default_rng(11)
+    inside, by_centre = 0, 0
+    for _ in range(150):
+        k = int(rng.integers(3, 6))
+        normals = rng.normal(size=(k, 3))
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        w = contact_wrenches(0.04 * normals, normals, np.zeros(3), CFG)
+        smallest = float(np.linalg.svd(w, compute_uv=False)[-1])
+        offsets = ConvexHull(w).equations[:, -1]
+        margin = float(np.min(-offsets)) if np.all(offsets < 0) else -1.0
+        bound = _inside_bound(w, smallest, CFG.tolerance)
+        assert bound <= max(margin, 0.0) + 1e-12
+        if margin > 1e-3:
+            inside += 1
+            centre = _analytic_centre(w)
+            assert centre is not None
+            by_centre += _bound_from_weights(w, centre, smallest) > CFG.tolerance
+            assert bound > CFG.tolerance
+    assert inside > 20
+    assert by_centre >= 0.9 * inside
+    # A set in force closure shifted so that the origin sits on a facet of its hull: margin 0.
+    points, normals = _sphere_contacts(TETRAHEDRON)
+    w = contact_wrenches(points, normals, np.zeros(3), CFG)
+    hull = ConvexHull(w)
+    w = w - w[hull.simplices[0]].mean(axis=0)
+    smallest = float(np.linalg.svd(w, compute_uv=False)[-1])
+    assert smallest > 1e-3
+    assert _inside_bound(w, smallest, CFG.tolerance) <= CFG.tolerance
