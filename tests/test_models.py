@@ -349,7 +349,8 @@ def test_links_mapper_evaluation_path_equals_the_layer_by_layer_network(point_fe
 
 def test_links_mapper_runs_its_last_layers_once_per_distinct_point():
     """Rows padded by repeating their points (as the selection pads them) give the same logits
-    with ``copy_of`` as without, and a wrong shape is refused."""
+    with ``copy_of`` as without, bit for bit (every layer then runs once per distinct point, group
+    member and centroid), and a wrong shape or a copy of a copy is refused."""
     torch.manual_seed(1)
     model = LinksMapper(LinksMapperConfig(num_links=5, point_features=1)).eval()
     points, features = torch.randn(4, 64, 3) * 0.04, torch.rand(4, 64, 1)
@@ -360,8 +361,10 @@ def test_links_mapper_runs_its_last_layers_once_per_distinct_point():
         features.gather(1, copy_of[..., None]),
     )
     with torch.no_grad():
-        torch.testing.assert_close(
-            model(points, features, copy_of), model(points, features), rtol=0, atol=1e-6
-        )
+        assert torch.equal(model(points, features, copy_of), model(points, features))
     with pytest.raises(ValueError, match="copy_of"):
         model(points, features, copy_of[:, :10])
+    chained = copy_of.clone()
+    chained[1, 20] = 10  # point 10 is itself a copy of point 0
+    with pytest.raises(ValueError, match="originals"):
+        model(points, features, chained)

@@ -200,9 +200,9 @@ class SharedMLP(nn.Module):
 
     def after_first(self, pre: Tensor, folded: list[tuple[Tensor, Tensor]]) -> Tensor:
         """Evaluation mode, from the first layer's pre-activation (..., widths[0]) on, with the
-        layers as `folded` gives them."""
+        layers as `folded` gives them; ``pre`` is overwritten."""
         shape = pre.shape[:-1]
-        x = torch.relu(pre.reshape(-1, pre.shape[-1]))
+        x = torch.relu_(pre.reshape(-1, pre.shape[-1]))
         for weight, bias in folded[1:]:
             x = torch.relu_(F.linear(x, weight, bias))
         return x.view(*shape, -1)
@@ -230,22 +230,72 @@ class SetAbstraction(nn.Module):
         self.num_points, self.radius, self.num_samples = num_points, radius, num_samples
         self.mlp = SharedMLP(in_features + 3, tuple(mlp))
 
-    def forward(self, xyz: Tensor, features: Tensor) -> tuple[Tensor, Tensor]:
-        centroids = _gather(xyz, farthest_point_sampling(xyz, min(self.num_points, xyz.shape[1])))
+    def forward(
+        self, xyz: Tensor, features: Tensor, copy_of: Tensor | None = None
+    ) -> tuple[Tensor, Tensor, Tensor | None]:
+        """Centroids (B, S, 3) and their features (B, S, C) of points (B, P, 3) with features
+        (B, P, F); in evaluation with ``copy_of`` (B, P) (see `LinksMapper.forward`) also the
+        centroids' own copy map (B, S), else None."""
+        index = farthest_point_sampling(xyz, min(self.num_points, xyz.shape[1]))
+        centroids = _gather(xyz, index)
         group = ball_query(xyz, centroids, self.radius, self.num_samples)
-        if not self.training:
-            # The first layer is linear in [(x - c) / r, f]: applied to each point once, before
-            # grouping repeats it, and the centroid's share is taken off per group. Same result.
-            folded = self.mlp.folded()
-            weight, bias = folded[0]
-            position, feature = weight[:, :3] / self.radius, weight[:, 3:]
-            per_point = F.linear(xyz, position) + F.linear(features, feature)
-            per_centroid = F.linear(centroids, position, -bias)
+        if self.training:
+            local = (_gather(xyz, group) - centroids[:, :, None, :]) / self.radius
+            grouped = torch.cat([local, _gather(features, group)], dim=-1)  # (B, S, K, 3 + C)
+            return centroids, self.mlp(grouped).amax(dim=2), None
+        # The first layer is linear in [(x - c) / r, f]: applied to each point once, before
+        # grouping repeats it, and the centroid's share is taken off per group. Same result.
+        folded = self.mlp.folded()
+        weight, bias = folded[0]
+        position, feature = weight[:, :3] / self.radius, weight[:, 3:]
+        per_point = F.linear(xyz, position) + F.linear(features, feature)
+        per_centroid = F.linear(centroids, position, -bias)
+        if copy_of is None:
             pre = _gather(per_point, group) - per_centroid[:, :, None, :]
-            return centroids, self.mlp.after_first(pre, folded).amax(dim=2)
-        local = (_gather(xyz, group) - centroids[:, :, None, :]) / self.radius
-        grouped = torch.cat([local, _gather(features, group)], dim=-1)  # (B, S, K, 3 + C)
-        return centroids, self.mlp(grouped).amax(dim=2)
+            return centroids, self.mlp.after_first(pre, folded).amax(dim=2), None
+        return centroids, *self._pooled_once(per_point, per_centroid, index, group, copy_of, folded)
+
+    def _pooled_once(
+        self,
+        per_point: Tensor,
+        per_centroid: Tensor,
+        index: Tensor,
+        group: Tensor,
+        copy_of: Tensor,
+        folded: list[tuple[Tensor, Tensor]],
+    ) -> tuple[Tensor, Tensor]:
+        """The pooled features (B, S, C) with the MLP run once per distinct (centroid, point) pair,
+        and the centroids' copy map (B, S); ``index`` (B, S) names the centroids' points.
+
+        A group names copies of one point (padding repeats points, and a ball with few points is
+        filled with the nearest), and a centroid can repeat another (farthest point sampling of a
+        row with fewer distinct points than centroids returns to its first point). Copies have the
+        same first-layer values, so the MLP gives them the same outputs and the max over a group
+        is the max over its distinct points; a repeated centroid has its original's group and so
+        its features.
+        """
+        B, P, _ = per_point.shape
+        S = group.shape[1]
+        slots = torch.arange(S, device=group.device)
+        original = copy_of.gather(1, group.reshape(B, -1)).view_as(group)  # (B, S, K)
+        # A centroid repeats the first centroid that is a copy of the same point.
+        centroid_point = copy_of.gather(1, index)
+        first = torch.full((B, P), S, dtype=torch.long, device=group.device)
+        first.scatter_reduce_(1, centroid_point, slots.expand(B, S), reduce="amin")
+        centroid_copy = first.gather(1, centroid_point)
+        ordered = original.sort(dim=-1).values
+        keep = torch.ones_like(ordered, dtype=torch.bool)
+        keep[..., 1:] = ordered[..., 1:] != ordered[..., :-1]
+        keep &= (centroid_copy == slots)[..., None]
+        b, s, k = keep.nonzero(as_tuple=True)
+        row = b * S + s
+        pre = per_point.reshape(B * P, -1).index_select(0, b * P + ordered[b, s, k])
+        pre -= per_centroid.reshape(B * S, -1).index_select(0, row)
+        out = self.mlp.after_first(pre, folded)
+        pooled = out.new_zeros(B * S, out.shape[-1])
+        pooled.scatter_reduce_(0, row[:, None].expand_as(out), out, reduce="amax", include_self=False)
+        pooled = pooled.view(B, S, -1)
+        return pooled.gather(1, centroid_copy[..., None].expand_as(pooled)), centroid_copy
 
 
 class FeaturePropagation(nn.Module):
@@ -276,8 +326,12 @@ class FeaturePropagation(nn.Module):
             w, flat, dense = w.reshape(b * p, k), flat.reshape(b * p, k), dense.reshape(b * p, -1)
             if rows is not None:
                 w, flat, dense = w[rows], flat[rows], dense[rows]
-            near = projected.index_select(0, flat.reshape(-1)).view(*flat.shape, -1)
-            pre = (near * w[..., None]).sum(1) + F.linear(dense, weight[:, width:], bias)
+            # Σ_j w_j projected[n_j], neighbour by neighbour (the same sums, in the same order, as
+            # reducing a gathered (rows, k, C) tensor, without building it).
+            pre = projected.index_select(0, flat[:, 0]).mul_(w[:, :1])
+            for j in range(1, k):
+                pre += projected.index_select(0, flat[:, j]).mul_(w[:, j : j + 1])
+            pre += F.linear(dense, weight[:, width:], bias)
             x = self.mlp.after_first(pre, folded)
             return x if rows is not None else x.view(b, p, -1)
         interpolated = (_gather(sparse, index) * w[..., None]).sum(2)
@@ -319,8 +373,10 @@ class LinksMapper(nn.Module):
         """Link logits for every input point. ``features``: (B, P, point_features) or None.
 
         ``copy_of`` (evaluation only): for each point, the index of a point of its row with the
-        same coordinates and features (itself if none), as `select_contact_points` pads rows. The
-        network's output is the same at both, so the last layers run once per distinct point.
+        same coordinates and features that is its own original (itself if none), as
+        `select_contact_points` pads rows. The network's values are the same at both, so each
+        layer runs once per distinct point (and per distinct group member and centroid in the set
+        abstractions); the logits are bit for bit those computed without it.
         """
         if points.ndim != 3 or points.shape[-1] != 3:
             raise ValueError(f"points must have shape (B, P, 3), got {tuple(points.shape)}")
@@ -332,18 +388,25 @@ class LinksMapper(nn.Module):
         if nf > 0:
             assert features is not None
             x0 = torch.cat([x0, features], dim=-1)
-        xyz1, x1 = self.sa1(points, x0)
-        xyz2, x2 = self.sa2(xyz1, x1)
-        x1 = self.fp2(xyz1, xyz2, x1, x2)
         b, p, _ = points.shape
         if self.training:
+            xyz1, x1, _ = self.sa1(points, x0)
+            xyz2, x2, _ = self.sa2(xyz1, x1)
+            x1 = self.fp2(xyz1, xyz2, x1, x2)
             return self.head(self.fp1(points, xyz1, x0, x1).reshape(b * p, -1)).view(b, p, -1)
-        rows = None
         if copy_of is not None:
             if copy_of.shape != (b, p):
                 raise ValueError(f"copy_of must have shape {(b, p)}, got {tuple(copy_of.shape)}")
-            slots = torch.arange(p, device=points.device)
-            rows = (copy_of == slots).reshape(-1).nonzero().squeeze(1)
+            if not torch.equal(copy_of.gather(1, copy_of), copy_of):
+                raise ValueError("copy_of must name originals: copy_of[copy_of[i]] == copy_of[i]")
+        xyz1, x1, copy1 = self.sa1(points, x0, copy_of)
+        xyz2, x2, _ = self.sa2(xyz1, x1, copy1)
+        if copy1 is None:
+            x1 = self.fp2(xyz1, xyz2, x1, x2)
+        else:
+            rows1 = _originals(copy1)
+            x1 = _spread(self.fp2(xyz1, xyz2, x1, x2, rows1), rows1, copy1)
+        rows = None if copy_of is None else _originals(copy_of)
         x0 = self.fp1(points, xyz1, x0, x1, rows)
         hidden, norm, _, _, out = self.head
         assert (
@@ -353,9 +416,21 @@ class LinksMapper(nn.Module):
         if rows is None:
             return logits.view(b, p, -1)
         assert copy_of is not None
-        # Each distinct point's logits at its slot, then every copy takes its original's.
-        distinct = logits.new_zeros(b * p, logits.shape[-1]).index_copy_(0, rows, logits).view(b, p, -1)
-        return distinct.gather(1, copy_of[..., None].expand(-1, -1, logits.shape[-1]))
+        return _spread(logits, rows, copy_of)
+
+
+def _originals(copy_of: Tensor) -> Tensor:
+    """Flat indices into B × P of the points that are their own originals in ``copy_of`` (B, P)."""
+    slots = torch.arange(copy_of.shape[1], device=copy_of.device)
+    return (copy_of == slots).reshape(-1).nonzero().squeeze(1)
+
+
+def _spread(values: Tensor, rows: Tensor, copy_of: Tensor) -> Tensor:
+    """(B, P, C) from the values (len(rows), C) of the originals at flat ``rows``: each original's
+    at its slot, then every copy takes its original's."""
+    b, p = copy_of.shape
+    distinct = values.new_zeros(b * p, values.shape[-1]).index_copy_(0, rows, values).view(b, p, -1)
+    return distinct.gather(1, copy_of[..., None].expand(-1, -1, values.shape[-1]))
 
 
 def links_mapper_loss(
