@@ -607,11 +607,13 @@ class _LinkFrameTargets:
         if search is None:
             candidates = torch.zeros(len(position), m, 3, device=position.device)
             slack = torch.full((len(position),), -math.inf, device=position.device)
+            choice = torch.zeros(len(position), dtype=torch.long, device=position.device)
+            redo = torch.arange(len(position), device=position.device)
         else:
             candidates = search.candidates.clone()
             slack = search.slack - torch.linalg.vector_norm(position - search.position, dim=-1)
-        distance = _distances(position, candidates)
-        redo = (distance.min(dim=1).values > slack).nonzero(as_tuple=True)[0]
+            best, choice = _distances(position, candidates).min(dim=1)
+            redo = (best > slack).nonzero(as_tuple=True)[0]
         redo_bucket = self.bucket[redo]
         for i, (points, stand_in) in enumerate(self.buckets):
             rows_in = redo[redo_bucket == i] if len(self.buckets) > 1 else redo
@@ -620,8 +622,8 @@ class _LinkFrameTargets:
                 near = _distances(position[rows], points[slot]).topk(m + 1, dim=1, largest=False)
                 candidates[rows] = stand_in[slot[:, None], near.indices[:, :m]]
                 slack[rows] = near.values[:, m] - self.tolerance
-                distance[rows] = near.values[:, :m]
-        choice = distance.argmin(dim=1)
+        # A target searched again has its candidates in increasing distance: the first is nearest.
+        choice[redo] = 0
         nearest = candidates[torch.arange(len(choice), device=choice.device), choice]
         return nearest, _Search(candidates, slack, position)
 

@@ -323,17 +323,34 @@ class GraspPlanner:
         self, enc: ObjectEncoding, generator: torch.Generator | None = None, z: Tensor | None = None
     ) -> ContactPrediction:
         """ĉ (B, M) for latent samples z ~ N(0, I) (or the given z (B, ψ))."""
+        return self._predict(enc, self._near(enc.field), generator, z)
+
+    def _near(self, field: Tensor) -> Tensor | None:
+        """(B, M) bool: the basis points ĉ is kept on, those nearest the object (the surface gate;
+        for random fields always the lowest 5 % of F_O); None: everywhere."""
+        quantile = 0.05 if self.cfg.contact_source == "random" else self.cfg.surface_gate
+        return None if quantile is None else _near_object(field, quantile)
+
+    @torch.no_grad()
+    def _predict(
+        self,
+        enc: ObjectEncoding,
+        near: Tensor | None,
+        generator: torch.Generator | None = None,
+        z: Tensor | None = None,
+    ) -> ContactPrediction:
+        """`predict_contacts` with the surface gate's mask (B, M) given (`_near`): it depends on the
+        pose only, so resampling finds it once."""
         B = enc.field.shape[0]
         if z is None:
             z = torch.randn(B, self.cvae.config.latent_dim, generator=generator).to(self.device)
         if self.cfg.contact_source == "random":
-            contact = torch.rand(B, self.basis.shape[0], generator=generator).to(self.device)
             # Random fields are kept where the object is (small F_O), as any contact must be.
-            contact = contact * _near_object(enc.field, 0.05)
+            contact = torch.rand(B, self.basis.shape[0], generator=generator).to(self.device)
         else:
             contact = self.cvae.decode(enc.field, z)
-            if self.cfg.surface_gate is not None:
-                contact = contact * _near_object(enc.field, self.cfg.surface_gate)
+        if near is not None:
+            contact = contact * near
         if enc.inside is not None:
             contact = contact.masked_fill(enc.inside, 0.0)
         return ContactPrediction(contact, z)
@@ -496,7 +513,8 @@ class GraspPlanner:
         """Stages 3–6 with resampling: the accepted prediction, selection, links and start, the
         force-closure check and the number of tries per grasp (B,); ``exact_margins`` as for
         :meth:`check_force_closure`."""
-        pred = self.predict_contacts(enc, generator)
+        near = self._near(enc.field)
+        pred = self._predict(enc, near, generator)
         sel = self.select_contacts(pred, generator)
         links, q_init = self.assign_links(obj, enc, sel)
         sel = self.project_contacts(obj, enc, sel)
@@ -511,7 +529,7 @@ class GraspPlanner:
             sub = ObjectEncoding(
                 enc.field[todo], enc.T_object_palm[todo], None if enc.inside is None else enc.inside[todo]
             )
-            p2 = self.predict_contacts(sub, generator)
+            p2 = self._predict(sub, None if near is None else near[todo], generator)
             s2 = self.select_contacts(p2, generator)
             l2, q2 = self.assign_links(obj, sub, s2)
             s2 = self.project_contacts(obj, sub, s2)
