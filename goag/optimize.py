@@ -27,10 +27,13 @@ on the CPU they cost more than the kinematics unless computed with care. Four ex
   `_InsideCandidates`) and evaluates Φ and its gradient only where the point may be inside: the
   others contribute neither value nor gradient.
 - Hand points are posed by one matrix product over all links (`_PosedTemplate`).
-- E_dist and E_pen are computed without autograd, and their gradients with respect to the link
-  poses are written out (`_KnownGradient`), and so are E_spen's; autograd then only runs back
-  through the forward kinematics (analytic in pytorch-kinematics) and E_j. On a grid,
-  Φ's gradient is the trilinear interpolant's, also written out (`SdfGrid.value_and_gradient`).
+- E_dist, E_pen and E_spen are computed without autograd, and their gradients with respect to the
+  link poses are written out. With the palm pose fixed (the default) they are weighted, summed
+  and taken to the joints by the joints' geometric Jacobian in one step
+  (`Gripper.joint_gradient`), E_j's gradient is added, and no autograd runs at all
+  (`_Problem.energies_and_gradient`); refining the pose (or a hand whose joints move its palm
+  link) tapes the same values through `_KnownGradient` and autograd instead. On a grid, Φ's
+  gradient is the trilinear interpolant's, also written out (`SdfGrid.value_and_gradient`).
 - Approximation: E_pen uses an evenly spread subset of the hand points
   (`OptimizeConfig.penetration_samples`), rescaled to estimate the sum over all of them.
 """
@@ -166,6 +169,14 @@ def joint_limit_energy(
     above = torch.linalg.vector_norm(torch.relu(q - upper), dim=-1)
     below = torch.linalg.vector_norm(torch.relu(lower - q), dim=-1)
     return above + below
+
+
+def _joint_limit_gradient(q: Tensor, lower: Tensor, upper: Tensor) -> Tensor:
+    """∂E_j/∂q (B, D): each violation's unit vector, a/‖a‖ above the limits and −b/‖b‖ below
+    (zero where there is none, as autograd's subgradient of the norm at 0)."""
+    above, below = torch.relu(q - upper), torch.relu(lower - q)
+    unit = lambda a: a / torch.linalg.vector_norm(a, dim=-1, keepdim=True).clamp(min=1e-30)  # noqa: E731
+    return unit(above) - unit(below)
 
 
 def link_box_centres(gripper: Gripper) -> Float[Tensor, "L 3"]:
@@ -347,10 +358,16 @@ def optimize_grasps(
     best_step = torch.zeros(B, dtype=torch.long, device=gripper.device)
     history: list[Energies] = []
     search: _Search | None = None
+    # Without a pose to refine, the gradient is written out (`_Problem.energies_and_gradient`).
+    written_out = pose is None and gripper.analytic_joint_gradient
+    gradient: Tensor | None = None
     for step in range(cfg.iterations + 1):
         last = step == cfg.iterations
-        with torch.set_grad_enabled(not last):
-            energies, search = problem.energies(q, pose, search)
+        if written_out:
+            energies, gradient, search = problem.energies_and_gradient(q, search, not last)
+        else:
+            with torch.set_grad_enabled(not last):
+                energies, search = problem.energies(q, pose, search)
         seen = Energies(*(e.detach() for e in energies))
         with torch.no_grad():
             better = (
@@ -369,7 +386,9 @@ def optimize_grasps(
         if last:
             break
         optimizer.zero_grad()
-        if energies.total.requires_grad:
+        if written_out:
+            q.grad = gradient
+        elif energies.total.requires_grad:
             energies.total.sum().backward()
         optimizer.step()
         if cfg.clamp_to_limits:
@@ -518,6 +537,41 @@ class _Problem:
         )
         return Energies(total, dist, pen, spen, joints), search
 
+    @torch.no_grad()
+    def energies_and_gradient(
+        self, q: Tensor, search: _Search | None, gradient: bool
+    ) -> tuple[Energies, Tensor | None, _Search]:
+        """`energies` (palm pose fixed) and, with ``gradient``, ∂total/∂q (B, D), without autograd:
+        each term's gradient with respect to the link poses, weighted and summed, goes through
+        the joints' Jacobian once (`Gripper.joint_gradient`). Same values and gradients as
+        autograd through `energies`, up to float rounding."""
+        cfg, gripper = self.cfg, self.gripper
+        kinematics = gripper.kinematics(q)
+        poses = kinematics.links
+        dist, d_dist, search = self.targets.value_and_gradient(poses, search, gradient)
+        pen, d_pen = self.penetration.penetration_and_gradient(
+            self.obj, self.inside, self.T_object_palm, poses, cfg.penetration_margin, gradient
+        )
+        spen, d_spen = _self_penetration_gradient(poses, self.centres, self.pairs, self.margin, gradient)
+        joints = joint_limit_energy(q, gripper.lower, gripper.upper)
+        total = (
+            cfg.weight_dist * dist
+            + cfg.weight_pen * pen
+            + cfg.weight_spen * spen
+            + cfg.weight_joints * joints
+        )
+        energies = Energies(total, dist, pen, spen, joints)
+        if not gradient:
+            return energies, None, search
+        assert d_dist is not None and d_pen is not None and d_spen is not None
+        d_links = (
+            d_dist.mul_(cfg.weight_dist).add_(d_pen, alpha=cfg.weight_pen).add_(d_spen, alpha=cfg.weight_spen)
+        )
+        d_q = gripper.joint_gradient(kinematics, d_links)
+        if cfg.weight_joints != 0.0:
+            d_q += cfg.weight_joints * _joint_limit_gradient(q, gripper.lower, gripper.upper)
+        return energies, d_q, search
+
     def max_penetration(self, poses: Tensor, T_object_palm: Tensor) -> Tensor:
         x = self.surface.posed(T_object_palm[:, None] @ poses)
         return torch.relu(-self.obj.signed_distance(x)).amax(dim=1)
@@ -638,22 +692,31 @@ class _LinkFrameTargets:
     def energy(self, poses: Tensor, search: _Search | None = None) -> tuple[Tensor, _Search]:
         """E_dist (B,) from link poses T_palm_link (B, L, 4, 4), differentiable in the poses, and
         the next search state."""
-        differentiable = _needs_gradient(poses)
-        with torch.no_grad():
-            local, offset, rotation = self._local(poses.detach())
-            nearest, search = self._nearest(local, search)
-            residual = local - nearest
-            value = poses.new_zeros(self.batch_size).index_add_(0, self.batch, residual.square().sum(-1))
-            if not differentiable:
-                return value, search
-            twice = 2 * residual
-            d_rotation = offset[:, :, None] * twice[:, None, :]
-            d_translation = -(rotation @ twice[:, :, None]).squeeze(-1)
-            per_target = torch.cat([d_rotation, d_translation[:, :, None]], dim=2).reshape(-1, 12)
-            gradient = poses.new_zeros(self.batch_size * self.num_links, 12).index_add_(
-                0, self.flat_link, per_target
-            )
-        return _KnownGradient.apply(poses, value, gradient.view(*poses.shape[:2], 3, 4)), search
+        value, gradient, search = self.value_and_gradient(poses.detach(), search, _needs_gradient(poses))
+        if gradient is None:
+            return value, search
+        return _KnownGradient.apply(poses, value, gradient), search
+
+    @torch.no_grad()
+    def value_and_gradient(
+        self, poses: Tensor, search: _Search | None, gradient: bool
+    ) -> tuple[Tensor, Tensor | None, _Search]:
+        """E_dist (B,), with ``gradient`` its gradient with respect to the poses [R | t]
+        (B, L, 3, 4) (else None), and the next search state."""
+        local, offset, rotation = self._local(poses)
+        nearest, search = self._nearest(local, search)
+        residual = local - nearest
+        value = poses.new_zeros(self.batch_size).index_add_(0, self.batch, residual.square().sum(-1))
+        if not gradient:
+            return value, None, search
+        twice = 2 * residual
+        d_rotation = offset[:, :, None] * twice[:, None, :]
+        d_translation = -(rotation @ twice[:, :, None]).squeeze(-1)
+        per_target = torch.cat([d_rotation, d_translation[:, :, None]], dim=2).reshape(-1, 12)
+        total = poses.new_zeros(self.batch_size * self.num_links, 12).index_add_(
+            0, self.flat_link, per_target
+        )
+        return value, total.view(*poses.shape[:2], 3, 4), search
 
     def mean_distance(self, poses: Tensor) -> Tensor:
         """Mean target-to-nearest-point distance (B,) [m]; NaN for grasps without targets."""
@@ -663,26 +726,34 @@ class _LinkFrameTargets:
 
 
 def _self_penetration(poses: Tensor, centres: Tensor, pairs: Tensor, margin: float) -> Tensor:
-    """`self_penetration_energy` (B,) with its gradient written out: with d = k_i − k_j and
-    s = max(0, ε − ‖d‖), ∂E/∂k_i = −2 s d / ‖d‖ = −∂E/∂k_j, and k = R c + t gives ∂E/∂R = (∂E/∂k) cᵀ,
-    ∂E/∂t = ∂E/∂k. ``pairs`` is a (P, 2) tensor."""
-    differentiable = _needs_gradient(poses)
+    """`self_penetration_energy` (B,) with its gradient written out (`_self_penetration_gradient`);
+    ``pairs`` is a (P, 2) tensor."""
+    value, gradient = _self_penetration_gradient(
+        poses.detach(), centres, pairs, margin, _needs_gradient(poses)
+    )
+    return value if gradient is None else _KnownGradient.apply(poses, value, gradient)
+
+
+@torch.no_grad()
+def _self_penetration_gradient(
+    poses: Tensor, centres: Tensor, pairs: Tensor, margin: float, gradient: bool
+) -> tuple[Tensor, Tensor | None]:
+    """E_spen (B,) and, with ``gradient``, its gradient (B, L, 3, 4) with respect to the link poses:
+    with d = k_i − k_j and s = max(0, ε − ‖d‖), ∂E/∂k_i = −2 s d / ‖d‖ = −∂E/∂k_j, and k = R c + t
+    gives ∂E/∂R = (∂E/∂k) cᵀ, ∂E/∂t = ∂E/∂k."""
     B, L = poses.shape[:2]
-    with torch.no_grad():
-        if pairs.shape[0] == 0:
-            return poses.new_zeros(B)
-        fixed = poses.detach()
-        k = (fixed[..., :3, :3] @ centres[..., None]).squeeze(-1) + fixed[..., :3, 3]
-        offset = k.index_select(1, pairs[:, 0]) - k.index_select(1, pairs[:, 1])
-        distance = torch.linalg.vector_norm(offset, dim=-1)
-        short = torch.relu(margin - distance)
-        value = short.square().sum(1)
-        if not differentiable:
-            return value
-        push = (-2.0 * short / distance.clamp(min=1e-12))[..., None] * offset
-        d_centre = poses.new_zeros(B, L, 3).index_add_(1, pairs[:, 0], push).index_add_(1, pairs[:, 1], -push)
-        gradient = _point_pose_gradient(d_centre, centres)
-    return _KnownGradient.apply(poses, value, gradient)
+    if pairs.shape[0] == 0:
+        return poses.new_zeros(B), poses.new_zeros(B, L, 3, 4) if gradient else None
+    k = (poses[..., :3, :3] @ centres[..., None]).squeeze(-1) + poses[..., :3, 3]
+    offset = k.index_select(1, pairs[:, 0]) - k.index_select(1, pairs[:, 1])
+    distance = torch.linalg.vector_norm(offset, dim=-1)
+    short = torch.relu(margin - distance)
+    value = short.square().sum(1)
+    if not gradient:
+        return value, None
+    push = (-2.0 * short / distance.clamp(min=1e-12))[..., None] * offset
+    d_centre = poses.new_zeros(B, L, 3).index_add_(1, pairs[:, 0], push).index_add_(1, pairs[:, 1], -push)
+    return value, _point_pose_gradient(d_centre, centres)
 
 
 def _point_pose_gradient(d_point: Tensor, local: Tensor) -> Tensor:
@@ -770,38 +841,54 @@ class _PosedTemplate:
     ) -> Tensor:
         """E_pen (B,) from palm poses (B, 4, 4) and link poses T_palm_link (B, L, 4, 4), scaled by
         N / n; points closer to the surface than ``margin`` [m] count by how much closer.
+        Differentiable in the link poses (`penetration_and_gradient`)."""
+        value, gradient = self.penetration_and_gradient(
+            obj, inside, T_object_palm, poses.detach(), margin, _needs_gradient(poses)
+        )
+        return value if gradient is None else _KnownGradient.apply(poses, value, gradient)
 
-        Differentiable in the link poses. Only the points that may be inside are evaluated, and Φ's
-        gradient g (object frame) is taken on those alone; with R_p the palm's rotation and h a
-        point in its link's frame, ∂E/∂R_link = (R_pᵀ g) hᵀ and ∂E/∂t_link = R_pᵀ g.
+    @torch.no_grad()
+    def penetration_and_gradient(
+        self,
+        obj: GraspObject,
+        inside: _InsideCandidates,
+        T_object_palm: Tensor,
+        poses: Tensor,
+        margin: float,
+        gradient: bool,
+    ) -> tuple[Tensor, Tensor | None]:
+        """E_pen (B,) and, with ``gradient``, its gradient (B, L, 3, 4) with respect to the link
+        poses [R | t] (else None).
+
+        Only the points that may be inside are evaluated, and Φ's gradient g (object frame) is taken
+        on those alone; with R_p the palm's rotation and h a point in its link's frame,
+        ∂E/∂R_link = (R_pᵀ g) hᵀ and ∂E/∂t_link = R_pᵀ g.
         """
         B = poses.shape[0]
-        differentiable = _needs_gradient(poses)
-        with torch.no_grad():
-            fixed = poses.detach()
-            if inside.grid_from_object is None:
-                maybe = torch.ones(B, len(self.points), dtype=torch.bool, device=self.points.device)
-            else:
-                maybe = inside(self.posed((inside.grid_from_object @ T_object_palm)[:, None] @ fixed))
-            b, j = maybe.nonzero(as_tuple=True)
-            flat = b * self.num_links + self.links[j]
-            pose = fixed.reshape(-1, 4, 4).index_select(0, flat)
-            h = self.points[j]
-            x_palm = (pose[:, :3, :3] @ h[:, :, None]).squeeze(-1) + pose[:, :3, 3]
-            palm = T_object_palm.index_select(0, b)
-            x = (palm[:, :3, :3] @ x_palm[:, :, None]).squeeze(-1) + palm[:, :3, 3]
-            if not differentiable or len(b) == 0:
-                depth = torch.relu(margin - obj.signed_distance(x))
-                return self.scale * poses.new_zeros(B).index_add_(0, b, depth)
-            distance, d_distance = obj.signed_distance_and_gradient(x)
-            depth = torch.relu(margin - distance)
-            d_object = torch.where((depth > 0)[:, None], -d_distance, 0.0)
+        if inside.grid_from_object is None:
+            maybe = torch.ones(B, len(self.points), dtype=torch.bool, device=self.points.device)
+        else:
+            maybe = inside(self.posed((inside.grid_from_object @ T_object_palm)[:, None] @ poses))
+        b, j = maybe.nonzero(as_tuple=True)
+        flat = b * self.num_links + self.links[j]
+        pose = poses.reshape(-1, 4, 4).index_select(0, flat)
+        h = self.points[j]
+        x_palm = (pose[:, :3, :3] @ h[:, :, None]).squeeze(-1) + pose[:, :3, 3]
+        palm = T_object_palm.index_select(0, b)
+        x = (palm[:, :3, :3] @ x_palm[:, :, None]).squeeze(-1) + palm[:, :3, 3]
+        if not gradient or len(b) == 0:
+            depth = torch.relu(margin - obj.signed_distance(x))
             value = self.scale * poses.new_zeros(B).index_add_(0, b, depth)
-            d_palm = (d_object[:, None, :] @ palm[:, :3, :3]).squeeze(1)  # R_pᵀ g
-            per_point = _point_pose_gradient(d_palm, h).reshape(-1, 12)
-            gradient = poses.new_zeros(B * self.num_links, 12).index_add_(0, flat, per_point)
-            gradient *= self.scale
-        return _KnownGradient.apply(poses, value, gradient.view(B, self.num_links, 3, 4))
+            return value, poses.new_zeros(B, self.num_links, 3, 4) if gradient else None
+        distance, d_distance = obj.signed_distance_and_gradient(x)
+        depth = torch.relu(margin - distance)
+        d_object = torch.where((depth > 0)[:, None], -d_distance, 0.0)
+        value = self.scale * poses.new_zeros(B).index_add_(0, b, depth)
+        d_palm = (d_object[:, None, :] @ palm[:, :3, :3]).squeeze(1)  # R_pᵀ g
+        per_point = _point_pose_gradient(d_palm, h).reshape(-1, 12)
+        total = poses.new_zeros(B * self.num_links, 12).index_add_(0, flat, per_point)
+        total *= self.scale
+        return value, total.view(B, self.num_links, 3, 4)
 
 
 class _InsideCandidates:

@@ -391,6 +391,48 @@ def test_inside_test_never_misses_a_point_inside(name):
 # The optimiser ----------------------------------------------------------------------------------
 
 
+@pytest.mark.parametrize("margin", [0.0, 0.01])
+def test_written_out_gradient_equals_autograd_through_the_energies(tiny_hand, sphere, margin):
+    # Every term active: targets off the hand, the ball around finger1's distal phalanx, fingers
+    # close enough to self-penetrate, and joint values beyond the limits.
+    q, targets, links, valid = _problem_inputs(tiny_hand)
+    q = q.detach()
+    q[0] = tiny_hand.upper + 0.1
+    q[1, 0] = tiny_hand.lower[0] - 0.2
+    tip = tiny_hand.link_poses(q)[:, tiny_hand.link_index("finger1_distal"), :3, 3]
+    T = translation(0.0, batch=3)
+    T[:, :3, 3] = -tip
+    cfg = OptimizeConfig(penetration_margin=margin, self_penetration_margin=0.06)
+    problem = _Problem(tiny_hand, sphere, T, targets, links, valid, cfg)
+    leaf = q.clone().requires_grad_(True)
+    taped, _ = problem.energies(leaf, None, None)
+    (want,) = torch.autograd.grad(taped.total.sum(), leaf)
+    written, gradient, _ = problem.energies_and_gradient(q, None, True)
+    for term in Energies._fields:
+        assert getattr(taped, term).min() > 0 or term == "joints"
+        torch.testing.assert_close(
+            getattr(written, term), getattr(taped, term).detach(), rtol=1e-6, atol=1e-9
+        )
+    assert taped.joints[:2].min() > 0
+    assert gradient is not None
+    torch.testing.assert_close(gradient, want, rtol=1e-4, atol=1e-5)
+    values, none, _ = problem.energies_and_gradient(q, None, False)
+    assert none is None and torch.equal(values.total, written.total)
+
+
+def test_optimiser_with_written_out_gradient_follows_the_taped_one(tiny_hand, sphere, monkeypatch):
+    q_start, targets, links, valid = _problem_inputs(tiny_hand)
+    T = translation(-0.02, 0.0, -0.06, batch=3)  # the ball touches the fingers
+    cfg = OptimizeConfig(iterations=25)
+    written = optimize_grasps(tiny_hand, sphere, T, targets, links, valid, cfg, q_init=q_start.detach())
+    monkeypatch.setattr(
+        tiny_hand, "analytic_joint_gradient", False
+    )  # as for a hand whose joints move its palm
+    taped = optimize_grasps(tiny_hand, sphere, T, targets, links, valid, cfg, q_init=q_start.detach())
+    torch.testing.assert_close(written.q, taped.q, atol=1e-5, rtol=0)
+    torch.testing.assert_close(written.energies.total, taped.energies.total, atol=1e-7, rtol=1e-4)
+
+
 def test_batched_equals_one_by_one(tiny_hand, sphere):
     q_start, targets, links, valid = _problem_inputs(tiny_hand)
     T = translation(-0.02, 0.0, -0.06, batch=3)  # the ball touches the fingers
