@@ -375,8 +375,8 @@ class LinksMapper(nn.Module):
         ``copy_of`` (evaluation only): for each point, the index of a point of its row with the
         same coordinates and features that is its own original (itself if none), as
         `select_contact_points` pads rows. The network's values are the same at both, so each
-        layer runs once per distinct point (and per distinct group member and centroid in the set
-        abstractions); the logits are bit for bit those computed without it.
+        layer runs once per distinct point (and per distinct group member and centroid in the first
+        set abstraction); the logits are bit for bit those computed without it.
         """
         if points.ndim != 3 or points.shape[-1] != 3:
             raise ValueError(f"points must have shape (B, P, 3), got {tuple(points.shape)}")
@@ -400,7 +400,8 @@ class LinksMapper(nn.Module):
             if not torch.equal(copy_of.gather(1, copy_of), copy_of):
                 raise ValueError("copy_of must name originals: copy_of[copy_of[i]] == copy_of[i]")
         xyz1, x1, copy1 = self.sa1(points, x0, copy_of)
-        xyz2, x2, _ = self.sa2(xyz1, x1, copy1)
+        # The second level's groups repeat too little to gain from the same (measured).
+        xyz2, x2, _ = self.sa2(xyz1, x1)
         if copy1 is None:
             x1 = self.fp2(xyz1, xyz2, x1, x2)
         else:
