@@ -672,9 +672,14 @@ class _LinkFrameTargets:
         for i, (points, stand_in) in enumerate(self.buckets):
             rows_in = redo[redo_bucket == i] if len(self.buckets) > 1 else redo
             for rows in rows_in.split(max(1, _SEARCH_CHUNK // points.shape[1])):
-                slot = self.slot[rows]
-                near = _distances(position[rows], points[slot]).topk(m + 1, dim=1, largest=False)
-                candidates[rows] = stand_in[slot[:, None], near.indices[:, :m]]
+                if len(points) == 1:  # one link: its template is shared, not gathered per target
+                    distance = torch.cdist(position[rows], points[0], compute_mode=_DIRECT)
+                    near = distance.topk(m + 1, dim=1, largest=False)
+                    candidates[rows] = stand_in[0][near.indices[:, :m]]
+                else:
+                    slot = self.slot[rows]
+                    near = _distances(position[rows], points[slot]).topk(m + 1, dim=1, largest=False)
+                    candidates[rows] = stand_in[slot[:, None], near.indices[:, :m]]
                 slack[rows] = near.values[:, m] - self.tolerance
         # A target searched again has its candidates in increasing distance: the first is nearest.
         choice[redo] = 0
@@ -780,7 +785,11 @@ def _width_buckets(widths: list[int], least: int) -> list[list[int]]:
 def _distances(points: Tensor, sets: Tensor) -> Tensor:
     """(T, n) distances from each point (T, 3) to its own set of points (T, n, 3), computed
     directly (not through the expansion ‖a‖² − 2a·b + ‖b‖², which loses digits)."""
-    return torch.cdist(points[:, None], sets, compute_mode="donot_use_mm_for_euclid_dist").squeeze(1)
+    return torch.cdist(points[:, None], sets, compute_mode=_DIRECT).squeeze(1)
+
+
+_DIRECT = "donot_use_mm_for_euclid_dist"
+"""`torch.cdist`'s mode that computes each distance from the coordinate differences."""
 
 
 def _needs_gradient(poses: Tensor) -> bool:
