@@ -241,6 +241,22 @@ def test_farthest_point_sampling_covers_clusters():
     assert sorted((index[0] // 10).tolist()) == [0, 1, 2, 3]
 
 
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_farthest_point_sampling_numpy_and_torch_loops_agree(dtype):
+    # The CPU runs the numpy loop, other devices the torch one: the same indices, copies included
+    # (a padded row, and a row of one point repeated, whose ties go to the first point).
+    from goag.models.links_mapper import _farthest_point_sampling_numpy, _farthest_point_sampling_torch
+
+    generator = torch.Generator().manual_seed(2)
+    points = (0.05 * torch.randn(6, 128, 3, generator=generator)).to(dtype)
+    points[:, 70:] = points[:, :58]
+    points[5] = points[5, :1]
+    for samples in (16, 64):
+        numpy_index = _farthest_point_sampling_numpy(points, samples)
+        assert torch.equal(numpy_index, _farthest_point_sampling_torch(points, samples))
+        assert numpy_index[:, 0].eq(0).all() and numpy_index[5].eq(0).all()
+
+
 def test_ball_query_keeps_the_ball_and_falls_back_to_nearest():
     points = torch.tensor([[[0.0, 0, 0], [0.01, 0, 0], [0.5, 0, 0], [1.0, 0, 0]]])
     centroids = torch.tensor([[[0.0, 0, 0], [0.8, 0, 0]]])

@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, NamedTuple
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -125,7 +126,15 @@ def select_contact_points(
 
 
 def farthest_point_sampling(points: Float[Tensor, "B P 3"], num_samples: int) -> Int[Tensor, "B S"]:
-    """Indices of ``num_samples`` well-spread points per row, greedy, starting at point 0."""
+    """Indices of ``num_samples`` well-spread points per row, greedy, starting at point 0 (ties go
+    to the first point). On the CPU the loop runs in numpy (its per-step overhead is a few times
+    smaller than torch's), with the same arithmetic and so the same indices as elsewhere."""
+    if points.device.type == "cpu":
+        return _farthest_point_sampling_numpy(points.detach(), num_samples)
+    return _farthest_point_sampling_torch(points, num_samples)
+
+
+def _farthest_point_sampling_torch(points: Tensor, num_samples: int) -> Tensor:
     b, p, _ = points.shape
     index = torch.zeros(b, num_samples, dtype=torch.long, device=points.device)
     nearest = torch.full((b, p), float("inf"), device=points.device, dtype=points.dtype)
@@ -138,6 +147,25 @@ def farthest_point_sampling(points: Float[Tensor, "B P 3"], num_samples: int) ->
         nearest = torch.minimum(nearest, d)
         current = nearest.argmax(-1)
     return index
+
+
+def _farthest_point_sampling_numpy(points: Tensor, num_samples: int) -> Tensor:
+    b, p, _ = points.shape
+    planar = points.permute(2, 0, 1).contiguous().numpy()
+    index = np.zeros((b, num_samples), dtype=np.int64)
+    nearest = np.full((b, p), np.inf, dtype=planar.dtype)
+    current = np.zeros(b, dtype=np.int64)
+    rows = np.arange(b)
+    d = np.empty((b, p), dtype=planar.dtype)
+    for i in range(num_samples):
+        index[:, i] = current
+        diff = planar - planar[:, rows, current][..., None]
+        np.square(diff, out=diff)
+        np.add(diff[0], diff[1], out=d)
+        d += diff[2]
+        np.minimum(nearest, d, out=nearest)
+        current = nearest.argmax(-1)
+    return torch.from_numpy(index)
 
 
 def ball_query(
