@@ -247,7 +247,15 @@ def test_taxonomy_edit_is_saved_to_disk_and_reloads(app: App) -> None:
     app.page.get_by_text("drag a rectangle", exact=False).wait_for()
     app.idle()
     for _attempt in range(3):
-        centre = np.median(app.pixel(view.session.handprint_in_world()[0]), axis=0)
+        # Centre the box on a handprint point that faces the camera (only those are picked), the
+        # one drawn nearest the middle of the handprint: the middle itself can fall in a gap
+        # between the fingers of the optimised hand.
+        points, normals = view.session.handprint_in_world()
+        pixels = app.pixel(points)
+        facing = np.einsum("ij,ij->i", normals, np.asarray(view.client.camera.position) - points) > 0
+        assert facing.any(), "no handprint point faces the camera"
+        middle = np.median(pixels, axis=0)
+        centre = pixels[facing][np.argmin(np.linalg.norm(pixels[facing] - middle, axis=1))]
         assert 0 < centre[0] < VIEWPORT["width"] - PANEL_WIDTH and 0 < centre[1] < VIEWPORT["height"]
         app.page.mouse.move(*(centre - 35))
         app.page.mouse.down()
