@@ -629,7 +629,7 @@ class Gripper:
         ]
         as_tensor = lambda a, **kw: torch.as_tensor(np.asarray(a), **kw).to(self.device)  # noqa: E731
         self._joint_frames = self._chain.get_frame_indices(*(j.child for j in movable)).to(self.device)
-        self._joint_axes = as_tensor([a / np.linalg.norm(a) for a in axes], dtype=torch.float32)
+        self._joint_axes = as_tensor([a / max(np.linalg.norm(a), 1e-12) for a in axes], dtype=torch.float32)
         self._joint_revolute = as_tensor([j.type != "prismatic" for j in movable], dtype=torch.bool)
         self._joint_moves = as_tensor(
             [[name in links for name in self.link_names] for links in moved], dtype=torch.float32
