@@ -24,10 +24,11 @@ from pathlib import Path
 from typing import Any, Literal, TypeVar
 
 import torch
-from safetensors.torch import load_file, save_file
+from safetensors.torch import load_file, save
 from torch import nn
 
 from .errors import GoagError
+from .files import atomic_write
 from .models.cvae import CVAE, CVAEConfig
 from .models.links_mapper import LinksMapper, LinksMapperConfig
 
@@ -50,24 +51,6 @@ class CheckpointMismatchError(GoagError):
 def _stem(path: str | os.PathLike[str]) -> Path:
     path = Path(path)
     return path.with_suffix("") if path.suffix in (".safetensors", ".json") else path
-
-
-def _atomic_write_bytes(path: Path, write) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        write(tmp)
-        with open(tmp, "rb+") as f:
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and ``os.replace``."""
-    _atomic_write_bytes(path, lambda tmp: tmp.write_text(text))
 
 
 def git_revision() -> str:
@@ -176,8 +159,9 @@ def save_checkpoint(
     text = json.dumps(card, indent=2, sort_keys=False, default=str) + "\n"
     metadata = {"format": "goag", "kind": str(card.get("kind", "")), "weights_dtype": weights_dtype}
     weights_path = stem.with_name(stem.name + ".safetensors")
-    _atomic_write_bytes(weights_path, lambda tmp: save_file(tensors, str(tmp), metadata=metadata))
-    atomic_write_text(stem.with_name(stem.name + ".json"), text)
+    weights = save(tensors, metadata=metadata)
+    atomic_write(weights_path, lambda f: f.write(weights))
+    atomic_write(stem.with_name(stem.name + ".json"), lambda f: f.write(text), binary=False)
     return stem
 
 

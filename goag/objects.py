@@ -32,8 +32,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import os
-import tempfile
 import warnings
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -48,6 +46,7 @@ from scipy.sparse.csgraph import breadth_first_order, connected_components, mini
 from scipy.spatial import KDTree
 
 from .errors import GoagError
+from .files import atomic_write
 
 MESH_EXTENSIONS: tuple[str, ...] = (".obj", ".stl", ".ply", ".off", ".glb")
 """File extensions read as triangle meshes (a PLY without faces is read as a point cloud)."""
@@ -767,19 +766,9 @@ def _sdf_cache_key(mesh: trimesh.Trimesh, config: SdfGridConfig) -> str:
 
 
 def _write_cache(cache_file: Path, key: str, grid: SdfGrid) -> None:
+    arrays = {"key": np.array(key), "values": grid.values, "origin": grid.origin, "spacing": grid.spacing}
     try:
-        cache_file.parent.mkdir(parents=True, exist_ok=True)
-        handle, temporary = tempfile.mkstemp(dir=cache_file.parent, prefix=".sdf_", suffix=".npz")
-        try:
-            with os.fdopen(handle, "wb") as stream:
-                np.savez(
-                    stream, key=np.array(key), values=grid.values, origin=grid.origin, spacing=grid.spacing
-                )
-            os.chmod(temporary, 0o644)  # mkstemp makes it private; the cache is shared
-            os.replace(temporary, cache_file)
-        except BaseException:
-            Path(temporary).unlink(missing_ok=True)
-            raise
+        atomic_write(cache_file, lambda stream: np.savez(stream, **arrays))  # type: ignore[arg-type]
     except OSError as error:
         warnings.warn(
             f"could not write the SDF cache {cache_file}: {error}; continuing without it", stacklevel=3

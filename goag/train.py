@@ -44,14 +44,13 @@ from tqdm.auto import tqdm
 
 from .checkpoint import (
     EXPECTED_KEYS,
-    _atomic_write_bytes,
-    atomic_write_text,
     config_to_dict,
     git_revision,
     hardware_string,
     save_checkpoint,
 )
 from .errors import GoagError
+from .files import atomic_write
 from .models.cvae import CVAE, CVAEConfig, contact_iou, cvae_loss, sample_diversity
 from .models.links_mapper import LinksMapper, LinksMapperConfig, links_mapper_loss, select_contact_points
 
@@ -657,7 +656,8 @@ def _fit_on(
             "world_size": d.world,
             "device": str(device),
         }
-        atomic_write_text(out_dir / f"{kind}_train_config.json", json.dumps(resolved, indent=2) + "\n")
+        config_text = json.dumps(resolved, indent=2) + "\n"
+        atomic_write(out_dir / f"{kind}_train_config.json", lambda f: f.write(config_text), binary=False)
         logger = _Logger(out_dir, kind, cfg)
 
     train_model: nn.Module = model
@@ -750,7 +750,7 @@ def _fit_on(
                 "rng": _rng_state(),
                 "setup": setup,
             }
-            _atomic_write_bytes(state_path, lambda tmp: torch.save(state, tmp))
+            atomic_write(state_path, lambda f: torch.save(state, f))
             save_checkpoint(latest, model, card(last_metrics))
         d.barrier()
 

@@ -14,9 +14,7 @@ everything that lives in the palm frame: links, handprint, basis points, contact
 from __future__ import annotations
 
 import hashlib
-import os
 import re
-import shutil
 import tempfile
 import threading
 import time
@@ -30,6 +28,7 @@ import numpy as np
 import torch
 
 from goag.data import SampleGenerator
+from goag.files import atomic_write
 from goag.gripper import GRIPPERS_ROOT, Gripper, available_grippers
 from goag.objects import GraspObject, ObjectLoadError, load_object, load_object_set
 from goag.palm_poses import sample_palm_poses
@@ -460,15 +459,8 @@ class Session:
         reads the written file back to check it. Returns the path."""
         path = self.taxonomy_path
         if path.is_file():
-            backup = path.with_name(path.name + BACKUP_SUFFIX)
-            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{backup.name}.", suffix=".tmp")
-            os.close(fd)
-            try:
-                shutil.copy2(path, tmp)
-                os.replace(tmp, backup)
-            finally:
-                if os.path.exists(tmp):
-                    os.unlink(tmp)
+            previous = path.read_bytes()
+            atomic_write(path.with_name(path.name + BACKUP_SUFFIX), lambda f: f.write(previous))
         self.taxonomy.save(path)
         reloaded = Taxonomy.load(path, self.gripper)
         if reloaded != self.taxonomy:

@@ -20,6 +20,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from ..files import atomic_write
+
 CACHE_ENV = "GOAG_OBJECT_CACHE"
 """Environment variable naming the decomposition cache folder (default: ``objects/cache/``)."""
 
@@ -132,16 +134,7 @@ def _save(path: Path, dec: ConvexDecomposition) -> None:
     for i, (v, f) in enumerate(dec.parts):
         arrays[f"vertices_{i}"] = v
         arrays[f"faces_{i}"] = f
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.NamedTemporaryFile(
-        dir=path.parent, prefix=path.stem, suffix=".tmp.npz", delete=False
-    ) as fh:
-        tmp = Path(fh.name)
-    try:
-        np.savez(tmp, **arrays)  # type: ignore[arg-type]
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    atomic_write(path, lambda f: np.savez(f, **arrays))  # type: ignore[arg-type]
 
 
 def _load(path: Path, key: str) -> ConvexDecomposition | None:
