@@ -333,9 +333,9 @@ def _analytic_centre(w: np.ndarray) -> np.ndarray | None:
     b[-1] = 1.0
     lam = np.full(count, 1.0 / count)
     for _ in range(_CENTRE_ITERATIONS):
-        squared = lam * lam
+        squared, combined = lam * lam, A @ lam
         try:
-            nu = np.linalg.solve((A * squared) @ A.T, A @ lam - b + A @ lam)
+            nu = np.linalg.solve((A * squared) @ A.T, 2.0 * combined - b)  # r + A λ
         except np.linalg.LinAlgError:
             return None
         step = lam - squared * (A.T @ nu)

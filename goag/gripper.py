@@ -598,11 +598,12 @@ class Gripper:
             torch.tensor(owner[order], dtype=torch.long, device=self.device),
         )
 
-    def _tree_order(self) -> list[str]:
+    def _tree_order(self, root: str | None = None) -> list[str]:
+        """The links of the subtree below ``root`` (the whole tree by default), breadth first."""
         children: dict[str, list[str]] = {}
         for joint in self.urdf.robot.joints:
             children.setdefault(joint.parent, []).append(joint.child)
-        order, frontier = [], [self.root_link]
+        order, frontier = [], [self.root_link if root is None else root]
         while frontier:
             order.extend(frontier)
             frontier = [c for link in frontier for c in children.get(link, [])]
@@ -611,19 +612,8 @@ class Gripper:
     def _build_joint_tables(self) -> None:
         """Each movable joint's child frame, axis and type, and the links it moves (``joint_gradient``)."""
         joints = {j.name: j for j in self.urdf.robot.joints}
-        children: dict[str, list[str]] = {}
-        for joint in self.urdf.robot.joints:
-            children.setdefault(joint.parent, []).append(joint.child)
-
-        def below(link: str) -> set[str]:
-            found, frontier = {link}, [link]
-            while frontier:
-                frontier = [c for parent in frontier for c in children.get(parent, [])]
-                found.update(frontier)
-            return found
-
         movable = [joints[name] for name in self.movable_joint_names]
-        moved = [below(j.child) for j in movable]
+        moved = [set(self._tree_order(j.child)) for j in movable]
         axes = [
             np.asarray(j.axis if j.axis is not None else (1.0, 0.0, 0.0), dtype=np.float64) for j in movable
         ]

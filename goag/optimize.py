@@ -528,14 +528,19 @@ class _Problem:
             self.obj, self.inside, self.T_object_palm, poses, cfg.penetration_margin
         )
         spen = _self_penetration(poses, self.centres, self.pairs, self.margin)
-        joints = joint_limit_energy(q, self.gripper.lower, self.gripper.upper)
+        return self._weighted(
+            dist, pen, spen, joint_limit_energy(q, self.gripper.lower, self.gripper.upper)
+        ), search
+
+    def _weighted(self, dist: Tensor, pen: Tensor, spen: Tensor, joints: Tensor) -> Energies:
+        cfg = self.cfg
         total = (
             cfg.weight_dist * dist
             + cfg.weight_pen * pen
             + cfg.weight_spen * spen
             + cfg.weight_joints * joints
         )
-        return Energies(total, dist, pen, spen, joints), search
+        return Energies(total, dist, pen, spen, joints)
 
     @torch.no_grad()
     def energies_and_gradient(
@@ -553,14 +558,7 @@ class _Problem:
             self.obj, self.inside, self.T_object_palm, poses, cfg.penetration_margin, gradient
         )
         spen, d_spen = _self_penetration_gradient(poses, self.centres, self.pairs, self.margin, gradient)
-        joints = joint_limit_energy(q, gripper.lower, gripper.upper)
-        total = (
-            cfg.weight_dist * dist
-            + cfg.weight_pen * pen
-            + cfg.weight_spen * spen
-            + cfg.weight_joints * joints
-        )
-        energies = Energies(total, dist, pen, spen, joints)
+        energies = self._weighted(dist, pen, spen, joint_limit_energy(q, gripper.lower, gripper.upper))
         if not gradient:
             return energies, None, search
         assert d_dist is not None and d_pen is not None and d_spen is not None

@@ -42,7 +42,7 @@ from .grasps import Grasps
 from .gripper import GRIPPERS_ROOT, Gripper
 from .hand_library import ConfigurationLibrary, LibraryConfig
 from .models.cvae import CVAE
-from .models.links_mapper import LinksMapper, select_contact_points
+from .models.links_mapper import LinksMapper, padding_originals, select_contact_points
 from .object_field import ObjectField, ObjectFieldConfig
 from .objects import GraspObject, load_object
 from .optimize import OptimizationResult, OptimizeConfig, optimize_grasps
@@ -327,7 +327,8 @@ class GraspPlanner:
 
     def _near(self, field: Tensor) -> Tensor | None:
         """(B, M) bool: the basis points ĉ is kept on, those nearest the object (the surface gate;
-        for random fields always the lowest 5 % of F_O); None: everywhere."""
+        random fields always keep the lowest 5 % of F_O, where the object is, as any contact must
+        be); None: everywhere."""
         quantile = 0.05 if self.cfg.contact_source == "random" else self.cfg.surface_gate
         return None if quantile is None else _near_object(field, quantile)
 
@@ -345,7 +346,6 @@ class GraspPlanner:
         if z is None:
             z = torch.randn(B, self.cvae.config.latent_dim, generator=generator).to(self.device)
         if self.cfg.contact_source == "random":
-            # Random fields are kept where the object is (small F_O), as any contact must be.
             contact = torch.rand(B, self.basis.shape[0], generator=generator).to(self.device)
         else:
             contact = self.cvae.decode(enc.field, z)
@@ -383,11 +383,7 @@ class GraspPlanner:
     def map_links(self, sel: ContactSelection) -> Tensor:
         """(B, K) link label of each selected point (index into ``gripper.link_names``)."""
         features = sel.values[..., None] if self.links_mapper.config.point_features else None
-        # The selection pads each row by repeating its points in order: slot s copies s mod count
-        # (a row with no point selected holds distinct points).
-        slots = torch.arange(sel.points.shape[1], device=sel.points.device)
-        count = sel.valid.sum(1, keepdim=True)
-        copy_of = torch.where(sel.valid | (count == 0), slots, slots % count.clamp(min=1))
+        copy_of = padding_originals(sel.valid)
         logits = torch.cat(
             [
                 self.links_mapper(
@@ -608,7 +604,7 @@ def _near_object(field: Tensor, quantile: float) -> Tensor:
 _NETWORK_BATCH = 64
 """Grasps per pass through the links mapper. Past about a hundred its time per grasp grows with
 the batch, as the activations outgrow the caches: 0.8-0.9 ms per grasp at 50-100, 1.5 ms at 400
-and 2.0 ms at 1000 (Allegro, P = 128, this 2-core VM)."""
+and 2.0 ms at 1000 (Allegro, P = 128, this 2-core VM, session 7)."""
 _FIELD_BATCH = 128
 """Palm poses per object-field lookup (M points each), for the same reason."""
 

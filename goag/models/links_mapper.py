@@ -125,6 +125,15 @@ def select_contact_points(
     return ContactSelection(basis[index], out_labels, valid, index, contact.gather(1, index))
 
 
+def padding_originals(valid: Bool[Tensor, "B P"]) -> Int[Tensor, "B P"]:
+    """The ``copy_of`` map (`LinksMapper.forward`) of rows padded as `select_contact_points` pads
+    them: slot s repeats slot s mod count, count = the row's valid slots (a row with none holds
+    distinct points)."""
+    slots = torch.arange(valid.shape[1], device=valid.device)
+    count = valid.sum(1, keepdim=True)
+    return torch.where(valid | (count == 0), slots, slots % count.clamp(min=1))
+
+
 def farthest_point_sampling(points: Float[Tensor, "B P 3"], num_samples: int) -> Int[Tensor, "B S"]:
     """Indices of ``num_samples`` well-spread points per row, greedy, starting at point 0 (ties go
     to the first point). On the CPU the loop runs in numpy (its per-step overhead is a few times
