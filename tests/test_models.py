@@ -234,6 +234,21 @@ def test_select_contact_points_pads_and_masks_when_few_or_none():
     assert more_than_basis.points.shape == (2, 64, 3) and int(more_than_basis.valid[0].sum()) == 3
 
 
+def test_padding_originals_names_the_points_the_selection_repeats():
+    from goag.models.links_mapper import padding_originals
+
+    basis = torch.rand(50, 3)
+    contact = torch.zeros(3, 50)
+    contact[0, [3, 7, 11]] = 1.0
+    contact[2, :20] = 1.0  # more kept points than slots: no padding
+    sel = select_contact_points(basis, contact, None, threshold=0.75, num_points=8)
+    copy_of = padding_originals(sel.valid)
+    assert torch.equal(sel.index.gather(1, copy_of), sel.index)
+    assert torch.equal(copy_of.gather(1, copy_of), copy_of)
+    assert copy_of[0].tolist() == [0, 1, 2, 0, 1, 2, 0, 1]
+    assert copy_of[1].tolist() == copy_of[2].tolist() == list(range(8))  # none kept; all distinct
+
+
 def test_farthest_point_sampling_covers_clusters():
     centres = torch.tensor([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
     points = (centres[:, None] + 0.01 * torch.randn(4, 10, 3)).reshape(1, 40, 3)

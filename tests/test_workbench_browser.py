@@ -265,7 +265,14 @@ def test_taxonomy_edit_is_saved_to_disk_and_reloads(app: App) -> None:
             wait_until(lambda: view.session.selection.any(), timeout=15, what="picked points")
             break
         except AssertionError:
+            # The status line in this screenshot tells the two failures apart: "0 points added" (the
+            # drag arrived and the box held no facing point) or the picking prompt (the browser was
+            # still orbiting). Choose the mode again before the next try.
+            app.screenshot(f"workbench_taxonomy_pick_retry_{_attempt}")
+            app.choose("Pick points", "off")
+            app.choose("Pick points", "rectangle")
             app.idle()
+            time.sleep(1.0)
     wait_until(lambda: view.session.selection.any(), timeout=15, what="picked points")
     app.idle()
     picked = np.flatnonzero(view.session.selection)
