@@ -57,8 +57,7 @@ from .planner import GraspPlanner, PlannerConfig, planner_changes
 from .recipe import default_weights
 from .sim import (
     GOAG_MJ_V1,
-    GOAG_MJ_V1_NOSELF,
-    GOAG_MJ_V1_REST,
+    PROTOCOLS,
     PhysicsProtocol,
     PhysicsResult,
     hand_spec,
@@ -111,8 +110,6 @@ VARIANTS: dict[str, Variant] = {
 }
 """The planner variants a benchmark can compare."""
 
-PROTOCOLS: dict[str, PhysicsProtocol] = {p.name: p for p in (GOAG_MJ_V1, GOAG_MJ_V1_REST, GOAG_MJ_V1_NOSELF)}
-"""Physics protocols by name."""
 
 
 class PaperRow(NamedTuple):

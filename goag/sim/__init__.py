@@ -12,7 +12,9 @@ from .parallel import simulate_many as simulate_many
 from .physics import GraspSimulator as GraspSimulator
 from .physics import PhysicsResult as PhysicsResult
 from .physics import simulate_grasp as simulate_grasp
+from .protocol import GOAG_MJ_CLOSE as GOAG_MJ_CLOSE
 from .protocol import GOAG_MJ_V1 as GOAG_MJ_V1
 from .protocol import GOAG_MJ_V1_NOSELF as GOAG_MJ_V1_NOSELF
 from .protocol import GOAG_MJ_V1_REST as GOAG_MJ_V1_REST
+from .protocol import PROTOCOLS as PROTOCOLS
 from .protocol import PhysicsProtocol as PhysicsProtocol

@@ -154,6 +154,18 @@ class PhysicsProtocol:
     """Several contact points per convex–convex pair (a face contact gets a patch, not one
     point), closer to PhysX's patch contacts."""
 
+    # Grasp execution ------------------------------------------------------------------------
+    close_outer: float = 0.0
+    """Closing controller, 0 (off) in ``goag-mj-v1``. When > 0, every joint that closes a finger
+    (``HandSpec.closing`` ±1) starts at ``outer = Q* + close_outer · (opening limit − Q*)``, the hand
+    opened a little, and its servo aims at ``inner = Q* + close_inner · (closing limit − Q*)``, past
+    the planned pose, so the finger presses on whatever it meets first. Spread joints (closing 0),
+    continuous joints and coupled followers stay at Q* (followers follow their leader). The settling
+    phase is then the grasp phase: the hand closes while the object is free. This is how DRO-Grasp's
+    evaluation executes a grasp (0.25 and 0.15)."""
+    close_inner: float = 0.0
+    """How far past Q* the closing servo aims, as a share of the way to the closing limit."""
+
     hand_self_collision: bool = True
     """Whether hand links collide with each other (pairs other than parent/child and those
     already touching at the reference poses, which never do). False skips every hand–hand pair:
@@ -189,6 +201,11 @@ class PhysicsProtocol:
             return 0
         return max(1, round(self.quiescent_time / (self.check_steps * self.timestep)))
 
+    @property
+    def closes(self) -> bool:
+        """Whether the hand closes on the object (a closing controller) instead of holding Q*."""
+        return self.close_outer > 0 or self.close_inner > 0
+
     def replace(self, **changes: object) -> PhysicsProtocol:
         """A copy with some fields changed (give it a new ``name``)."""
         return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
@@ -221,6 +238,13 @@ class PhysicsProtocol:
                 if self.quiescent_speed > 0
                 else ""
             )
+            + (
+                f" Grasp execution: closing joints start at Q* + {self.close_outer:g} (opening limit − Q*) "
+                f"and are servoed to Q* + {self.close_inner:g} (closing limit − Q*) during the "
+                f"{self.settle_time:g} s grasp phase; spread joints stay at Q*."
+                if self.closes
+                else ""
+            )
             + " Numbers are ours, not the paper's Isaac Gym ones."
         )
 
@@ -245,3 +269,15 @@ can kick a finger into the object at t = 0. It is not what fails most grasps: re
 4200 grasps of the session-2 Table II (``benchmarks/resimulate.py``) gives 14.3 / 8.0 / 2.1 %
 strict success against 16.5 / 7.8 / 2.1 % under ``goag-mj-v1``, and 23 of 187 replayed verdicts
 change (``benchmarks/bench_sim_planned.py``)."""
+
+GOAG_MJ_CLOSE = PhysicsProtocol(name="goag-mj-close", close_outer=0.25, close_inner=0.15)
+"""``goag-mj-v1``'s scene, forces and threshold with the hand closing on the object as grasps are
+executed (DRO-Grasp's evaluation controller): closing joints start 25 % of the way from Q* to their
+opening limit and are servoed 15 % of the way from Q* to their closing limit during the 2 s grasp
+phase; the settled pose is taken at its end, then the six pushes. The strict rate still judges the
+planned penetration at Q*, not at the opened start."""
+
+PROTOCOLS: dict[str, PhysicsProtocol] = {
+    p.name: p for p in (GOAG_MJ_V1, GOAG_MJ_CLOSE, GOAG_MJ_V1_REST, GOAG_MJ_V1_NOSELF)
+}
+"""Every named protocol, by name."""
