@@ -4,6 +4,12 @@ One training sample is ``(F_H(Q), c̃, labels)`` on the M basis points, for a jo
 Q (uniform within the limits, self-colliding ones rejected), a grasp type of the taxonomy and a
 set of contact points inside that type's admissible regions.
 
+The conditioning field of a sample is that of the grasp type's admissible handprint (the points of
+the links its regions name), one field per configuration × type, as in the authors' release. The
+field of the whole handprint always holds the palm, so it barely varies on the basis points in
+front of the palm, and the network's input normalisation then sees any object there as far out of
+its training range (``docs/results/prior_factors.md``).
+
 Contact recipe (``release``, the default, as in the authors' code): per sample keep a random
 subset of at least ``min_regions`` of the type's regions; in each kept region the
 ``region_fraction`` (25 %) of its handprint points nearest a random seed point are the contacts.
@@ -91,6 +97,12 @@ class SampleGenerator:
                     self.region_masks.append(mask)
                 ids.append(keys[key])
             self.type_regions.append(ids)
+        # The field of a type is that of the handprint points on the links of its regions.
+        link_of_point = gripper.handprint.link_index.to(gripper.device)
+        self.type_masks: list[Tensor] = []
+        for ids in self.type_regions:
+            links = torch.unique(torch.cat([link_of_point[self.region_masks[r]] for r in ids]))
+            self.type_masks.append(torch.isin(link_of_point, links))
 
     @property
     def samples_per_config(self) -> int:
@@ -146,7 +158,6 @@ class SampleGenerator:
         g = self.gripper
         points, normals = g.handprint_at(q[None])
         cost = pair_cost_matrix(points, normals, self.basis, cfg.fields)[0]  # (N, M)
-        field_h = finish_distance(cost.amin(dim=0), cfg.fields)
         link_of_point = g.handprint.link_index
         S = cfg.seeds_per_region
         M = self.basis.shape[0]
@@ -179,7 +190,8 @@ class SampleGenerator:
             lab = torch.where(c > cfg.label_threshold, lab, torch.full_like(lab, -1))
             contacts.append(c)
             labels.append(lab)
-            fields.append(field_h.expand(n, M))
+            field_t = finish_distance(cost[self.type_masks[t]].amin(dim=0), cfg.fields)
+            fields.append(field_t.expand(n, M))
             types.append(torch.full((n,), t, dtype=torch.long))
         return {
             "field": torch.cat(fields).cpu(),
@@ -235,7 +247,8 @@ def _shuffled(batches: list[dict[str, Tensor]], rng: torch.Generator) -> Iterato
 
 # Offline cache -----------------------------------------------------------------------------------
 
-CACHE_FORMAT = "goag-data/1"
+CACHE_FORMAT = "goag-data/2"
+"""Version 2: one field per configuration and grasp type (version 1 had one per configuration)."""
 
 
 def build_cache(
@@ -252,7 +265,7 @@ def build_cache(
 
     Each shard holds ``configs_per_shard`` configurations and is generated from its own seed, so
     a resumed run produces the same files as an uninterrupted one. Contact values are stored as
-    uint8 (1/255 steps), fields as float16 once per configuration, labels as int16. ``workers`` > 1
+    uint8 (1/255 steps), fields as float16 once per configuration and grasp type, labels as int16. ``workers`` > 1
     writes shards in parallel processes (the same files as one process).
     """
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -309,7 +322,8 @@ def _write_shard(
 ) -> int:
     fields, contacts, labels, qs, types, owners = [], [], [], [], [], []
     for k, batch in enumerate(generator.batches(count, seed=seed * 100_003 + shard)):
-        fields.append(batch["field"][0].numpy().astype(np.float16))
+        per_type = batch["field"].numpy()[:: generator.cfg.sets_per_type]  # (T, M)
+        fields.append(per_type.astype(np.float16))
         contacts.append(np.round(batch["contact"].numpy() * 255).astype(np.uint8))
         labels.append(batch["labels"].numpy().astype(np.int16))
         qs.append(batch["q"][0].numpy())
@@ -317,7 +331,7 @@ def _write_shard(
         owners.append(np.full(len(batch["contact"]), k, dtype=np.int32))
         update(1)
     arrays = {
-        "field": np.stack(fields),
+        "field": np.stack(fields),  # (configs, T, M)
         "q": np.stack(qs),
         "contact": np.concatenate(contacts),
         "labels": np.concatenate(labels),
@@ -364,6 +378,11 @@ class CachedDataset(Dataset):
                 f"{folder} holds no goag data (no manifest.json); build it with `goag data`"
             )
         self.manifest = json.loads(manifest_path.read_text())
+        if self.manifest.get("format") != CACHE_FORMAT:
+            raise ValueError(
+                f"{folder} holds data of format {self.manifest.get('format')!r}, this goag reads {CACHE_FORMAT!r} "
+                "(one field per configuration and grasp type); delete the folder and rebuild it"
+            )
         shards = sorted(folder.glob("shard_*.npz"))
         if not shards:
             raise FileNotFoundError(f"{folder} holds no shards yet; build it with `goag data`")
@@ -408,7 +427,7 @@ class CachedDataset(Dataset):
         sample = {}
         for key in self.keys:
             if key == "field":
-                sample[key] = self.fields[c].float()
+                sample[key] = self.fields[c, int(self.types[i])].float()
             elif key == "contact":
                 sample[key] = self.contacts[i].float() / 255.0
             elif key == "labels":

@@ -79,6 +79,11 @@ class GripperConfig:
     clipped to the limits)."""
     reference_pose: Mapping[str, float] = field(default_factory=dict)
     """Joint values at which the handprint's facing test is made (default: ``open_pose``)."""
+    closing: Mapping[str, int] = field(default_factory=dict)
+    """Per optimised joint, the sign of the motion that closes it on an object: +1, −1, or 0 for
+    a spread or wrist joint that a closing controller holds still (physics protocol
+    ``goag-mj-close``). Joints not listed take the direction derived from the kinematics
+    (:meth:`Gripper.derived_closing_directions`)."""
     self_penetration_margin: float = 0.025
     """Safety distance ε between link bounding-box centres in the self-penetration energy [m]."""
     workspace_points: int = 8192
@@ -133,6 +138,12 @@ class GripperConfig:
             raise GripperError(f"{path}: palm_center must be a list of 3 numbers [m], got {center!r}")
         raw["palm_center"] = tuple(float(v) for v in center)
         raw["couplings"] = couplings
+        closing = raw.get("closing", {})
+        if not isinstance(closing, dict) or any(
+            isinstance(v, bool) or v not in (-1, 0, 1) for v in closing.values()
+        ):
+            raise GripperError(f"{path}: [closing] must map joint names to +1, -1 or 0, got {closing!r}")
+        raw["closing"] = {str(k): int(v) for k, v in closing.items()}
         return GripperConfig(**raw)
 
 
@@ -462,6 +473,9 @@ class Gripper:
             for name in pose:
                 if name not in self.movable_joint_names:
                     problems.append(f"{key} names '{name}', which is not a movable joint")
+        for name in cfg.closing:
+            if name not in self.movable_joint_names:
+                problems.append(f"closing names '{name}', which is not a movable joint")
         for name in cfg.ignored_links:
             if name not in link_names:
                 problems.append(f"ignored link '{name}' is not a link")
@@ -759,6 +773,48 @@ class Gripper:
         if not np.isfinite(height[i]):
             return 0.0, ""
         return float(height[i]), self.link_names[int(self.surface.link_index[i])]
+
+    def derived_closing_directions(self) -> dict[str, int]:
+        """Which way each optimised joint closes the hand, from the kinematics alone (+1, −1, 0).
+
+        Judged at the pose a quarter of the way through every joint's range from its lower limit
+        (a partly closed hand: at the straight open pose a finger's flexion and abduction axes can
+        coincide with symmetry lines). Joint ``j``'s velocity ``v`` at each handprint point ``p`` is
+        split, about the palm axis (the line through ``palm_center`` along the palm normal ``n``),
+        into an inward part ``w = v·n − v·r`` (towards the palm's front and towards the axis, ``r``
+        the radial unit vector from the axis to ``p``) and a sideways part ``|v·(n × r)|`` (around
+        the axis). Summed over the points, a joint that moves them more sideways than inwards is a
+        spread joint, 0; any other closes in the sign of ``w``. Thumbs that oppose the fingers
+        across the palm flex sideways by this measure: check the result (``goag gripper check``)
+        and override it in ``gripper.toml``'s ``[closing]``.
+        """
+        q = (self.lower + 0.25 * (self.upper - self.lower))[None]
+        step = 1e-3
+        n = self.palm_normal
+        center = np.asarray(self.config.palm_center, dtype=float)
+        with torch.no_grad():
+            base = self.handprint_at(q)[0][0].cpu().double().numpy()
+            rel = base - center
+            radial = rel - (rel @ n)[:, None] * n
+            radial /= np.maximum(np.linalg.norm(radial, axis=1, keepdims=True), 1e-9)
+            around = np.cross(n, radial)
+            out: dict[str, int] = {}
+            for d, name in enumerate(self.joint_names):
+                dq = torch.zeros_like(q)
+                dq[0, d] = step
+                velocity = (self.handprint_at(q + dq)[0][0].cpu().double().numpy() - base) / step
+                inward = float((velocity @ n - (velocity * radial).sum(1)).sum())
+                sideways = float(np.abs((velocity * around).sum(1)).sum())
+                out[name] = 0 if sideways >= abs(inward) else (1 if inward > 0 else -1)
+        return out
+
+    @cached_property
+    def closing_directions(self) -> dict[str, int]:
+        """Optimised joint → +1 / −1 / 0: how a closing controller moves it (see
+        ``GripperConfig.closing``); ``gripper.toml``'s ``[closing]`` overrides the derived ones."""
+        out = self.derived_closing_directions()
+        out.update({k: v for k, v in self.config.closing.items() if k in out})
+        return out
 
     def sample_q(self, n: int, generator: torch.Generator | None = None) -> Tensor:
         """(n, D) joint values uniform within the limits."""

@@ -277,6 +277,15 @@ def _describe(gripper: Gripper, bare: bool) -> tuple[list[str], list[str], list[
             f"(within {1000 * PALM_CLEARANCE_RADIUS:.0f} mm of the palm axis): sampled palm poses will "
             f"start grasps inside the object; move palm_center {1000 * clearance:.1f} mm along palm_normal"
         )
+    lines.append(f"closing directions (goag-mj-close): {_closing_text(gripper)}")
+    derived = gripper.derived_closing_directions()
+    overridden = [
+        f"{n} {v:+d} (derived {derived[n]:+d})"
+        for n, v in gripper.closing_directions.items()
+        if v != derived[n]
+    ]
+    if overridden:
+        lines.append(f"  set in {CONFIG_FILE} against the derived rule: {', '.join(overridden)}")
     lines.append(f"workspace: {_workspace_status(gripper)}")
     tax_path = gripper.folder / TAXONOMY_FILE
     if bare:
@@ -541,6 +550,9 @@ def add_gripper(
             _config_skeleton(name, urdf, palm, probe.root_link, guess, urdf), encoding="utf-8"
         )
         gripper = Gripper.load(tmp)
+        with open(tmp / CONFIG_FILE, "a", encoding="utf-8") as f:
+            f.write(_closing_table(gripper.derived_closing_directions()))
+        gripper = Gripper.load(tmp)
         taxonomy = default_taxonomy(gripper)
         taxonomy.save(tmp / TAXONOMY_FILE)
         os.rename(tmp, dest)
@@ -561,6 +573,7 @@ def add_gripper(
     lines.append(f"  {TAXONOMY_FILE}: {', '.join(taxonomy.grasp_type_names)}; fingers:")
     lines += [f"    {n}: {', '.join(links)}" for n, links in fingers.items()]
     lines.append(f"  handprint: {len(gripper.handprint.points)} points on {len(gripper.link_names)} links")
+    lines.append(f"  closing directions (physics protocol goag-mj-close): {_closing_text(gripper)}")
     lines.append("workspace: " + _build_workspace(dest, build_workspace))
     lines += [
         "check and edit:",
@@ -571,9 +584,34 @@ def add_gripper(
         "     locked_joints for a wrist; couplings for joints one actuator drives",
         f"  3. the finger names in {TAXONOMY_FILE} (the thumb and the finger order are guessed), and",
         "     regenerate it if you change the config (the upper_palm box is measured on the handprint)",
-        f"  4. `goag gripper check {name}`, then `goag train --gripper {name}`",
+        f"  4. [closing] in {CONFIG_FILE}: +1 / -1 the way each joint curls a finger onto an object,",
+        "     0 for spread and wrist joints (derived from the kinematics; thumbs that oppose across the",
+        "     palm are often wrongly 0)",
+        f"  5. `goag gripper check {name}`, then `goag train --gripper {name}`",
     ]
     return "\n".join(lines)
+
+
+def _closing_table(directions: dict[str, int]) -> str:
+    """The ``[closing]`` table of a new ``gripper.toml``."""
+    rows = "\n".join(f'"{name}" = {value}' for name, value in directions.items())
+    return (
+        "\n# CHECK: which way each joint closes the hand (+1 / -1; 0: a spread or wrist joint, held still)\n"
+        "# when the physics protocol goag-mj-close executes a grasp. Derived from the kinematics\n"
+        "# (Gripper.derived_closing_directions).\n"
+        f"[closing]\n{rows}\n"
+    )
+
+
+def _closing_text(gripper: Gripper) -> str:
+    directions = gripper.closing_directions
+    groups = {1: "+1", -1: "-1", 0: "held (0)"}
+    parts = []
+    for value, label in groups.items():
+        names = [n for n, v in directions.items() if v == value]
+        if names:
+            parts.append(f"{label}: {', '.join(names)}")
+    return "; ".join(parts)
 
 
 def _build_workspace(folder: Path, build: bool) -> str:

@@ -73,6 +73,9 @@ class TrainingRecipe:
     """Copy the trained weights into ``grippers/<name>/weights/``."""
     skip_cvae: bool = False
     """Keep an existing CVAE and train only the links mapper."""
+    skip_links_mapper: bool = False
+    """Keep an existing links mapper and train only the CVAE (the links mapper reads contact fields
+    only, so a change to the conditioning field does not call for a new one)."""
     progress: bool = True
     """Show progress bars."""
 
@@ -161,6 +164,9 @@ def train_gripper(recipe: TrainingRecipe) -> dict[str, Path]:
         say(
             f"[goag train] CVAE: {result.steps} steps, {result.wall_time_s / 60:.1f} min, metrics {result.metrics}"
         )
+    if recipe.skip_links_mapper:
+        say(f"[goag train] done in {(time.time() - start) / 60:.1f} min; links mapper kept")
+        return out
     lm_epochs, lm_steps = epochs_for_steps(
         recipe.links_mapper_steps, len(train_data), recipe.links_mapper_batch_size
     )

@@ -5,6 +5,7 @@ import pytest
 import torch
 
 from goag.data import CachedDataset, DataConfig, OnTheFlyDataset, SampleGenerator, build_cache
+from goag.fields import distance_field
 from goag.gripper import Gripper
 from goag.taxonomy import default_taxonomy
 from goag.workspace import Workspace
@@ -120,3 +121,41 @@ def test_parallel_cache_equals_serial(generator, tmp_path):
     )
     for name in ("shard_00000.npz", "shard_00001.npz"):
         assert np.array_equal(np.load(serial / name)["contact"], np.load(parallel / name)["contact"])
+
+
+def test_each_grasp_type_conditions_on_its_own_links(generator):
+    g = generator.gripper
+    link_index = g.handprint.link_index
+    palm = g.link_index(g.palm_link)
+    q = generator.sample_configurations(1, torch.Generator().manual_seed(8))[0]
+    batch = generator.config_samples(q, torch.Generator().manual_seed(9))
+    points, normals = g.handprint_at(q[None])
+    for t, name in enumerate(generator.type_names):
+        own = generator.type_masks[t]
+        allowed = set(link_index[generator.taxonomy.type_mask(name)].tolist())
+        assert set(link_index[own].tolist()) == allowed  # every point of the type's links, no other
+        expected = distance_field(points[:, own], normals[:, own], generator.basis, SMALL.fields)[0]
+        assert torch.allclose(batch["field"][batch["grasp_type"] == t][0], expected, atol=1e-5)
+    # A type without the palm sees no palm points, so its field differs from a palm type's in
+    # front of the palm.
+    without = [
+        t
+        for t, name in enumerate(generator.type_names)
+        if not (link_index[generator.type_masks[t]] == palm).any()
+    ]
+    with_palm = [t for t in range(len(generator.type_names)) if t not in without]
+    assert without and with_palm
+    a = batch["field"][batch["grasp_type"] == without[0]][0]
+    b = batch["field"][batch["grasp_type"] == with_palm[0]][0]
+    assert (a - b).abs().max() > 0.1
+
+
+def test_a_version_1_cache_is_refused(generator, tmp_path):
+    import json
+
+    build_cache(generator, tmp_path / "d", 1, progress=False)
+    manifest = json.loads((tmp_path / "d" / "manifest.json").read_text())
+    manifest["format"] = "goag-data/1"
+    (tmp_path / "d" / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(ValueError, match="delete the folder and rebuild"):
+        CachedDataset(tmp_path / "d")

@@ -13,7 +13,9 @@ import pytest
 import trimesh
 import yourdfpy
 
+from goag.errors import GripperError
 from goag.sim import (
+    GOAG_MJ_CLOSE,
     GOAG_MJ_V1,
     GOAG_MJ_V1_REST,
     GraspSimulator,
@@ -468,3 +470,73 @@ def test_simulate_many_from_an_unguarded_script_says_what_to_fix(tmp_path, cache
     assert run.returncode != 0
     assert 'if __name__ == "__main__":' in run.stderr
     assert "GoagError" in run.stderr
+
+
+# goag-mj-close: boxes between the straight fingers' proximal links (inner faces at x ±34 mm, box z
+# 20-50 mm). The planner stops a finger on the surface to within a millimetre: 0.5 mm off each side
+# stands for that (at exactly zero distance MuJoCo's soft contacts already press a little); the
+# other box is 2 cm short of each finger.
+CLOSE_DIRECTIONS = {"a1": 1, "a2": 1, "b2": 1}
+
+
+@pytest.fixture(scope="module")
+def pinch_closing(pinch) -> HandSpec:
+    return dataclasses.replace(pinch, closing=CLOSE_DIRECTIONS)
+
+
+def _box(half_width: float) -> trimesh.Trimesh:
+    box = trimesh.creation.box(extents=(2 * half_width, 0.02, 0.03))
+    box.apply_translation((0.0, 0.0, 0.035))
+    return box
+
+
+STRAIGHT_Q = [0.0, 0.0, 0.0]
+
+
+def test_closing_protocol_opens_then_aims_past_the_plan(pinch_closing, cache):
+    sim = GraspSimulator(pinch_closing, _box(0.034), GOAG_MJ_CLOSE, cache_dir=cache)
+    targets = sim.close_start([0.2, 0.4, 0.4])
+    # outer = Q* + 0.25 (lower - Q*), inner = Q* + 0.15 (upper - Q*) for joints closing upwards.
+    assert targets["a1"] == pytest.approx((0.2 + 0.25 * (-0.5 - 0.2), 0.2 + 0.15 * (1.6 - 0.2)))
+    assert targets["b2"] == pytest.approx((0.4 + 0.25 * (-0.5 - 0.4), 0.4 + 0.15 * (1.6 - 0.4)))
+    assert "b1" not in targets  # a follower follows its leader
+
+
+def test_fingers_stopping_on_the_surface_hold_only_when_the_hand_closes(pinch_closing, cache):
+    box = _box(0.0335)
+    held = GraspSimulator(pinch_closing, box, GOAG_MJ_V1, cache_dir=cache).simulate(np.eye(4), STRAIGHT_Q)
+    closed = GraspSimulator(pinch_closing, box, GOAG_MJ_CLOSE, cache_dir=cache).simulate(
+        np.eye(4), STRAIGHT_Q
+    )
+    assert not held.success
+    assert closed.strict_success, closed
+    assert closed.protocol == "goag-mj-close"
+
+
+def test_fingers_short_of_the_object_fail_both_protocols(pinch_closing, cache):
+    box = _box(0.014)
+    for protocol in (GOAG_MJ_V1, GOAG_MJ_CLOSE):
+        result = GraspSimulator(pinch_closing, box, protocol, cache_dir=cache).simulate(np.eye(4), STRAIGHT_Q)
+        assert not result.success, protocol.name
+
+
+def test_a_wrong_closing_direction_fails(pinch, cache):
+    opening = dataclasses.replace(pinch, closing={k: -v for k, v in CLOSE_DIRECTIONS.items()})
+    result = GraspSimulator(opening, _box(0.0335), GOAG_MJ_CLOSE, cache_dir=cache).simulate(
+        np.eye(4), STRAIGHT_Q
+    )
+    assert not result.success
+
+
+def test_closing_needs_closing_directions(pinch, cache):
+    sim = GraspSimulator(pinch, _box(0.034), GOAG_MJ_CLOSE, cache_dir=cache)
+    with pytest.raises(GripperError, match="closing directions"):
+        sim.simulate(np.eye(4), STRAIGHT_Q)
+
+
+def test_strict_closing_judges_the_planned_penetration(pinch_closing, sphere, cache):
+    result = GraspSimulator(pinch_closing, sphere, GOAG_MJ_CLOSE, cache_dir=cache).simulate(
+        _sphere_pose(), DEEP_Q
+    )
+    assert result.initial_penetration > GOAG_MJ_CLOSE.strict_penetration
+    assert not result.strict_success

@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 import trimesh
 
+from ..errors import GripperError
 from .decomposition import mesh_hash
 from .mjcf import (
     OBJECT_BODY,
@@ -65,8 +66,9 @@ class PhysicsResult:
     settle_displacement: float
     """How far the centre of mass moved while settling, from the planned pose [m]."""
     initial_penetration: float
-    """Deepest hand–object penetration at t = 0, ≥ 0 (MuJoCo's most negative contact distance,
-    against the object's convex parts) [m]."""
+    """Deepest hand–object penetration of the planned grasp (hand at Q*, before a closing
+    controller opens it), ≥ 0: MuJoCo's most negative contact distance against the object's convex
+    parts [m]."""
     contacts: int
     """Hand–object contacts after settling."""
     stable: bool
@@ -197,6 +199,45 @@ class GraspSimulator:
             d.qpos[self._obj_qadr : self._obj_qadr + 7] = (0, 0, 0, 1, 0, 0, 0)
         mujoco.mj_forward(m, d)
 
+    def close_start(
+        self, q: np.ndarray | Sequence[float] | Mapping[str, float]
+    ) -> dict[str, tuple[float, float]]:
+        """Start and servo target of each closing joint under the protocol's closing controller:
+        joint → (outer, inner) (see ``PhysicsProtocol.close_outer``). Joints without limits or with
+        closing direction 0 are left out (they stay at Q*)."""
+        p = self.protocol
+        values = self.hand.full_values(q)
+        out: dict[str, tuple[float, float]] = {}
+        for name, joint in self.hand.joints.items():
+            sign = self.hand.closing.get(name, 0)
+            if joint.leader is not None or joint.limits is None or sign == 0:
+                continue
+            lo, hi = joint.limits
+            v = min(max(values[name], lo), hi)
+            closed, opened = (hi, lo) if sign > 0 else (lo, hi)
+            out[name] = (v + p.close_outer * (opened - v), v + p.close_inner * (closed - v))
+        return out
+
+    def _start_closing(self, q: np.ndarray | Sequence[float] | Mapping[str, float]) -> None:
+        """Open the closing joints to their outer values and aim their servos at the inner ones."""
+        m, d = self.model, self.data
+        if self.protocol.closes and not self.hand.closing:
+            raise GripperError(
+                f"{self.hand.name}: protocol {self.protocol.name} closes the hand, but the gripper has no "
+                "closing directions (Gripper.closing_directions, gripper.toml [closing])"
+            )
+        targets = self.close_start(q)
+        values = self.hand.full_values(q)
+        start = {n: values[n] for n in self.hand.joint_names}
+        start.update({n: outer for n, (outer, _) in targets.items() if n in start})
+        opened = self.hand.full_values(start)
+        for name, adr in self._qadr.items():
+            d.qpos[adr] = opened[name]
+        for a, joint, lim in self._actuators:
+            target = targets[joint][1] if joint in targets else values[joint]
+            d.ctrl[a] = target if lim is None else min(max(target, lim[0]), lim[1])
+        mujoco.mj_forward(m, d)
+
     def joint_values(self) -> dict[str, float]:
         """Current value of every simulated hand joint [rad or m]."""
         return {name: float(self.data.qpos[adr]) for name, adr in self._qadr.items()}
@@ -280,6 +321,8 @@ class GraspSimulator:
         self.reset(T_object_palm, q)
         dist = self.hand_object_contacts()
         penetration = float(max(0.0, -dist.min())) if len(dist) else 0.0
+        if p.closes:
+            self._start_closing(q)
         com0, _ = self._object_pose()
 
         stable = self._run_phase(p.settle_steps, 0, None)
