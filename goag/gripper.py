@@ -774,6 +774,33 @@ class Gripper:
             return 0.0, ""
         return float(height[i]), self.link_names[int(self.surface.link_index[i])]
 
+    def derived_palm_center(self, radius: float = PALM_CLEARANCE_RADIUS) -> np.ndarray:
+        """A ``palm_center`` (3,) [m] derived from the geometry, for a gripper without one: the
+        centroid of the palm link's surface that faces ``palm_normal``, brought to that surface's
+        front and then forward past whatever the open hand has within ``radius`` of the palm axis
+        (knuckles, a thumb lying on the palm), so that sampled palm poses do not start grasps
+        inside the object."""
+        n = self.palm_normal
+        with torch.no_grad():
+            points, normals = self.surface_at(self.open_q[None])
+        points = points[0].cpu().double().numpy()
+        normals = normals[0].cpu().double().numpy()
+        palm = (self.surface.link_index.cpu().numpy() == self.link_index(self.palm_link)) & (
+            normals @ n > 0.7
+        )
+        if not palm.any():
+            palm = self.surface.link_index.cpu().numpy() == self.link_index(self.palm_link)
+        face = points[palm]
+        center = face.mean(axis=0)
+        center += (float((face @ n).max()) - float(center @ n)) * n
+        rel = points - center
+        height = rel @ n
+        lateral = np.linalg.norm(rel - height[:, None] * n, axis=1)
+        reach = height[lateral < radius]
+        if len(reach) and reach.max() > 0:
+            center += float(reach.max()) * n
+        return center
+
     def derived_closing_directions(self) -> dict[str, int]:
         """Which way each optimised joint closes the hand, from the kinematics alone (+1, −1, 0).
 

@@ -468,7 +468,7 @@ def _config_skeleton(
     name: str, urdf: Path, palm_link: str, root_link: str, guess: PalmGuess, source: Path
 ) -> str:
     defaults = []
-    skip = {"name", "urdf", "palm_link", "palm_normal", "handprint_threshold"}
+    skip = {"name", "urdf", "palm_link", "palm_normal", "handprint_threshold", "palm_center", "closing"}
     for f in fields(GripperConfig):
         if f.name in skip or f.default is MISSING:
             continue
@@ -550,7 +550,14 @@ def add_gripper(
             _config_skeleton(name, urdf, palm, probe.root_link, guess, urdf), encoding="utf-8"
         )
         gripper = Gripper.load(tmp)
+        center = gripper.derived_palm_center()
         with open(tmp / CONFIG_FILE, "a", encoding="utf-8") as f:
+            f.write(
+                "\n# CHECK: the palm point that sampled palm poses put on the object's hull [m]: derived as the\n"
+                "# front of the palm link's palm-facing surface, moved forward past the open hand near the palm\n"
+                "# axis (Gripper.derived_palm_center).\n"
+                f"palm_center = [{', '.join(f'{v:.4f}' for v in center)}]\n"
+            )
             f.write(_closing_table(gripper.derived_closing_directions()))
         gripper = Gripper.load(tmp)
         taxonomy = default_taxonomy(gripper)
@@ -573,6 +580,9 @@ def add_gripper(
     lines.append(f"  {TAXONOMY_FILE}: {', '.join(taxonomy.grasp_type_names)}; fingers:")
     lines += [f"    {n}: {', '.join(links)}" for n, links in fingers.items()]
     lines.append(f"  handprint: {len(gripper.handprint.points)} points on {len(gripper.link_names)} links")
+    lines.append(
+        f"  palm_center {_fmt(gripper.config.palm_center)}: derived from the palm's surface and the open hand"
+    )
     lines.append(f"  closing directions (physics protocol goag-mj-close): {_closing_text(gripper)}")
     lines.append("workspace: " + _build_workspace(dest, build_workspace))
     lines += [

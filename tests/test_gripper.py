@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import tomllib
 import warnings
 from pathlib import Path
 
@@ -437,3 +438,39 @@ def test_collision_surface_covers_corners_and_edges(tiny_hand: Gripper) -> None:
             assert np.linalg.norm(mine[None] - edge[:, None], axis=-1).min(1).max() < 0.0016
     # Drawn after the handprint: the handprint and the surface samples stay those of the models.
     assert len(tiny_hand.surface.points) == tiny_hand.config.surface_points
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_closing_directions_close_the_hand(name: str, load_gripper) -> None:
+    g = load_gripper(name)
+    raw = tomllib.loads((g.folder / "gripper.toml").read_text())
+    assert set(raw["closing"]) == set(g.joint_names), "gripper.toml lists every optimised joint"
+    # Moving every closing joint its way brings the handprint towards the palm's front: the
+    # fingertips get closer to a point in front of the palm, as when a hand closes on an object.
+    signs = torch.tensor([g.closing_directions[n] for n in g.joint_names], dtype=torch.float32)
+    q0 = g.lower + 0.25 * (g.upper - g.lower)
+    q1 = g.clamp_q(q0 + 0.3 * signs * (g.upper - g.lower))
+    target = torch.tensor(g.config.palm_center) + 0.06 * torch.tensor(g.palm_normal, dtype=torch.float32)
+    before, _ = g.handprint_at(q0[None])
+    after, _ = g.handprint_at(q1[None])
+    moved = (after[0] - before[0]).norm(dim=1) > 1e-4
+    assert (after[0][moved] - target).norm(dim=1).mean() < (before[0][moved] - target).norm(dim=1).mean()
+    assert sum(v != 0 for v in g.closing_directions.values()) >= len(g.joint_names) // 2
+
+
+def test_closing_directions_of_the_tiny_hand_and_an_override(tiny_hand_folder: Path) -> None:
+    g = Gripper.load(tiny_hand_folder)
+    derived = g.derived_closing_directions()
+    assert set(derived) == set(g.joint_names) and set(derived.values()) <= {-1, 0, 1}
+    first = g.joint_names[0]
+    text = (tiny_hand_folder / "gripper.toml").read_text()
+    (tiny_hand_folder / "gripper.toml").write_text(
+        text + f'\n[closing]\n"{first}" = {-derived[first] or 1}\n'
+    )
+    assert Gripper.load(tiny_hand_folder).closing_directions[first] == (-derived[first] or 1)
+    (tiny_hand_folder / "gripper.toml").write_text(text + '\n[closing]\n"no_such_joint" = 1\n')
+    with pytest.raises(GripperError, match="no_such_joint"):
+        Gripper.load(tiny_hand_folder)
+    (tiny_hand_folder / "gripper.toml").write_text(text + f'\n[closing]\n"{first}" = 2\n')
+    with pytest.raises(GripperError, match=r"\+1, -1 or 0"):
+        Gripper.load(tiny_hand_folder)

@@ -152,12 +152,18 @@ def test_add_tiny_hand(tiny_hand_urdf: Path, tmp_path: Path) -> None:
     gripper = Gripper.from_name("tiny", root=root)
     taxonomy = Taxonomy.for_gripper(gripper)
     assert taxonomy.region_names("f34") == ["thumb", "index"]
+    # The palm point is placed, and the closing table written, from the gripper itself.
+    np.testing.assert_allclose(config["palm_center"], gripper.derived_palm_center(), atol=1e-4)
+    assert gripper.palm_clearance()[0] <= 1e-3, "the open hand does not reach past palm_center"
+    assert config["closing"] == gripper.derived_closing_directions()
+    assert set(config["closing"]) == set(gripper.joint_names)
     for needle in (
         "palm_normal",
         "handprint_threshold",
         "finger names",
         "goag train --gripper tiny",
         "not built",
+        "closing directions",
     ):
         assert needle in text
     with pytest.raises(GripperError, match="exists already"):
