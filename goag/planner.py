@@ -48,6 +48,7 @@ from .objects import GraspObject, load_object
 from .optimize import OptimizationResult, OptimizeConfig, optimize_grasps
 from .palm_poses import sample_palm_poses, validate_palm_poses
 from .recipe import basis_meta, default_weights
+from .settings import check_choices, convert_field
 from .taxonomy import Taxonomy
 from .workspace import Workspace, reach_table
 
@@ -127,6 +128,7 @@ class PlannerConfig:
     the paper's pipeline, the basis points themselves."""
 
     def __post_init__(self) -> None:
+        check_choices(self)
         if self.surface_gate is not None and not 0.0 < self.surface_gate <= 1.0:
             raise GoagError(f"PlannerConfig: surface_gate must be in (0, 1] or None, got {self.surface_gate}")
 
@@ -624,7 +626,9 @@ def planner_changes(items: Sequence[str], cfg: PlannerConfig) -> PlannerConfig:
     """``cfg`` with the ``field=value`` / ``section.field=value`` changes of ``--planner`` applied.
 
     Values are Python literals (``0.001``, ``'collision'``, ``True``); a bare word is taken as a
-    string. Unknown fields and invalid values raise a :class:`GoagError` that names them.
+    string. Each value is checked against its field's type (an integer is taken for a float); unknown
+    fields, values of the wrong type, unknown choices and invalid values raise a :class:`GoagError`
+    that names them.
     """
     for item in items:
         key, sep, text = item.partition("=")
@@ -649,6 +653,7 @@ def planner_changes(items: Sequence[str], cfg: PlannerConfig) -> PlannerConfig:
                 f"--planner {item!r}: {type(owner).__name__} has no field {name!r}; fields: {', '.join(sorted(fields))}"
             )
         try:
+            value = convert_field(type(owner), name, value)
             changed = replace(owner, **{name: value})  # type: ignore[type-var]
             for parent, section in reversed(path):
                 changed = replace(parent, **{section: changed})  # type: ignore[type-var]

@@ -2,6 +2,7 @@
 checked in tests/test_pretrained.py)."""
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -9,13 +10,22 @@ import torch
 import trimesh
 
 from goag.errors import GoagError
+from goag.fields import FieldConfig
 from goag.grasps import Grasps
 from goag.gripper import Gripper
+from goag.hand_library import LibraryConfig
 from goag.models.cvae import CVAE, CVAEConfig
 from goag.models.links_mapper import LinksMapper, LinksMapperConfig
 from goag.objects import GraspObject
 from goag.optimize import OptimizeConfig
-from goag.planner import ContactPrediction, GraspPlanner, ObjectEncoding, PlannerConfig, _near_object
+from goag.planner import (
+    ContactPrediction,
+    GraspPlanner,
+    ObjectEncoding,
+    PlannerConfig,
+    _near_object,
+    planner_changes,
+)
 from goag.workspace import Workspace
 
 
@@ -162,6 +172,50 @@ def test_plan_with_imposed_poses_keeps_them(planner, sphere):
     assert np.allclose(grasps.T_object_palm, T.numpy(), atol=1e-6)
     with pytest.raises(ValueError):
         planner.plan(sphere, palm_poses=torch.zeros(2, 4, 4))
+
+
+@pytest.mark.parametrize(
+    ("settings", "message"),
+    [
+        ({"selection": "topk"}, "PlannerConfig.selection must be one of 'threshold', 'top_k'; got 'topk'"),
+        (
+            {"link_assignment": "links-mapper"},
+            "link_assignment must be one of 'links_mapper', 'configurations'",
+        ),
+        ({"contact_source": "noise"}, "contact_source must be one of 'cvae', 'random'"),
+        ({"field_method": "fast"}, "field_method must be one of 'grid', 'exact'"),
+        (
+            {"fields": FieldConfig(distance="exact")},
+            r"PlannerConfig.fields.distance must be one of 'release', 'paper'",
+        ),
+        ({"library": LibraryConfig(start="closed")}, "PlannerConfig.library.start must be one of"),
+    ],
+)
+def test_planner_config_refuses_an_unknown_choice(settings, message):
+    with pytest.raises(GoagError, match=message):
+        PlannerConfig(**settings)
+
+
+def test_planner_changes_are_type_checked_and_converted():
+    cfg = planner_changes(
+        ["tau=1", "surface_gate=None", "optimizer.iterations=3", "selection=top_k"], PlannerConfig()
+    )
+    assert cfg.tau == 1.0 and isinstance(cfg.tau, float) and cfg.surface_gate is None
+    assert cfg.optimizer.iterations == 3 and cfg.selection == "top_k"
+    bad = {
+        "tau=banana": "PlannerConfig.tau must be a number; got 'banana'",
+        "max_tries=2.5": "PlannerConfig.max_tries must be an integer; got 2.5",
+        "max_tries=True": "max_tries must be an integer; got True",
+        "force_closure=1": "force_closure must be True or False; got 1",
+        "surface_gate=high": "surface_gate must be a number or None; got 'high'",
+        "selection=topk": "selection must be one of 'threshold', 'top_k'; got 'topk'",
+        "optimizer.optimizer=lbfgs": "OptimizeConfig.optimizer must be one of 'adam', 'sgd'; got 'lbfgs'",
+        "friction.mu=[1]": r"FrictionConfig.mu must be a number; got \[1\]",
+        "library.start=closed": "LibraryConfig.start must be one of 'configuration', 'open'",
+    }
+    for item, message in bad.items():
+        with pytest.raises(GoagError, match=f"--planner '{re.escape(item)}': .*{message}"):
+            planner_changes([item], PlannerConfig())
 
 
 def test_without_force_closure_nothing_is_resampled(planner, sphere):

@@ -1,0 +1,147 @@
+"""Settings dataclasses checked against their field annotations.
+
+- :func:`check_choices`: every ``typing.Literal`` field of a settings dataclass (and of the settings
+  dataclasses nested in it) holds one of its choices; a settings class calls it from
+  ``__post_init__``, so that a value built in Python is checked as one given on the command line.
+- :func:`convert_field`: a value given as text (``--planner field=value``) checked against, and
+  converted to, the annotated type of a field (``1`` for a ``float`` field becomes ``1.0``).
+
+Both raise :class:`~goag.errors.GoagError` with a message that names the field, what it expects
+and what it got.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import types
+import typing
+from pathlib import Path
+from typing import Any, Literal, Union
+
+from .errors import GoagError
+
+
+class _Mismatch(Exception):
+    """A value that does not fit a type annotation."""
+
+
+@functools.cache
+def field_types(cls: type) -> dict[str, Any]:
+    """The resolved type annotation of each field of the dataclass ``cls``."""
+    hints = typing.get_type_hints(cls)
+    return {f.name: hints.get(f.name, Any) for f in dataclasses.fields(cls)}
+
+
+def describe_type(annotation: Any) -> str:
+    """What a value of ``annotation`` looks like, for an error message (``one of 'a', 'b'``)."""
+    origin = typing.get_origin(annotation)
+    if origin is Literal:
+        return "one of " + ", ".join(repr(choice) for choice in typing.get_args(annotation))
+    if origin in (Union, types.UnionType):
+        return " or ".join(describe_type(member) for member in typing.get_args(annotation))
+    if annotation is None or annotation is type(None):
+        return "None"
+    names = {bool: "True or False", int: "an integer", float: "a number", str: "a string", Path: "a path"}
+    if annotation in names:
+        return names[annotation]
+    if origin is tuple:
+        return "a tuple"
+    return f"of type {getattr(annotation, '__name__', str(annotation))}"
+
+
+def _convert(value: Any, annotation: Any) -> Any:
+    """``value`` as ``annotation`` (ints as floats, strings as paths), or :class:`_Mismatch`."""
+    if annotation is Any:
+        return value
+    if annotation is None or annotation is type(None):
+        if value is None:
+            return None
+        raise _Mismatch
+    origin, args = typing.get_origin(annotation), typing.get_args(annotation)
+    if origin is Literal:
+        for choice in args:
+            if value == choice and type(value) is type(choice):
+                return choice
+        raise _Mismatch
+    if origin in (Union, types.UnionType):
+        for member in args:
+            try:
+                return _convert(value, member)
+            except _Mismatch:
+                pass
+        raise _Mismatch
+    if annotation is bool:
+        if isinstance(value, bool):
+            return value
+        raise _Mismatch
+    if annotation is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        raise _Mismatch
+    if annotation is float:
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            return float(value)
+        raise _Mismatch
+    if annotation is Path:
+        if isinstance(value, str | Path):
+            return Path(value)
+        raise _Mismatch
+    if origin is tuple:
+        if not isinstance(value, tuple | list):
+            raise _Mismatch
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(item, args[0]) for item in value)
+        if args and len(args) != len(value):
+            raise _Mismatch
+        return (
+            tuple(_convert(item, member) for item, member in zip(value, args, strict=True))
+            if args
+            else tuple(value)
+        )
+    if isinstance(annotation, type):
+        if isinstance(value, annotation):
+            return value
+        raise _Mismatch
+    return value  # an annotation this module does not check
+
+
+def _has_literal(annotation: Any) -> bool:
+    origin = typing.get_origin(annotation)
+    if origin is Literal:
+        return True
+    return origin in (Union, types.UnionType) and any(_has_literal(a) for a in typing.get_args(annotation))
+
+
+def _choice_problems(settings: Any, prefix: str) -> list[str]:
+    problems = []
+    for name, annotation in field_types(type(settings)).items():
+        value = getattr(settings, name)
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):
+            problems += _choice_problems(value, f"{prefix}.{name}")
+        elif _has_literal(annotation):
+            try:
+                _convert(value, annotation)
+            except _Mismatch:
+                problems.append(f"{prefix}.{name} must be {describe_type(annotation)}; got {value!r}")
+    return problems
+
+
+def check_choices(settings: Any) -> None:
+    """Raise :class:`GoagError` naming every ``Literal`` field of the dataclass ``settings``, or of a
+    dataclass in one of its fields, whose value is not one of its choices (listing them)."""
+    problems = _choice_problems(settings, type(settings).__name__)
+    if problems:
+        raise GoagError("; ".join(problems))
+
+
+def convert_field(cls: type, name: str, value: Any) -> Any:
+    """``value`` checked against the annotation of field ``name`` of the dataclass ``cls`` and
+    converted to it; :class:`GoagError` (naming the field, the expected type and the value) when it
+    does not fit."""
+    annotation = field_types(cls)[name]
+    try:
+        return _convert(value, annotation)
+    except _Mismatch:
+        got = f"{value!r} ({type(value).__name__})"
+        raise GoagError(f"{cls.__name__}.{name} must be {describe_type(annotation)}; got {got}") from None
