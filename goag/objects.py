@@ -31,7 +31,9 @@ Signed distance.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import hashlib
+import re
 import warnings
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -61,6 +63,8 @@ SURFEL_RADIUS_FACTOR = 2.0
 """Surfel radius of the point-cloud SDF, in median nearest-neighbour spacings (fewer gaps than 1.0)."""
 DEFAULT_SDF_CACHE_DIR: Path = Path(__file__).resolve().parent.parent / "objects" / "cache"
 """Where mesh SDF grids are cached: the repository's ``objects/cache/``."""
+DEMO_OBJECTS: Path = Path(__file__).resolve().parent.parent / "objects" / "demo.txt"
+"""The shipped demo object set (an object-set file, see `load_object_set`); each is named by its stem."""
 
 _SDF_CACHE_VERSION = b"goag-sdf-grid-v1"
 _CANDIDATE_TRIANGLES = 4
@@ -483,16 +487,20 @@ def load_object(
             f"{' '.join(MESH_EXTENSIONS)} and point clouds {' '.join(POINT_CLOUD_EXTENSIONS)}"
         )
     if not path.is_file():
-        raise ObjectLoadError(f"{path}: no such file")
+        raise ObjectLoadError(f"{path}: no such file (it does not exist); expected an existing object file")
     name = name if name is not None else path.stem
     if suffix in (".npy", ".npz", ".xyz"):
         points, normals = _read_point_array(path)
         return GraspObject.from_point_cloud(
             points, normals, name=name, num_points=num_points, seed=seed, scale=scale, source=path
         )
+    if suffix == ".obj":
+        check_obj_file(path)
     try:
         geometry = trimesh.load(path, force=None if suffix == ".ply" else "mesh", process=False)
     except Exception as error:
+        if suffix == ".obj":
+            _diagnose_obj(path, path.read_bytes())  # names the line, if it finds it
         raise ObjectLoadError(f"{path}: could not be read as {suffix[1:].upper()}: {error}") from error
     if isinstance(geometry, trimesh.Scene):
         geometry = geometry.to_geometry()
@@ -548,6 +556,180 @@ def load_object_set(path: str | Path) -> list[Path]:
     if not entries:
         raise ObjectLoadError(f"{path}: the object set lists no objects")
     return entries
+
+
+def demo_objects(objects_list: str | Path = DEMO_OBJECTS) -> dict[str, Path]:
+    """The demo objects of an object-set file: name (the file stem) → path, in list order."""
+    return {path.stem: path for path in load_object_set(objects_list)}
+
+
+def resolve_object(name: str | Path, objects_list: str | Path = DEMO_OBJECTS) -> Path:
+    """The object file ``name`` stands for: an existing file as given, else the demo object of that
+    name in ``objects_list``.
+
+    Raises `ObjectLoadError`: for a path (with a folder or a file extension) that is not a file,
+    that it does not exist; for a bare name, that no demo object or file of that name exists, with
+    the demo names (and the closest one).
+    """
+    path = Path(name)
+    if path.is_file():
+        return path
+    demos = demo_objects(objects_list)
+    if str(name) in demos:
+        return demos[str(name)]
+    formats = f"mesh ({' '.join(MESH_EXTENSIONS)}) or point-cloud ({' '.join(POINT_CLOUD_EXTENSIONS)}) file"
+    if path.is_dir():
+        raise ObjectLoadError(f"{path}: is a folder; expected a {formats} or a demo object name")
+    if path.suffix or len(path.parts) > 1:
+        raise ObjectLoadError(
+            f"{path}: no such file (it does not exist); expected an existing {formats} or a demo object name"
+        )
+    close = difflib.get_close_matches(str(name), list(demos), n=1)
+    hint = f" (did you mean '{close[0]}'?)" if close else ""
+    raise ObjectLoadError(
+        f"unknown object '{name}': no demo object or file of that name{hint}; "
+        f"demo objects: {', '.join(demos) or 'none'}; or give the path of a {formats}"
+    )
+
+
+_OBJ_STATEMENTS = frozenset(
+    "v vt vn vp f l p o g s mg usemtl mtllib cstype deg bmat step curv curv2 surf parm trim hole scrv sp "
+    "end con bevel c_interp d_interp lod maplib usemap shadow_obj trace_obj ctech stech".split()
+)
+"""The statements of a Wavefront OBJ file."""
+_OBJ_ELEMENTS = {
+    "v": ("vertex", "vertices", 3, "'v x y z' with three numbers"),
+    "vt": ("texture coordinate", "texture coordinates", 1, "'vt u [v [w]]' with numbers"),
+    "vn": ("normal", "normals", 3, "'vn x y z' with three numbers"),
+}
+"""What a face corner ``v/vt/vn`` refers to: singular, plural, the numbers a line needs, its form."""
+_OBJ_CORNER = "('i', 'i/t', 'i//n' or 'i/t/n' with vertex numbers from 1)"
+
+
+def check_obj_file(path: str | Path) -> None:
+    """Check the vertex and face lines of a Wavefront OBJ file before it is parsed.
+
+    Raises `ObjectLoadError` naming the first wrong line and what was expected there: a vertex line
+    without its three numbers, a face with fewer than three corners, or a corner that is not the
+    number of a defined vertex; or a file that is not text or has no vertices. Other statements are
+    not checked. A file that passes a fast test of this is not read line by line; one that does
+    not is, and then its texture-coordinate and normal lines and numbers are checked too.
+    """
+    path = Path(path)
+    data = path.read_bytes()
+    if b"\0" in data[:65536]:
+        raise ObjectLoadError(
+            f"{path}: not a text file; expected a Wavefront OBJ ('v x y z' and 'f i j k' lines)"
+        )
+    if not _obj_looks_valid(data):
+        _diagnose_obj(path, data)
+
+
+_OBJ_TOO_MANY_SLASHES = re.compile(rb"/[0-9]*/[0-9]*/")
+_OBJ_AFTER_VERTEX_NUMBER = re.compile(rb"/[0-9/]*")
+
+
+def _obj_looks_valid(data: bytes) -> bool:
+    """A fast, conservative test of `check_obj_file`'s conditions on the vertex lines and the vertex
+    numbers of the faces (False: read the file line by line to find what is wrong)."""
+    if data[:1] in (b" ", b"\t") or b"\n " in data or b"\n\t" in data:
+        return False  # indented lines
+    lines = data.splitlines()
+    vertices = [line[2:] for line in lines if line[:2] in (b"v ", b"v\t")]
+    if not vertices or min(map(len, map(bytes.split, vertices))) < 3:
+        return False
+    if b" ".join(vertices).translate(None, b"0123456789.+-eE \t"):
+        return False  # other characters (nan, inf, words, comments)
+    faces = [line[2:] for line in lines if line[:2] in (b"f ", b"f\t")]
+    if not faces:
+        return True
+    if min(map(len, map(bytes.split, faces))) < 3:
+        return False
+    text = b" " + b" ".join(faces).replace(b"\t", b" ")
+    if text.translate(None, b"0123456789/ ") or b" /" in text or _OBJ_TOO_MANY_SLASHES.search(text):
+        return False  # also corners counted back (negative)
+    try:
+        first = np.array(_OBJ_AFTER_VERTEX_NUMBER.sub(b"", text).split(), dtype=np.int64)
+    except (ValueError, OverflowError):
+        return False
+    return bool(first.min() >= 1 and first.max() <= len(vertices))
+
+
+def _diagnose_obj(path: Path, data: bytes) -> None:
+    """`check_obj_file` line by line: raise naming the first wrong line (slower; for bad files)."""
+    counts = dict.fromkeys(_OBJ_ELEMENTS, 0)
+    forward: list[tuple[int, str, int]] = []  # (line, element, number) of corners counted from the start
+    unknown: tuple[int, str] | None = None
+    for number, raw in enumerate(data.decode("utf-8", errors="replace").splitlines(), start=1):
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        keyword, *values = line.split()
+        where = f"{path} line {number}"
+        if keyword in _OBJ_ELEMENTS:
+            _, _, needed, form = _OBJ_ELEMENTS[keyword]
+            try:
+                numbers = [float(value) for value in values[:needed]]
+            except ValueError:
+                numbers = []
+            if len(numbers) < needed:
+                raise ObjectLoadError(f"{where}: expected {form}, got {_shorten(raw)!r}")
+            counts[keyword] += 1
+        elif keyword == "f":
+            if len(values) < 3:
+                raise ObjectLoadError(
+                    f"{where}: expected a face 'f i j k' with at least 3 corners, got {_shorten(raw)!r}"
+                )
+            for corner in values:
+                parts = corner.split("/")
+                try:
+                    indices = [int(text) if text else None for text in parts]
+                except ValueError:
+                    indices = []
+                if not 1 <= len(indices) <= 3 or indices[0] is None:
+                    raise ObjectLoadError(
+                        f"{where}: face corner {corner!r} is not a vertex number {_OBJ_CORNER}"
+                    )
+                for element, index in zip(_OBJ_ELEMENTS, indices, strict=False):
+                    singular, plural, _, _ = _OBJ_ELEMENTS[element]
+                    if index is None:
+                        continue
+                    if index == 0:
+                        raise ObjectLoadError(
+                            f"{where}: face refers to {singular} 0, but they are numbered from 1"
+                        )
+                    if -index > counts[element]:
+                        raise ObjectLoadError(
+                            f"{where}: face refers to {singular} {index} (counted back from this line), but only "
+                            f"{counts[element]} {plural} are defined before it"
+                        )
+                    if index > 0:
+                        forward.append((number, element, index))
+        elif keyword not in _OBJ_STATEMENTS and unknown is None:
+            unknown = (number, raw)
+    for number, element, index in forward:
+        if index > counts[element]:
+            singular, plural, _, _ = _OBJ_ELEMENTS[element]
+            defined = (
+                f"only 1 {singular} is" if counts[element] == 1 else f"only {counts[element]} {plural} are"
+            )
+            raise ObjectLoadError(
+                f"{path} line {number}: face refers to {singular} {index}, but {defined} defined"
+            )
+    if counts["v"] == 0:
+        if unknown is not None:
+            raise ObjectLoadError(
+                f"{path} line {unknown[0]}: expected a Wavefront OBJ statement ('v x y z', 'f i j k', ...), "
+                f"got {_shorten(unknown[1])!r}"
+            )
+        raise ObjectLoadError(
+            f"{path}: no vertices (the mesh is empty); expected a Wavefront OBJ mesh ('v x y z' and 'f i j k' lines)"
+        )
+
+
+def _shorten(text: str, limit: int = 60) -> str:
+    text = text.strip()
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def estimate_normals(points: np.ndarray, *, k: int = 16) -> np.ndarray:

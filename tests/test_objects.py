@@ -17,9 +17,11 @@ from goag.objects import (
     ObjectLoadError,
     ObjectUnitsWarning,
     SdfGridConfig,
+    check_obj_file,
     estimate_normals,
     load_object,
     load_object_set,
+    resolve_object,
 )
 
 REPO = Path(__file__).resolve().parent.parent
@@ -361,7 +363,44 @@ BAD_INPUTS = {
         lambda d: _savez(d / "ns.npz", points=_sphere_cloud(), normals=np.ones((3, 3))),
         "shape of the points",
     ),
+    "obj_face_out_of_range": (
+        lambda d: _write(d / "far.obj", TRIANGLE + "f 1 2 9\n"),
+        "far.obj line 4: face refers to vertex 9, but only 3 vertices are defined",
+    ),
+    "obj_face_vertex_0": (
+        lambda d: _write(d / "zero.obj", TRIANGLE + "f 0 1 2\n"),
+        "zero.obj line 4: face refers to vertex 0, but they are numbered from 1",
+    ),
+    "obj_face_counted_back": (
+        lambda d: _write(d / "back.obj", TRIANGLE + "f 1 2 -4\n"),
+        r"back.obj line 4: face refers to vertex -4 \(counted back.*only 3 vertices are defined before it",
+    ),
+    "obj_face_two_corners": (
+        lambda d: _write(d / "two.obj", TRIANGLE + "f 1 2\n"),
+        "two.obj line 4: expected a face 'f i j k' with at least 3 corners",
+    ),
+    "obj_face_word": (
+        lambda d: _write(d / "word.obj", TRIANGLE + "f 1 2 three\n"),
+        "word.obj line 4: face corner 'three' is not a vertex number",
+    ),
+    "obj_vertex_word": (
+        lambda d: _write(d / "vword.obj", "v 0 0 0\nv 1 0 zz\nv 0 1 0\nf 1 2 3\n"),
+        "vword.obj line 2: expected 'v x y z' with three numbers, got 'v 1 0 zz'",
+    ),
+    "obj_garbage_text": (
+        lambda d: _write(d / "text.obj", "hello world\nthis is not a mesh\n"),
+        "text.obj line 1: expected a Wavefront OBJ statement .*got 'hello world'",
+    ),
+    "obj_binary": (lambda d: _write_bytes(d / "bin.obj", bytes(range(256)) * 8), "not a text file"),
 }
+
+TRIANGLE = "v 0 0 0\nv 0.05 0 0\nv 0 0.05 0\n"
+"""Three OBJ vertex lines (lines 1-3)."""
+
+
+def _write_bytes(path: Path, data: bytes) -> Path:
+    path.write_bytes(data)
+    return path
 
 
 def _sphere_cloud(nan_row: int | None = None) -> np.ndarray:
@@ -389,6 +428,33 @@ def test_bad_input_raises_a_clear_error(case: str, tmp_path: Path) -> None:
         load_object(path, cache_dir=None)
     assert isinstance(error.value, ValueError)
     assert path.name in str(error.value)
+
+
+def test_obj_check_passes_valid_files(tmp_path: Path) -> None:
+    """Face corners with texture coordinates and normals, counted back, forward references,
+    comments and indented lines are all valid OBJ."""
+    text = (
+        "# a tetrahedron\nmtllib x.mtl\no tet\n  v 0 0 0\nv 0.05 0 0 # x\nv 0 0.05 0\nvt 0 0\nvn 0 0 1\n"
+        "f 1/1/1 2//1 3/1\nf -3 -1 -2\nf 1 4 2\nv 0 0 0.05\ns off\nf 2 4 3\n"
+    )
+    check_obj_file(_write(tmp_path / "tet.obj", text))
+    for path in sorted((REPO / "objects").glob("*.obj")):
+        check_obj_file(path)
+
+
+def test_resolve_object_names_a_missing_file_or_a_misspelt_demo(tmp_path: Path) -> None:
+    assert resolve_object("mug") == REPO / "objects" / "mug.obj"
+    mesh = _write(tmp_path / "mine.obj", TRIANGLE + "f 1 2 3\n")
+    assert resolve_object(mesh) == mesh
+    with pytest.raises(ObjectLoadError, match=r"no/such/file.obj: no such file \(it does not exist\)"):
+        resolve_object("/no/such/file.obj")
+    with pytest.raises(ObjectLoadError, match=r"is a folder"):
+        resolve_object(tmp_path)
+    with pytest.raises(
+        ObjectLoadError,
+        match=r"unknown object 'mugg': no demo object or file .*did you mean 'mug'.*sphere, box",
+    ):
+        resolve_object("mugg")
 
 
 def test_scanned_mesh_with_holes_and_slivers_loads_with_a_warning(tmp_path: Path) -> None:
