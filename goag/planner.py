@@ -24,6 +24,7 @@ import ast
 import copy
 import dataclasses
 import math
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
@@ -44,7 +45,7 @@ from .hand_library import ConfigurationLibrary, LibraryConfig
 from .models.cvae import CVAE
 from .models.links_mapper import LinksMapper, padding_originals, select_contact_points
 from .object_field import ObjectField, ObjectFieldConfig
-from .objects import GraspObject, load_object
+from .objects import GraspObject, load_object, resolve_object
 from .optimize import OptimizationResult, OptimizeConfig, optimize_grasps
 from .palm_poses import sample_palm_poses, validate_palm_poses
 from .recipe import basis_meta, default_weights
@@ -556,6 +557,10 @@ class GraspPlanner:
         callback: Callable[[int, Tensor, object], None] | None = None,
     ) -> Grasps:
         """``num_grasps`` grasps of ``obj`` (palm poses sampled on its hull unless imposed)."""
+        if palm_poses is None and not num_grasps >= 1:
+            raise GoagError(f"GraspPlanner.plan: num_grasps must be >= 1, got {num_grasps}")
+        if palm_poses is not None and len(palm_poses) == 0:
+            raise GoagError("GraspPlanner.plan: palm_poses is empty; expected (n, 4, 4) poses with n >= 1")
         if self.cfg.link_assignment == "configurations":
             self.library  # noqa: B018 - loaded (or built) once per gripper, outside the timings
         timings: dict[str, float] = {}
@@ -688,19 +693,38 @@ class PlanCommand:
 
 
 def resolve_object_path(name: Path | str) -> Path:
-    """A path as given, or the demo object of that name in ``objects/``."""
-    path = Path(name)
-    if path.exists():
-        return path
-    demo = GRIPPERS_ROOT.parent / "objects" / f"{path.name}.obj"
-    if demo.exists():
-        return demo
-    return path
+    """A path as given, or the demo object of that name in ``objects/`` (`goag.objects.resolve_object`:
+    an :class:`~goag.objects.ObjectLoadError` says when neither exists)."""
+    return resolve_object(name)
+
+
+def check_plan_command(cmd: PlanCommand) -> tuple[PlannerConfig, Path]:
+    """The planner settings and the object file of ``goag plan``, after checking what can be
+    checked before anything is loaded: ``--num``, the ``--out`` folder, ``--planner`` and
+    ``--object`` (a :class:`GoagError` names the first bad one)."""
+    if cmd.num < 1:
+        raise GoagError(f"--num must be >= 1 (the number of grasps to plan), got {cmd.num}")
+    out = cmd.out.with_suffix(".npz")
+    if cmd.out.is_dir() or out.is_dir():
+        raise GoagError(
+            f"--out {cmd.out}: is a folder; expected a file path such as {cmd.out / 'grasps.npz'}"
+        )
+    if not out.parent.is_dir():
+        raise GoagError(
+            f"--out {cmd.out}: the folder {out.parent} does not exist; expected the path of a file in an "
+            "existing folder (create the folder first)"
+        )
+    if not os.access(out.parent, os.W_OK):
+        raise GoagError(
+            f"--out {cmd.out}: the folder {out.parent} is not writable; expected a folder you can write to"
+        )
+    cfg = planner_changes(cmd.planner, PlannerConfig(force_closure=not cmd.no_force_closure))
+    return cfg, resolve_object_path(cmd.object)
 
 
 def run_plan_command(cmd: PlanCommand) -> None:
-    cfg = planner_changes(cmd.planner, PlannerConfig(force_closure=not cmd.no_force_closure))
-    obj = load_object(resolve_object_path(cmd.object))
+    cfg, path = check_plan_command(cmd)
+    obj = load_object(path)
     planner = GraspPlanner.from_pretrained(cmd.gripper, cfg, device=cmd.device)
     grasps = planner.plan(obj, cmd.num, seed=cmd.seed)
     grasps.save(cmd.out)

@@ -174,6 +174,14 @@ def test_plan_with_imposed_poses_keeps_them(planner, sphere):
         planner.plan(sphere, palm_poses=torch.zeros(2, 4, 4))
 
 
+def test_plan_refuses_no_grasps(planner, sphere):
+    for n in (0, -5):
+        with pytest.raises(GoagError, match=f"num_grasps must be >= 1, got {n}"):
+            planner.plan(sphere, num_grasps=n)
+    with pytest.raises(GoagError, match="palm_poses is empty"):
+        planner.plan(sphere, palm_poses=torch.zeros(0, 4, 4))
+
+
 @pytest.mark.parametrize(
     ("settings", "message"),
     [
