@@ -40,6 +40,7 @@ Each browser tab has its own state; heavy work runs on a worker thread per tab.
 
 from __future__ import annotations
 
+import sys
 import time
 
 import tyro
@@ -52,7 +53,8 @@ def main(config: WorkbenchConfig) -> None:
     try:
         workbench = Workbench(config)
     except GoagError as error:  # a bad gripper, object or --planner setting: say which, no trace
-        raise SystemExit(f"error: {error}") from None
+        print(f"error: {error}", file=sys.stderr)
+        raise SystemExit(2) from None
     print(f"goag workbench: {workbench.url}  (Ctrl-C to stop)", flush=True)
     try:
         while True:

@@ -101,9 +101,9 @@ def main(argv: list[str] | None = None) -> None:
             print(__doc__)
             print("usage: goag {gripper,data,train,plan,benchmark} ...")
             raise SystemExit(0 if args[:1] in ([], ["-h"], ["--help"]) else 2)
-    except GoagError as exc:
+    except GoagError as exc:  # bad input: one line naming it, no traceback, exit status 2 (a usage error)
         print(f"error: {exc}", file=sys.stderr)
-        raise SystemExit(1) from None
+        raise SystemExit(2) from None
 
 
 def _plan(args: list[str]) -> None:
@@ -116,3 +116,7 @@ def _benchmark(args: list[str]) -> None:
     from .benchmark import BenchmarkCommand, run_benchmark_command
 
     run_benchmark_command(tyro.cli(BenchmarkCommand, args=args, prog="goag benchmark"))
+
+
+if __name__ == "__main__":
+    main()

@@ -28,7 +28,7 @@ def test_plan_names_an_unknown_planner_setting(tmp_path, capsys):
         main(
             ["plan", "--object", "sphere", "--out", str(tmp_path / "g.npz"), "--planner", "optimizer.iters=4"]
         )
-    assert exit_info.value.code == 1
+    assert exit_info.value.code == 2
     err = capsys.readouterr().err
     assert "OptimizeConfig has no field 'iters'" in err and "iterations" in err
     assert not (tmp_path / "g.npz").exists()

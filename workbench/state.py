@@ -28,9 +28,10 @@ import numpy as np
 import torch
 
 from goag.data import SampleGenerator
+from goag.errors import GoagError
 from goag.files import atomic_write
 from goag.gripper import GRIPPERS_ROOT, Gripper, available_grippers
-from goag.objects import GraspObject, ObjectLoadError, load_object, load_object_set
+from goag.objects import GraspObject, ObjectLoadError, load_object, load_object_set, resolve_object
 from goag.palm_poses import sample_palm_poses
 from goag.taxonomy import TAXONOMY_FILE, Region, Taxonomy
 from goag.workspace import Workspace
@@ -45,8 +46,9 @@ UNDO_DEPTH = 100
 """Taxonomy edits that can be undone."""
 
 
-class WorkbenchError(Exception):
-    """An action was refused or failed; the message is meant for the panel."""
+class WorkbenchError(GoagError):
+    """An action was refused or failed; the message is meant for the panel (or, for the
+    launcher's ``--object``, the command line: a ``GoagError``)."""
 
 
 def no_weights_message(gripper: str) -> str:
@@ -154,12 +156,8 @@ class Resources:
         """A demo object by name (``WorkbenchError`` lists the known ones)."""
         with self._lock:
             if name not in self._objects:
-                demos = self.demo_objects()
-                path = demos.get(name, Path(name))
-                if name not in demos and not path.is_file():
-                    raise WorkbenchError(f"unknown object '{name}' (demo objects: {', '.join(demos)})")
                 try:
-                    self._objects[name] = load_object(path)
+                    self._objects[name] = load_object(resolve_object(name, self.objects_list))
                 except ObjectLoadError as exc:
                     raise WorkbenchError(str(exc)) from exc
             return self._objects[name]
