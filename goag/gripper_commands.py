@@ -9,7 +9,7 @@
   the workspace when :mod:`goag.workspace` is available.
 
 Errors of :func:`add_gripper` are raised as :class:`goag.GripperError` (the CLI prints the
-message and exits with 1).
+message and exits with 2).
 """
 
 from __future__ import annotations
@@ -40,6 +40,7 @@ from .gripper import (
     _parse_urdf,
     available_grippers,
 )
+from .recipe import WEIGHTS_DIR, default_weights
 from .taxonomy import TAXONOMY_FILE, Taxonomy, default_taxonomy, distal_links, finger_chains, guess_thumb
 
 CLOSING_FRACTION = 0.6
@@ -362,7 +363,10 @@ def list_grippers(root: Path = GRIPPERS_ROOT) -> str:
     rows = [("name", "joints", "links", "handprint", "taxonomy", "workspace", "weights")]
     for name in names:
         folder = root / name
-        weights = str(len(list(folder.glob("*.safetensors"))))
+        stems = default_weights(str(folder), root)
+        weights = (
+            ", ".join(k for k, stem in stems.items() if stem.with_suffix(".safetensors").is_file()) or "none"
+        )
         try:
             gripper = Gripper.load(folder)
         except GoagError as exc:
@@ -385,7 +389,10 @@ def list_grippers(root: Path = GRIPPERS_ROOT) -> str:
         )
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     text = ["  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip() for row in rows]
-    text.append("joints: optimised/movable; handprint: points N; weights: .safetensors files")
+    text.append(
+        f"joints: optimised/movable; handprint: points N; weights: the trained networks in <gripper>/{WEIGHTS_DIR}/ "
+        "(none: `goag train --gripper <name>`)"
+    )
     return "\n".join(text)
 
 
