@@ -111,7 +111,6 @@ VARIANTS: dict[str, Variant] = {
 """The planner variants a benchmark can compare."""
 
 
-
 class PaperRow(NamedTuple):
     method: str
     success: dict[str, float]
