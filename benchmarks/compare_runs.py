@@ -17,7 +17,7 @@ import argparse
 import csv
 from pathlib import Path
 
-from scipy.stats import binomtest
+from goag.metrics import mcnemar_exact
 
 
 def _load(folder: Path, variant: str | None = None) -> dict[tuple[str, str, str, str], dict[str, str]]:
@@ -58,7 +58,7 @@ def main() -> None:
             new = [after[k][column] == "1" for k in keys]
             lost = sum(o and not n for o, n in zip(old, new, strict=True))
             won = sum(n and not o for o, n in zip(old, new, strict=True))
-            p = binomtest(won, lost + won).pvalue if lost + won else 1.0
+            p = mcnemar_exact(won, lost)
             print(
                 f"{gripper or 'all':>8} {name:>6}: {100 * sum(old) / len(keys):5.1f} % -> {100 * sum(new) / len(keys):5.1f} %"
                 f"  ({won} won, {lost} lost; McNemar p = {p:.3f})"

@@ -22,7 +22,7 @@ if TYPE_CHECKING:
 else:
     ArrayLike = np.ndarray
 
-__all__ = ["Diversity", "diversity", "seconds_per_grasp", "success_rate"]
+__all__ = ["Diversity", "diversity", "mcnemar_exact", "seconds_per_grasp", "success_rate"]
 
 
 class Diversity(NamedTuple):
@@ -91,6 +91,34 @@ def seconds_per_grasp(total_wall_s: float, num_grasps: int) -> float:
     if num_grasps == 0:
         return math.nan
     return float(total_wall_s) / num_grasps
+
+
+def mcnemar_exact(only_a: int, only_b: int) -> float:
+    """Exact two-sided McNemar test of a paired comparison of two methods on the same grasps.
+
+    Only the discordant pairs count: ``only_a`` grasps succeeded with method A and failed with B,
+    ``only_b`` the other way round. Under the hypothesis that both methods succeed equally often,
+    each discordant pair goes either way with probability 1/2, so the p-value is the two-sided
+    binomial test of ``only_a`` successes in ``only_a + only_b`` trials at 1/2 (as
+    ``scipy.stats.binomtest(only_a, only_a + only_b).pvalue``)::
+
+        p = min(1, 2 * sum_{i <= min(only_a, only_b)} C(n, i) / 2**n),   n = only_a + only_b
+
+    Args:
+        only_a: pairs where only A succeeded (>= 0).
+        only_b: pairs where only B succeeded (>= 0).
+
+    Returns:
+        The p-value in [0, 1] (it underflows to 0 only beyond about 1000 one-sided pairs); 1.0
+        when there is no discordant pair.
+    """
+    if only_a < 0 or only_b < 0:
+        raise ValueError(f"counts must be >= 0, got {only_a} and {only_b}")
+    n = only_a + only_b
+    if n == 0:
+        return 1.0
+    tail = sum(math.comb(n, i) for i in range(min(only_a, only_b) + 1))
+    return min(1.0, 2 * tail / 2**n)
 
 
 def _mean_std(x: np.ndarray, ddof: int) -> float:

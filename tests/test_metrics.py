@@ -9,7 +9,7 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from goag.metrics import Diversity, diversity, seconds_per_grasp, success_rate
+from goag.metrics import Diversity, diversity, mcnemar_exact, seconds_per_grasp, success_rate
 
 
 def _poses(rot: np.ndarray, pos: np.ndarray) -> np.ndarray:
@@ -80,3 +80,16 @@ def test_diversity_bad_inputs() -> None:
         diversity(_poses(np.eye(3)[None].repeat(2, 0), np.full((2, 3), np.nan)), np.zeros((2, 2)))
     with pytest.raises(ValueError, match="T"):
         diversity((np.eye(3)[None].repeat(2, 0), np.zeros((3, 3))), np.zeros((2, 2)))
+
+
+def test_mcnemar_exact_is_the_two_sided_binomial_test() -> None:
+    from scipy.stats import binomtest
+
+    for only_a, only_b in [(0, 1), (1, 0), (4, 3), (8, 0), (3, 17), (25, 25), (120, 80)]:
+        expected = binomtest(only_a, only_a + only_b).pvalue
+        assert mcnemar_exact(only_a, only_b) == pytest.approx(expected, rel=1e-12)
+    assert mcnemar_exact(8, 0) == pytest.approx(2 * 0.5**8)
+    assert mcnemar_exact(0, 0) == 1.0 and mcnemar_exact(5, 5) == 1.0
+    assert mcnemar_exact(3, 9) == mcnemar_exact(9, 3)
+    with pytest.raises(ValueError, match=">= 0"):
+        mcnemar_exact(-1, 2)
