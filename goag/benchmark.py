@@ -2,7 +2,9 @@
 
 For every gripper × object × variant the planner produces ``grasps`` grasps (timed: generation only,
 the physics test excluded, as the paper's "Efficiency" metric), then every grasp goes through the
-MuJoCo physics test (:mod:`goag.sim`, protocol ``goag-mj-v1`` by default). Reported per variant:
+MuJoCo physics test (:mod:`goag.sim`) under each protocol of ``--protocol`` (default ``goag-mj-v1``,
+joints held at the planned Q*, and ``goag-mj-close``, the hand closing on the object): the grasps are
+planned once and the same grasps are tested under every protocol. Reported per protocol and variant:
 
 - success rate, **strict** (a grasp whose initial hand–object penetration exceeds the protocol's
   ``strict_penetration`` fails; the headline figure, see DESIGN.md "Physics success test") and plain,
@@ -16,12 +18,16 @@ MuJoCo physics test (:mod:`goag.sim`, protocol ``goag-mj-v1`` by default). Repor
 Variants (:data:`VARIANTS`): ``goag`` (the method), ``no-fc`` (the paper's "w/o FC" ablation) and
 ``random`` (ĉ replaced by random values near the object, the rest of the pipeline unchanged, so the
 learned contact prior's value is measured, not assumed). Every variant of a gripper plans from the
-same palm poses (same seeds), so their rates are paired comparisons.
+same palm poses (same seeds), so their rates are paired comparisons: when ``goag`` and ``random``
+both ran, each protocol's report adds, per gripper, the grasps (paired by object and index) that
+only one of them held strictly and the exact McNemar p-value (:func:`goag.metrics.mcnemar_exact`).
 
-Outputs in ``--out``: ``grasps.csv`` (one row per grasp), ``objects.csv`` (one row per gripper ×
-variant × object), ``results.json`` (rates, timings, diversity, protocol, command, git revision,
-hardware), ``results.md`` (the tables, then the paper's numbers as a separate reference block),
-``success.png`` (bar chart) and ``grasps/<gripper>/<variant>/<object>.npz`` (the planned grasps,
+Outputs in ``--out``: ``grasps.csv`` (one row per protocol × grasp), ``objects.csv`` (one row per
+protocol × gripper × variant × object), ``results.json`` (schema ``goag-benchmark/2``: one block per
+protocol with its constants, rates, timings, diversity and paired comparison; command, git revision
+and hardware once), ``results.md`` (one results section per protocol, then the paper's numbers as a
+separate reference block), ``success.png`` (bar chart, one panel per protocol) and
+``grasps/<gripper>/<variant>/<object>.npz`` (the planned grasps, the same for every protocol,
 :meth:`goag.grasps.Grasps.save`). Our numbers come from another simulator than the paper's
 (MuJoCo, not Isaac Gym): every report names the protocol and its constants.
 """
@@ -41,21 +47,23 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, Literal, NamedTuple
+from typing import Annotated, Any, Literal, NamedTuple
 
 import numpy as np
 import torch
+import tyro
 from tqdm.auto import tqdm
 
 from .datasets import DatasetObject, find_objects, resolve_set_list
 from .errors import GoagError
 from .grasps import Grasps
 from .gripper import GRIPPERS_ROOT, available_grippers
-from .metrics import Diversity, diversity
+from .metrics import Diversity, diversity, mcnemar_exact
 from .objects import SUPPORTED_EXTENSIONS, GraspObject, load_object
 from .planner import GraspPlanner, PlannerConfig, planner_changes
 from .recipe import default_weights
 from .sim import (
+    GOAG_MJ_CLOSE,
     GOAG_MJ_V1,
     PROTOCOLS,
     PhysicsProtocol,
@@ -64,7 +72,7 @@ from .sim import (
     object_spec,
     simulate_many,
 )
-from .sim.mjcf import ObjectSpec
+from .sim.mjcf import HandSpec, ObjectSpec
 from .sim.protocol import AXIS_DIRECTIONS, DIRECTION_LABELS
 
 __all__ = [
@@ -76,7 +84,9 @@ __all__ = [
     "CellResult",
     "GraspRecord",
     "GripperSummary",
+    "PairedComparison",
     "format_object_table",
+    "format_paired_table",
     "format_table_ii",
     "resolve_objects",
     "run_benchmark",
@@ -181,8 +191,12 @@ class BenchmarkCommand:
     """Run the physics test as Ray tasks on this cluster (``auto``, ``ray://host:10001``)."""
     out: Path = Path("runs/benchmark")
     """Output folder (CSV, JSON, Markdown, PNG, planned grasps)."""
-    protocol: str = GOAG_MJ_V1.name
-    """Physics protocol name (see goag.benchmark.PROTOCOLS)."""
+    protocols: Annotated[tuple[str, ...], tyro.conf.arg(name="protocol")] = (
+        GOAG_MJ_V1.name,
+        GOAG_MJ_CLOSE.name,
+    )
+    """Physics protocols (names in goag.benchmark.PROTOCOLS): the grasps are planned once and the
+    same grasps are tested under each; every report has one block per protocol."""
     ycb_root: Path | None = None
     """YCB folder for ``ycb/<name>`` set-list entries."""
     contactdb_root: Path | None = None
@@ -211,8 +225,10 @@ class BenchmarkCommand:
 
 @dataclass(frozen=True)
 class GraspRecord:
-    """One planned grasp and its physics verdict."""
+    """One planned grasp and its physics verdict under one protocol."""
 
+    protocol: str
+    """Name of the physics protocol that gave the verdict."""
     gripper: str
     variant: str
     object: str
@@ -242,15 +258,16 @@ class GraspRecord:
 
 @dataclass(frozen=True)
 class CellResult:
-    """One gripper × variant × object."""
+    """One protocol × gripper × variant × object."""
 
+    protocol: str
     gripper: str
     variant: str
     object: str
     source: str
     num_grasps: int
     plan_wall_s: float
-    """Wall time of planning all its grasps [s] (physics excluded)."""
+    """Wall time of planning all its grasps [s] (physics excluded; the same for every protocol)."""
     success_rate: float
     strict_success_rate: float
     diversity: Diversity
@@ -269,7 +286,7 @@ class CellResult:
 
 @dataclass(frozen=True)
 class GripperSummary:
-    """One variant on one gripper, over all its objects."""
+    """One variant on one gripper under one protocol, over all its objects."""
 
     success_rate: float
     strict_success_rate: float
@@ -281,14 +298,36 @@ class GripperSummary:
     diversity_plain: Diversity
 
 
+class PairedComparison(NamedTuple):
+    """Two variants of one gripper under one protocol, grasp by grasp (paired by object and index:
+    every variant plans grasp i of an object from the same palm pose and seeds)."""
+
+    num_pairs: int
+    strict_success_rate_a: float
+    strict_success_rate_b: float
+    only_a: int
+    """Pairs whose grasp succeeded strictly with variant a and not with b."""
+    only_b: int
+    """Pairs whose grasp succeeded strictly with variant b and not with a."""
+    p_value: float
+    """Exact two-sided McNemar test of ``only_a`` against ``only_b``."""
+
+
+PAIRED_VARIANTS = ("goag", "random")
+"""The paired comparison every report carries when both variants ran: the method against the
+random-contact baseline."""
+
+
 @dataclass
 class BenchmarkResults:
-    """Everything a benchmark measured, with what it needs to be reported."""
+    """Everything a benchmark measured, with what it needs to be reported: the same planned grasps
+    under one or more physics protocols (``cells`` and ``records`` name theirs)."""
 
     grippers: list[str]
     """Grippers benchmarked (in command order)."""
     variants: list[str]
-    protocol: PhysicsProtocol
+    protocols: list[PhysicsProtocol]
+    """Physics protocols the grasps were tested under (in command order)."""
     cells: list[CellResult]
     records: list[GraspRecord] = field(default_factory=list)
     objects: list[DatasetObject] = field(default_factory=list)
@@ -301,9 +340,18 @@ class BenchmarkResults:
     config: dict[str, Any] = field(default_factory=dict)
     wall_s: float = math.nan
 
-    def summary(self, variant: str, gripper: str) -> GripperSummary:
+    def protocol(self, name: str) -> PhysicsProtocol:
+        """The protocol of this name."""
+        for p in self.protocols:
+            if p.name == name:
+                return p
+        raise KeyError(f"no protocol {name!r} in these results; they have {[p.name for p in self.protocols]}")
+
+    def summary(self, protocol: str, variant: str, gripper: str) -> GripperSummary:
         """Pooled over the gripper's objects: rates weighted by grasps, s/grasp = time / grasps."""
-        cells = [c for c in self.cells if c.variant == variant and c.gripper == gripper]
+        cells = [
+            c for c in self.cells if c.protocol == protocol and c.variant == variant and c.gripper == gripper
+        ]
         n = sum(c.num_grasps for c in cells)
         if n == 0:
             nan = Diversity(math.nan, math.nan, math.nan)
@@ -318,9 +366,9 @@ class BenchmarkResults:
             diversity_plain=_mean_diversity([c.diversity_plain for c in cells]),
         )
 
-    def overall(self, variant: str) -> dict[str, Any]:
+    def overall(self, protocol: str, variant: str) -> dict[str, Any]:
         """Means over the grippers (the paper's "Avg."), and diversity averaged over grippers."""
-        s = [self.summary(variant, g) for g in self.grippers]
+        s = [self.summary(protocol, variant, g) for g in self.grippers]
         return {
             "success_rate": _nanmean([x.success_rate for x in s]),
             "strict_success_rate": _nanmean([x.strict_success_rate for x in s]),
@@ -328,6 +376,30 @@ class BenchmarkResults:
             "diversity": _mean_diversity([x.diversity for x in s]),
             "diversity_plain": _mean_diversity([x.diversity_plain for x in s]),
         }
+
+    def paired(self, protocol: str, gripper: str, a: str, b: str) -> PairedComparison | None:
+        """Variant ``a`` against ``b`` on the gripper's grasps under ``protocol``, paired by
+        (object, index); None unless both variants ran."""
+        if a not in self.variants or b not in self.variants:
+            return None
+        outcome: dict[str, dict[tuple[str, int], bool]] = {a: {}, b: {}}
+        for r in self.records:
+            if r.protocol == protocol and r.gripper == gripper and r.variant in outcome:
+                outcome[r.variant][(r.object, r.index)] = r.strict_success
+        keys = sorted(outcome[a].keys() & outcome[b].keys())
+        sa = [outcome[a][k] for k in keys]
+        sb = [outcome[b][k] for k in keys]
+        only_a = sum(x and not y for x, y in zip(sa, sb, strict=True))
+        only_b = sum(y and not x for x, y in zip(sa, sb, strict=True))
+        n = len(keys)
+        return PairedComparison(
+            num_pairs=n,
+            strict_success_rate_a=sum(sa) / n if n else math.nan,
+            strict_success_rate_b=sum(sb) / n if n else math.nan,
+            only_a=only_a,
+            only_b=only_b,
+            p_value=mcnemar_exact(only_a, only_b),
+        )
 
 
 PlannerFactory = Callable[[str], GraspPlanner]
@@ -406,11 +478,37 @@ class _Prepared(NamedTuple):
     label: str
     entry: DatasetObject
     obj: GraspObject
-    spec: ObjectSpec
+    specs: dict[str, ObjectSpec]
+    """Protocol name → the object as that protocol simulates it."""
+
+
+def _coacd_settings(protocol: PhysicsProtocol) -> tuple[float, int, float]:
+    return (protocol.coacd_threshold, protocol.coacd_max_parts, protocol.coacd_timeout)
+
+
+def _object_specs(mesh: Any, protocols: Sequence[PhysicsProtocol]) -> dict[str, ObjectSpec]:
+    """The object's spec under each protocol; protocols with the same CoACD settings share one
+    convex decomposition (only the mass properties, from each protocol's density, are redone)."""
+    specs: dict[str, ObjectSpec] = {}
+    for protocol in protocols:
+        same = next(
+            (
+                specs[q.name]
+                for q in protocols
+                if q.name in specs and _coacd_settings(q) == _coacd_settings(protocol)
+            ),
+            None,
+        )
+        decomposition = same.decomposition if same is not None else None
+        specs[protocol.name] = object_spec(mesh, protocol, decomposition=decomposition)
+    return specs
 
 
 def _prepare_objects(
-    entries: Sequence[DatasetObject], protocol: PhysicsProtocol, scale: float | None, progress: bool
+    entries: Sequence[DatasetObject],
+    protocols: Sequence[PhysicsProtocol],
+    scale: float | None,
+    progress: bool,
 ) -> tuple[list[_Prepared], dict[str, str]]:
     prepared, failed = [], {}
     for label, entry in tqdm(
@@ -423,12 +521,12 @@ def _prepare_objects(
             obj = load_object(entry.path, scale=scale, name=label)
             if obj.mesh is None:
                 raise GoagError("a point cloud has no mesh for the physics test")
-            spec = object_spec(obj.mesh, protocol)
+            specs = _object_specs(obj.mesh, protocols)
         except Exception as error:  # a bad file must not end the run: report it and go on
             failed[label] = f"{entry.path}: {type(error).__name__}: {error}"
             tqdm.write(f"skipping object {label}: {failed[label]}")
             continue
-        prepared.append(_Prepared(label, entry, obj, spec))
+        prepared.append(_Prepared(label, entry, obj, specs))
     return prepared, failed
 
 
@@ -512,9 +610,17 @@ def _plan(
 
 
 def _record(
-    gripper: str, variant: str, label: str, source: str, grasps: Grasps, i: int, r: PhysicsResult
+    protocol: str,
+    gripper: str,
+    variant: str,
+    label: str,
+    source: str,
+    grasps: Grasps,
+    i: int,
+    r: PhysicsResult,
 ) -> GraspRecord:
     return GraspRecord(
+        protocol=protocol,
         gripper=gripper,
         variant=variant,
         object=label,
@@ -538,6 +644,7 @@ def _record(
 
 
 def _cell(
+    protocol: str,
     gripper: str,
     variant: str,
     label: str,
@@ -555,6 +662,7 @@ def _cell(
         return diversity(grasps.T_object_palm[mask], grasps.q[mask]) if mask.sum() >= 2 else nan
 
     return CellResult(
+        protocol=protocol,
         gripper=gripper,
         variant=variant,
         object=label,
@@ -577,7 +685,8 @@ def run_benchmark(
     planner_factory: PlannerFactory | None = None,
     grasps_dir: Path | None = None,
 ) -> BenchmarkResults:
-    """Measure everything :class:`BenchmarkCommand` asks for (no report written).
+    """Measure everything :class:`BenchmarkCommand` asks for (no report written): every gripper ×
+    object × variant is planned once, and the same grasps are simulated under each protocol.
 
     Args:
         cmd: the benchmark settings.
@@ -587,9 +696,7 @@ def run_benchmark(
             saves nothing.
     """
     started = time.perf_counter()
-    if cmd.protocol not in PROTOCOLS:
-        raise GoagError(f"unknown protocol {cmd.protocol!r}; available: {', '.join(PROTOCOLS)}")
-    protocol = PROTOCOLS[cmd.protocol]
+    protocols = _protocols(cmd.protocols)
     unknown_variants = [v for v in cmd.variants if v not in VARIANTS]
     if unknown_variants or not cmd.variants:
         raise GoagError(
@@ -618,6 +725,7 @@ def run_benchmark(
     planner_changes(cmd.planner, PlannerConfig())  # a bad --planner fails here, before any loading
     factory = planner_factory or _pretrained_factory(cmd.device)
     planners: dict[str, GraspPlanner] = {}
+    hands: dict[str, HandSpec] = {}
     skipped: dict[str, str] = {}
     for gripper_name in cmd.grippers:
         try:
@@ -628,19 +736,29 @@ def run_benchmark(
         except GoagError as error:
             skipped[gripper_name] = str(error)
             tqdm.write(f"skipping gripper {gripper_name}: {error}")
+            continue
+        hands[gripper_name] = hand_spec(planner.gripper)
+        closing = [p.name for p in protocols if p.closes]
+        if closing and not hands[gripper_name].closing:
+            # Checked before any planning: the simulator would refuse only after it.
+            raise GoagError(
+                f"gripper '{gripper_name}' has no closing directions, which protocol(s) "
+                f"{', '.join(closing)} need (gripper.toml [closing], see Gripper.closing_directions); "
+                f"choose other protocols with --protocol, e.g. --protocol {GOAG_MJ_V1.name}"
+            )
     if not planners:
         raise GoagError(
             "no gripper could be benchmarked: " + "; ".join(f"{g}: {w}" for g, w in skipped.items())
         )
 
-    prepared, failed = _prepare_objects(entries, protocol, cmd.scale, cmd.progress)
+    prepared, failed = _prepare_objects(entries, protocols, cmd.scale, cmd.progress)
     if not prepared:
         raise GoagError(f"none of the {len(entries)} objects could be loaded: " + "; ".join(failed.values()))
 
     results = BenchmarkResults(
         grippers=list(planners),
         variants=list(cmd.variants),
-        protocol=protocol,
+        protocols=protocols,
         cells=[],
         objects=[p.entry for p in prepared],
         skipped_grippers=skipped,
@@ -671,29 +789,45 @@ def run_benchmark(
                 planned.append((v, p, grasps, seconds))
                 bar.update(1)
         bar.close()
-        sims = simulate_many(
-            hand_spec(base.gripper),
-            [p.spec for _, p, g, _ in planned for _ in range(len(g))],
-            (
-                np.concatenate([g.T_object_palm for _, _, g, _ in planned]),
-                np.concatenate([g.q for _, _, g, _ in planned]),
-            ),
-            protocol,
-            workers=cmd.workers,
-            ray_address=cmd.ray_address,
-            progress=cmd.progress,
-        )
-        offset = 0
-        for v, p, grasps, seconds in planned:
-            part = sims[offset : offset + len(grasps)]
-            offset += len(grasps)
-            results.records.extend(
-                _record(gripper_name, v, p.label, p.entry.source, grasps, i, r) for i, r in enumerate(part)
+        poses = np.concatenate([g.T_object_palm for _, _, g, _ in planned])
+        qs = np.concatenate([g.q for _, _, g, _ in planned])
+        for protocol in protocols:
+            sims = simulate_many(
+                hands[gripper_name],
+                [p.specs[protocol.name] for _, p, g, _ in planned for _ in range(len(g))],
+                (poses, qs),
+                protocol,
+                workers=cmd.workers,
+                ray_address=cmd.ray_address,
+                progress=cmd.progress,
             )
-            results.cells.append(_cell(gripper_name, v, p.label, p.entry.source, grasps, seconds, part))
+            offset = 0
+            for v, p, grasps, seconds in planned:
+                part = sims[offset : offset + len(grasps)]
+                offset += len(grasps)
+                results.records.extend(
+                    _record(protocol.name, gripper_name, v, p.label, p.entry.source, grasps, i, r)
+                    for i, r in enumerate(part)
+                )
+                results.cells.append(
+                    _cell(protocol.name, gripper_name, v, p.label, p.entry.source, grasps, seconds, part)
+                )
     results.hardware = _hardware(devices)
     results.wall_s = time.perf_counter() - started
     return results
+
+
+def _protocols(names: Sequence[str]) -> list[PhysicsProtocol]:
+    """The named protocols of :data:`PROTOCOLS`, in the order given."""
+    if not names:
+        raise GoagError(f"--protocol needs at least one name; available: {', '.join(PROTOCOLS)}")
+    unknown = [n for n in names if n not in PROTOCOLS]
+    if unknown:
+        raise GoagError(f"unknown protocol(s) {', '.join(unknown)}; available: {', '.join(PROTOCOLS)}")
+    twice = sorted({n for n in names if list(names).count(n) > 1})
+    if twice:
+        raise GoagError(f"--protocol names {', '.join(twice)} more than once")
+    return [PROTOCOLS[n] for n in names]
 
 
 def _file_name(label: str) -> str:
@@ -737,10 +871,10 @@ def _render(header: list[str], rows: list[list[str]], markdown: bool) -> str:
     return "\n".join([line(header), "  ".join("-" * w for w in widths), *(line(r) for r in rows)])
 
 
-def format_table_ii(results: BenchmarkResults, markdown: bool = False) -> str:
-    """Our results in the layout of the paper's Table II: one row per variant; success % per
-    gripper and their average as ``strict (plain)``, s/grasp per gripper, diversity over the strict
-    successes. Preceded by a line naming the protocol."""
+def format_table_ii(results: BenchmarkResults, protocol: str, markdown: bool = False) -> str:
+    """Our results under ``protocol`` in the layout of the paper's Table II: one row per variant;
+    success % per gripper and their average as ``strict (plain)``, s/grasp per gripper, diversity
+    over the strict successes. Preceded (text) or followed (Markdown) by a line naming the protocol."""
     g = results.grippers
     header = (
         ["method"]
@@ -751,8 +885,8 @@ def format_table_ii(results: BenchmarkResults, markdown: bool = False) -> str:
     )
     rows = []
     for v in results.variants:
-        s = [results.summary(v, x) for x in g]
-        o = results.overall(v)
+        s = [results.summary(protocol, v, x) for x in g]
+        o = results.overall(protocol, v)
         d = o["diversity"]
         rows.append(
             [VARIANTS[v].label]
@@ -762,8 +896,8 @@ def format_table_ii(results: BenchmarkResults, markdown: bool = False) -> str:
             + [_num(d.T_m, 4), _num(d.R_rad, 3), _num(d.Q_rad, 4)]
         )
     note = (
-        f"ours, MuJoCo protocol {results.protocol.name}; success % = strict (plain), strict: initial "
-        f"penetration ≤ {results.protocol.strict_penetration * 1000:g} mm; s/grasp: generation only, "
+        f"ours, MuJoCo protocol {protocol}; success % = strict (plain), strict: initial "
+        f"penetration ≤ {results.protocol(protocol).strict_penetration * 1000:g} mm; s/grasp: generation only, "
         "physics excluded; diversity over strict successes, per object then averaged"
         + (
             f"; planner changes: {' '.join(results.config['planner'])}"
@@ -778,16 +912,16 @@ def format_table_ii(results: BenchmarkResults, markdown: bool = False) -> str:
     )
 
 
-def format_object_table(results: BenchmarkResults, markdown: bool = False) -> str:
-    """One row per gripper × object; per variant ``strict (plain)`` success %, and the mean initial
-    penetration of the first variant's grasps."""
+def format_object_table(results: BenchmarkResults, protocol: str, markdown: bool = False) -> str:
+    """One row per gripper × object under ``protocol``; per variant ``strict (plain)`` success %,
+    s/grasp and the mean initial penetration of its grasps."""
     header = (
         ["gripper", "object"] + [f"{VARIANTS[v].label} %" for v in results.variants] + ["s/grasp", "pen0 mm"]
     )
-    by_key = {(c.gripper, c.variant, c.object): c for c in results.cells}
+    by_key = {(c.gripper, c.variant, c.object): c for c in results.cells if c.protocol == protocol}
     rows = []
     for gripper in results.grippers:
-        objects = list(dict.fromkeys(c.object for c in results.cells if c.gripper == gripper))
+        objects = list(dict.fromkeys(o for g, _, o in by_key if g == gripper))
         for obj in objects:
             cells = [by_key.get((gripper, v, obj)) for v in results.variants]
             rows.append(
@@ -799,8 +933,38 @@ def format_object_table(results: BenchmarkResults, markdown: bool = False) -> st
                 ]
             )
     text = _render(header, rows, markdown)
-    note = "s/grasp and pen0 (mean initial penetration) per variant, in the column order above"
+    note = (
+        f"protocol {protocol}; s/grasp and pen0 (mean initial penetration) per variant, in the column "
+        "order above"
+    )
     return text + ("\n\n" if markdown else "\n") + note
+
+
+def format_paired_table(results: BenchmarkResults, protocol: str, markdown: bool = False) -> str:
+    """GOAG against random contacts under ``protocol``, grasp by grasp: per gripper the paired
+    grasps, both strict success rates, the grasps only one of them held strictly and the exact
+    McNemar p-value; empty when the two variants did not both run."""
+    a, b = PAIRED_VARIANTS
+    pairs = {g: results.paired(protocol, g, a, b) for g in results.grippers}
+    if any(x is None for x in pairs.values()):
+        return ""
+    la, lb = VARIANTS[a].label, VARIANTS[b].label
+    header = ["gripper", "pairs", f"{la} %", f"{lb} %", f"only {la}", f"only {lb}", "McNemar p"]
+    rows = [
+        [g, str(x.num_pairs), _pct(x.strict_success_rate_a), _pct(x.strict_success_rate_b)]
+        + [str(x.only_a), str(x.only_b), f"{x.p_value:.3f}" if x.p_value >= 0.001 else f"{x.p_value:.1e}"]
+        for g, x in pairs.items()
+        if x is not None
+    ]
+    note = (
+        f"{la} against {lb}, protocol {protocol}: strict success of the same grasps (paired by object "
+        "and index: same palm poses and seeds); only X = grasps only X held; exact two-sided McNemar test"
+    )
+    return (
+        ("" if markdown else note + "\n")
+        + _render(header, rows, markdown)
+        + ("\n\n" + note if markdown else "")
+    )
 
 
 def format_paper_reference(markdown: bool = True) -> str:
@@ -883,13 +1047,14 @@ def _hardware(devices: dict[str, str]) -> dict[str, Any]:
     }
 
 
-def results_json(results: BenchmarkResults, argv: Sequence[str] | None = None) -> dict[str, Any]:
-    """The JSON report (schema ``goag-benchmark/1``); non-finite numbers become null."""
+def _protocol_json(results: BenchmarkResults, protocol: PhysicsProtocol) -> dict[str, Any]:
+    """One protocol's block of the JSON report."""
+    name = protocol.name
     variants = {}
     for v in results.variants:
         per = {}
         for g in results.grippers:
-            s = results.summary(v, g)
+            s = results.summary(name, v, g)
             per[g] = {
                 "success_rate": s.success_rate,
                 "strict_success_rate": s.strict_success_rate,
@@ -905,17 +1070,39 @@ def results_json(results: BenchmarkResults, argv: Sequence[str] | None = None) -
             "label": VARIANTS[v].label,
             "description": VARIANTS[v].description,
             "grippers": per,
-            "overall": results.overall(v),
+            "overall": results.overall(name, v),
         }
+    a, b = PAIRED_VARIANTS
+    paired = {}
+    for g in results.grippers:
+        x = results.paired(name, g, a, b)
+        if x is not None:
+            paired[g] = {
+                "pairs": x.num_pairs,
+                f"{a}_strict_success_rate": x.strict_success_rate_a,
+                f"{b}_strict_success_rate": x.strict_success_rate_b,
+                f"only_{a}": x.only_a,
+                f"only_{b}": x.only_b,
+                "mcnemar_p": x.p_value,
+            }
+    return {
+        "name": name,
+        "description": protocol.describe(),
+        "constants": dataclasses.asdict(protocol),
+        "variants": variants,
+        f"paired_{a}_vs_{b}": paired or None,
+    }
+
+
+def results_json(results: BenchmarkResults, argv: Sequence[str] | None = None) -> dict[str, Any]:
+    """The JSON report (schema ``goag-benchmark/2``): one block per protocol under ``protocols``
+    (by name, in command order), the run's shared fields once; non-finite numbers become null."""
+    a, b = PAIRED_VARIANTS
     return _json_safe(
         {
-            "schema": "goag-benchmark/1",
+            "schema": "goag-benchmark/2",
             "created": datetime.now(UTC).isoformat(timespec="seconds"),
-            "protocol": {
-                "name": results.protocol.name,
-                "description": results.protocol.describe(),
-                "constants": dataclasses.asdict(results.protocol),
-            },
+            "protocols": {p.name: _protocol_json(results, p) for p in results.protocols},
             "metrics": {
                 "success_rate": "share of grasps passing the physics test, pooled over the gripper's objects",
                 "strict_success_rate": "the same, a grasp with initial penetration above strict_penetration fails (headline)",
@@ -923,8 +1110,9 @@ def results_json(results: BenchmarkResults, argv: Sequence[str] | None = None) -
                 "ci95": "Wilson score interval of the rate over the gripper's grasps (grasps treated as independent)",
                 "seconds_per_grasp": "planning wall time / grasps, physics excluded",
                 "diversity": "std of T [m], R (rotation vector) [rad], Q [rad] over strict successes, per object, averaged",
+                f"paired_{a}_vs_{b}": f"per gripper, {a} against {b} on the same grasps (paired by object and index): strict successes only one of them had, exact two-sided McNemar p; null unless both ran",
             },
-            "variants": variants,
+            "variants": results.variants,
             "grippers": results.grippers,
             "skipped_grippers": results.skipped_grippers,
             "objects": [{"name": o.name, "path": str(o.path), "source": o.source} for o in results.objects],
@@ -948,6 +1136,7 @@ def results_json(results: BenchmarkResults, argv: Sequence[str] | None = None) -
 
 
 GRASP_COLUMNS = (
+    "protocol",
     "gripper",
     "variant",
     "object",
@@ -970,6 +1159,7 @@ GRASP_COLUMNS = (
 """Columns of ``grasps.csv`` (then one ``displacement_<dir>_m`` column per force direction)."""
 
 OBJECT_COLUMNS = (
+    "protocol",
     "gripper",
     "variant",
     "object",
@@ -999,13 +1189,18 @@ def _direction_labels(protocol: PhysicsProtocol) -> list[str]:
 
 
 def _write_csvs(results: BenchmarkResults, out: Path) -> None:
-    dirs = [f"displacement_{d}_m" for d in _direction_labels(results.protocol)]
+    # One displacement column per direction of any protocol (all named ones share the six axes); a
+    # row leaves the columns of directions its protocol does not push along empty.
+    labels = {p.name: _direction_labels(p) for p in results.protocols}
+    dirs = list(dict.fromkeys(d for p in results.protocols for d in labels[p.name]))
     with open(out / "grasps.csv", "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow([*GRASP_COLUMNS, *dirs])
+        w.writerow([*GRASP_COLUMNS, *(f"displacement_{d}_m" for d in dirs)])
         for r in results.records:
+            by_label = dict(zip(labels[r.protocol], r.displacement, strict=True))
             w.writerow(
                 [
+                    r.protocol,
                     r.gripper,
                     r.variant,
                     r.object,
@@ -1024,7 +1219,7 @@ def _write_csvs(results: BenchmarkResults, out: Path) -> None:
                     r.contact_distance,
                     r.energy_total,
                     r.sim_wall_s,
-                    *r.displacement,
+                    *(by_label.get(d, "") for d in dirs),
                 ]
             )
     with open(out / "objects.csv", "w", newline="") as f:
@@ -1033,6 +1228,7 @@ def _write_csvs(results: BenchmarkResults, out: Path) -> None:
         for c in results.cells:
             w.writerow(
                 [
+                    c.protocol,
                     c.gripper,
                     c.variant,
                     c.object,
@@ -1060,32 +1256,37 @@ def _plot(results: BenchmarkResults, path: Path) -> None:
     groups = [_title(g) for g in results.grippers] + ["Avg."]
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     width = 0.8 / max(len(results.variants), 1)
-    fig, ax = plt.subplots(figsize=(1.6 + 1.4 * len(groups), 4.2), dpi=120)
-    x = np.arange(len(groups))
-    handles = []
-    for k, v in enumerate(results.variants):
-        summaries = [results.summary(v, g) for g in results.grippers]
-        o = results.overall(v)
-        strict = [100 * s.strict_success_rate for s in summaries] + [100 * o["strict_success_rate"]]
-        plain = [100 * s.success_rate for s in summaries] + [100 * o["success_rate"]]
-        pos = x - 0.4 + width * (k + 0.5)
-        color = colors[k % len(colors)]
-        ax.bar(pos, plain, width, fill=False, edgecolor=color, linestyle="--", linewidth=1.0)
-        ax.bar(pos, strict, width, color=color)
-        for px, value in zip(pos, strict, strict=True):
-            if math.isfinite(value):
-                ax.text(px, value + 1, f"{value:.0f}", ha="center", va="bottom", fontsize=6)
-        handles.append(Patch(color=color, label=f"{VARIANTS[v].label} (strict)"))
-    handles.append(Patch(fill=False, edgecolor="grey", linestyle="--", label="plain rate (outline)"))
-    ax.set_xticks(x, groups)
-    ax.set_ylabel("success rate [%]")
-    ax.set_ylim(0, 105)
-    ax.set_title(f"goag benchmark, ours: MuJoCo {results.protocol.name}", fontsize=10)
-    ax.legend(
-        handles=handles, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2, frameon=False
+    panels = len(results.protocols)
+    fig, axes = plt.subplots(
+        1, panels, figsize=((1.6 + 1.4 * len(groups)) * panels, 4.2), dpi=120, sharey=True, squeeze=False
     )
-    ax.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
+    x = np.arange(len(groups))
+    handles = [
+        Patch(color=colors[k % len(colors)], label=f"{VARIANTS[v].label} (strict)")
+        for k, v in enumerate(results.variants)
+    ]
+    handles.append(Patch(fill=False, edgecolor="grey", linestyle="--", label="plain rate (outline)"))
+    for ax, protocol in zip(axes[0], results.protocols, strict=True):
+        for k, v in enumerate(results.variants):
+            summaries = [results.summary(protocol.name, v, g) for g in results.grippers]
+            o = results.overall(protocol.name, v)
+            strict = [100 * s.strict_success_rate for s in summaries] + [100 * o["strict_success_rate"]]
+            plain = [100 * s.success_rate for s in summaries] + [100 * o["success_rate"]]
+            pos = x - 0.4 + width * (k + 0.5)
+            color = colors[k % len(colors)]
+            ax.bar(pos, plain, width, fill=False, edgecolor=color, linestyle="--", linewidth=1.0)
+            ax.bar(pos, strict, width, color=color)
+            for px, value in zip(pos, strict, strict=True):
+                if math.isfinite(value):
+                    ax.text(px, value + 1, f"{value:.0f}", ha="center", va="bottom", fontsize=6)
+        ax.set_xticks(x, groups)
+        ax.set_ylim(0, 105)
+        ax.set_title(f"MuJoCo {protocol.name}", fontsize=10)
+        ax.grid(axis="y", alpha=0.3)
+    axes[0][0].set_ylabel("success rate [%]")
+    fig.suptitle("goag benchmark, ours", fontsize=10)
+    fig.legend(handles=handles, fontsize=7, loc="lower center", ncol=len(handles), frameon=False)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     fig.savefig(path)
     plt.close(fig)
 
@@ -1095,8 +1296,9 @@ def _markdown(results: BenchmarkResults, report: dict[str, Any]) -> str:
     git = report["git"]
     objects = ", ".join(o.name for o in results.objects)
     cfg = results.config
+    names = ", ".join(f"`{p.name}`" for p in results.protocols)
     lines = [
-        f"# goag benchmark — ours (MuJoCo, protocol `{results.protocol.name}`)",
+        f"# goag benchmark — ours (MuJoCo, protocol{'s' if len(results.protocols) > 1 else ''} {names})",
         "",
         f"- command: `{' '.join(report['command'])}`",
         f"- git revision: `{git['revision']}`{' (uncommitted changes)' if git['dirty'] else ''}",
@@ -1105,25 +1307,31 @@ def _markdown(results: BenchmarkResults, report: dict[str, Any]) -> str:
         f"{hw.get('planner_devices')}, MuJoCo {hw.get('mujoco')}",
         f"- objects ({len(results.objects)}, from `{cfg.get('objects')}`): {objects}",
         f"- {cfg.get('grasps')} grasps per gripper × object × variant, batches of {cfg.get('batch_size') or 'all'}, "
-        f"seed {cfg.get('seed')}; total wall time {results.wall_s:.0f} s",
-        "",
-        "## Protocol",
-        "",
-        results.protocol.describe(),
-        "",
-        "## Results (layout of the paper's Table II)",
-        "",
-        format_table_ii(results, markdown=True),
-        "",
-        "Variants: "
-        + "; ".join(f"**{VARIANTS[v].label}**: {VARIANTS[v].description}" for v in results.variants)
-        + ".",
-        "",
-        "## Per object",
-        "",
-        format_object_table(results, markdown=True),
+        f"seed {cfg.get('seed')}; planned once, the same grasps simulated under each protocol; total "
+        f"wall time {results.wall_s:.0f} s",
+        "- variants: "
+        + "; ".join(f"**{VARIANTS[v].label}**: {VARIANTS[v].description}" for v in results.variants),
         "",
     ]
+    for protocol in results.protocols:
+        name = protocol.name
+        lines += [
+            f"## Results: `{name}` (layout of the paper's Table II)",
+            "",
+            protocol.describe(),
+            "",
+            format_table_ii(results, name, markdown=True),
+            "",
+        ]
+        paired = format_paired_table(results, name, markdown=True)
+        if paired:
+            lines += [
+                f"### {VARIANTS[PAIRED_VARIANTS[0]].label} against {VARIANTS[PAIRED_VARIANTS[1]].label}, paired: `{name}`",
+                "",
+                paired,
+                "",
+            ]
+        lines += [f"### Per object: `{name}`", "", format_object_table(results, name, markdown=True), ""]
     if results.skipped_grippers or results.failed_objects:
         lines += ["## Skipped", ""]
         lines += [f"- gripper {g}: {why}" for g, why in results.skipped_grippers.items()]
@@ -1169,12 +1377,18 @@ def run_benchmark_command(
     """``goag benchmark``: measure, print the tables, write every report into ``cmd.out``."""
     results = run_benchmark(cmd, planner_factory, grasps_dir=Path(cmd.out) / "grasps")
     paths = write_reports(results, cmd.out, argv)
-    print()
-    print(results.protocol.describe())
-    print()
-    print(format_table_ii(results))
-    print()
-    print(format_object_table(results))
+    for protocol in results.protocols:
+        print()
+        print(f"== {protocol.name} ==")
+        print(protocol.describe())
+        print()
+        print(format_table_ii(results, protocol.name))
+        paired = format_paired_table(results, protocol.name)
+        if paired:
+            print()
+            print(paired)
+        print()
+        print(format_object_table(results, protocol.name))
     for g, why in results.skipped_grippers.items():
         print(f"skipped gripper {g}: {why}")
     for o, why in results.failed_objects.items():

@@ -20,7 +20,9 @@ from goag.benchmark import (
     BenchmarkCommand,
     BenchmarkResults,
     CellResult,
+    GraspRecord,
     format_object_table,
+    format_paired_table,
     format_paper_reference,
     format_table_ii,
     planner_changes,
@@ -37,16 +39,25 @@ from goag.models.links_mapper import LinksMapper, LinksMapperConfig
 from goag.object_field import ObjectFieldConfig
 from goag.optimize import OptimizeConfig
 from goag.planner import GraspPlanner, PlannerConfig
-from goag.sim import GOAG_MJ_V1
+from goag.sim import GOAG_MJ_CLOSE, GOAG_MJ_V1
 from goag.workspace import Workspace
 
 OBJECTS = GRIPPERS_ROOT.parent / "objects"
 
 
 def _cell(
-    gripper: str, variant: str, obj: str, n: int, ok: float, strict: float, t: float, d: float
+    gripper: str,
+    variant: str,
+    obj: str,
+    n: int,
+    ok: float,
+    strict: float,
+    t: float,
+    d: float,
+    protocol: str = "goag-mj-v1",
 ) -> CellResult:
     return CellResult(
+        protocol=protocol,
         gripper=gripper,
         variant=variant,
         object=obj,
@@ -73,28 +84,32 @@ def hand_made() -> BenchmarkResults:
         _cell("allegro", "random", "sphere", 20, 0.5, 0.25, 1.0, 0.01),
     ]
     return BenchmarkResults(
-        grippers=["barrett", "allegro"], variants=["goag", "random"], protocol=GOAG_MJ_V1, cells=cells
+        grippers=["barrett", "allegro"], variants=["goag", "random"], protocols=[GOAG_MJ_V1], cells=cells
     )
 
 
+V1 = GOAG_MJ_V1.name
+
+
 def test_summary_pools_objects(hand_made: BenchmarkResults) -> None:
-    s = hand_made.summary("goag", "barrett")
+    s = hand_made.summary(V1, "goag", "barrett")
     assert s.num_grasps == 40 and s.num_objects == 2
     assert s.success_rate == pytest.approx((0.8 * 10 + 0.6 * 30) / 40)
     assert s.strict_success_rate == pytest.approx((0.5 * 10 + 0.3 * 30) / 40)
     assert s.seconds_per_grasp == pytest.approx(6.0 / 40)
     assert s.diversity.T_m == pytest.approx(0.03)  # mean over objects
-    o = hand_made.overall("goag")
+    o = hand_made.overall(V1, "goag")
     assert o["strict_success_rate"] == pytest.approx((0.35 + 0.9) / 2)  # mean over grippers
     assert o["diversity"].R_rad == pytest.approx((0.3 + 0.5) / 2)
     assert (
-        hand_made.summary("random", "barrett").diversity.T_m
-        != hand_made.summary("random", "barrett").diversity.T_m
+        hand_made.summary(V1, "random", "barrett").diversity.T_m
+        != hand_made.summary(V1, "random", "barrett").diversity.T_m
     )
+    assert hand_made.summary(GOAG_MJ_CLOSE.name, "goag", "barrett").num_grasps == 0  # not in these results
 
 
 def test_table_ii_layout(hand_made: BenchmarkResults) -> None:
-    text = format_table_ii(hand_made)
+    text = format_table_ii(hand_made, V1)
     lines = text.splitlines()
     assert "goag-mj-v1" in lines[0] and "strict (plain)" in lines[0]
     header = lines[1].split()
@@ -114,14 +129,14 @@ def test_table_ii_layout(hand_made: BenchmarkResults) -> None:
         assert piece in goag
     random_row = next(line for line in lines if line.startswith("random contacts"))
     assert "2.5 (5.0)" in random_row and "0.0100" in random_row  # NaN diversity skipped in the means
-    md = format_table_ii(hand_made, markdown=True)
+    md = format_table_ii(hand_made, V1, markdown=True)
     assert md.startswith("| method | Barrett % | Allegro % | Avg. % | Barrett s/grasp |")
     assert "| GOAG | 35.0 (65.0) | 90.0 (100.0) | 62.5 (82.5) |" in md
     assert "93.20" not in md and "Isaac" not in md  # the paper's numbers never mix into ours
 
 
 def test_object_table_and_paper_block(hand_made: BenchmarkResults) -> None:
-    text = format_object_table(hand_made)
+    text = format_object_table(hand_made, V1)
     row = next(line for line in text.splitlines() if line.startswith("barrett") and " box " in line)
     assert "30.0 (60.0)" in row and "0.0 (0.0)" in row
     paper = format_paper_reference()
@@ -131,10 +146,12 @@ def test_object_table_and_paper_block(hand_made: BenchmarkResults) -> None:
 
 def test_json_has_rates_and_reference_apart(hand_made: BenchmarkResults) -> None:
     report = results_json(hand_made, argv=["goag", "benchmark"])
-    allegro = report["variants"]["goag"]["grippers"]["allegro"]
+    assert report["schema"] == "goag-benchmark/2" and list(report["protocols"]) == ["goag-mj-v1"]
+    block = report["protocols"]["goag-mj-v1"]
+    allegro = block["variants"]["goag"]["grippers"]["allegro"]
     assert allegro["success_rate"] == 1.0 and allegro["strict_success_rate"] == 0.9
-    assert report["variants"]["random"]["grippers"]["barrett"]["diversity"]["T_m"] is None  # NaN -> null
-    assert report["protocol"]["name"] == "goag-mj-v1" and "2 cm" in report["protocol"]["description"]
+    assert block["variants"]["random"]["grippers"]["barrett"]["diversity"]["T_m"] is None  # NaN -> null
+    assert block["name"] == "goag-mj-v1" and "2 cm" in block["description"]
     assert report["paper_reference_isaac_gym_multidex"]["GOAG"]["success_percent"]["allegro"] == 93.20
     json.dumps(report, allow_nan=False)
 
@@ -163,8 +180,102 @@ def test_cli_parses_the_documented_flags() -> None:
         ],
     )
     assert cmd.grippers == ("allegro", "shadow") and cmd.variants == ("goag", "random")
-    assert (cmd.grasps, cmd.workers, cmd.protocol) == (3, 1, "goag-mj-v1")
+    assert (cmd.grasps, cmd.workers) == (3, 1)
+    assert cmd.protocols == ("goag-mj-v1", "goag-mj-close")  # the default: both
     assert cmd.objects == OBJECTS / "demo.txt"
+    one = tyro.cli(BenchmarkCommand, args=["--protocol", "goag-mj-v1-rest"])
+    two = tyro.cli(BenchmarkCommand, args=["--protocol", "goag-mj-close", "goag-mj-v1"])
+    assert one.protocols == ("goag-mj-v1-rest",) and two.protocols == ("goag-mj-close", "goag-mj-v1")
+
+
+def test_unknown_protocol_lists_the_available_ones() -> None:
+    for names, message in [
+        (("goag-mj-v1", "isaac"), "unknown protocol.*isaac.*available: goag-mj-v1, goag-mj-close"),
+        ((), "at least one"),
+        (("goag-mj-v1", "goag-mj-v1"), "more than once"),
+    ]:
+        with pytest.raises(GoagError, match=message):
+            run_benchmark_command(replace(BenchmarkCommand(), protocols=names, progress=False))
+
+
+def _record(protocol: str, variant: str, obj: str, i: int, strict: bool) -> GraspRecord:
+    nan = math.nan
+    return GraspRecord(
+        protocol=protocol,
+        gripper="barrett",
+        variant=variant,
+        object=obj,
+        source="list",
+        index=i,
+        success=strict,
+        strict_success=strict,
+        initial_penetration=0.0,
+        max_displacement=nan,
+        settle_displacement=nan,
+        displacement=(),
+        stable=True,
+        sim_contacts=0,
+        force_closure=False,
+        force_closure_tries=0,
+        planner_penetration=0.0,
+        contact_distance=0.0,
+        energy_total=nan,
+        sim_wall_s=0.0,
+    )
+
+
+def test_paired_table_counts_discordant_grasps() -> None:
+    # Under goag-mj-v1, 2 objects x 10 grasps: GOAG holds grasps 0-5 of each object, random 4-9 of
+    # the mug and none of the box: only GOAG 4 + 6, only random 4 (mug 6-9), both 2 (mug 4-5).
+    # Under goag-mj-close, random holds every grasp GOAG holds and two more of the mug.
+    def goag(obj: str, i: int) -> bool:
+        return i < 6
+
+    def random_v1(obj: str, i: int) -> bool:
+        return obj == "mug" and i >= 4
+
+    def random_close(obj: str, i: int) -> bool:
+        return i < 6 or (obj == "mug" and i < 8)
+
+    records = [
+        _record(protocol, variant, obj, i, rule(obj, i))
+        for protocol, rules in [("goag-mj-v1", (goag, random_v1)), ("goag-mj-close", (goag, random_close))]
+        for variant, rule in zip(("goag", "random"), rules, strict=True)
+        for obj in ("mug", "box")
+        for i in range(10)
+    ]
+    results = BenchmarkResults(
+        grippers=["barrett"],
+        variants=["goag", "random"],
+        protocols=[GOAG_MJ_V1, GOAG_MJ_CLOSE],
+        cells=[],
+        records=records,
+    )
+    v1 = results.paired("goag-mj-v1", "barrett", "goag", "random")
+    assert v1 is not None
+    assert (v1.num_pairs, v1.only_a, v1.only_b) == (20, 10, 4)
+    assert (v1.strict_success_rate_a, v1.strict_success_rate_b) == (0.6, 0.3)
+    assert v1.p_value == pytest.approx(2 * sum(math.comb(14, i) for i in range(5)) / 2**14)  # 0.18
+    close = results.paired("goag-mj-close", "barrett", "goag", "random")
+    assert close is not None and (close.only_a, close.only_b) == (0, 2)
+    assert close.p_value == pytest.approx(0.5)
+    text = format_paired_table(results, "goag-mj-v1")
+    row = next(line for line in text.splitlines() if line.startswith("barrett")).split()
+    assert row == ["barrett", "20", "60.0", "30.0", "10", "4", "0.180"]
+    md = format_paired_table(results, "goag-mj-close", markdown=True)
+    assert "| barrett | 20 | 60.0 | 70.0 | 0 | 2 | 0.500 |" in md and "goag-mj-close" in md
+    block = results_json(results, argv=[])["protocols"]["goag-mj-v1"]["paired_goag_vs_random"]
+    assert block["barrett"] == {
+        "pairs": 20,
+        "goag_strict_success_rate": 0.6,
+        "random_strict_success_rate": 0.3,
+        "only_goag": 10,
+        "only_random": 4,
+        "mcnemar_p": pytest.approx(v1.p_value),
+    }
+    without_random = replace(results, variants=["goag"])
+    assert without_random.paired("goag-mj-v1", "barrett", "goag", "random") is None
+    assert format_paired_table(without_random, "goag-mj-v1") == ""
 
 
 def test_resolve_objects_accepts_folder_list_and_file(tmp_path: Path) -> None:
@@ -224,62 +335,149 @@ def test_planner_changes_set_nested_fields_and_name_mistakes() -> None:
         planner_changes(["optimizer.lr"], PlannerConfig())
 
 
-def test_benchmark_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_benchmark_end_to_end(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """One run, two protocols (the default): planned once, one block per protocol in every report."""
     torch.set_num_threads(1)
     broken = tmp_path / "broken.obj"
     broken.write_text("this is not a mesh\n")
     lst = tmp_path / "set.txt"
     lst.write_text(f"{OBJECTS / 'sphere.obj'}\nbroken.obj\n")
     out = tmp_path / "bench"
+    calls: list[tuple[str, int, int]] = []
+    plan = GraspPlanner.plan
+
+    def counting_plan(self: GraspPlanner, obj, num_grasps: int = 100, seed: int = 0, **kwargs):  # type: ignore[no-untyped-def]
+        calls.append((obj.name, num_grasps, seed))
+        return plan(self, obj, num_grasps, seed=seed, **kwargs)
+
+    monkeypatch.setattr(GraspPlanner, "plan", counting_plan)
+
     cmd = replace(
         BenchmarkCommand(),
         grippers=("allegro", "barrett"),
         objects=lst,
         grasps=3,
         batch_size=2,
-        variants=("no-fc",),
+        variants=("no-fc", "random"),
         workers=1,
         out=out,
         progress=False,
         planner=("optimizer.iterations=20",),
     )
+    assert cmd.protocols == ("goag-mj-v1", "goag-mj-close")
     results = run_benchmark_command(
         cmd, planner_factory=_untrained_factory, argv=["goag", "benchmark", "(test)"]
     )
+    # Planned once: one warm-up call, then 2 batches (2 + 1 grasps) per variant, whatever the protocols.
+    assert len(calls) == 1 + 2 * 2 and sorted(n for _, n, _ in calls[1:]) == [1, 1, 2, 2]
+    assert [p.name for p in results.protocols] == ["goag-mj-v1", "goag-mj-close"]
     printed = capsys.readouterr().out
-    assert "goag-mj-v1 (MuJoCo)" in printed and "GOAG w/o FC" in printed
+    assert "goag-mj-v1 (MuJoCo)" in printed and "goag-mj-close (MuJoCo)" in printed
+    assert printed.index("== goag-mj-v1 ==") < printed.index("== goag-mj-close ==")
+    assert printed.count("ours, MuJoCo protocol") == 2 and "GOAG w/o FC" in printed
     assert "planner changes: optimizer.iterations=20" in printed
     assert "skipped gripper barrett" in printed and "skipped object broken" in printed
+    assert "McNemar" not in printed  # no paired table without the goag variant
     assert results.grippers == ["allegro"] and "barrett" in results.skipped_grippers
 
     with open(out / "grasps.csv") as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == 3
-    assert list(rows[0])[: len(GRASP_COLUMNS)] == list(GRASP_COLUMNS)
+    assert len(rows) == 2 * 2 * 3  # protocols x variants x grasps
+    assert list(rows[0])[: len(GRASP_COLUMNS)] == list(GRASP_COLUMNS) and GRASP_COLUMNS[0] == "protocol"
     assert list(rows[0])[len(GRASP_COLUMNS) :] == [
         f"displacement_{d}_m" for d in ("+x", "+y", "+z", "-x", "-y", "-z")
     ]
-    assert {r["object"] for r in rows} == {"sphere"} and {r["variant"] for r in rows} == {"no-fc"}
-    assert sorted(int(r["grasp"]) for r in rows) == [0, 1, 2]
+    assert [r["protocol"] for r in rows] == ["goag-mj-v1"] * 6 + ["goag-mj-close"] * 6
+    assert {r["object"] for r in rows} == {"sphere"} and {r["variant"] for r in rows} == {"no-fc", "random"}
+    for protocol in ("goag-mj-v1", "goag-mj-close"):
+        mine = [r for r in rows if r["protocol"] == protocol]
+        assert sorted((r["variant"], int(r["grasp"])) for r in mine) == [
+            (v, i) for v in ("no-fc", "random") for i in range(3)
+        ]
+    # The same grasps under both protocols: the planner's numbers of each grasp are equal.
+    by_protocol = {
+        p: [
+            (r["variant"], r["grasp"], r["planner_penetration_m"], r["energy_total"])
+            for r in rows
+            if r["protocol"] == p
+        ]
+        for p in ("goag-mj-v1", "goag-mj-close")
+    }
+    assert by_protocol["goag-mj-v1"] == by_protocol["goag-mj-close"]
     with open(out / "objects.csv") as f:
         cells = list(csv.DictReader(f))
-    assert len(cells) == 1 and list(cells[0]) == list(OBJECT_COLUMNS)
+    assert list(cells[0]) == list(OBJECT_COLUMNS) and OBJECT_COLUMNS[0] == "protocol"
+    assert [(c["protocol"], c["variant"]) for c in cells] == [
+        (p, v) for p in ("goag-mj-v1", "goag-mj-close") for v in ("no-fc", "random")
+    ]
+    assert cells[0]["plan_wall_s"] == cells[2]["plan_wall_s"]  # one planning, reported in both blocks
 
     report = json.loads((out / "results.json").read_text())
-    allegro = report["variants"]["no-fc"]["grippers"]["allegro"]
-    assert 0.0 <= allegro["strict_success_rate"] <= allegro["success_rate"] <= 1.0
-    assert allegro["num_grasps"] == 3 and allegro["seconds_per_grasp"] > 0
-    lo, hi = allegro["strict_success_ci95"]
-    assert lo <= allegro["strict_success_rate"] <= hi
-    assert report["variants"]["no-fc"]["overall"]["strict_success_rate"] == allegro["strict_success_rate"]
-    assert report["protocol"]["constants"]["strict_penetration"] == 0.005
+    assert report["schema"] == "goag-benchmark/2"
+    assert list(report["protocols"]) == ["goag-mj-v1", "goag-mj-close"]
+    assert report["variants"] == ["no-fc", "random"] and report["grippers"] == ["allegro"]
+    for name, block in report["protocols"].items():
+        assert block["name"] == name and block["description"].startswith(f"{name} (MuJoCo)")
+        assert block["constants"]["name"] == name and block["paired_goag_vs_random"] is None
+        allegro = block["variants"]["no-fc"]["grippers"]["allegro"]
+        assert 0.0 <= allegro["strict_success_rate"] <= allegro["success_rate"] <= 1.0
+        assert allegro["num_grasps"] == 3 and allegro["seconds_per_grasp"] > 0
+        lo, hi = allegro["strict_success_ci95"]
+        assert lo <= allegro["strict_success_rate"] <= hi
+        overall = block["variants"]["no-fc"]["overall"]["strict_success_rate"]
+        assert overall == allegro["strict_success_rate"]
+        strict = [
+            r["strict_success"] == "1" for r in rows if r["protocol"] == name and r["variant"] == "no-fc"
+        ]
+        assert allegro["strict_success_rate"] == pytest.approx(sum(strict) / 3)
+    v1, close = (report["protocols"][p]["constants"] for p in ("goag-mj-v1", "goag-mj-close"))
+    assert v1["strict_penetration"] == 0.005 and (v1["close_outer"], close["close_outer"]) == (0.0, 0.25)
     assert "barrett" in report["skipped_grippers"] and "broken" in report["failed_objects"]
     assert report["command"] == ["goag", "benchmark", "(test)"] and "revision" in report["git"]
     assert report["hardware"]["planner_devices"] == {"allegro": "cpu"}
     assert report["config"]["planner"] == ["optimizer.iterations=20"]
+    assert report["config"]["protocols"] == ["goag-mj-v1", "goag-mj-close"]
 
     md = (out / "results.md").read_text()
-    assert "protocol `goag-mj-v1`" in md and "| GOAG w/o FC |" in md
-    assert md.index("## Paper (Isaac Gym, MultiDex)") > md.index("## Per object")
+    ours = md[: md.index("## Paper (Isaac Gym, MultiDex)")]
+    assert "protocols `goag-mj-v1`, `goag-mj-close`" in md and ours.count("| GOAG w/o FC |") == 2
+    v1_at, close_at = md.index("## Results: `goag-mj-v1`"), md.index("## Results: `goag-mj-close`")
+    assert v1_at < md.index("### Per object: `goag-mj-v1`") < close_at
+    assert close_at < md.index("### Per object: `goag-mj-close`") < md.index("## Paper (Isaac Gym, MultiDex)")
+    assert "paired" not in md
     assert (out / "success.png").read_bytes()[:4] == b"\x89PNG"
     assert (out / "grasps" / "allegro" / "no-fc" / "sphere.npz").is_file()
+
+
+def test_paired_table_in_every_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """goag and random both run: the paired table is printed and in results.md and results.json,
+    its counts those of grasps.csv."""
+    torch.set_num_threads(1)
+    cmd = replace(
+        BenchmarkCommand(),
+        grippers=("allegro",),
+        objects=OBJECTS / "sphere.obj",
+        grasps=2,
+        batch_size=None,
+        variants=("goag", "random"),
+        protocols=("goag-mj-v1",),
+        workers=1,
+        out=tmp_path,
+        progress=False,
+        planner=("max_tries=1",),
+    )
+    results = run_benchmark_command(cmd, planner_factory=_untrained_factory, argv=["goag", "benchmark"])
+    with open(tmp_path / "grasps.csv") as f:
+        rows = list(csv.DictReader(f))
+    strict = {(r["variant"], r["grasp"]): r["strict_success"] == "1" for r in rows}
+    only_goag = sum(strict[("goag", i)] and not strict[("random", i)] for i in ("0", "1"))
+    only_random = sum(strict[("random", i)] and not strict[("goag", i)] for i in ("0", "1"))
+    block = json.loads((tmp_path / "results.json").read_text())["protocols"]["goag-mj-v1"]
+    paired = block["paired_goag_vs_random"]["allegro"]
+    assert (paired["pairs"], paired["only_goag"], paired["only_random"]) == (2, only_goag, only_random)
+    md = (tmp_path / "results.md").read_text()
+    assert "### GOAG against random contacts, paired: `goag-mj-v1`" in md
+    assert "| allegro | 2 | " in md and "McNemar" in md
+    assert format_paired_table(results, "goag-mj-v1") in capsys.readouterr().out
