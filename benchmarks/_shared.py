@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import ast
+import csv
+import json
 from pathlib import Path
 
 from goag.benchmark import PROTOCOLS
@@ -15,6 +17,43 @@ def benchmark_output(out: Path, inside: str) -> Path:
     if not path.exists():
         raise SystemExit(f"error: {path} not found; pass the --out folder of a `goag benchmark` run")
     return path
+
+
+def _single_protocol(out: Path) -> str:
+    """The protocol of a run written before grasps.csv had a protocol column: the one its
+    results.json (schema goag-benchmark/1) names, else goag-mj-v1 (then the only default)."""
+    try:
+        return str(json.loads((out / "results.json").read_text())["protocol"]["name"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return GOAG_MJ_V1.name
+
+
+def grasp_rows(out: Path) -> list[dict[str, str]]:
+    """The rows of a run's ``grasps.csv``, each with its ``protocol`` (also in tables written before
+    that column existed, see :func:`_single_protocol`)."""
+    path = benchmark_output(out, "grasps.csv")
+    with path.open() as f:
+        rows = list(csv.DictReader(f))
+    if rows and "protocol" not in rows[0]:
+        name = _single_protocol(out)
+        for row in rows:
+            row["protocol"] = name
+    return rows
+
+
+def protocols_in(rows: list[dict[str, str]]) -> list[str]:
+    """The protocols of these grasp rows, in the order they first appear."""
+    return list(dict.fromkeys(r["protocol"] for r in rows))
+
+
+def rows_of_protocol(rows: list[dict[str, str]], protocol: str, out: Path) -> list[dict[str, str]]:
+    """The grasp rows simulated under ``protocol``; exits naming the run's protocols when it has none."""
+    if protocol not in protocols_in(rows):
+        raise SystemExit(
+            f"error: {out / 'grasps.csv'} has no grasps under protocol {protocol!r}; it has "
+            f"{', '.join(protocols_in(rows)) or 'none'}"
+        )
+    return [r for r in rows if r["protocol"] == protocol]
 
 
 def named_protocols(names: list[str]) -> list[PhysicsProtocol]:

@@ -21,12 +21,11 @@ repository root after a benchmark, e.g.::
 from __future__ import annotations
 
 import argparse
-import csv
 import time
 from pathlib import Path
 
 import trimesh
-from _shared import benchmark_output, mesh_file, named_protocols, parse_protocol_variant
+from _shared import grasp_rows, mesh_file, named_protocols, parse_protocol_variant, rows_of_protocol
 
 from goag.benchmark import PROTOCOLS
 from goag.grasps import Grasps
@@ -47,10 +46,11 @@ def main() -> None:
     )
     parser.add_argument("--variant", action="append", default=[], help="protocol changes 'field=value;…'")
     args = parser.parse_args()
-    table = benchmark_output(args.out, "grasps.csv")
     protocols = [GOAG_MJ_V1, *named_protocols([p for p in args.protocol if p != GOAG_MJ_V1.name])]
     protocols += [parse_protocol_variant(v) for v in args.variant]
-    rows = [r for r in csv.DictReader(table.open()) if r["variant"] == args.variant_name]
+    # Held and failed are the saved run's goag-mj-v1 verdicts (a run may hold other protocols' too).
+    saved = rows_of_protocol(grasp_rows(args.out), GOAG_MJ_V1.name, args.out)
+    rows = [r for r in saved if r["variant"] == args.variant_name]
     for hand in sorted({r["gripper"] for r in rows}):
         spec = hand_spec(Gripper.from_name(hand))
         cpu = {p.name: {"hold": 0.0, "fail": 0.0, "mix": 0.0} for p in protocols}

@@ -1,9 +1,10 @@
 """Where the optimised hands actually touch the object, and how that predicts the physics test.
 
-    python benchmarks/realised_contacts.py runs/benchmark --touch-mm 2 5 10
+    python benchmarks/realised_contacts.py runs/benchmark --touch-mm 2 5 10 --protocol goag-mj-v1
 
 Reads a `goag benchmark` run (``<out>/grasps.csv`` and ``<out>/grasps/<gripper>/<variant>/*.npz``);
-plans and simulates nothing. For every grasp it poses the gripper's surface samples at the
+plans and simulates nothing. The success rates are those under ``--protocol`` (default
+``goag-mj-v1``), one of the protocols the run simulated. For every grasp it poses the gripper's surface samples at the
 optimised joint values, takes each link with a sample within ``--touch-mm`` of the object (signed
 distance below it) as a realised contact, puts one contact per such link at the nearest object
 surface sample to that link's touching samples (with its outward normal), and runs the planner's
@@ -18,18 +19,18 @@ grasps that are and that are not. The planner checks force closure on the baryce
 from __future__ import annotations
 
 import argparse
-import csv
 from pathlib import Path
 
 import numpy as np
 import torch
-from _shared import benchmark_output
+from _shared import benchmark_output, grasp_rows, rows_of_protocol
 
 from goag.force_closure import FrictionConfig, force_closure_batch
 from goag.grasps import Grasps
 from goag.gripper import Gripper
 from goag.objects import GraspObject, load_object
 from goag.planner import resolve_object_path
+from goag.sim import GOAG_MJ_V1
 
 
 def touch_distances(gripper: Gripper, grasps: Grasps, obj: GraspObject) -> tuple[np.ndarray, np.ndarray]:
@@ -71,14 +72,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out", type=Path, help="the --out folder of a `goag benchmark` run")
     parser.add_argument("--touch-mm", type=float, nargs="+", default=[2.0, 5.0, 10.0])
+    parser.add_argument("--protocol", default=GOAG_MJ_V1.name, help="whose success rates are split")
     args = parser.parse_args()
     root = benchmark_output(args.out, "grasps")
-    table = benchmark_output(args.out, "grasps.csv")
     outcome: dict[tuple[str, str, str, int], tuple[int, int]] = {}
-    with table.open() as f:
-        for row in csv.DictReader(f):
-            key = (row["gripper"], row["variant"], row["object"], int(row["grasp"]))
-            outcome[key] = (int(row["strict_success"]), int(row["success"]))
+    for row in rows_of_protocol(grasp_rows(args.out), args.protocol, args.out):
+        key = (row["gripper"], row["variant"], row["object"], int(row["grasp"]))
+        outcome[key] = (int(row["strict_success"]), int(row["success"]))
+    print(f"success rates under protocol {args.protocol}")
     objects: dict[str, GraspObject] = {}
     print(
         f"{'gripper':8s} {'variant':10s} {'touch mm':>8s} {'grasps':>6s} {'links':>6s} {'FC %':>6s} "
