@@ -91,12 +91,13 @@ def test_fast_cost_matches_naive():
 
 def test_chunking_does_not_change_the_field():
     g = torch.Generator().manual_seed(1)
-    points = torch.rand(3, 400, 3, generator=g) * 0.1
-    normals = torch.nn.functional.normalize(torch.randn(3, 400, 3, generator=g), dim=-1)
-    basis = torch.rand(100, 3, generator=g) * 0.1
+    # float64: in float32 the matrix products of other shapes round differently by ~1e-5 on some CPUs.
+    points = torch.rand(3, 400, 3, generator=g, dtype=torch.float64) * 0.1
+    normals = torch.nn.functional.normalize(torch.randn(3, 400, 3, generator=g, dtype=torch.float64), dim=-1)
+    basis = torch.rand(100, 3, generator=g, dtype=torch.float64) * 0.1
     small = FieldConfig(chunk_elements=1000)
     assert torch.allclose(
-        distance_field(points, normals, basis), distance_field(points, normals, basis, small), atol=1e-5
+        distance_field(points, normals, basis), distance_field(points, normals, basis, small), atol=1e-10
     )
 
 
