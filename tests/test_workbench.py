@@ -399,6 +399,16 @@ def test_optimise_reports_every_step_and_exports(planner_session: Session, tmp_p
     assert ((result.q >= lo - 1e-6) & (result.q <= hi + 1e-6)).all()
     np.testing.assert_allclose(s.q, result.q)
     assert set(result.energies) == {"total", "dist", "pen", "spen", "joints"}
+    # The readout's weighted terms, the optimiser's weights times the terms, add up to E.
+    optimizer = s.planner.cfg.optimizer
+    assert result.weights == {
+        "dist": optimizer.weight_dist,
+        "pen": optimizer.weight_pen,
+        "spen": optimizer.weight_spen,
+        "joints": optimizer.weight_joints,
+    }
+    assert sum(result.weighted.values()) == pytest.approx(result.energies["total"], rel=1e-5, abs=1e-9)
+    assert 0 <= result.best_step <= iterations
     assert result.history["total"].shape == (iterations + 1,)
     assert result.penetration >= 0.0
 

@@ -35,6 +35,8 @@ from .picking import CameraView, pick_on_ray, select_in_rect
 from .state import (
     DEMO_OBJECTS,
     ENERGY_TERMS,
+    WEIGHTED_TERMS,
+    Optimisation,
     PlannerLoader,
     Resources,
     Session,
@@ -48,6 +50,13 @@ PICK_MODES = ("off", "click", "rectangle")
 HANDPRINT_COLOURING = ("link", "grasp type")
 """What the handprint's colours show."""
 _ENERGY_COLOURS = ("#222222", "#d62728", "#1f77b4", "#ff7f0e", "#2ca02c")
+_PLOT_LABELS = ("E", "λd·dist", "λp·pen", "λs·spen", "λj·joints")
+_TERM_NAMES = {
+    "dist": "E_dist, contact distance [m²]",
+    "pen": "E_pen, penetration [m]",
+    "spen": "E_spen, self-penetration [m²]",
+    "joints": "E_j, joint limits",
+}
 
 
 @dataclass(frozen=True)
@@ -86,6 +95,23 @@ def _pose(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _message(exc: BaseException) -> str:
     return str(exc).strip() or type(exc).__name__
+
+
+def energy_table(result: Optimisation) -> str:
+    """The final energy as a Markdown table: each term, its weight and the weighted term, the
+    weighted terms summing to E."""
+    rows = [
+        f"| {_TERM_NAMES[k]} | {result.energies[k]:.4g} | × {result.weights[k]:g} | {result.weighted[k]:.4g} |"
+        for k in WEIGHTED_TERMS
+    ]
+    return "\n".join(
+        [
+            "| term | value | weight | weighted |",
+            "| :-- | --: | --: | --: |",
+            *rows,
+            f"| **E** (sum of the weighted terms) | | | **{result.energies['total']:.4g}** |",
+        ]
+    )
 
 
 class Workbench:
@@ -422,11 +448,11 @@ class ClientView:
             series=(
                 viser.uplot.Series(label="step"),
                 *(
-                    viser.uplot.Series(label=term, stroke=colour, width=2)
-                    for term, colour in zip(ENERGY_TERMS, _ENERGY_COLOURS, strict=True)
+                    viser.uplot.Series(label=label, stroke=colour, width=2)
+                    for label, colour in zip(_PLOT_LABELS, _ENERGY_COLOURS, strict=True)
                 ),
             ),
-            title="log10 energy terms per step",
+            title="log10 of E and its weighted terms per step",
             scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
             aspect=1.4,
         )
@@ -877,24 +903,27 @@ class ClientView:
         self._plot(rows)
         self._after_q()
         self._place_palm()
-        e = result.energies
         rate = result.steps / result.seconds if result.seconds > 0 else float("nan")
+        kept = "the start" if result.best_step == 0 else f"step {result.best_step}"
         self.optimise_md.content = (
             f"**Final grasp** after {result.steps} steps ({result.seconds:.1f} s, {rate:.0f} steps/s, "
-            f"{self.live_frames} shown live)\n\n"
-            f"E = {e['total']:.4g} (dist {e['dist']:.3g}, pen {e['pen']:.3g}, spen {e['spen']:.3g}, "
-            f"joints {e['joints']:.3g})\n\n"
+            f"{self.live_frames} shown live); lowest energy at {kept}\n\n"
+            f"{energy_table(result)}\n\n"
             f"penetration {1000 * result.penetration:.1f} mm · contact distance {1000 * result.contact_distance:.1f} mm"
         )
         self._sync_buttons()
         self.status("optimisation done: final grasp shown")
 
     def _plot(self, rows: list[dict[str, float]]) -> None:
-        """log10 of each energy term per step (a zero term sits on the floor, -6)."""
+        """log10 of E and of each weighted term per step, the parts that sum to E (a zero term sits
+        on the floor, -6)."""
         if not rows:
             return
+        weights = {"total": 1.0, **self.session.energy_weights}
         steps = np.arange(len(rows), dtype=np.float64)
-        columns = [np.log10(np.maximum(np.array([r[k] for r in rows]), 1e-6)) for k in ENERGY_TERMS]
+        columns = [
+            np.log10(np.maximum(weights[k] * np.array([r[k] for r in rows]), 1e-6)) for k in ENERGY_TERMS
+        ]
         self.plot.data = (steps, *columns)
 
     def _simulate(self) -> None:

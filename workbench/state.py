@@ -204,7 +204,10 @@ class Optimisation:
     T_object_palm: np.ndarray
     """(4, 4) final palm pose."""
     energies: dict[str, float]
-    """Final energy terms (total, dist, pen, spen, joints)."""
+    """Final energy terms (total, dist, pen, spen, joints), the four terms unweighted."""
+    weights: dict[str, float]
+    """The optimiser's weight of each term (dist, pen, spen, joints): ``total`` is their
+    weighted sum (see :attr:`weighted`)."""
     history: dict[str, np.ndarray]
     """Energy terms per step (step index under ``"step"``)."""
     penetration: float
@@ -221,10 +224,24 @@ class Optimisation:
     """The planner's OptimizationResult."""
     physics: Any = None
     """PhysicsResult of the physics test, once run."""
+    best_step: int = 0
+    """The optimiser's step whose iterate was kept (0: the start)."""
+
+    @property
+    def weighted(self) -> dict[str, float]:
+        """Each term times its weight (dist, pen, spen, joints); they sum to ``energies["total"]``."""
+        return {k: self.weights[k] * self.energies[k] for k in WEIGHTED_TERMS}
 
 
 ENERGY_TERMS = ("total", "dist", "pen", "spen", "joints")
 """The optimiser's energy terms (goag.optimize.Energies fields)."""
+WEIGHTED_TERMS = ENERGY_TERMS[1:]
+"""The terms whose weighted sum is ``total``."""
+
+
+def energy_weights(cfg: Any) -> dict[str, float]:
+    """The weight of each term in ``goag.optimize.OptimizeConfig`` ``cfg`` (dist, pen, spen, joints)."""
+    return {k: float(getattr(cfg, f"weight_{k}")) for k in WEIGHTED_TERMS}
 
 
 def _energies_row(energies: Any) -> dict[str, float]:
@@ -641,6 +658,7 @@ class Session:
             q=q,
             T_object_palm=T,
             energies=_energies_row(result.energies),
+            weights=self.energy_weights,
             history=history,
             penetration=float(result.max_penetration[0]),
             contact_distance=float(result.contact_distance[0]),
@@ -648,8 +666,14 @@ class Session:
             seconds=seconds,
             prediction=prediction,
             result=result,
+            best_step=int(result.best_step[0]),
         )
         return self.optimisation
+
+    @property
+    def energy_weights(self) -> dict[str, float]:
+        """The optimiser's weight of each energy term (the planner's ``OptimizeConfig``)."""
+        return energy_weights(self._need_planner().cfg.optimizer)
 
     def simulate(self) -> Any:
         """Run the physics success test (``goag.sim``, protocol goag-mj-v1) on the optimised grasp."""
