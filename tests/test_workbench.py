@@ -251,7 +251,13 @@ def test_uploads_load_or_are_refused_with_a_message(session: Session) -> None:
 
     session.load_uploaded_object("box.stl", _stl_box())
     assert session.obj.mesh is not None and session.object_label == "box.stl"
+    assert session.showing_upload and session.uploaded is not None and session.uploaded.label == "box.stl"
     np.testing.assert_allclose(sorted(session.obj.extent), [0.03, 0.04, 0.05], atol=1e-6)
+    box = session.obj
+    session.load_demo_object(OBJECT)
+    assert not session.showing_upload
+    session.load_uploaded_again()
+    assert session.obj is box and session.object_label == "box.stl"
 
     buffer = io.BytesIO()
     cloud = np.random.default_rng(0).normal(size=(500, 3))
@@ -260,6 +266,18 @@ def test_uploads_load_or_are_refused_with_a_message(session: Session) -> None:
     assert session.obj.mesh is None and len(session.obj.points) == 500
     with pytest.raises(WorkbenchError, match="unknown object"):
         session.load_demo_object("no_such_object")
+    session.load_demo_object(OBJECT)
+
+
+def test_a_new_object_starts_from_the_open_hand(session: Session) -> None:
+    open_q = session.gripper.open_q.numpy()
+    lo, hi = session.limits
+    session.set_q(lo + 0.6 * (hi - lo))
+    session.load_demo_object("box")
+    np.testing.assert_allclose(session.q, open_q, atol=1e-6)
+    session.set_q(hi)
+    session.load_uploaded_object("box.stl", _stl_box())
+    np.testing.assert_allclose(session.q, open_q, atol=1e-6)
     session.load_demo_object(OBJECT)
 
 

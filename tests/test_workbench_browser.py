@@ -221,10 +221,93 @@ def test_optimise_closes_the_hand_and_shows_the_final_grasp(app: App) -> None:
     assert view.live_frames >= 2, "the optimisation was not shown step by step"
     app.page.get_by_text("penetration", exact=False).first.wait_for()
     np.testing.assert_allclose(view.session.q, result.q)
+    # The readout's table: each term, its weight and the weighted term; the weighted terms add up
+    # to E as the page shows them (4 significant digits each).
+    table = app.page.locator("table", has_text="sum of the weighted terms").first
+    rows = [r.split("\t") for r in table.locator("tbody tr").all_inner_texts()]
+    terms = {r[0].split(",")[0].strip(): [c.strip() for c in r[1:]] for r in rows}
+    assert set(terms) == {"E_dist", "E_pen", "E_spen", "E_j", "E (sum of the weighted terms)"}
+    total = float(terms.pop("E (sum of the weighted terms)")[-1])
+    weights = dict(
+        zip(("E_dist", "E_pen", "E_spen", "E_j"), view.session.energy_weights.values(), strict=True)
+    )
+    for name, (value, weight, weighted) in terms.items():
+        assert float(weight.lstrip("× ")) == pytest.approx(weights[name])
+        assert float(weighted) == pytest.approx(float(value) * weights[name], rel=2e-3, abs=1e-12)
+    assert sum(float(c[-1]) for c in terms.values()) == pytest.approx(total, rel=1e-3, abs=1e-9)
+    assert total == pytest.approx(result.energies["total"], rel=1e-3)
     app.screenshot("workbench_optimised")
     with app.page.expect_download() as download:
         app.button("Export grasp")
     assert download.value.suggested_filename.startswith("allegro_mug_grasp.")
+
+
+def test_sample_pose_and_open_hand_update_the_status(app: App) -> None:
+    view = app.view
+    view.worker.submit(lambda: view.status("an earlier message"), busy=False).result(timeout=30)
+    app.tab("Object")
+    seed = view.session.pose_seed
+    app.button("Sample palm pose")
+    app.page.get_by_text(f"palm pose {seed + 1} sampled", exact=False).wait_for()
+    app.idle()
+    assert "an earlier message" not in view.status_md.content
+    app.tab("Gripper")
+    app.button("Open hand")
+    app.page.get_by_text("hand opened", exact=False).wait_for()
+    app.idle()
+    np.testing.assert_allclose(view.session.q, view.session.gripper.open_q.numpy(), atol=1e-6)
+
+
+def test_a_new_object_starts_from_the_open_hand(app: App) -> None:
+    view = app.view
+    lo, hi = view.session.limits
+
+    def close_the_hand() -> None:
+        view.session.set_q(lo + 0.6 * (hi - lo))
+        view._after_q()
+
+    view.worker.submit(close_the_hand, busy=False).result(timeout=30)
+    open_q = view.session.gripper.open_q.numpy()
+    assert not np.allclose(view.session.q, open_q)
+    app.tab("Object")
+    app.choose("Object", "box")
+    app.page.get_by_text("object box loaded; the hand is open", exact=False).wait_for()
+    app.idle()
+    np.testing.assert_allclose(view.session.q, open_q, atol=1e-6)
+    np.testing.assert_allclose([s.value for s in view._joint_sliders], open_q, atol=1e-6)
+    np.testing.assert_allclose(
+        [h.position for h in view._link_handles], view.session.link_poses(open_q)[:, :3, 3], atol=1e-6
+    )
+    app.screenshot("workbench_new_object_open_hand")
+    app.choose("Object", "mug")
+    app.page.get_by_text("object mug loaded", exact=False).wait_for()
+    app.idle()
+
+
+def test_leaving_the_taxonomy_tab_restores_the_hand_colours(app: App) -> None:
+    from workbench import colors
+
+    view = app.view
+    s = view.session
+    link_colours = colors.labels_to_colors(s.link_labels, len(s.gripper.link_names))
+    np.testing.assert_array_equal(view.handprint_pc.colors, link_colours)
+    app.tab("Taxonomy")
+    other = next(t for t in s.taxonomy.grasp_type_names if t != s.grasp_type)
+    app.choose("Grasp type", other)
+    wait_until(lambda: s.grasp_type == other, what="the grasp type")
+    app.idle()
+    np.testing.assert_array_equal(
+        view.handprint_pc.colors,
+        colors.taxonomy_colors(s.type_mask(), s.region_mask(), s.examples, s.selection),
+    )
+    app.tab("Object")
+    seed = s.pose_seed
+    app.button("Sample palm pose")
+    app.page.get_by_text(f"palm pose {seed + 1} sampled", exact=False).wait_for()
+    app.idle()
+    np.testing.assert_array_equal(view.handprint_pc.colors, link_colours)
+    assert view.colouring.value == "link"
+    app.screenshot("workbench_after_taxonomy_tab")
 
 
 def test_taxonomy_edit_is_saved_to_disk_and_reloads(app: App) -> None:
@@ -280,6 +363,15 @@ def test_taxonomy_edit_is_saved_to_disk_and_reloads(app: App) -> None:
     app.choose("Pick points", "off")
     app.screenshot("workbench_taxonomy_selection")
 
+    # Add them to a region that does not hold them all yet (the edit must change the taxonomy).
+    s = view.session
+    target = next(
+        r for r in s.taxonomy.region_names("f34") if not s.taxonomy.region_mask("f34", r)[picked].all()
+    )
+    if target != s.region:
+        app.choose("Region", target)
+        wait_until(lambda: s.region == target, what="the region")
+        app.idle()
     app.button("Add selection to region")
     wait_until(lambda: view.session.taxonomy_dirty, what="the edit")
     app.button("Save taxonomy")
@@ -318,6 +410,35 @@ def test_invalid_upload_shows_an_error_and_the_app_keeps_working(app: App, tmp_p
     app.idle()
     assert view.session.prediction is not None
     app.screenshot("workbench_upload_error")
+
+
+def test_the_object_dropdown_shows_the_uploaded_object(app: App, tmp_path: Path) -> None:
+    import trimesh
+
+    view = app.view
+    app.tab("Object")
+    box = tmp_path / "my_box.stl"
+    trimesh.creation.box((0.05, 0.04, 0.03)).export(box)
+    with app.page.expect_file_chooser() as chooser:
+        app.page.get_by_role("button", name="Upload mesh or point cloud", exact=False).click()
+    chooser.value.set_files(str(box))
+    app.page.get_by_text("uploaded object my_box.stl loaded", exact=False).wait_for()
+    app.idle()
+    dropdown = app.page.get_by_label("Object", exact=True)
+    wait_until(lambda: dropdown.input_value() == "uploaded: my_box.stl", what="the dropdown's entry")
+    assert view.session.showing_upload
+    app.screenshot("workbench_uploaded_object")
+    app.choose("Object", "mug")
+    wait_until(lambda: dropdown.input_value() == "mug", what="the demo object's entry")
+    app.idle()
+    assert view.session.object_label == "mug" and not view.session.showing_upload
+    # The upload stays in the list and can be chosen again.
+    app.choose("Object", "uploaded: my_box.stl")
+    wait_until(lambda: view.session.showing_upload, what="the uploaded object again")
+    app.idle()
+    app.choose("Object", "mug")
+    wait_until(lambda: view.session.object_label == "mug", what="the mug again")
+    app.idle()
 
 
 def test_two_tabs_do_not_share_state(app: App) -> None:

@@ -45,6 +45,8 @@ from .state import (
 )
 from .worker import SessionWorker
 
+UPLOADED = "uploaded: "
+"""Prefix of the object dropdown's entry for the tab's uploaded object."""
 PICK_MODES = ("off", "click", "rectangle")
 """How handprint points are picked for taxonomy edits."""
 HANDPRINT_COLOURING = ("link", "grasp type")
@@ -193,6 +195,8 @@ class ClientView:
         self._planner_buttons: list[Any] = []
         self._optimised_buttons: list[Any] = []
         self._closed = False
+        self._taxonomy_view = False
+        self._in_taxonomy_tab = False
         self._sync_lock = threading.Lock()
         with client.atomic():
             self._build_gui()
@@ -231,10 +235,11 @@ class ClientView:
         self, label: str, fn: Callable[[], Any], kind: str = "", busy: bool = True, **kwargs: Any
     ) -> Any:
         button = self.gui.add_button(label, **kwargs)
+        job = fn if self._in_taxonomy_tab else self._outside_taxonomy(fn)
 
         @button.on_click
         def _(event: viser.GuiEvent) -> None:
-            self.submit(fn, label, busy=busy)
+            self.submit(job, label, busy=busy)
 
         self._buttons.append(button)
         if kind == "planner":
@@ -245,12 +250,35 @@ class ClientView:
         return button
 
     def _redraw_on(self, handle: Any, draw: Callable[[], None]) -> None:
-        """Redraw (a coalescing job) when the user changes a display option."""
+        """Redraw (a coalescing job) when the user changes a display option (of a tab other than
+        Taxonomy: the hand's normal colouring comes back)."""
+        job = self._outside_taxonomy(draw)
 
         @handle.on_update
         def _(event: viser.GuiEvent) -> None:
             if event.client is not None:
-                self.worker.submit_latest(draw.__name__, draw, label="redraw")
+                self.worker.submit_latest(draw.__name__, job, label="redraw")
+
+    def _outside_taxonomy(self, fn: Callable[[], Any]) -> Callable[[], Any]:
+        """``fn`` as a job of a control outside the Taxonomy tab: it first ends the taxonomy view."""
+
+        def job() -> Any:
+            self._leave_taxonomy_view()
+            return fn()
+
+        return job
+
+    def _enter_taxonomy_view(self) -> None:
+        """Colour the handprint by the shown grasp type while the user works in the Taxonomy tab
+        (the "Colour handprint by" option is left as the user set it)."""
+        self._taxonomy_view = True
+
+    def _leave_taxonomy_view(self) -> None:
+        """Back to the handprint's own colouring once the user acts outside the Taxonomy tab (viser
+        reports no tab switch, so the first action elsewhere is when the tab was left)."""
+        if self._taxonomy_view:
+            self._taxonomy_view = False
+            self._draw_handprint()
 
     def _sync_buttons(self, label: str = "") -> None:
         """Enable or disable the buttons from the current busy state and what the session has.
@@ -281,7 +309,9 @@ class ClientView:
         with tabs.add_tab("Gripper", icon=viser.Icon.HAND_STOP):
             self._build_gripper_tab()
         with tabs.add_tab("Taxonomy", icon=viser.Icon.CATEGORY):
+            self._in_taxonomy_tab = True
             self._build_taxonomy_tab()
+            self._in_taxonomy_tab = False
         with tabs.add_tab("Object", icon=viser.Icon.CUBE):
             self._build_object_tab()
         with tabs.add_tab("Predict", icon=viser.Icon.SPARKLES):
@@ -308,7 +338,7 @@ class ClientView:
         def _(event: viser.GuiEvent) -> None:
             if event.client is not None:
                 name = self.gripper_dd.value
-                self.submit(lambda: self._set_gripper(name), f"loading {name}")
+                self.submit(self._outside_taxonomy(lambda: self._set_gripper(name)), f"loading {name}")
 
         self._redraw_on(self.show_hand, self._style_hand)
         self._redraw_on(self.hand_opacity, self._style_hand)
@@ -398,12 +428,32 @@ class ClientView:
         def _(event: viser.GuiEvent) -> None:
             self._set_pick_mode(self.pick_mode.value)
 
+    def _object_choices(self) -> list[str]:
+        """The object dropdown: the demo objects, the object given at start if it is none of them,
+        and the tab's uploaded object (``uploaded: <file>``)."""
+        s = self.session
+        choices = list(s.resources.demo_objects())
+        if s.start_label not in choices:
+            choices.append(s.start_label)
+        if s.uploaded is not None:
+            choices.append(UPLOADED + s.uploaded.label)
+        return choices
+
+    def _object_choice(self) -> str:
+        """The dropdown entry of the object shown."""
+        s = self.session
+        return UPLOADED + s.object_label if s.showing_upload else s.object_label
+
+    def _show_object_choice(self) -> None:
+        with self.client.atomic():
+            self.object_dd.options = self._object_choices()
+            self.object_dd.value = self._object_choice()
+
     def _build_object_tab(self) -> None:
-        gui, s = self.gui, self.session
-        demos = list(s.resources.demo_objects())
-        if s.object_label not in demos:
-            demos.append(s.object_label)
-        self.object_dd = gui.add_dropdown("Demo object", demos, initial_value=s.object_label)
+        gui = self.gui
+        self.object_dd = gui.add_dropdown(
+            "Object", self._object_choices(), initial_value=self._object_choice()
+        )
         self.upload = gui.add_upload_button(
             f"Upload mesh or point cloud (≤ {self.config.max_upload_mb:.0f} MB)", icon=viser.Icon.UPLOAD
         )
@@ -416,12 +466,15 @@ class ClientView:
         def _(event: viser.GuiEvent) -> None:
             if event.client is not None:
                 name = self.object_dd.value
-                self.submit(lambda: self._load_object(name), f"loading {name}")
+                self.submit(self._outside_taxonomy(lambda: self._load_object(name)), f"loading {name}")
 
         @self.upload.on_upload
         def _(event: viser.GuiEvent) -> None:
             uploaded = self.upload.value
-            self.submit(lambda: self._upload(uploaded.name, uploaded.content), f"loading {uploaded.name}")
+            self.submit(
+                self._outside_taxonomy(lambda: self._upload(uploaded.name, uploaded.content)),
+                f"loading {uploaded.name}",
+            )
 
         self._redraw_on(self.show_object, self._draw_object)
         self._redraw_on(self.object_opacity, self._draw_object)
@@ -570,7 +623,7 @@ class ClientView:
     def _draw_handprint(self) -> None:
         s = self.session
         points, _ = s.handprint()
-        if self.colouring.value == "grasp type":
+        if self._taxonomy_view or self.colouring.value == "grasp type":
             rgb = colors.taxonomy_colors(s.type_mask(), s.region_mask(), s.examples, s.selection)
         else:
             rgb = colors.labels_to_colors(s.link_labels, len(s.gripper.link_names))
@@ -713,6 +766,7 @@ class ClientView:
     def _open_hand(self) -> None:
         self.session.open_hand()
         self._after_q()
+        self.status("hand opened (the gripper's open joint values)")
 
     def _on_joint_slider(self, event: viser.GuiEvent) -> None:
         if event.client is None:
@@ -720,6 +774,7 @@ class ClientView:
         self.worker.submit_latest("joints", self._apply_sliders, label="joints")
 
     def _apply_sliders(self) -> None:
+        self._leave_taxonomy_view()
         self.session.set_q(np.array([s.value for s in self._joint_sliders]))
         self._pose_links()
         self._draw_handprint()
@@ -733,19 +788,21 @@ class ClientView:
 
     def _select_type(self, name: str) -> None:
         self.session.select_type(name)
-        self.colouring.value = "grasp type"
+        self._enter_taxonomy_view()
         self._show_taxonomy()
         self._draw_handprint()
+        self.status(f"grasp type **{name}**: admissible points black, the rest blue")
 
     def _select_region(self, name: str) -> None:
         self.session.select_region(name)
-        self.colouring.value = "grasp type"
+        self._enter_taxonomy_view()
         self._show_taxonomy()
         self._draw_handprint()
+        self.status(f"region **{name}** of **{self.session.grasp_type}** in dark green")
 
     def _resample_examples(self) -> None:
         examples = self.session.resample_examples()
-        self.colouring.value = "grasp type"
+        self._enter_taxonomy_view()
         self._draw_handprint()
         self.status(f"{len(examples)} example contact points of **{self.session.grasp_type}**")
 
@@ -756,7 +813,7 @@ class ClientView:
         except (TaxonomyError, WorkbenchError) as exc:
             self.status(f"**edit refused:** {_message(exc)}", error=True)
             return
-        self.colouring.value = "grasp type"
+        self._enter_taxonomy_view()
         self._show_taxonomy()
         self._draw_handprint()
         self.status(done or f"taxonomy edited ({len(self.session.history)} undo steps)")
@@ -765,6 +822,7 @@ class ClientView:
         self.session.clear_selection()
         self._show_taxonomy()
         self._draw_handprint()
+        self.status("selection cleared")
 
     def _save_taxonomy(self) -> None:
         path = self.session.save_taxonomy()
@@ -779,7 +837,7 @@ class ClientView:
         elif mode == "rectangle":
             self.scene.on_rect_select()(self._on_rect)
         if mode != "off":
-            self.colouring.value = "grasp type"
+            self._enter_taxonomy_view()
             self.worker.submit_latest("_draw_handprint", self._draw_handprint, label="redraw")
             how = (
                 "click a point to toggle it"
@@ -787,6 +845,8 @@ class ClientView:
                 else "drag a rectangle to add the points facing you (Pick points: off to orbit again)"
             )
             self.status(f"picking handprint points: {how}")
+        else:
+            self.status("picking off: dragging orbits the camera")
 
     def _on_click(self, event: viser.SceneClickEvent) -> None:
         origin, direction = np.array(event.ray_origin), np.array(event.ray_direction)
@@ -818,9 +878,17 @@ class ClientView:
         self.submit(job, "pick", busy=False)
 
     def _load_object(self, name: str) -> None:
-        self.session.load_demo_object(name)
+        s = self.session
+        try:
+            if s.uploaded is not None and name == UPLOADED + s.uploaded.label:
+                s.load_uploaded_again()
+            else:
+                s.load_demo_object(name)
+        except WorkbenchError:
+            self._show_object_choice()
+            raise
         self._after_object()
-        self.status(f"object **{name}** loaded")
+        self.status(f"object **{s.object_label}** loaded; the hand is open")
 
     def _upload(self, filename: str, content: bytes) -> None:
         try:
@@ -830,14 +898,16 @@ class ClientView:
             return
         self._after_object()
         extra = ("\n\n" + "\n\n".join(f"note: {n}" for n in notes)) if notes else ""
-        self.status(f"uploaded object **{filename}** loaded{extra}")
+        self.status(f"uploaded object **{self.session.object_label}** loaded; the hand is open{extra}")
 
     def _after_object(self) -> None:
         with self.client.atomic():
+            self._show_object_choice()
             self._draw_object()
             self._place_palm()
             self._show_object_info()
             self.optimise_md.content = ""
+        self._after_q()
         self._frame_camera()
         if self.session.has_planner:
             self.status("first prediction for this object (building its field)…")
@@ -847,6 +917,9 @@ class ClientView:
         self.session.sample_palm_pose()
         self._place_palm()
         self._predict_live()
+        self.status(
+            f"palm pose {self.session.pose_seed} sampled on the dilated hull of **{self.session.object_label}**"
+        )
 
     def _on_palm_drag(self, event: viser.TransformControlsEvent) -> None:
         if event.client is None:
@@ -856,6 +929,7 @@ class ClientView:
         self.worker.submit_latest("pose", self._apply_palm_pose, label="pose")
 
     def _apply_palm_pose(self) -> None:
+        self._leave_taxonomy_view()
         self.session.set_palm_pose(np.array(self.palm.wxyz), np.array(self.palm.position))
         drag_end = self._drag_end
         if self.live.value or drag_end is not None:
@@ -878,8 +952,10 @@ class ClientView:
         self.status(f"new latent: force closure {verdict} after {p.tries} tr{'y' if p.tries == 1 else 'ies'}")
 
     def _check_force_closure(self) -> None:
-        self.session.check_force_closure()
+        p = self.session.check_force_closure()
         self._draw_prediction()
+        verdict = "passes" if p.force_closure else "fails"
+        self.status(f"force closure of prediction `{p.digest}` {verdict} (margin {p.margin:.3g})")
 
     def _optimise(self) -> None:
         self.live_frames = 0

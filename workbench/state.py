@@ -165,6 +165,16 @@ class Resources:
             return self._objects[name]
 
 
+@dataclass(frozen=True)
+class UploadedObject:
+    """An object uploaded in a tab."""
+
+    label: str
+    """The file's name, as uploaded."""
+    obj: GraspObject
+    """The loaded object."""
+
+
 @dataclass
 class Prediction:
     """The planner's stage outputs for the current pose and latent, as the view draws them."""
@@ -267,6 +277,10 @@ class Session:
         self.pose_seed = seed
         self.obj: GraspObject = resources.demo_object(object_name)
         self.object_label = object_name
+        self.start_label = object_name
+        """The object the session started with (a demo name, or a path given at start)."""
+        self.uploaded: UploadedObject | None = None
+        """The tab's last uploaded object, which it can go back to."""
         self.set_gripper(gripper)
 
     # Gripper ------------------------------------------------------------------------------------
@@ -524,13 +538,28 @@ class Session:
                 if obj.mesh is None:
                     # The optimiser queries the SDF at every step: a grid beats a neighbour search.
                     obj = obj.with_sdf_grid()
+        self.uploaded = UploadedObject(base, obj)
         self._set_object(obj, base)
         return [str(w.message).replace(str(path), base) for w in caught]
 
+    def load_uploaded_again(self) -> None:
+        """Go back to the tab's last uploaded object."""
+        if self.uploaded is None:
+            raise WorkbenchError("no object was uploaded in this tab")
+        self._set_object(self.uploaded.obj, self.uploaded.label)
+
+    @property
+    def showing_upload(self) -> bool:
+        """Whether the object shown is the tab's uploaded one."""
+        return self.uploaded is not None and self.obj is self.uploaded.obj
+
     def _set_object(self, obj: GraspObject, label: str) -> None:
+        """Show another object, from the open hand (the joints closed on the previous object mean
+        nothing on this one) at a new palm pose."""
         self.obj, self.object_label = obj, label
         self.prediction = None
         self.optimisation = None
+        self.open_hand()
         self.sample_palm_pose(self.pose_seed)
 
     def sample_palm_pose(self, seed: int | None = None) -> np.ndarray:
