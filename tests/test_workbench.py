@@ -392,7 +392,11 @@ def test_pretrained_loader_takes_planner_settings_and_refuses_bad_ones() -> None
 def test_prediction_keeps_its_latent_until_resampled(planner_session: Session) -> None:
     s = planner_session
     assert s.has_planner and s.planner_message == ""
+    s.sample_palm_pose(3)
     first = s.predict()
+    # Without a latent to keep, the prediction is the planner's proposal: force-closure checked.
+    assert first.force_closure is not None and 1 <= first.tries <= s.planner.cfg.max_tries
+    assert first.tries == s.planner.cfg.max_tries or first.force_closure
     M = len(s.basis())
     assert first.contact.shape == (M,) and ((first.contact >= 0) & (first.contact <= 1)).all()
     assert len(first.index) == len(first.points) == len(first.links) > 0
@@ -403,6 +407,21 @@ def test_prediction_keeps_its_latent_until_resampled(planner_session: Session) -
     assert resampled.force_closure is not None and resampled.digest != first.digest
     checked = s.check_force_closure()
     assert checked.force_closure is not None and checked.tries >= 1
+
+
+def test_the_first_prediction_is_the_planners_proposal() -> None:
+    """Issue 17: the first prediction of a tab listed 8 contacts, all on ``base_link``: a single raw
+    latent, shown without the force-closure resampling the planner always does."""
+    from workbench.state import load_pretrained_planner
+
+    resources = Resources(GRIPPERS_ROOT, planner_loader=load_pretrained_planner)  # read only
+    if resources.planner(GRIPPER)[0] is None:
+        pytest.skip("no trained Allegro weights")
+    s = Session(resources, GRIPPER, "mug")
+    first = s.predict()
+    assert first.force_closure and first.tries >= 1
+    assert len(set(first.links.tolist())) >= 2
+    assert s.predict().digest == first.digest  # the accepted latent is kept
 
 
 def test_optimise_reports_every_step_and_exports(planner_session: Session, tmp_path: Path) -> None:

@@ -573,6 +573,7 @@ class Session:
             T[:, :3, 3] -= T[:, :3, :3] @ torch.tensor(self.gripper.config.palm_center, dtype=T.dtype)
         self.T_object_palm = T[0].cpu().numpy().astype(np.float64)
         self.optimisation = None
+        self._z = None  # the next prediction is the planner's proposal at this pose
         return self.T_object_palm
 
     def set_palm_pose(self, wxyz: np.ndarray, position: np.ndarray) -> None:
@@ -595,15 +596,21 @@ class Session:
         with self.resources.encode_lock(self.gripper_name):
             return planner.encode(self.obj, torch.as_tensor(self.T_object_palm, dtype=torch.float32)[None])
 
-    def predict(self, resample_z: bool = False) -> Prediction:
-        """Encode the object at the palm pose and decode the contact field with the current latent
-        (a new one with ``resample_z``); then select contacts and map them to links."""
+    def predict(self) -> Prediction:
+        """Encode the object at the palm pose and decode the contact field with the current latent;
+        then select contacts and map them to links.
+
+        Without a latent to keep (a new tab, gripper, object or sampled palm pose) this is the
+        planner's proposal, :meth:`resample_latent`: a single raw latent, unchecked, is not what
+        the planner would ever use (on the Allegro hand and the mug the first one selects 8 points,
+        all of them labelled ``base_link``, which fails the force-closure test)."""
+        if self._z is None:
+            return self.resample_latent()
         planner = self._need_planner()
         start = time.perf_counter()
         with torch.no_grad():
             enc = self._encode(planner)
-            z = None if resample_z or self._z is None else self._z
-            pred = planner.predict_contacts(enc, generator=self.generator, z=z)
+            pred = planner.predict_contacts(enc, generator=self.generator, z=self._z)
             sel = planner.select_contacts(pred, generator=self.generator)
             labels, q_init = planner.assign_links(self.obj, enc, sel)
             sel = planner.project_contacts(self.obj, enc, sel)
