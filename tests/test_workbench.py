@@ -281,6 +281,25 @@ def test_a_new_object_starts_from_the_open_hand(session: Session) -> None:
     session.load_demo_object(OBJECT)
 
 
+def test_a_palm_inside_the_object_is_measured_and_backed_out(session: Session) -> None:
+    from workbench.state import PALM_CLEARANCE
+
+    session.sample_palm_pose(0)
+    gap = session.palm_clearance()
+    assert 0 < gap < 0.05 and session.palm_penetration() == 0.0
+    # Drag the palm 3.9 mm into the object, along its normal (the case).
+    normal = session.T_object_palm[:3, :3] @ session.gripper.palm_normal
+    session.T_object_palm[:3, 3] += (gap + 0.0039) * normal
+    before = session.T_object_palm.copy()
+    assert session.palm_penetration() == pytest.approx(0.0039, abs=5e-4)
+    moved = session.back_palm_out()
+    assert session.palm_clearance() >= PALM_CLEARANCE and session.palm_penetration() == 0.0
+    assert moved == pytest.approx(0.0039 + PALM_CLEARANCE, abs=5e-4)
+    np.testing.assert_allclose(session.T_object_palm[:3, 3], before[:3, 3] - moved * normal, atol=1e-9)
+    np.testing.assert_allclose(session.T_object_palm[:3, :3], before[:3, :3])
+    assert session.back_palm_out() == 0.0
+
+
 # Picking --------------------------------------------------------------------------------------
 
 # A camera 1 m above the origin looking down (OpenCV axes: x right = world x, y down = world -y).

@@ -204,6 +204,7 @@ def test_dragging_the_palm_updates_the_contact_field(app: App) -> None:
     app.idle()
     assert not np.allclose(view.session.T_object_palm, T), "the drag did not move the palm"
     assert view.session.prediction.digest != digest
+    app.page.get_by_text("palm moved", exact=False).first.wait_for()
     ARTIFACTS.mkdir(exist_ok=True)
     (ARTIFACTS / "workbench_latency.json").write_text(
         json.dumps({"drag_end_to_field_ms": [1000 * t for t in view.pose_latencies]}, indent=2)

@@ -99,6 +99,14 @@ def _message(exc: BaseException) -> str:
     return str(exc).strip() or type(exc).__name__
 
 
+def _palm_warning(depth: float) -> str:
+    return (
+        f"the palm is {1000 * depth:.1f} mm inside the object: the optimiser moves only the fingers, "
+        "so the hand cannot close from here. **Back the palm out** (Object tab) moves it back along "
+        "its normal until it is clear"
+    )
+
+
 def energy_table(result: Optimisation) -> str:
     """The final energy as a Markdown table: each term, its weight and the weighted term, the
     weighted terms summing to E."""
@@ -461,6 +469,8 @@ class ClientView:
         self.show_object = gui.add_checkbox("Show object", True)
         self.object_opacity = gui.add_slider("Object opacity", 0.1, 1.0, 0.05, 1.0)
         self._button("Sample palm pose", self._sample_pose)
+        self.palm_md = gui.add_markdown("")
+        self.back_out_button = self._button("Back the palm out", self._back_palm_out, visible=False)
 
         @self.object_dd.on_update
         def _(event: viser.GuiEvent) -> None:
@@ -564,6 +574,22 @@ class ClientView:
     def _place_palm(self) -> None:
         wxyz, position = _pose(self.session.T_object_palm)
         self.palm.wxyz, self.palm.position = wxyz, position
+        self._show_palm_clearance()
+
+    def _show_palm_clearance(self) -> float:
+        """Say how far the palm is from the object, and warn when it is inside; returns the depth
+        inside [m] (0 when clear)."""
+        gap = self.session.palm_clearance()
+        depth = max(0.0, -gap)
+        with self.client.atomic():
+            if depth > 0:
+                self.palm_md.content = f"⚠️ {_palm_warning(depth)}"
+            elif np.isfinite(gap):
+                self.palm_md.content = f"Palm {1000 * gap:.1f} mm clear of the object."
+            else:
+                self.palm_md.content = ""
+            self.back_out_button.visible = depth > 0
+        return depth
 
     def _draw_object(self) -> None:
         obj = self.session.obj
@@ -917,9 +943,25 @@ class ClientView:
         self.session.sample_palm_pose()
         self._place_palm()
         self._predict_live()
+        depth = self.session.palm_penetration()
         self.status(
             f"palm pose {self.session.pose_seed} sampled on the dilated hull of **{self.session.object_label}**"
+            + (f"; {_palm_warning(depth)}" if depth > 0 else ""),
+            error=depth > 0,
         )
+
+    def _back_palm_out(self) -> None:
+        depth = self.session.palm_penetration()
+        moved = self.session.back_palm_out()
+        self._place_palm()
+        self._predict_live()
+        if moved > 0:
+            self.status(
+                f"palm backed out {1000 * moved:.1f} mm along its normal (it was {1000 * depth:.1f} mm "
+                f"inside the object; now {1000 * self.session.palm_clearance():.1f} mm clear)"
+            )
+        else:
+            self.status("the palm is clear of the object already")
 
     def _on_palm_drag(self, event: viser.TransformControlsEvent) -> None:
         if event.client is None:
@@ -934,10 +976,15 @@ class ClientView:
         drag_end = self._drag_end
         if self.live.value or drag_end is not None:
             self._predict_live()
+        depth = self._show_palm_clearance()
         if drag_end is not None and self._drag_end == drag_end:
             self._drag_end = None
             self.pose_latencies.append(time.perf_counter() - drag_end)
             self._show_prediction()
+            if depth > 0:
+                self.status(f"palm moved: {_palm_warning(depth)}", error=True)
+            else:
+                self.status(f"palm moved ({1000 * self.session.palm_clearance():.1f} mm clear of the object)")
 
     def _predict_live(self) -> None:
         if not self.session.has_planner:
@@ -962,6 +1009,9 @@ class ClientView:
         self._last_live = self._last_plot = 0.0
         rows: list[dict[str, float]] = []
         self.optimise_md.content = "optimising…"
+        depth = self.session.palm_penetration()
+        if depth > 0:
+            self.status(f"optimising although {_palm_warning(depth)}", error=True)
 
         def on_step(step: int, q: np.ndarray, energies: dict[str, float]) -> None:
             rows.append(energies)
@@ -988,7 +1038,11 @@ class ClientView:
             f"penetration {1000 * result.penetration:.1f} mm · contact distance {1000 * result.contact_distance:.1f} mm"
         )
         self._sync_buttons()
-        self.status("optimisation done: final grasp shown")
+        depth = self.session.palm_penetration()
+        if depth > 0:
+            self.status(f"optimisation done, but {_palm_warning(depth)}", error=True)
+        else:
+            self.status("optimisation done: final grasp shown")
 
     def _plot(self, rows: list[dict[str, float]]) -> None:
         """log10 of E and of each weighted term per step, the parts that sum to E (a zero term sits

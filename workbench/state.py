@@ -44,6 +44,9 @@ BACKUP_SUFFIX = ".bak"
 UNDO_DEPTH = 100
 """Taxonomy edits that can be undone."""
 
+PALM_CLEARANCE = 0.001
+"""How far outside the object "Back the palm out" leaves the palm link [m]."""
+
 
 class WorkbenchError(Exception):
     """An action was refused or failed; the message is meant for the panel."""
@@ -580,6 +583,61 @@ class Session:
         """The palm pose from a gizmo: orientation ``wxyz`` and position [m] in the object frame."""
         self.T_object_palm = _rigid_from(wxyz, position)
         self.optimisation = None
+
+    def _palm_points(self) -> np.ndarray:
+        """(P, 3) the palm link's surface and handprint samples in the palm frame (none when the
+        palm link carries no geometry)."""
+        g = self.gripper
+        if g.palm_link not in g.link_names:
+            return np.zeros((0, 3))
+        palm = g.link_index(g.palm_link)
+        q = torch.as_tensor(self.q, dtype=torch.float32)[None]
+        with torch.no_grad():
+            parts = [
+                posed(q)[0][0][template.link_index == palm]
+                for posed, template in ((g.surface_at, g.surface), (g.handprint_at, g.handprint))
+            ]
+        return torch.cat(parts).cpu().numpy().astype(np.float64)
+
+    def palm_clearance(self, T_object_palm: np.ndarray | None = None) -> float:
+        """The object's least signed distance over the palm link's surface and handprint samples at
+        the palm pose [m]: negative when the palm is inside the object (inf without palm geometry).
+
+        The optimiser moves the fingers only, so a palm inside the object stays there: the
+        penetration energy is flat in the joints and the hand does not close."""
+        points = self._palm_points()
+        if not len(points):
+            return float("inf")
+        T = self.T_object_palm if T_object_palm is None else T_object_palm
+        x = torch.as_tensor(points @ T[:3, :3].T + T[:3, 3], dtype=torch.float32)
+        with torch.no_grad():
+            return float(self.obj.signed_distance(x).min())
+
+    def palm_penetration(self) -> float:
+        """How deep the palm link is inside the object [m] (0 when it is clear)."""
+        return max(0.0, -self.palm_clearance())
+
+    def back_palm_out(self, clearance: float = PALM_CLEARANCE) -> float:
+        """Move the palm back along its normal until the palm link is ``clearance`` outside the
+        object; returns the distance moved [m] (0 when it was clear already)."""
+        T = self.T_object_palm.copy()
+        back = -(T[:3, :3] @ self.gripper.palm_normal)
+        moved = 0.0
+        for _ in range(100):
+            gap = self.palm_clearance(T)
+            if gap >= clearance:
+                break
+            # The signed distance grows by at most the distance moved: never overshoots by more
+            # than the tolerance, and converges in a few steps.
+            step = clearance - gap + 1e-5
+            T[:3, 3] += step * back
+            moved += step
+        else:
+            raise WorkbenchError("the palm could not be backed out of the object along its normal")
+        if moved > 0:
+            self.T_object_palm = T
+            self.optimisation = None
+        return moved
 
     # Planner stages -----------------------------------------------------------------------------
 
