@@ -428,6 +428,43 @@ def test_prediction_keeps_its_latent_until_resampled(planner_session: Session) -
     assert checked.force_closure is not None and checked.tries >= 1
 
 
+def test_tabs_on_different_objects_keep_their_own_object_state(
+    grippers_root: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Issue 17: the shared planner kept the field of one object, so tabs on two objects rebuilt
+    each other's at every step (Resample z 0.32 s -> 2.55 s median)."""
+    import goag.planner
+
+    builds: list[str] = []
+
+    class CountingField(goag.planner.ObjectField):
+        def __init__(self, obj, *args, **kwargs) -> None:
+            builds.append(obj.name)
+            super().__init__(obj, *args, **kwargs)
+
+    monkeypatch.setattr(goag.planner, "ObjectField", CountingField)
+    resources = Resources(grippers_root, planner_loader=tiny_planner_loader(), idle_objects=1)
+    a, b = Session(resources, GRIPPER, OBJECT), Session(resources, GRIPPER, "box")
+    for _ in range(3):
+        a.resample_latent(), b.resample_latent(), a.predict(), b.predict()
+    assert sorted(builds) == sorted([OBJECT, "box"]), "a field was rebuilt"
+    c = Session(resources, GRIPPER, OBJECT)  # a third tab on the first tab's object shares its state
+    c.predict()
+    assert len(builds) == 2 and c._object_planner is a._object_planner
+    assert a._object_planner is not None and a._object_planner.planner is not a.planner
+
+    b.load_uploaded_object("box.stl", _stl_box())
+    b.predict()
+    upload = b.obj
+    assert builds[-1] == "box" and len(builds) == 3
+    b.close()  # the tab's upload is its own: its state goes with it
+    assert all(entry.obj is not upload for entry in resources.object_planners())
+    a.close()
+    c.close()
+    kept = resources.object_planners()
+    assert len(kept) == 1 and kept[0].obj.name == OBJECT and not len(kept[0].users)
+
+
 def test_the_first_prediction_is_the_planners_proposal() -> None:
     """Issue 17: the first prediction of a tab listed 8 contacts, all on ``base_link``: a single raw
     latent, shown without the force-closure resampling the planner always does."""

@@ -15,6 +15,8 @@ field for the new pose.
 
 from __future__ import annotations
 
+import ctypes
+import gc
 import threading
 import time
 from collections.abc import Callable
@@ -90,6 +92,17 @@ class WorkbenchConfig:
     (``field=value``, e.g. ``link_assignment=configurations``)."""
 
 
+def _give_memory_back() -> None:
+    """Collect a closed tab's objects and hand the freed heap back to the system: glibc keeps
+    freed pages otherwise (measured with four tabs on five objects: 687 MiB after they closed,
+    425 MiB after the trim, 408 MiB before the first tab)."""
+    gc.collect()
+    try:
+        ctypes.CDLL(None).malloc_trim(0)
+    except (OSError, AttributeError):  # not glibc: nothing to trim
+        pass
+
+
 def _pose(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(4, 4) → (wxyz, position) for viser."""
     return vtf.SO3.from_matrix(T[:3, :3]).wxyz, T[:3, 3].copy()
@@ -163,6 +176,7 @@ class Workbench:
             view = self.views.pop(client.client_id, None)
         if view is not None:
             view.close()
+            _give_memory_back()
 
     def stop(self) -> None:
         """Stop every session's worker and the server."""
@@ -217,6 +231,7 @@ class ClientView:
     def close(self) -> None:
         self._closed = True
         self.worker.close()
+        self.session.close()
 
     def submit(self, fn: Callable[[], Any], label: str, busy: bool = True) -> Any:
         """Queue a job on this tab's worker."""

@@ -19,6 +19,8 @@ import tempfile
 import threading
 import time
 import warnings
+import weakref
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -89,25 +91,59 @@ def _rigid_from(wxyz: np.ndarray, position: np.ndarray) -> np.ndarray:
     return vtf.SE3.from_rotation_and_translation(vtf.SO3(np.asarray(wxyz)), np.asarray(position)).as_matrix()
 
 
+IDLE_OBJECTS = 2
+"""Demo objects whose prepared planner state is kept after their last tab left them."""
+
+
+class ObjectPlanner:
+    """A gripper's planner for one object: a copy of the shared planner
+    (``GraspPlanner.with_config``: the same networks and tables) whose object-field cache holds
+    this object, so that tabs on different objects do not rebuild each other's field. Shared by
+    every tab on that object."""
+
+    def __init__(self, planner: Any, obj: GraspObject) -> None:
+        self.planner = planner.with_config(planner.cfg)
+        self.obj = obj
+        self.users: weakref.WeakSet[Any] = weakref.WeakSet()
+        """The sessions showing this object (a collected session leaves by itself)."""
+        self._lock = threading.Lock()
+        self._prepared = False
+
+    def prepared(self) -> Any:
+        """The planner, with what it needs of the object built (``GraspPlanner.prepare``: the
+        object field, the hull, the surface tree), once, by the first tab that asks."""
+        with self._lock:
+            if not self._prepared:
+                self.planner.prepare(self.obj)
+                self._prepared = True
+        return self.planner
+
+
 class Resources:
     """Grippers, workspaces, demo objects and planners, loaded once and shared by every session
-    (treat what they return as read-only)."""
+    (treat what they return as read-only).
+
+    Each (gripper, object) pair a session shows gets its :class:`ObjectPlanner`; it lives while a
+    session uses it, then, for a demo object, among the last ``idle_objects`` ones (an uploaded
+    object is one tab's own: its state goes with the tab)."""
 
     def __init__(
         self,
         grippers_root: Path = GRIPPERS_ROOT,
         objects_list: Path = DEMO_OBJECTS,
         planner_loader: PlannerLoader | None = load_pretrained_planner,
+        idle_objects: int = IDLE_OBJECTS,
     ) -> None:
         self.grippers_root = Path(grippers_root)
         self.objects_list = Path(objects_list)
         self.planner_loader = planner_loader
+        self.idle_objects = idle_objects
         self._lock = threading.RLock()
         self._grippers: dict[str, Gripper] = {}
         self._workspaces: dict[str, Workspace] = {}
         self._planners: dict[str, tuple[Any | None, str]] = {}
-        self._encode_locks: dict[str, threading.Lock] = {}
         self._objects: dict[str, GraspObject] = {}
+        self._object_planners: OrderedDict[tuple[str, int], ObjectPlanner] = OrderedDict()
 
     def gripper_names(self) -> list[str]:
         """The grippers of the root folder."""
@@ -134,11 +170,48 @@ class Resources:
                 self._planners[name] = self._load_planner(name)
             return self._planners[name]
 
-    def encode_lock(self, name: str) -> threading.Lock:
-        """Held around ``planner.encode``: the shared planner caches the field of the object it
-        last encoded, so two tabs must not encode at once (the other stages are pure)."""
+    def object_planner(self, gripper: str, obj: GraspObject, user: Any) -> ObjectPlanner | None:
+        """The gripper's planner for ``obj`` (None without a planner), now used by ``user`` (a
+        session), which leaves the object it used before."""
+        planner, _ = self.planner(gripper)
         with self._lock:
-            return self._encode_locks.setdefault(name, threading.Lock())
+            for entry in self._object_planners.values():
+                entry.users.discard(user)
+            if planner is None:
+                self._evict()
+                return None
+            key = (gripper, id(obj))
+            entry = self._object_planners.get(key)
+            if entry is None or entry.obj is not obj:
+                entry = self._object_planners[key] = ObjectPlanner(planner, obj)
+            self._object_planners.move_to_end(key)
+            entry.users.add(user)
+            self._evict()
+            return entry
+
+    def release(self, user: Any) -> None:
+        """``user`` (a closed session) no longer shows any object."""
+        with self._lock:
+            for entry in self._object_planners.values():
+                entry.users.discard(user)
+            self._evict()
+
+    def object_planners(self) -> list[ObjectPlanner]:
+        """The per-object planners kept now, least recently used first."""
+        with self._lock:
+            return list(self._object_planners.values())
+
+    def _evict(self) -> None:
+        """Drop the states no session uses: an uploaded object's at once, a demo object's beyond
+        the ``idle_objects`` most recently used."""
+        demos = {id(o) for o in self._objects.values()}
+        idle = 0
+        for key, entry in reversed(list(self._object_planners.items())):
+            if len(entry.users):
+                continue
+            idle += id(entry.obj) in demos
+            if id(entry.obj) not in demos or idle > self.idle_objects:
+                del self._object_planners[key]
 
     def _load_planner(self, name: str) -> tuple[Any | None, str]:
         if self.planner_loader is None:
@@ -303,6 +376,7 @@ class Session:
         self.selection = np.zeros(len(gripper.handprint.points), dtype=bool)
         self.examples = np.zeros(0, dtype=np.int64)
         self.planner, self.planner_message = self.resources.planner(name)
+        self._object_planner = self.resources.object_planner(name, self.obj, self)
         self.prediction: Prediction | None = None
         self.optimisation: Optimisation | None = None
         self._z: torch.Tensor | None = None
@@ -560,6 +634,7 @@ class Session:
         """Show another object, from the open hand (the joints closed on the previous object mean
         nothing on this one) at a new palm pose."""
         self.obj, self.object_label = obj, label
+        self._object_planner = self.resources.object_planner(self.gripper_name, obj, self)
         self.prediction = None
         self.optimisation = None
         self.open_hand()
@@ -646,13 +721,18 @@ class Session:
         return self.planner is not None
 
     def _need_planner(self) -> Any:
-        if self.planner is None:
+        """The planner for the object shown, prepared for it."""
+        if self._object_planner is None:
             raise WorkbenchError(self.planner_message)
-        return self.planner
+        return self._object_planner.prepared()
 
     def _encode(self, planner: Any) -> Any:
-        with self.resources.encode_lock(self.gripper_name):
-            return planner.encode(self.obj, torch.as_tensor(self.T_object_palm, dtype=torch.float32)[None])
+        return planner.encode(self.obj, torch.as_tensor(self.T_object_palm, dtype=torch.float32)[None])
+
+    def close(self) -> None:
+        """The tab closed: let go of the per-object planner state it used."""
+        self.resources.release(self)
+        self._object_planner = None
 
     def predict(self) -> Prediction:
         """Encode the object at the palm pose and decode the contact field with the current latent;
@@ -767,7 +847,9 @@ class Session:
     @property
     def energy_weights(self) -> dict[str, float]:
         """The optimiser's weight of each energy term (the planner's ``OptimizeConfig``)."""
-        return energy_weights(self._need_planner().cfg.optimizer)
+        if self.planner is None:
+            raise WorkbenchError(self.planner_message)
+        return energy_weights(self.planner.cfg.optimizer)
 
     def simulate(self) -> Any:
         """Run the physics success test (``goag.sim``, protocol goag-mj-v1) on the optimised grasp."""
