@@ -269,6 +269,48 @@ def test_uploads_load_or_are_refused_with_a_message(session: Session) -> None:
     session.load_demo_object(OBJECT)
 
 
+def _grid_mesh_ply(faces: int) -> bytes:
+    """A binary PLY of a flat grid with about ``faces`` triangles (fast to write and to read)."""
+    n = int(np.sqrt(faces / 2)) + 1
+    u, v = np.meshgrid(np.linspace(0, 0.1, n), np.linspace(0, 0.1, n), indexing="ij")
+    vertices = np.stack([u.ravel(), v.ravel(), np.zeros(n * n)], axis=1)
+    i = (np.arange(n - 1)[:, None] * n + np.arange(n - 1)[None]).ravel()
+    tris = np.concatenate([np.stack([i, i + n, i + 1], 1), np.stack([i + 1, i + n, i + n + 1], 1)])
+    return trimesh.Trimesh(vertices, tris, process=False).export(file_type="ply")
+
+
+def test_bad_uploads_are_refused_and_other_tabs_keep_working(resources: Resources) -> None:
+    """Issue 17's uploads: over the size limit, empty, NaN vertices, 2 million faces."""
+    mine, other = Session(resources, GRIPPER, OBJECT), Session(resources, GRIPPER, "box")
+    before = mine.obj
+    nan_box = trimesh.creation.box((0.05, 0.04, 0.03))
+    nan_box.vertices[2] = np.nan
+    cloud = np.random.default_rng(0).normal(size=(100, 3))
+    cloud[5] = np.nan
+    buffer = io.BytesIO()
+    np.save(buffer, cloud)
+    huge = _grid_mesh_ply(2_000_000)
+    mine.max_upload_bytes = 1000
+    with pytest.raises(WorkbenchError, match=r"huge.ply: .* MB is over the upload limit of 0 MB"):
+        mine.load_uploaded_object("huge.ply", huge)
+    mine.max_upload_bytes = 2 * len(huge)
+    cases = [
+        ("empty.obj", b"", "the file is empty"),
+        ("nan.stl", nan_box.export(file_type="stl"), "nan.stl: .* vertices have NaN or infinite coordinates"),
+        ("nan.obj", nan_box.export(file_type="obj").encode(), "nan.obj: 1 of 8 vertices have NaN"),
+        ("nan.npy", buffer.getvalue(), "nan.npy: .*NaN"),
+        ("huge.ply", huge, r"huge.ply: 2,00\d,\d{3} faces is over the upload limit of 500,000"),
+    ]
+    for name, content, match in cases:
+        with pytest.raises(WorkbenchError, match=match):
+            mine.load_uploaded_object(name, content)
+        assert mine.obj is before and mine.uploaded is None
+    other.sample_palm_pose(1)
+    assert other.obj.name == "box" and other.palm_clearance() > 0
+    mine.load_uploaded_object("box.stl", _stl_box())
+    assert mine.showing_upload
+
+
 def test_a_new_object_starts_from_the_open_hand(session: Session) -> None:
     open_q = session.gripper.open_q.numpy()
     lo, hi = session.limits

@@ -81,6 +81,9 @@ class WorkbenchConfig:
     """Object-set file listing the demo objects."""
     max_upload_mb: float = 20.0
     """Largest accepted upload [MB]."""
+    max_upload_faces: int = 500_000
+    """Most triangles an uploaded mesh may have (preparing an object costs about 17 µs a face
+    here: 5.6 s at 330 000 faces)."""
     live_interval: float = 0.05
     """Least time between two live redraws of the optimisation [s]."""
     plot_interval: float = 0.25
@@ -203,6 +206,7 @@ class ClientView:
             config.object,
             seed=config.seed,
             max_upload_bytes=int(config.max_upload_mb * 2**20),
+            max_upload_faces=config.max_upload_faces,
         )
         self.pose_latencies: list[float] = []
         """Seconds from the end of each palm drag to the updated contact field being sent."""

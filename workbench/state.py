@@ -28,11 +28,12 @@ from typing import Any
 
 import numpy as np
 import torch
+import trimesh
 
 from goag.data import SampleGenerator
 from goag.files import atomic_write
 from goag.gripper import GRIPPERS_ROOT, Gripper, available_grippers
-from goag.objects import GraspObject, ObjectLoadError, load_object, load_object_set
+from goag.objects import MESH_EXTENSIONS, GraspObject, ObjectLoadError, load_object, load_object_set
 from goag.palm_poses import sample_palm_poses
 from goag.taxonomy import TAXONOMY_FILE, Region, Taxonomy
 from goag.workspace import Workspace
@@ -83,6 +84,19 @@ def pretrained_planner_loader(changes: Sequence[str] = ()) -> PlannerLoader:
 
 def _fingerprint(values: np.ndarray) -> str:
     return hashlib.sha1(np.round(np.asarray(values, dtype=np.float64), 4).tobytes()).hexdigest()[:10]
+
+
+def _face_count(path: Path) -> int:
+    """Triangles in a mesh file (0 for a point cloud or a file trimesh cannot read: the loader
+    then says what is wrong), read without processing the mesh."""
+    if path.suffix.lower() not in MESH_EXTENSIONS:
+        return 0
+    try:
+        geometry = trimesh.load(path, process=False)
+    except Exception:  # noqa: BLE001 - load_object reports unreadable files with its own message
+        return 0
+    parts = geometry.geometry.values() if isinstance(geometry, trimesh.Scene) else [geometry]
+    return sum(len(getattr(part, "faces", ())) for part in parts)
 
 
 def _rigid_from(wxyz: np.ndarray, position: np.ndarray) -> np.ndarray:
@@ -345,10 +359,12 @@ class Session:
         object_name: str,
         seed: int = 0,
         max_upload_bytes: int = 20 * 1024 * 1024,
+        max_upload_faces: int = 500_000,
     ) -> None:
         self.resources = resources
         self.seed = seed
         self.max_upload_bytes = max_upload_bytes
+        self.max_upload_faces = max_upload_faces
         self.generator = torch.Generator().manual_seed(seed)
         self.pose_seed = seed
         self.obj: GraspObject = resources.demo_object(object_name)
@@ -602,6 +618,13 @@ class Session:
         with tempfile.TemporaryDirectory(prefix="goag-upload-") as folder:
             path = Path(folder) / f"{stem}{Path(base).suffix.lower()}"
             path.write_bytes(content)
+            faces = _face_count(path)
+            if faces > self.max_upload_faces:
+                raise WorkbenchError(
+                    f"{base}: {faces:,} faces is over the upload limit of {self.max_upload_faces:,} "
+                    "(preparing the object would take minutes): simplify the mesh first, e.g. with "
+                    "quadric edge collapse decimation in MeshLab or Blender's Decimate modifier"
+                )
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
                 try:
