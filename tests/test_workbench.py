@@ -166,6 +166,42 @@ def test_point_edit_undo_save_and_reload(session: Session, grippers_root: Path) 
     path.write_text(original_text)
 
 
+def test_two_tabs_saving_one_taxonomy_lose_no_edit_without_warning(resources: Resources) -> None:
+    from workbench.state import TaxonomyChangedOnDisk
+
+    a, b = Session(resources, GRIPPER, OBJECT), Session(resources, GRIPPER, OBJECT)
+    path = a.taxonomy_path
+    original = path.read_text()
+    try:
+        for s, count in ((a, 3), (b, 7)):
+            s.select_type("f34")
+            s.select_points(_points_of_link_outside_region(s, count), "replace")
+            s.add_selection_to_region()
+        a.save_taxonomy()
+        assert b.taxonomy_changed_on_disk and not a.taxonomy_changed_on_disk
+        written = path.read_text()
+        with pytest.raises(TaxonomyChangedOnDisk, match="changed on disk since this tab read it"):
+            b.save_taxonomy()
+        assert path.read_text() == written and b.taxonomy_dirty  # nothing written, nothing lost
+        # Reload takes the file's version; the tab's own edit stays in undo.
+        mine = b.taxonomy
+        b.reload_taxonomy()
+        assert b.taxonomy == a.taxonomy and not b.taxonomy_changed_on_disk
+        b.undo()
+        assert b.taxonomy == mine
+        # Or overwrite on purpose: the other version becomes the backup.
+        path.write_text(written + "\n")  # an editor's change (same taxonomy, other bytes)
+        assert b.taxonomy_changed_on_disk
+        with pytest.raises(TaxonomyChangedOnDisk):
+            b.save_taxonomy()
+        b.save_taxonomy(overwrite=True)
+        assert Taxonomy.load(path, b.gripper) == mine
+        assert (path.parent / "taxonomy.json.bak").read_text() == written + "\n"
+        assert a.taxonomy_changed_on_disk and not b.taxonomy_changed_on_disk
+    finally:
+        path.write_text(original)
+
+
 def test_invalid_edits_are_refused_and_change_nothing(session: Session) -> None:
     before, undo_steps = session.taxonomy, len(session.history)
     with pytest.raises(TaxonomyError, match="exists"):

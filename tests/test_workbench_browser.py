@@ -391,6 +391,20 @@ def test_taxonomy_edit_is_saved_to_disk_and_reloads(app: App) -> None:
     assert Taxonomy.load(path, view.session.gripper) == view.session.taxonomy
     app.screenshot("workbench_taxonomy")
 
+    # The file changes on disk (another tab or an editor): the save is refused with the reason
+    # until the user overwrites on purpose.
+    changed = path.read_text() + "\n"
+    path.write_text(changed)
+    app.button("Save taxonomy")
+    app.page.get_by_text("changed on disk since this tab read it", exact=False).first.wait_for()
+    app.idle()
+    assert path.read_text() == changed
+    app.button("Overwrite taxonomy file")
+    app.page.get_by_text("taxonomy overwritten", exact=False).wait_for()
+    app.idle()
+    assert (path.parent / "taxonomy.json.bak").read_text() == changed
+    assert not view.overwrite_button.visible
+
 
 def test_invalid_upload_shows_an_error_and_the_app_keeps_working(app: App, tmp_path: Path) -> None:
     view = app.view

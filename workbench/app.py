@@ -438,6 +438,9 @@ class ClientView:
         self._button(
             "Reload taxonomy", lambda: self._edit(self.session.reload_taxonomy, "reloaded from file")
         )
+        self.overwrite_button = self._button(
+            "Overwrite taxonomy file", lambda: self._save_taxonomy(overwrite=True), color="red", visible=False
+        )
 
         @self.type_dd.on_update
         def _(event: viser.GuiEvent) -> None:
@@ -739,11 +742,19 @@ class ClientView:
                 for r in s.taxonomy.region_names(s.grasp_type)
             )
             dirty = " · **unsaved edits**" if s.taxonomy_dirty else ""
+            changed = s.taxonomy_changed_on_disk
+            warning = (
+                "\n\n⚠️ **The file changed on disk since this tab read it**: Reload taxonomy takes "
+                "that version; Overwrite taxonomy file writes this tab's over it."
+                if changed
+                else ""
+            )
             self.taxonomy_md.content = (
                 f"{description}\n\nRegions (handprint points): {counts}; "
                 f"{int(s.type_mask().sum())} of {len(s.selection)} admissible{dirty}\n\n"
-                f"Undo steps: {len(s.history)} · file: `{s.taxonomy_path}`"
+                f"Undo steps: {len(s.history)} · file: `{s.taxonomy_path}`{warning}"
             )
+            self.overwrite_button.visible = changed
             self.selection_md.content = f"{int(s.selection.sum())} points selected"
 
     def _show_object_info(self) -> None:
@@ -869,10 +880,13 @@ class ClientView:
         self._draw_handprint()
         self.status("selection cleared")
 
-    def _save_taxonomy(self) -> None:
-        path = self.session.save_taxonomy()
-        self._show_taxonomy()
-        self.status(f"taxonomy saved to `{path}` (previous version in `{path.name}.bak`)")
+    def _save_taxonomy(self, overwrite: bool = False) -> None:
+        try:
+            path = self.session.save_taxonomy(overwrite)
+        finally:
+            self._show_taxonomy()
+        verb = "overwritten" if overwrite else "saved"
+        self.status(f"taxonomy {verb}: `{path}` (previous version in `{path.name}.bak`)")
 
     def _set_pick_mode(self, mode: str) -> None:
         self.scene.remove_click_callback("all")

@@ -35,7 +35,7 @@ from goag.files import atomic_write
 from goag.gripper import GRIPPERS_ROOT, Gripper, available_grippers
 from goag.objects import MESH_EXTENSIONS, GraspObject, ObjectLoadError, load_object, load_object_set
 from goag.palm_poses import sample_palm_poses
-from goag.taxonomy import TAXONOMY_FILE, Region, Taxonomy
+from goag.taxonomy import TAXONOMY_FILE, Region, Taxonomy, TaxonomyError
 from goag.workspace import Workspace
 
 DEMO_OBJECTS = Path(__file__).resolve().parent.parent / "objects" / "demo.txt"
@@ -53,6 +53,10 @@ PALM_CLEARANCE = 0.001
 
 class WorkbenchError(Exception):
     """An action was refused or failed; the message is meant for the panel."""
+
+
+class TaxonomyChangedOnDisk(WorkbenchError):
+    """A save was refused: the taxonomy file changed since the session read it."""
 
 
 def no_weights_message(gripper: str) -> str:
@@ -84,6 +88,17 @@ def pretrained_planner_loader(changes: Sequence[str] = ()) -> PlannerLoader:
 
 def _fingerprint(values: np.ndarray) -> str:
     return hashlib.sha1(np.round(np.asarray(values, dtype=np.float64), 4).tobytes()).hexdigest()[:10]
+
+
+def _read_text(path: Path) -> str | None:
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return None
+
+
+def _text_digest(text: str | None) -> str | None:
+    return None if text is None else hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
 def _face_count(path: Path) -> int:
@@ -153,6 +168,8 @@ class Resources:
         self.planner_loader = planner_loader
         self.idle_objects = idle_objects
         self._lock = threading.RLock()
+        self.file_lock = threading.Lock()
+        """Held by a session while it checks and writes a gripper's taxonomy file."""
         self._grippers: dict[str, Gripper] = {}
         self._workspaces: dict[str, Workspace] = {}
         self._planners: dict[str, tuple[Any | None, str]] = {}
@@ -380,10 +397,11 @@ class Session:
     def set_gripper(self, name: str) -> None:
         """Switch to another gripper: open hand, its taxonomy from disk, a new palm pose."""
         gripper = self.resources.gripper(name)
-        taxonomy = Taxonomy.for_gripper(gripper)
+        taxonomy, digest = self._read_taxonomy(gripper)
         self.gripper_name = name
         self.gripper = gripper
         self.taxonomy = taxonomy
+        self._taxonomy_digest = digest
         self.history: list[Taxonomy] = []
         self.saved_taxonomy = taxonomy
         self.q = gripper.open_q.detach().cpu().numpy().astype(np.float64)
@@ -578,24 +596,57 @@ class Session:
         """Whether the taxonomy differs from the file it was loaded from or saved to."""
         return self.taxonomy != self.saved_taxonomy
 
-    def save_taxonomy(self) -> Path:
+    @staticmethod
+    def _read_taxonomy(gripper: Gripper) -> tuple[Taxonomy, str | None]:
+        """The gripper's taxonomy file, parsed, and the fingerprint of the text it was parsed from
+        (one read, so the two agree)."""
+        path = gripper.folder / TAXONOMY_FILE
+        text = _read_text(path)
+        if text is None:
+            raise TaxonomyError(f"{path}: no taxonomy file")
+        return Taxonomy.from_json(text, gripper, where=str(path)), _text_digest(text)
+
+    @property
+    def taxonomy_changed_on_disk(self) -> bool:
+        """Whether the taxonomy file differs from the one this session last read or wrote
+        (another tab, or an editor, saved it since)."""
+        return _text_digest(_read_text(self.taxonomy_path)) != self._taxonomy_digest
+
+    def save_taxonomy(self, overwrite: bool = False) -> Path:
         """Write the taxonomy file atomically, keeping the previous one as ``taxonomy.json.bak``;
-        reads the written file back to check it. Returns the path."""
+        reads the written file back to check it. Returns the path.
+
+        Refused (:class:`TaxonomyChangedOnDisk`, nothing written) when the file changed since this
+        session read or wrote it, unless ``overwrite``: then the other version is the backup."""
         path = self.taxonomy_path
-        if path.is_file():
-            previous = path.read_bytes()
-            atomic_write(path.with_name(path.name + BACKUP_SUFFIX), lambda f: f.write(previous))
-        self.taxonomy.save(path)
-        reloaded = Taxonomy.load(path, self.gripper)
+        with self.resources.file_lock:  # the check and the write, atomic between tabs
+            if not overwrite and self.taxonomy_changed_on_disk:
+                when = (
+                    time.strftime("%H:%M:%S", time.localtime(path.stat().st_mtime)) if path.is_file() else "?"
+                )
+                raise TaxonomyChangedOnDisk(
+                    f"`{path.name}` changed on disk since this tab read it (saved at {when} by another "
+                    "tab or program): nothing was written. **Reload taxonomy** takes the file's version "
+                    "(your edits stay in Undo); **Overwrite taxonomy file** writes yours over it (the "
+                    f"file's version is kept as `{path.name}{BACKUP_SUFFIX}`)."
+                )
+            if path.is_file():
+                previous = path.read_bytes()
+                atomic_write(path.with_name(path.name + BACKUP_SUFFIX), lambda f: f.write(previous))
+            self.taxonomy.save(path)
+            reloaded, digest = self._read_taxonomy(self.gripper)
         if reloaded != self.taxonomy:
             raise WorkbenchError(f"{path}: the file read back differs from the taxonomy written")
         self.saved_taxonomy = reloaded
+        self._taxonomy_digest = digest
         return path
 
     def reload_taxonomy(self) -> None:
         """Drop unsaved edits: read the gripper's taxonomy file again (undo keeps the edits)."""
-        self._apply(Taxonomy.for_gripper(self.gripper))
+        taxonomy, digest = self._read_taxonomy(self.gripper)
+        self._apply(taxonomy)
         self.saved_taxonomy = self.taxonomy
+        self._taxonomy_digest = digest
 
     # Object and palm pose -----------------------------------------------------------------------
 
