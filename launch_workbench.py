@@ -20,18 +20,27 @@ What the tabs do:
   *Pick points* to ``click`` (toggle the nearest handprint point) or ``rectangle`` (drag a box:
   the points facing you inside it are added); add or remove the picked points or whole links
   from a region; create, rename or delete grasp types; *Undo*; *Save taxonomy* writes
-  ``<gripper>/taxonomy.json`` atomically and keeps the previous file as ``taxonomy.json.bak``.
-  Invalid edits are refused with the reason in the status line.
+  ``<gripper>/taxonomy.json`` atomically and keeps the previous file as ``taxonomy.json.bak``,
+  and refuses when the file changed on disk since the tab read it (another tab saved it):
+  *Reload taxonomy* or *Overwrite taxonomy file*. Invalid edits are refused with the reason in
+  the status line. The hand shows the grasp type's colours while you work in this tab.
 - **Object**: pick a demo object or upload a mesh / point cloud (OBJ, STL, PLY, OFF, GLB, NPY,
-  NPZ, XYZ; at most ``--max-upload-mb``); *Sample palm pose* puts the palm on the object's
-  dilated hull. Drag the gizmo at the palm to move the hand: the predicted contact field ĉ is
-  recomputed for the new pose (colour map on the basis points above the *Show ĉ above* threshold;
-  the selected contacts as diamonds in their link's colour).
+  NPZ, XYZ; at most ``--max-upload-mb`` and ``--max-upload-faces``; the upload then shows as
+  ``uploaded: <file>`` in the dropdown); a new object starts from the open hand. *Sample palm
+  pose* puts the palm on the object's dilated hull. Drag the gizmo at the palm to move the hand:
+  the predicted contact field ĉ is recomputed for the new pose (colour map on the basis points
+  above the *Show ĉ above* threshold; the selected contacts as diamonds in their link's colour).
+  When the palm is inside the object the tab says how deep, and *Back the palm out* moves it
+  back along its normal until it is clear (the optimiser moves only the fingers).
 - **Predict**: *Resample z* draws latents until the contacts pass the force-closure test (at most
-  the planner's ``max_tries``) and says how many it took.
-- **Optimise**: runs the joint optimiser; the hand closes step by step and the energy terms are
-  plotted; then the final energies, penetration and contact distance; *Physics test* runs the
-  MuJoCo success test (protocol goag-mj-v1); *Export grasp* downloads the grasp (NPZ + JSON).
+  the planner's ``max_tries``) and says how many it took (a new object or palm pose starts with
+  such a proposal too).
+- **Optimise**: runs the joint optimiser; the hand closes step by step and E and its weighted
+  terms are plotted; then the final terms with their weights (the weighted terms sum to E),
+  penetration and contact distance; *Physics test* runs the MuJoCo success test under the chosen
+  *Physics protocol* (``goag.sim.PROTOCOLS``, default goag-mj-v1; the first test of an object
+  first decomposes it into convex parts, tens of seconds, then cached); *Export grasp* downloads
+  the grasp (NPZ + JSON).
 
 Without trained weights for the gripper the Predict and Optimise tabs say so
 (``goag train --gripper <name>`` makes them); the rest works.

@@ -590,8 +590,16 @@ def test_optimise_reports_every_step_and_exports(planner_session: Session, tmp_p
     grasps = Grasps.load(tmp_path / next(n for n in files if n.endswith(".npz")))
     assert len(grasps) == 1 and grasps.gripper == GRIPPER
     np.testing.assert_allclose(grasps.q[0], result.q, atol=1e-6)
-    physics = s.simulate()
-    assert physics.protocol == "goag-mj-v1" and s.optimisation.physics is physics
+    phases: list[str] = []
+    physics = s.simulate(on_phase=phases.append)
+    assert physics.result.protocol == "goag-mj-v1" and s.optimisation.physics is physics
+    assert phases == ["decomposing", "simulating"]
+    assert physics.seconds >= physics.preparation_seconds + physics.result.wall_time
+    assert physics.decomposition.method == "convex"  # the cube: no CoACD
+    closing = s.simulate("goag-mj-close")
+    assert closing.result.protocol == closing.protocol.name == "goag-mj-close"
+    with pytest.raises(WorkbenchError, match="unknown physics protocol 'nosuch'.*goag-mj-v1"):
+        s.simulate("nosuch")
     torch.testing.assert_close(
         torch.as_tensor(grasps.T_object_palm[0]), torch.as_tensor(result.T_object_palm, dtype=torch.float32)
     )

@@ -35,6 +35,7 @@ from goag.taxonomy import TaxonomyError
 from . import colors
 from .picking import CameraView, pick_on_ray, select_in_rect
 from .state import (
+    DEFAULT_PROTOCOL,
     DEMO_OBJECTS,
     ENERGY_TERMS,
     WEIGHTED_TERMS,
@@ -542,7 +543,23 @@ class ClientView:
             aspect=1.4,
         )
         self.optimise_md = gui.add_markdown("")
+        protocols = Session.physics_protocols()
+        self.protocol_dd = gui.add_dropdown(
+            "Physics protocol",
+            tuple(protocols),
+            initial_value=DEFAULT_PROTOCOL,
+            hint="The physics test's constants (goag.sim.PROTOCOLS); see 'About the protocol'",
+        )
+        with gui.add_folder("About the protocol", expand_by_default=False):
+            self.protocol_md = gui.add_markdown(protocols[DEFAULT_PROTOCOL].describe())
         self._button("Physics test", self._simulate, kind="optimised")
+        self.physics_bar = gui.add_progress_bar(0.0, visible=False, animated=True)
+        self.physics_md = gui.add_markdown("")
+
+        @self.protocol_dd.on_update
+        def _(event: viser.GuiEvent) -> None:
+            self.protocol_md.content = Session.physics_protocols()[self.protocol_dd.value].describe()
+
         self._button("Export grasp", self._export, kind="optimised")
 
     # Scene --------------------------------------------------------------------------------------
@@ -1090,16 +1107,61 @@ class ClientView:
         self.plot.data = (steps, *columns)
 
     def _simulate(self) -> None:
-        self.status("running the physics test…")
-        r = self.session.simulate()
+        name = self.protocol_dd.value
+        protocol = Session.physics_protocols()[name]
+        start = time.perf_counter()
+        phase = ["starting", start]
+        done = threading.Event()
+
+        def on_phase(what: str) -> None:
+            phase[:] = [what, time.perf_counter()]
+
+        def progress(text: str) -> None:
+            self.physics_md.content = text  # beside the button: the status line may be scrolled away
+            self.status(text)
+
+        def show_progress() -> None:
+            """Every half second until the test ends: what it is doing and for how long."""
+            while not done.wait(0.5):
+                now = time.perf_counter()
+                if phase[0] == "decomposing":
+                    limit = protocol.coacd_timeout
+                    self.physics_bar.value = min(99.0, 100.0 * (now - phase[1]) / limit)
+                    progress(
+                        f"physics test ({name}): decomposing the object into convex parts with CoACD, "
+                        f"{now - phase[1]:.0f} s so far (the first physics test of an object only: "
+                        f"cached on disk after; at most {limit:.0f} s, then its convex hull is used)"
+                    )
+                elif phase[0] == "simulating":
+                    self.physics_bar.visible = False
+                    progress(
+                        f"physics test ({name}): simulating the grasp in MuJoCo, {now - start:.0f} s in all"
+                    )
+
+        progress(f"physics test ({name}) starting…")
+        self.physics_bar.value, self.physics_bar.visible = 0.0, True
+        ticker = threading.Thread(target=show_progress, name="physics-progress", daemon=True)
+        ticker.start()
+        try:
+            run = self.session.simulate(name, on_phase)
+        finally:
+            done.set()
+            ticker.join()
+            self.physics_bar.visible = False
+            self.physics_md.content = ""
+        r = run.result
         verdict = "holds" if r.success else "slips"
         strict = "passes" if r.strict_success else "fails"
+        parts = len(run.decomposition)
+        shape = f"{run.decomposition.method}, {parts} part{'s' if parts != 1 else ''}"
         self.optimise_md.content += (
             f"\n\n**Physics ({r.protocol})**: the grasp {verdict} (strict: {strict}); "
             f"max displacement {1000 * r.max_displacement:.1f} mm, initial penetration "
-            f"{1000 * r.initial_penetration:.1f} mm, {r.contacts} contacts, {r.wall_time:.1f} s"
+            f"{1000 * r.initial_penetration:.1f} mm, {r.contacts} contacts; "
+            f"**{run.seconds:.1f} s** in all: collision shape {run.preparation_seconds:.1f} s ({shape}), "
+            f"simulation {r.wall_time:.1f} s"
         )
-        self.status("physics test done")
+        self.status(f"physics test ({r.protocol}) done in {run.seconds:.1f} s: the grasp {verdict}")
 
     def _export(self) -> None:
         files = self.session.export_grasp()

@@ -312,6 +312,27 @@ class Prediction:
         return _fingerprint(self.contact)
 
 
+DEFAULT_PROTOCOL = "goag-mj-v1"
+"""The physics protocol chosen when a tab opens (a key of ``goag.sim.PROTOCOLS``)."""
+
+
+@dataclass
+class PhysicsRun:
+    """A finished physics test."""
+
+    result: Any
+    """Its ``goag.sim.PhysicsResult`` (``wall_time``: the simulation alone)."""
+    protocol: Any
+    """The ``goag.sim.PhysicsProtocol`` it ran under."""
+    decomposition: Any
+    """The object's ``goag.sim.ConvexDecomposition`` (its method and parts)."""
+    preparation_seconds: float
+    """Time to get the object's collision shape: its convex decomposition, computed the first
+    time an object is tested and read from the disk cache after that."""
+    seconds: float
+    """The whole test: preparation and simulation."""
+
+
 @dataclass
 class Optimisation:
     """A finished joint optimisation."""
@@ -339,8 +360,8 @@ class Optimisation:
     """The contacts it went for."""
     result: Any = field(default=None, repr=False)
     """The planner's OptimizationResult."""
-    physics: Any = None
-    """PhysicsResult of the physics test, once run."""
+    physics: PhysicsRun | None = None
+    """The physics test, once run."""
     best_step: int = 0
     """The optimiser's step whose iterate was kept (0: the start)."""
 
@@ -925,19 +946,52 @@ class Session:
             raise WorkbenchError(self.planner_message)
         return energy_weights(self.planner.cfg.optimizer)
 
-    def simulate(self) -> Any:
-        """Run the physics success test (``goag.sim``, protocol goag-mj-v1) on the optimised grasp."""
+    @staticmethod
+    def physics_protocols() -> dict[str, Any]:
+        """The physics protocols by name (``goag.sim.PROTOCOLS``)."""
+        from goag.sim import PROTOCOLS
+
+        return dict(PROTOCOLS)
+
+    def simulate(
+        self, protocol: str = DEFAULT_PROTOCOL, on_phase: Callable[[str], None] | None = None
+    ) -> PhysicsRun:
+        """Run the physics success test (``goag.sim.simulate_grasp``) on the optimised grasp under
+        the named protocol of ``goag.sim.PROTOCOLS``.
+
+        Two phases, each announced to ``on_phase`` as it starts: ``"decomposing"``, the object's
+        collision shape for the protocol (``goag.sim.object_spec``: its CoACD convex decomposition,
+        tens of seconds the first time an object is tested, then read from the disk cache) and
+        ``"simulating"``, the test itself."""
         if self.optimisation is None:
             raise WorkbenchError("optimise a grasp first")
         if self.obj.mesh is None:
             raise WorkbenchError("the physics test needs a mesh; this object is a point cloud")
-        from goag.sim import simulate_grasp
+        from goag.sim import object_spec, simulate_grasp
 
+        protocols = self.physics_protocols()
+        if protocol not in protocols:
+            raise WorkbenchError(f"unknown physics protocol '{protocol}' (known: {', '.join(protocols)})")
+        chosen = protocols[protocol]
+        start = time.perf_counter()
+        if on_phase is not None:
+            on_phase("decomposing")
+        spec = object_spec(self.obj.mesh, chosen)
+        prepared = time.perf_counter()
+        if on_phase is not None:
+            on_phase("simulating")
         result = simulate_grasp(
-            self.gripper, self.obj.mesh, self.optimisation.T_object_palm, self.optimisation.q
+            self.gripper, self.obj.mesh, self.optimisation.T_object_palm, self.optimisation.q, chosen
         )
-        self.optimisation.physics = result
-        return result
+        run = PhysicsRun(
+            result=result,
+            protocol=chosen,
+            decomposition=spec.decomposition,
+            preparation_seconds=prepared - start,
+            seconds=time.perf_counter() - start,
+        )
+        self.optimisation.physics = run
+        return run
 
     def grasps(self) -> Any:
         """The optimised grasp as goag ``Grasps`` (one grasp)."""
