@@ -166,6 +166,42 @@ def test_point_edit_undo_save_and_reload(session: Session, grippers_root: Path) 
     path.write_text(original_text)
 
 
+def test_two_tabs_saving_one_taxonomy_lose_no_edit_without_warning(resources: Resources) -> None:
+    from workbench.state import TaxonomyChangedOnDisk
+
+    a, b = Session(resources, GRIPPER, OBJECT), Session(resources, GRIPPER, OBJECT)
+    path = a.taxonomy_path
+    original = path.read_text()
+    try:
+        for s, count in ((a, 3), (b, 7)):
+            s.select_type("f34")
+            s.select_points(_points_of_link_outside_region(s, count), "replace")
+            s.add_selection_to_region()
+        a.save_taxonomy()
+        assert b.taxonomy_changed_on_disk and not a.taxonomy_changed_on_disk
+        written = path.read_text()
+        with pytest.raises(TaxonomyChangedOnDisk, match="changed on disk since this tab read it"):
+            b.save_taxonomy()
+        assert path.read_text() == written and b.taxonomy_dirty  # nothing written, nothing lost
+        # Reload takes the file's version; the tab's own edit stays in undo.
+        mine = b.taxonomy
+        b.reload_taxonomy()
+        assert b.taxonomy == a.taxonomy and not b.taxonomy_changed_on_disk
+        b.undo()
+        assert b.taxonomy == mine
+        # Or overwrite on purpose: the other version becomes the backup.
+        path.write_text(written + "\n")  # an editor's change (same taxonomy, other bytes)
+        assert b.taxonomy_changed_on_disk
+        with pytest.raises(TaxonomyChangedOnDisk):
+            b.save_taxonomy()
+        b.save_taxonomy(overwrite=True)
+        assert Taxonomy.load(path, b.gripper) == mine
+        assert (path.parent / "taxonomy.json.bak").read_text() == written + "\n"
+        assert a.taxonomy_changed_on_disk and not b.taxonomy_changed_on_disk
+    finally:
+        path.write_text(original)
+
+
 def test_invalid_edits_are_refused_and_change_nothing(session: Session) -> None:
     before, undo_steps = session.taxonomy, len(session.history)
     with pytest.raises(TaxonomyError, match="exists"):
@@ -251,7 +287,13 @@ def test_uploads_load_or_are_refused_with_a_message(session: Session) -> None:
 
     session.load_uploaded_object("box.stl", _stl_box())
     assert session.obj.mesh is not None and session.object_label == "box.stl"
+    assert session.showing_upload and session.uploaded is not None and session.uploaded.label == "box.stl"
     np.testing.assert_allclose(sorted(session.obj.extent), [0.03, 0.04, 0.05], atol=1e-6)
+    box = session.obj
+    session.load_demo_object(OBJECT)
+    assert not session.showing_upload
+    session.load_uploaded_again()
+    assert session.obj is box and session.object_label == "box.stl"
 
     buffer = io.BytesIO()
     cloud = np.random.default_rng(0).normal(size=(500, 3))
@@ -261,6 +303,79 @@ def test_uploads_load_or_are_refused_with_a_message(session: Session) -> None:
     with pytest.raises(WorkbenchError, match="unknown object"):
         session.load_demo_object("no_such_object")
     session.load_demo_object(OBJECT)
+
+
+def _grid_mesh_ply(faces: int) -> bytes:
+    """A binary PLY of a flat grid with about ``faces`` triangles (fast to write and to read)."""
+    n = int(np.sqrt(faces / 2)) + 1
+    u, v = np.meshgrid(np.linspace(0, 0.1, n), np.linspace(0, 0.1, n), indexing="ij")
+    vertices = np.stack([u.ravel(), v.ravel(), np.zeros(n * n)], axis=1)
+    i = (np.arange(n - 1)[:, None] * n + np.arange(n - 1)[None]).ravel()
+    tris = np.concatenate([np.stack([i, i + n, i + 1], 1), np.stack([i + 1, i + n, i + n + 1], 1)])
+    return trimesh.Trimesh(vertices, tris, process=False).export(file_type="ply")
+
+
+def test_bad_uploads_are_refused_and_other_tabs_keep_working(resources: Resources) -> None:
+    """Issue 17's uploads: over the size limit, empty, NaN vertices, 2 million faces."""
+    mine, other = Session(resources, GRIPPER, OBJECT), Session(resources, GRIPPER, "box")
+    before = mine.obj
+    nan_box = trimesh.creation.box((0.05, 0.04, 0.03))
+    nan_box.vertices[2] = np.nan
+    cloud = np.random.default_rng(0).normal(size=(100, 3))
+    cloud[5] = np.nan
+    buffer = io.BytesIO()
+    np.save(buffer, cloud)
+    huge = _grid_mesh_ply(2_000_000)
+    mine.max_upload_bytes = 1000
+    with pytest.raises(WorkbenchError, match=r"huge.ply: .* MB is over the upload limit of 0 MB"):
+        mine.load_uploaded_object("huge.ply", huge)
+    mine.max_upload_bytes = 2 * len(huge)
+    cases = [
+        ("empty.obj", b"", "the file is empty"),
+        ("nan.stl", nan_box.export(file_type="stl"), "nan.stl: .* vertices have NaN or infinite coordinates"),
+        ("nan.obj", nan_box.export(file_type="obj").encode(), "nan.obj: 1 of 8 vertices have NaN"),
+        ("nan.npy", buffer.getvalue(), "nan.npy: .*NaN"),
+        ("huge.ply", huge, r"huge.ply: 2,00\d,\d{3} faces is over the upload limit of 500,000"),
+    ]
+    for name, content, match in cases:
+        with pytest.raises(WorkbenchError, match=match):
+            mine.load_uploaded_object(name, content)
+        assert mine.obj is before and mine.uploaded is None
+    other.sample_palm_pose(1)
+    assert other.obj.name == "box" and other.palm_clearance() > 0
+    mine.load_uploaded_object("box.stl", _stl_box())
+    assert mine.showing_upload
+
+
+def test_a_new_object_starts_from_the_open_hand(session: Session) -> None:
+    open_q = session.gripper.open_q.numpy()
+    lo, hi = session.limits
+    session.set_q(lo + 0.6 * (hi - lo))
+    session.load_demo_object("box")
+    np.testing.assert_allclose(session.q, open_q, atol=1e-6)
+    session.set_q(hi)
+    session.load_uploaded_object("box.stl", _stl_box())
+    np.testing.assert_allclose(session.q, open_q, atol=1e-6)
+    session.load_demo_object(OBJECT)
+
+
+def test_a_palm_inside_the_object_is_measured_and_backed_out(session: Session) -> None:
+    from workbench.state import PALM_CLEARANCE
+
+    session.sample_palm_pose(0)
+    gap = session.palm_clearance()
+    assert 0 < gap < 0.05 and session.palm_penetration() == 0.0
+    # Drag the palm 3.9 mm into the object, along its normal (the issue's case).
+    normal = session.T_object_palm[:3, :3] @ session.gripper.palm_normal
+    session.T_object_palm[:3, 3] += (gap + 0.0039) * normal
+    before = session.T_object_palm.copy()
+    assert session.palm_penetration() == pytest.approx(0.0039, abs=5e-4)
+    moved = session.back_palm_out()
+    assert session.palm_clearance() >= PALM_CLEARANCE and session.palm_penetration() == 0.0
+    assert moved == pytest.approx(0.0039 + PALM_CLEARANCE, abs=5e-4)
+    np.testing.assert_allclose(session.T_object_palm[:3, 3], before[:3, 3] - moved * normal, atol=1e-9)
+    np.testing.assert_allclose(session.T_object_palm[:3, :3], before[:3, :3])
+    assert session.back_palm_out() == 0.0
 
 
 # Picking --------------------------------------------------------------------------------------
@@ -374,7 +489,11 @@ def test_pretrained_loader_takes_planner_settings_and_refuses_bad_ones() -> None
 def test_prediction_keeps_its_latent_until_resampled(planner_session: Session) -> None:
     s = planner_session
     assert s.has_planner and s.planner_message == ""
+    s.sample_palm_pose(3)
     first = s.predict()
+    # Without a latent to keep, the prediction is the planner's proposal: force-closure checked.
+    assert first.force_closure is not None and 1 <= first.tries <= s.planner.cfg.max_tries
+    assert first.tries == s.planner.cfg.max_tries or first.force_closure
     M = len(s.basis())
     assert first.contact.shape == (M,) and ((first.contact >= 0) & (first.contact <= 1)).all()
     assert len(first.index) == len(first.points) == len(first.links) > 0
@@ -385,6 +504,58 @@ def test_prediction_keeps_its_latent_until_resampled(planner_session: Session) -
     assert resampled.force_closure is not None and resampled.digest != first.digest
     checked = s.check_force_closure()
     assert checked.force_closure is not None and checked.tries >= 1
+
+
+def test_tabs_on_different_objects_keep_their_own_object_state(
+    grippers_root: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Issue 17: the shared planner kept the field of one object, so tabs on two objects rebuilt
+    each other's at every step (Resample z 0.32 s -> 2.55 s median)."""
+    import goag.planner
+
+    builds: list[str] = []
+
+    class CountingField(goag.planner.ObjectField):
+        def __init__(self, obj, *args, **kwargs) -> None:
+            builds.append(obj.name)
+            super().__init__(obj, *args, **kwargs)
+
+    monkeypatch.setattr(goag.planner, "ObjectField", CountingField)
+    resources = Resources(grippers_root, planner_loader=tiny_planner_loader(), idle_objects=1)
+    a, b = Session(resources, GRIPPER, OBJECT), Session(resources, GRIPPER, "box")
+    for _ in range(3):
+        a.resample_latent(), b.resample_latent(), a.predict(), b.predict()
+    assert sorted(builds) == sorted([OBJECT, "box"]), "a field was rebuilt"
+    c = Session(resources, GRIPPER, OBJECT)  # a third tab on the first tab's object shares its state
+    c.predict()
+    assert len(builds) == 2 and c._object_planner is a._object_planner
+    assert a._object_planner is not None and a._object_planner.planner is not a.planner
+
+    b.load_uploaded_object("box.stl", _stl_box())
+    b.predict()
+    upload = b.obj
+    assert builds[-1] == "box" and len(builds) == 3
+    b.close()  # the tab's upload is its own: its state goes with it
+    assert all(entry.obj is not upload for entry in resources.object_planners())
+    a.close()
+    c.close()
+    kept = resources.object_planners()
+    assert len(kept) == 1 and kept[0].obj.name == OBJECT and not len(kept[0].users)
+
+
+def test_the_first_prediction_is_the_planners_proposal() -> None:
+    """Issue 17: the first prediction of a tab listed 8 contacts, all on ``base_link``: a single raw
+    latent, shown without the force-closure resampling the planner always does."""
+    from workbench.state import load_pretrained_planner
+
+    resources = Resources(GRIPPERS_ROOT, planner_loader=load_pretrained_planner)  # read only
+    if resources.planner(GRIPPER)[0] is None:
+        pytest.skip("no trained Allegro weights")
+    s = Session(resources, GRIPPER, "mug")
+    first = s.predict()
+    assert first.force_closure and first.tries >= 1
+    assert len(set(first.links.tolist())) >= 2
+    assert s.predict().digest == first.digest  # the accepted latent is kept
 
 
 def test_optimise_reports_every_step_and_exports(planner_session: Session, tmp_path: Path) -> None:
@@ -399,6 +570,16 @@ def test_optimise_reports_every_step_and_exports(planner_session: Session, tmp_p
     assert ((result.q >= lo - 1e-6) & (result.q <= hi + 1e-6)).all()
     np.testing.assert_allclose(s.q, result.q)
     assert set(result.energies) == {"total", "dist", "pen", "spen", "joints"}
+    # The readout's weighted terms, the optimiser's weights times the terms, add up to E.
+    optimizer = s.planner.cfg.optimizer
+    assert result.weights == {
+        "dist": optimizer.weight_dist,
+        "pen": optimizer.weight_pen,
+        "spen": optimizer.weight_spen,
+        "joints": optimizer.weight_joints,
+    }
+    assert sum(result.weighted.values()) == pytest.approx(result.energies["total"], rel=1e-5, abs=1e-9)
+    assert 0 <= result.best_step <= iterations
     assert result.history["total"].shape == (iterations + 1,)
     assert result.penetration >= 0.0
 
@@ -409,8 +590,16 @@ def test_optimise_reports_every_step_and_exports(planner_session: Session, tmp_p
     grasps = Grasps.load(tmp_path / next(n for n in files if n.endswith(".npz")))
     assert len(grasps) == 1 and grasps.gripper == GRIPPER
     np.testing.assert_allclose(grasps.q[0], result.q, atol=1e-6)
-    physics = s.simulate()
-    assert physics.protocol == "goag-mj-v1" and s.optimisation.physics is physics
+    phases: list[str] = []
+    physics = s.simulate(on_phase=phases.append)
+    assert physics.result.protocol == "goag-mj-v1" and s.optimisation.physics is physics
+    assert phases == ["decomposing", "simulating"]
+    assert physics.seconds >= physics.preparation_seconds + physics.result.wall_time
+    assert physics.decomposition.method == "convex"  # the cube: no CoACD
+    closing = s.simulate("goag-mj-close")
+    assert closing.result.protocol == closing.protocol.name == "goag-mj-close"
+    with pytest.raises(WorkbenchError, match="unknown physics protocol 'nosuch'.*goag-mj-v1"):
+        s.simulate("nosuch")
     torch.testing.assert_close(
         torch.as_tensor(grasps.T_object_palm[0]), torch.as_tensor(result.T_object_palm, dtype=torch.float32)
     )

@@ -15,6 +15,8 @@ field for the new pose.
 
 from __future__ import annotations
 
+import ctypes
+import gc
 import threading
 import time
 from collections.abc import Callable
@@ -33,8 +35,11 @@ from goag.taxonomy import TaxonomyError
 from . import colors
 from .picking import CameraView, pick_on_ray, select_in_rect
 from .state import (
+    DEFAULT_PROTOCOL,
     DEMO_OBJECTS,
     ENERGY_TERMS,
+    WEIGHTED_TERMS,
+    Optimisation,
     PlannerLoader,
     Resources,
     Session,
@@ -43,11 +48,20 @@ from .state import (
 )
 from .worker import SessionWorker
 
+UPLOADED = "uploaded: "
+"""Prefix of the object dropdown's entry for the tab's uploaded object."""
 PICK_MODES = ("off", "click", "rectangle")
 """How handprint points are picked for taxonomy edits."""
 HANDPRINT_COLOURING = ("link", "grasp type")
 """What the handprint's colours show."""
 _ENERGY_COLOURS = ("#222222", "#d62728", "#1f77b4", "#ff7f0e", "#2ca02c")
+_PLOT_LABELS = ("E", "λd·dist", "λp·pen", "λs·spen", "λj·joints")
+_TERM_NAMES = {
+    "dist": "E_dist, contact distance [m²]",
+    "pen": "E_pen, penetration [m]",
+    "spen": "E_spen, self-penetration [m²]",
+    "joints": "E_j, joint limits",
+}
 
 
 @dataclass(frozen=True)
@@ -68,6 +82,9 @@ class WorkbenchConfig:
     """Object-set file listing the demo objects."""
     max_upload_mb: float = 20.0
     """Largest accepted upload [MB]."""
+    max_upload_faces: int = 500_000
+    """Most triangles an uploaded mesh may have (preparing an object costs about 17 µs a face
+    here: 5.6 s at 330 000 faces)."""
     live_interval: float = 0.05
     """Least time between two live redraws of the optimisation [s]."""
     plot_interval: float = 0.25
@@ -79,6 +96,17 @@ class WorkbenchConfig:
     (``field=value``, e.g. ``link_assignment=configurations``)."""
 
 
+def _give_memory_back() -> None:
+    """Collect a closed tab's objects and hand the freed heap back to the system: glibc keeps
+    freed pages otherwise (measured with four tabs on five objects: 687 MiB after they closed,
+    425 MiB after the trim, 408 MiB before the first tab)."""
+    gc.collect()
+    try:
+        ctypes.CDLL(None).malloc_trim(0)
+    except (OSError, AttributeError):  # not glibc: nothing to trim
+        pass
+
+
 def _pose(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(4, 4) → (wxyz, position) for viser."""
     return vtf.SO3.from_matrix(T[:3, :3]).wxyz, T[:3, 3].copy()
@@ -86,6 +114,31 @@ def _pose(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _message(exc: BaseException) -> str:
     return str(exc).strip() or type(exc).__name__
+
+
+def _palm_warning(depth: float) -> str:
+    return (
+        f"the palm is {1000 * depth:.1f} mm inside the object: the optimiser moves only the fingers, "
+        "so the hand cannot close from here. **Back the palm out** (Object tab) moves it back along "
+        "its normal until it is clear"
+    )
+
+
+def energy_table(result: Optimisation) -> str:
+    """The final energy as a Markdown table: each term, its weight and the weighted term, the
+    weighted terms summing to E."""
+    rows = [
+        f"| {_TERM_NAMES[k]} | {result.energies[k]:.4g} | × {result.weights[k]:g} | {result.weighted[k]:.4g} |"
+        for k in WEIGHTED_TERMS
+    ]
+    return "\n".join(
+        [
+            "| term | value | weight | weighted |",
+            "| :-- | --: | --: | --: |",
+            *rows,
+            f"| **E** (sum of the weighted terms) | | | **{result.energies['total']:.4g}** |",
+        ]
+    )
 
 
 class Workbench:
@@ -127,6 +180,7 @@ class Workbench:
             view = self.views.pop(client.client_id, None)
         if view is not None:
             view.close()
+            _give_memory_back()
 
     def stop(self) -> None:
         """Stop every session's worker and the server."""
@@ -153,6 +207,7 @@ class ClientView:
             config.object,
             seed=config.seed,
             max_upload_bytes=int(config.max_upload_mb * 2**20),
+            max_upload_faces=config.max_upload_faces,
         )
         self.pose_latencies: list[float] = []
         """Seconds from the end of each palm drag to the updated contact field being sent."""
@@ -167,6 +222,8 @@ class ClientView:
         self._planner_buttons: list[Any] = []
         self._optimised_buttons: list[Any] = []
         self._closed = False
+        self._taxonomy_view = False
+        self._in_taxonomy_tab = False
         self._sync_lock = threading.Lock()
         with client.atomic():
             self._build_gui()
@@ -179,6 +236,7 @@ class ClientView:
     def close(self) -> None:
         self._closed = True
         self.worker.close()
+        self.session.close()
 
     def submit(self, fn: Callable[[], Any], label: str, busy: bool = True) -> Any:
         """Queue a job on this tab's worker."""
@@ -205,10 +263,11 @@ class ClientView:
         self, label: str, fn: Callable[[], Any], kind: str = "", busy: bool = True, **kwargs: Any
     ) -> Any:
         button = self.gui.add_button(label, **kwargs)
+        job = fn if self._in_taxonomy_tab else self._outside_taxonomy(fn)
 
         @button.on_click
         def _(event: viser.GuiEvent) -> None:
-            self.submit(fn, label, busy=busy)
+            self.submit(job, label, busy=busy)
 
         self._buttons.append(button)
         if kind == "planner":
@@ -219,12 +278,35 @@ class ClientView:
         return button
 
     def _redraw_on(self, handle: Any, draw: Callable[[], None]) -> None:
-        """Redraw (a coalescing job) when the user changes a display option."""
+        """Redraw (a coalescing job) when the user changes a display option (of a tab other than
+        Taxonomy: the hand's normal colouring comes back)."""
+        job = self._outside_taxonomy(draw)
 
         @handle.on_update
         def _(event: viser.GuiEvent) -> None:
             if event.client is not None:
-                self.worker.submit_latest(draw.__name__, draw, label="redraw")
+                self.worker.submit_latest(draw.__name__, job, label="redraw")
+
+    def _outside_taxonomy(self, fn: Callable[[], Any]) -> Callable[[], Any]:
+        """``fn`` as a job of a control outside the Taxonomy tab: it first ends the taxonomy view."""
+
+        def job() -> Any:
+            self._leave_taxonomy_view()
+            return fn()
+
+        return job
+
+    def _enter_taxonomy_view(self) -> None:
+        """Colour the handprint by the shown grasp type while the user works in the Taxonomy tab
+        (the "Colour handprint by" option is left as the user set it)."""
+        self._taxonomy_view = True
+
+    def _leave_taxonomy_view(self) -> None:
+        """Back to the handprint's own colouring once the user acts outside the Taxonomy tab (viser
+        reports no tab switch, so the first action elsewhere is when the tab was left)."""
+        if self._taxonomy_view:
+            self._taxonomy_view = False
+            self._draw_handprint()
 
     def _sync_buttons(self, label: str = "") -> None:
         """Enable or disable the buttons from the current busy state and what the session has.
@@ -255,7 +337,9 @@ class ClientView:
         with tabs.add_tab("Gripper", icon=viser.Icon.HAND_STOP):
             self._build_gripper_tab()
         with tabs.add_tab("Taxonomy", icon=viser.Icon.CATEGORY):
+            self._in_taxonomy_tab = True
             self._build_taxonomy_tab()
+            self._in_taxonomy_tab = False
         with tabs.add_tab("Object", icon=viser.Icon.CUBE):
             self._build_object_tab()
         with tabs.add_tab("Predict", icon=viser.Icon.SPARKLES):
@@ -282,7 +366,7 @@ class ClientView:
         def _(event: viser.GuiEvent) -> None:
             if event.client is not None:
                 name = self.gripper_dd.value
-                self.submit(lambda: self._set_gripper(name), f"loading {name}")
+                self.submit(self._outside_taxonomy(lambda: self._set_gripper(name)), f"loading {name}")
 
         self._redraw_on(self.show_hand, self._style_hand)
         self._redraw_on(self.hand_opacity, self._style_hand)
@@ -355,6 +439,9 @@ class ClientView:
         self._button(
             "Reload taxonomy", lambda: self._edit(self.session.reload_taxonomy, "reloaded from file")
         )
+        self.overwrite_button = self._button(
+            "Overwrite taxonomy file", lambda: self._save_taxonomy(overwrite=True), color="red", visible=False
+        )
 
         @self.type_dd.on_update
         def _(event: viser.GuiEvent) -> None:
@@ -372,12 +459,32 @@ class ClientView:
         def _(event: viser.GuiEvent) -> None:
             self._set_pick_mode(self.pick_mode.value)
 
+    def _object_choices(self) -> list[str]:
+        """The object dropdown: the demo objects, the object given at start if it is none of them,
+        and the tab's uploaded object (``uploaded: <file>``)."""
+        s = self.session
+        choices = list(s.resources.demo_objects())
+        if s.start_label not in choices:
+            choices.append(s.start_label)
+        if s.uploaded is not None:
+            choices.append(UPLOADED + s.uploaded.label)
+        return choices
+
+    def _object_choice(self) -> str:
+        """The dropdown entry of the object shown."""
+        s = self.session
+        return UPLOADED + s.object_label if s.showing_upload else s.object_label
+
+    def _show_object_choice(self) -> None:
+        with self.client.atomic():
+            self.object_dd.options = self._object_choices()
+            self.object_dd.value = self._object_choice()
+
     def _build_object_tab(self) -> None:
-        gui, s = self.gui, self.session
-        demos = list(s.resources.demo_objects())
-        if s.object_label not in demos:
-            demos.append(s.object_label)
-        self.object_dd = gui.add_dropdown("Demo object", demos, initial_value=s.object_label)
+        gui = self.gui
+        self.object_dd = gui.add_dropdown(
+            "Object", self._object_choices(), initial_value=self._object_choice()
+        )
         self.upload = gui.add_upload_button(
             f"Upload mesh or point cloud (≤ {self.config.max_upload_mb:.0f} MB)", icon=viser.Icon.UPLOAD
         )
@@ -385,17 +492,22 @@ class ClientView:
         self.show_object = gui.add_checkbox("Show object", True)
         self.object_opacity = gui.add_slider("Object opacity", 0.1, 1.0, 0.05, 1.0)
         self._button("Sample palm pose", self._sample_pose)
+        self.palm_md = gui.add_markdown("")
+        self.back_out_button = self._button("Back the palm out", self._back_palm_out, visible=False)
 
         @self.object_dd.on_update
         def _(event: viser.GuiEvent) -> None:
             if event.client is not None:
                 name = self.object_dd.value
-                self.submit(lambda: self._load_object(name), f"loading {name}")
+                self.submit(self._outside_taxonomy(lambda: self._load_object(name)), f"loading {name}")
 
         @self.upload.on_upload
         def _(event: viser.GuiEvent) -> None:
             uploaded = self.upload.value
-            self.submit(lambda: self._upload(uploaded.name, uploaded.content), f"loading {uploaded.name}")
+            self.submit(
+                self._outside_taxonomy(lambda: self._upload(uploaded.name, uploaded.content)),
+                f"loading {uploaded.name}",
+            )
 
         self._redraw_on(self.show_object, self._draw_object)
         self._redraw_on(self.object_opacity, self._draw_object)
@@ -422,16 +534,32 @@ class ClientView:
             series=(
                 viser.uplot.Series(label="step"),
                 *(
-                    viser.uplot.Series(label=term, stroke=colour, width=2)
-                    for term, colour in zip(ENERGY_TERMS, _ENERGY_COLOURS, strict=True)
+                    viser.uplot.Series(label=label, stroke=colour, width=2)
+                    for label, colour in zip(_PLOT_LABELS, _ENERGY_COLOURS, strict=True)
                 ),
             ),
-            title="log10 energy terms per step",
+            title="log10 of E and its weighted terms per step",
             scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
             aspect=1.4,
         )
         self.optimise_md = gui.add_markdown("")
+        protocols = Session.physics_protocols()
+        self.protocol_dd = gui.add_dropdown(
+            "Physics protocol",
+            tuple(protocols),
+            initial_value=DEFAULT_PROTOCOL,
+            hint="The physics test's constants (goag.sim.PROTOCOLS); see 'About the protocol'",
+        )
+        with gui.add_folder("About the protocol", expand_by_default=False):
+            self.protocol_md = gui.add_markdown(protocols[DEFAULT_PROTOCOL].describe())
         self._button("Physics test", self._simulate, kind="optimised")
+        self.physics_bar = gui.add_progress_bar(0.0, visible=False, animated=True)
+        self.physics_md = gui.add_markdown("")
+
+        @self.protocol_dd.on_update
+        def _(event: viser.GuiEvent) -> None:
+            self.protocol_md.content = Session.physics_protocols()[self.protocol_dd.value].describe()
+
         self._button("Export grasp", self._export, kind="optimised")
 
     # Scene --------------------------------------------------------------------------------------
@@ -485,6 +613,22 @@ class ClientView:
     def _place_palm(self) -> None:
         wxyz, position = _pose(self.session.T_object_palm)
         self.palm.wxyz, self.palm.position = wxyz, position
+        self._show_palm_clearance()
+
+    def _show_palm_clearance(self) -> float:
+        """Say how far the palm is from the object, and warn when it is inside; returns the depth
+        inside [m] (0 when clear)."""
+        gap = self.session.palm_clearance()
+        depth = max(0.0, -gap)
+        with self.client.atomic():
+            if depth > 0:
+                self.palm_md.content = f"⚠️ {_palm_warning(depth)}"
+            elif np.isfinite(gap):
+                self.palm_md.content = f"Palm {1000 * gap:.1f} mm clear of the object."
+            else:
+                self.palm_md.content = ""
+            self.back_out_button.visible = depth > 0
+        return depth
 
     def _draw_object(self) -> None:
         obj = self.session.obj
@@ -544,7 +688,7 @@ class ClientView:
     def _draw_handprint(self) -> None:
         s = self.session
         points, _ = s.handprint()
-        if self.colouring.value == "grasp type":
+        if self._taxonomy_view or self.colouring.value == "grasp type":
             rgb = colors.taxonomy_colors(s.type_mask(), s.region_mask(), s.examples, s.selection)
         else:
             rgb = colors.labels_to_colors(s.link_labels, len(s.gripper.link_names))
@@ -615,11 +759,19 @@ class ClientView:
                 for r in s.taxonomy.region_names(s.grasp_type)
             )
             dirty = " · **unsaved edits**" if s.taxonomy_dirty else ""
+            changed = s.taxonomy_changed_on_disk
+            warning = (
+                "\n\n⚠️ **The file changed on disk since this tab read it**: Reload taxonomy takes "
+                "that version; Overwrite taxonomy file writes this tab's over it."
+                if changed
+                else ""
+            )
             self.taxonomy_md.content = (
                 f"{description}\n\nRegions (handprint points): {counts}; "
                 f"{int(s.type_mask().sum())} of {len(s.selection)} admissible{dirty}\n\n"
-                f"Undo steps: {len(s.history)} · file: `{s.taxonomy_path}`"
+                f"Undo steps: {len(s.history)} · file: `{s.taxonomy_path}`{warning}"
             )
+            self.overwrite_button.visible = changed
             self.selection_md.content = f"{int(s.selection.sum())} points selected"
 
     def _show_object_info(self) -> None:
@@ -687,6 +839,7 @@ class ClientView:
     def _open_hand(self) -> None:
         self.session.open_hand()
         self._after_q()
+        self.status("hand opened (the gripper's open joint values)")
 
     def _on_joint_slider(self, event: viser.GuiEvent) -> None:
         if event.client is None:
@@ -694,6 +847,7 @@ class ClientView:
         self.worker.submit_latest("joints", self._apply_sliders, label="joints")
 
     def _apply_sliders(self) -> None:
+        self._leave_taxonomy_view()
         self.session.set_q(np.array([s.value for s in self._joint_sliders]))
         self._pose_links()
         self._draw_handprint()
@@ -707,19 +861,21 @@ class ClientView:
 
     def _select_type(self, name: str) -> None:
         self.session.select_type(name)
-        self.colouring.value = "grasp type"
+        self._enter_taxonomy_view()
         self._show_taxonomy()
         self._draw_handprint()
+        self.status(f"grasp type **{name}**: admissible points black, the rest blue")
 
     def _select_region(self, name: str) -> None:
         self.session.select_region(name)
-        self.colouring.value = "grasp type"
+        self._enter_taxonomy_view()
         self._show_taxonomy()
         self._draw_handprint()
+        self.status(f"region **{name}** of **{self.session.grasp_type}** in dark green")
 
     def _resample_examples(self) -> None:
         examples = self.session.resample_examples()
-        self.colouring.value = "grasp type"
+        self._enter_taxonomy_view()
         self._draw_handprint()
         self.status(f"{len(examples)} example contact points of **{self.session.grasp_type}**")
 
@@ -730,7 +886,7 @@ class ClientView:
         except (TaxonomyError, WorkbenchError) as exc:
             self.status(f"**edit refused:** {_message(exc)}", error=True)
             return
-        self.colouring.value = "grasp type"
+        self._enter_taxonomy_view()
         self._show_taxonomy()
         self._draw_handprint()
         self.status(done or f"taxonomy edited ({len(self.session.history)} undo steps)")
@@ -739,11 +895,15 @@ class ClientView:
         self.session.clear_selection()
         self._show_taxonomy()
         self._draw_handprint()
+        self.status("selection cleared")
 
-    def _save_taxonomy(self) -> None:
-        path = self.session.save_taxonomy()
-        self._show_taxonomy()
-        self.status(f"taxonomy saved to `{path}` (previous version in `{path.name}.bak`)")
+    def _save_taxonomy(self, overwrite: bool = False) -> None:
+        try:
+            path = self.session.save_taxonomy(overwrite)
+        finally:
+            self._show_taxonomy()
+        verb = "overwritten" if overwrite else "saved"
+        self.status(f"taxonomy {verb}: `{path}` (previous version in `{path.name}.bak`)")
 
     def _set_pick_mode(self, mode: str) -> None:
         self.scene.remove_click_callback("all")
@@ -753,7 +913,7 @@ class ClientView:
         elif mode == "rectangle":
             self.scene.on_rect_select()(self._on_rect)
         if mode != "off":
-            self.colouring.value = "grasp type"
+            self._enter_taxonomy_view()
             self.worker.submit_latest("_draw_handprint", self._draw_handprint, label="redraw")
             how = (
                 "click a point to toggle it"
@@ -761,6 +921,8 @@ class ClientView:
                 else "drag a rectangle to add the points facing you (Pick points: off to orbit again)"
             )
             self.status(f"picking handprint points: {how}")
+        else:
+            self.status("picking off: dragging orbits the camera")
 
     def _on_click(self, event: viser.SceneClickEvent) -> None:
         origin, direction = np.array(event.ray_origin), np.array(event.ray_direction)
@@ -792,9 +954,17 @@ class ClientView:
         self.submit(job, "pick", busy=False)
 
     def _load_object(self, name: str) -> None:
-        self.session.load_demo_object(name)
+        s = self.session
+        try:
+            if s.uploaded is not None and name == UPLOADED + s.uploaded.label:
+                s.load_uploaded_again()
+            else:
+                s.load_demo_object(name)
+        except WorkbenchError:
+            self._show_object_choice()
+            raise
         self._after_object()
-        self.status(f"object **{name}** loaded")
+        self.status(f"object **{s.object_label}** loaded; the hand is open")
 
     def _upload(self, filename: str, content: bytes) -> None:
         try:
@@ -804,14 +974,16 @@ class ClientView:
             return
         self._after_object()
         extra = ("\n\n" + "\n\n".join(f"note: {n}" for n in notes)) if notes else ""
-        self.status(f"uploaded object **{filename}** loaded{extra}")
+        self.status(f"uploaded object **{self.session.object_label}** loaded; the hand is open{extra}")
 
     def _after_object(self) -> None:
         with self.client.atomic():
+            self._show_object_choice()
             self._draw_object()
             self._place_palm()
             self._show_object_info()
             self.optimise_md.content = ""
+        self._after_q()
         self._frame_camera()
         if self.session.has_planner:
             self.status("first prediction for this object (building its field)…")
@@ -821,6 +993,25 @@ class ClientView:
         self.session.sample_palm_pose()
         self._place_palm()
         self._predict_live()
+        depth = self.session.palm_penetration()
+        self.status(
+            f"palm pose {self.session.pose_seed} sampled on the dilated hull of **{self.session.object_label}**"
+            + (f"; {_palm_warning(depth)}" if depth > 0 else ""),
+            error=depth > 0,
+        )
+
+    def _back_palm_out(self) -> None:
+        depth = self.session.palm_penetration()
+        moved = self.session.back_palm_out()
+        self._place_palm()
+        self._predict_live()
+        if moved > 0:
+            self.status(
+                f"palm backed out {1000 * moved:.1f} mm along its normal (it was {1000 * depth:.1f} mm "
+                f"inside the object; now {1000 * self.session.palm_clearance():.1f} mm clear)"
+            )
+        else:
+            self.status("the palm is clear of the object already")
 
     def _on_palm_drag(self, event: viser.TransformControlsEvent) -> None:
         if event.client is None:
@@ -830,14 +1021,20 @@ class ClientView:
         self.worker.submit_latest("pose", self._apply_palm_pose, label="pose")
 
     def _apply_palm_pose(self) -> None:
+        self._leave_taxonomy_view()
         self.session.set_palm_pose(np.array(self.palm.wxyz), np.array(self.palm.position))
         drag_end = self._drag_end
         if self.live.value or drag_end is not None:
             self._predict_live()
+        depth = self._show_palm_clearance()
         if drag_end is not None and self._drag_end == drag_end:
             self._drag_end = None
             self.pose_latencies.append(time.perf_counter() - drag_end)
             self._show_prediction()
+            if depth > 0:
+                self.status(f"palm moved: {_palm_warning(depth)}", error=True)
+            else:
+                self.status(f"palm moved ({1000 * self.session.palm_clearance():.1f} mm clear of the object)")
 
     def _predict_live(self) -> None:
         if not self.session.has_planner:
@@ -852,14 +1049,19 @@ class ClientView:
         self.status(f"new latent: force closure {verdict} after {p.tries} tr{'y' if p.tries == 1 else 'ies'}")
 
     def _check_force_closure(self) -> None:
-        self.session.check_force_closure()
+        p = self.session.check_force_closure()
         self._draw_prediction()
+        verdict = "passes" if p.force_closure else "fails"
+        self.status(f"force closure of prediction `{p.digest}` {verdict} (margin {p.margin:.3g})")
 
     def _optimise(self) -> None:
         self.live_frames = 0
         self._last_live = self._last_plot = 0.0
         rows: list[dict[str, float]] = []
         self.optimise_md.content = "optimising…"
+        depth = self.session.palm_penetration()
+        if depth > 0:
+            self.status(f"optimising although {_palm_warning(depth)}", error=True)
 
         def on_step(step: int, q: np.ndarray, energies: dict[str, float]) -> None:
             rows.append(energies)
@@ -877,37 +1079,89 @@ class ClientView:
         self._plot(rows)
         self._after_q()
         self._place_palm()
-        e = result.energies
         rate = result.steps / result.seconds if result.seconds > 0 else float("nan")
+        kept = "the start" if result.best_step == 0 else f"step {result.best_step}"
         self.optimise_md.content = (
             f"**Final grasp** after {result.steps} steps ({result.seconds:.1f} s, {rate:.0f} steps/s, "
-            f"{self.live_frames} shown live)\n\n"
-            f"E = {e['total']:.4g} (dist {e['dist']:.3g}, pen {e['pen']:.3g}, spen {e['spen']:.3g}, "
-            f"joints {e['joints']:.3g})\n\n"
+            f"{self.live_frames} shown live); lowest energy at {kept}\n\n"
+            f"{energy_table(result)}\n\n"
             f"penetration {1000 * result.penetration:.1f} mm · contact distance {1000 * result.contact_distance:.1f} mm"
         )
         self._sync_buttons()
-        self.status("optimisation done: final grasp shown")
+        depth = self.session.palm_penetration()
+        if depth > 0:
+            self.status(f"optimisation done, but {_palm_warning(depth)}", error=True)
+        else:
+            self.status("optimisation done: final grasp shown")
 
     def _plot(self, rows: list[dict[str, float]]) -> None:
-        """log10 of each energy term per step (a zero term sits on the floor, -6)."""
+        """log10 of E and of each weighted term per step, the parts that sum to E (a zero term sits
+        on the floor, -6)."""
         if not rows:
             return
+        weights = {"total": 1.0, **self.session.energy_weights}
         steps = np.arange(len(rows), dtype=np.float64)
-        columns = [np.log10(np.maximum(np.array([r[k] for r in rows]), 1e-6)) for k in ENERGY_TERMS]
+        columns = [
+            np.log10(np.maximum(weights[k] * np.array([r[k] for r in rows]), 1e-6)) for k in ENERGY_TERMS
+        ]
         self.plot.data = (steps, *columns)
 
     def _simulate(self) -> None:
-        self.status("running the physics test…")
-        r = self.session.simulate()
+        name = self.protocol_dd.value
+        protocol = Session.physics_protocols()[name]
+        start = time.perf_counter()
+        phase = ["starting", start]
+        done = threading.Event()
+
+        def on_phase(what: str) -> None:
+            phase[:] = [what, time.perf_counter()]
+
+        def progress(text: str) -> None:
+            self.physics_md.content = text  # beside the button: the status line may be scrolled away
+            self.status(text)
+
+        def show_progress() -> None:
+            """Every half second until the test ends: what it is doing and for how long."""
+            while not done.wait(0.5):
+                now = time.perf_counter()
+                if phase[0] == "decomposing":
+                    limit = protocol.coacd_timeout
+                    self.physics_bar.value = min(99.0, 100.0 * (now - phase[1]) / limit)
+                    progress(
+                        f"physics test ({name}): decomposing the object into convex parts with CoACD, "
+                        f"{now - phase[1]:.0f} s so far (the first physics test of an object only: "
+                        f"cached on disk after; at most {limit:.0f} s, then its convex hull is used)"
+                    )
+                elif phase[0] == "simulating":
+                    self.physics_bar.visible = False
+                    progress(
+                        f"physics test ({name}): simulating the grasp in MuJoCo, {now - start:.0f} s in all"
+                    )
+
+        progress(f"physics test ({name}) starting…")
+        self.physics_bar.value, self.physics_bar.visible = 0.0, True
+        ticker = threading.Thread(target=show_progress, name="physics-progress", daemon=True)
+        ticker.start()
+        try:
+            run = self.session.simulate(name, on_phase)
+        finally:
+            done.set()
+            ticker.join()
+            self.physics_bar.visible = False
+            self.physics_md.content = ""
+        r = run.result
         verdict = "holds" if r.success else "slips"
         strict = "passes" if r.strict_success else "fails"
+        parts = len(run.decomposition)
+        shape = f"{run.decomposition.method}, {parts} part{'s' if parts != 1 else ''}"
         self.optimise_md.content += (
             f"\n\n**Physics ({r.protocol})**: the grasp {verdict} (strict: {strict}); "
             f"max displacement {1000 * r.max_displacement:.1f} mm, initial penetration "
-            f"{1000 * r.initial_penetration:.1f} mm, {r.contacts} contacts, {r.wall_time:.1f} s"
+            f"{1000 * r.initial_penetration:.1f} mm, {r.contacts} contacts; "
+            f"**{run.seconds:.1f} s** in all: collision shape {run.preparation_seconds:.1f} s ({shape}), "
+            f"simulation {r.wall_time:.1f} s"
         )
-        self.status("physics test done")
+        self.status(f"physics test ({r.protocol}) done in {run.seconds:.1f} s: the grasp {verdict}")
 
     def _export(self) -> None:
         files = self.session.export_grasp()

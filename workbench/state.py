@@ -19,6 +19,8 @@ import tempfile
 import threading
 import time
 import warnings
+import weakref
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,14 +28,22 @@ from typing import Any
 
 import numpy as np
 import torch
+import trimesh
 
 from goag.data import SampleGenerator
 from goag.errors import GoagError
 from goag.files import atomic_write
 from goag.gripper import GRIPPERS_ROOT, Gripper, available_grippers
-from goag.objects import GraspObject, ObjectLoadError, load_object, load_object_set, resolve_object
+from goag.objects import (
+    MESH_EXTENSIONS,
+    GraspObject,
+    ObjectLoadError,
+    load_object,
+    load_object_set,
+    resolve_object,
+)
 from goag.palm_poses import sample_palm_poses
-from goag.taxonomy import TAXONOMY_FILE, Region, Taxonomy
+from goag.taxonomy import TAXONOMY_FILE, Region, Taxonomy, TaxonomyError
 from goag.workspace import Workspace
 
 DEMO_OBJECTS = Path(__file__).resolve().parent.parent / "objects" / "demo.txt"
@@ -45,10 +55,17 @@ BACKUP_SUFFIX = ".bak"
 UNDO_DEPTH = 100
 """Taxonomy edits that can be undone."""
 
+PALM_CLEARANCE = 0.001
+"""How far outside the object "Back the palm out" leaves the palm link [m]."""
+
 
 class WorkbenchError(GoagError):
     """An action was refused or failed; the message is meant for the panel (or, for the
     launcher's ``--object``, the command line: a ``GoagError``)."""
+
+
+class TaxonomyChangedOnDisk(WorkbenchError):
+    """A save was refused: the taxonomy file changed since the session read it."""
 
 
 def no_weights_message(gripper: str) -> str:
@@ -82,31 +99,91 @@ def _fingerprint(values: np.ndarray) -> str:
     return hashlib.sha1(np.round(np.asarray(values, dtype=np.float64), 4).tobytes()).hexdigest()[:10]
 
 
+def _read_text(path: Path) -> str | None:
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return None
+
+
+def _text_digest(text: str | None) -> str | None:
+    return None if text is None else hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def _face_count(path: Path) -> int:
+    """Triangles in a mesh file (0 for a point cloud or a file trimesh cannot read: the loader
+    then says what is wrong), read without processing the mesh."""
+    if path.suffix.lower() not in MESH_EXTENSIONS:
+        return 0
+    try:
+        geometry = trimesh.load(path, process=False)
+    except Exception:  # noqa: BLE001 - load_object reports unreadable files with its own message
+        return 0
+    parts = geometry.geometry.values() if isinstance(geometry, trimesh.Scene) else [geometry]
+    return sum(len(getattr(part, "faces", ())) for part in parts)
+
+
 def _rigid_from(wxyz: np.ndarray, position: np.ndarray) -> np.ndarray:
     import viser.transforms as vtf
 
     return vtf.SE3.from_rotation_and_translation(vtf.SO3(np.asarray(wxyz)), np.asarray(position)).as_matrix()
 
 
+IDLE_OBJECTS = 2
+"""Demo objects whose prepared planner state is kept after their last tab left them."""
+
+
+class ObjectPlanner:
+    """A gripper's planner for one object: a copy of the shared planner
+    (``GraspPlanner.with_config``: the same networks and tables) whose object-field cache holds
+    this object, so that tabs on different objects do not rebuild each other's field. Shared by
+    every tab on that object."""
+
+    def __init__(self, planner: Any, obj: GraspObject) -> None:
+        self.planner = planner.with_config(planner.cfg)
+        self.obj = obj
+        self.users: weakref.WeakSet[Any] = weakref.WeakSet()
+        """The sessions showing this object (a collected session leaves by itself)."""
+        self._lock = threading.Lock()
+        self._prepared = False
+
+    def prepared(self) -> Any:
+        """The planner, with what it needs of the object built (``GraspPlanner.prepare``: the
+        object field, the hull, the surface tree), once, by the first tab that asks."""
+        with self._lock:
+            if not self._prepared:
+                self.planner.prepare(self.obj)
+                self._prepared = True
+        return self.planner
+
+
 class Resources:
     """Grippers, workspaces, demo objects and planners, loaded once and shared by every session
-    (treat what they return as read-only)."""
+    (treat what they return as read-only).
+
+    Each (gripper, object) pair a session shows gets its :class:`ObjectPlanner`; it lives while a
+    session uses it, then, for a demo object, among the last ``idle_objects`` ones (an uploaded
+    object is one tab's own: its state goes with the tab)."""
 
     def __init__(
         self,
         grippers_root: Path = GRIPPERS_ROOT,
         objects_list: Path = DEMO_OBJECTS,
         planner_loader: PlannerLoader | None = load_pretrained_planner,
+        idle_objects: int = IDLE_OBJECTS,
     ) -> None:
         self.grippers_root = Path(grippers_root)
         self.objects_list = Path(objects_list)
         self.planner_loader = planner_loader
+        self.idle_objects = idle_objects
         self._lock = threading.RLock()
+        self.file_lock = threading.Lock()
+        """Held by a session while it checks and writes a gripper's taxonomy file."""
         self._grippers: dict[str, Gripper] = {}
         self._workspaces: dict[str, Workspace] = {}
         self._planners: dict[str, tuple[Any | None, str]] = {}
-        self._encode_locks: dict[str, threading.Lock] = {}
         self._objects: dict[str, GraspObject] = {}
+        self._object_planners: OrderedDict[tuple[str, int], ObjectPlanner] = OrderedDict()
 
     def gripper_names(self) -> list[str]:
         """The grippers of the root folder."""
@@ -133,11 +210,48 @@ class Resources:
                 self._planners[name] = self._load_planner(name)
             return self._planners[name]
 
-    def encode_lock(self, name: str) -> threading.Lock:
-        """Held around ``planner.encode``: the shared planner caches the field of the object it
-        last encoded, so two tabs must not encode at once (the other stages are pure)."""
+    def object_planner(self, gripper: str, obj: GraspObject, user: Any) -> ObjectPlanner | None:
+        """The gripper's planner for ``obj`` (None without a planner), now used by ``user`` (a
+        session), which leaves the object it used before."""
+        planner, _ = self.planner(gripper)
         with self._lock:
-            return self._encode_locks.setdefault(name, threading.Lock())
+            for entry in self._object_planners.values():
+                entry.users.discard(user)
+            if planner is None:
+                self._evict()
+                return None
+            key = (gripper, id(obj))
+            entry = self._object_planners.get(key)
+            if entry is None or entry.obj is not obj:
+                entry = self._object_planners[key] = ObjectPlanner(planner, obj)
+            self._object_planners.move_to_end(key)
+            entry.users.add(user)
+            self._evict()
+            return entry
+
+    def release(self, user: Any) -> None:
+        """``user`` (a closed session) no longer shows any object."""
+        with self._lock:
+            for entry in self._object_planners.values():
+                entry.users.discard(user)
+            self._evict()
+
+    def object_planners(self) -> list[ObjectPlanner]:
+        """The per-object planners kept now, least recently used first."""
+        with self._lock:
+            return list(self._object_planners.values())
+
+    def _evict(self) -> None:
+        """Drop the states no session uses: an uploaded object's at once, a demo object's beyond
+        the ``idle_objects`` most recently used."""
+        demos = {id(o) for o in self._objects.values()}
+        idle = 0
+        for key, entry in reversed(list(self._object_planners.items())):
+            if len(entry.users):
+                continue
+            idle += id(entry.obj) in demos
+            if id(entry.obj) not in demos or idle > self.idle_objects:
+                del self._object_planners[key]
 
     def _load_planner(self, name: str) -> tuple[Any | None, str]:
         if self.planner_loader is None:
@@ -161,6 +275,16 @@ class Resources:
                 except ObjectLoadError as exc:
                     raise WorkbenchError(str(exc)) from exc
             return self._objects[name]
+
+
+@dataclass(frozen=True)
+class UploadedObject:
+    """An object uploaded in a tab."""
+
+    label: str
+    """The file's name, as uploaded."""
+    obj: GraspObject
+    """The loaded object."""
 
 
 @dataclass
@@ -193,6 +317,27 @@ class Prediction:
         return _fingerprint(self.contact)
 
 
+DEFAULT_PROTOCOL = "goag-mj-v1"
+"""The physics protocol chosen when a tab opens (a key of ``goag.sim.PROTOCOLS``)."""
+
+
+@dataclass
+class PhysicsRun:
+    """A finished physics test."""
+
+    result: Any
+    """Its ``goag.sim.PhysicsResult`` (``wall_time``: the simulation alone)."""
+    protocol: Any
+    """The ``goag.sim.PhysicsProtocol`` it ran under."""
+    decomposition: Any
+    """The object's ``goag.sim.ConvexDecomposition`` (its method and parts)."""
+    preparation_seconds: float
+    """Time to get the object's collision shape: its convex decomposition, computed the first
+    time an object is tested and read from the disk cache after that."""
+    seconds: float
+    """The whole test: preparation and simulation."""
+
+
 @dataclass
 class Optimisation:
     """A finished joint optimisation."""
@@ -202,7 +347,10 @@ class Optimisation:
     T_object_palm: np.ndarray
     """(4, 4) final palm pose."""
     energies: dict[str, float]
-    """Final energy terms (total, dist, pen, spen, joints)."""
+    """Final energy terms (total, dist, pen, spen, joints), the four terms unweighted."""
+    weights: dict[str, float]
+    """The optimiser's weight of each term (dist, pen, spen, joints): ``total`` is their
+    weighted sum (see :attr:`weighted`)."""
     history: dict[str, np.ndarray]
     """Energy terms per step (step index under ``"step"``)."""
     penetration: float
@@ -217,12 +365,26 @@ class Optimisation:
     """The contacts it went for."""
     result: Any = field(default=None, repr=False)
     """The planner's OptimizationResult."""
-    physics: Any = None
-    """PhysicsResult of the physics test, once run."""
+    physics: PhysicsRun | None = None
+    """The physics test, once run."""
+    best_step: int = 0
+    """The optimiser's step whose iterate was kept (0: the start)."""
+
+    @property
+    def weighted(self) -> dict[str, float]:
+        """Each term times its weight (dist, pen, spen, joints); they sum to ``energies["total"]``."""
+        return {k: self.weights[k] * self.energies[k] for k in WEIGHTED_TERMS}
 
 
 ENERGY_TERMS = ("total", "dist", "pen", "spen", "joints")
 """The optimiser's energy terms (goag.optimize.Energies fields)."""
+WEIGHTED_TERMS = ENERGY_TERMS[1:]
+"""The terms whose weighted sum is ``total``."""
+
+
+def energy_weights(cfg: Any) -> dict[str, float]:
+    """The weight of each term in ``goag.optimize.OptimizeConfig`` ``cfg`` (dist, pen, spen, joints)."""
+    return {k: float(getattr(cfg, f"weight_{k}")) for k in WEIGHTED_TERMS}
 
 
 def _energies_row(energies: Any) -> dict[str, float]:
@@ -240,14 +402,20 @@ class Session:
         object_name: str,
         seed: int = 0,
         max_upload_bytes: int = 20 * 1024 * 1024,
+        max_upload_faces: int = 500_000,
     ) -> None:
         self.resources = resources
         self.seed = seed
         self.max_upload_bytes = max_upload_bytes
+        self.max_upload_faces = max_upload_faces
         self.generator = torch.Generator().manual_seed(seed)
         self.pose_seed = seed
         self.obj: GraspObject = resources.demo_object(object_name)
         self.object_label = object_name
+        self.start_label = object_name
+        """The object the session started with (a demo name, or a path given at start)."""
+        self.uploaded: UploadedObject | None = None
+        """The tab's last uploaded object, which it can go back to."""
         self.set_gripper(gripper)
 
     # Gripper ------------------------------------------------------------------------------------
@@ -255,10 +423,11 @@ class Session:
     def set_gripper(self, name: str) -> None:
         """Switch to another gripper: open hand, its taxonomy from disk, a new palm pose."""
         gripper = self.resources.gripper(name)
-        taxonomy = Taxonomy.for_gripper(gripper)
+        taxonomy, digest = self._read_taxonomy(gripper)
         self.gripper_name = name
         self.gripper = gripper
         self.taxonomy = taxonomy
+        self._taxonomy_digest = digest
         self.history: list[Taxonomy] = []
         self.saved_taxonomy = taxonomy
         self.q = gripper.open_q.detach().cpu().numpy().astype(np.float64)
@@ -267,6 +436,7 @@ class Session:
         self.selection = np.zeros(len(gripper.handprint.points), dtype=bool)
         self.examples = np.zeros(0, dtype=np.int64)
         self.planner, self.planner_message = self.resources.planner(name)
+        self._object_planner = self.resources.object_planner(name, self.obj, self)
         self.prediction: Prediction | None = None
         self.optimisation: Optimisation | None = None
         self._z: torch.Tensor | None = None
@@ -452,24 +622,57 @@ class Session:
         """Whether the taxonomy differs from the file it was loaded from or saved to."""
         return self.taxonomy != self.saved_taxonomy
 
-    def save_taxonomy(self) -> Path:
+    @staticmethod
+    def _read_taxonomy(gripper: Gripper) -> tuple[Taxonomy, str | None]:
+        """The gripper's taxonomy file, parsed, and the fingerprint of the text it was parsed from
+        (one read, so the two agree)."""
+        path = gripper.folder / TAXONOMY_FILE
+        text = _read_text(path)
+        if text is None:
+            raise TaxonomyError(f"{path}: no taxonomy file")
+        return Taxonomy.from_json(text, gripper, where=str(path)), _text_digest(text)
+
+    @property
+    def taxonomy_changed_on_disk(self) -> bool:
+        """Whether the taxonomy file differs from the one this session last read or wrote
+        (another tab, or an editor, saved it since)."""
+        return _text_digest(_read_text(self.taxonomy_path)) != self._taxonomy_digest
+
+    def save_taxonomy(self, overwrite: bool = False) -> Path:
         """Write the taxonomy file atomically, keeping the previous one as ``taxonomy.json.bak``;
-        reads the written file back to check it. Returns the path."""
+        reads the written file back to check it. Returns the path.
+
+        Refused (:class:`TaxonomyChangedOnDisk`, nothing written) when the file changed since this
+        session read or wrote it, unless ``overwrite``: then the other version is the backup."""
         path = self.taxonomy_path
-        if path.is_file():
-            previous = path.read_bytes()
-            atomic_write(path.with_name(path.name + BACKUP_SUFFIX), lambda f: f.write(previous))
-        self.taxonomy.save(path)
-        reloaded = Taxonomy.load(path, self.gripper)
+        with self.resources.file_lock:  # the check and the write, atomic between tabs
+            if not overwrite and self.taxonomy_changed_on_disk:
+                when = (
+                    time.strftime("%H:%M:%S", time.localtime(path.stat().st_mtime)) if path.is_file() else "?"
+                )
+                raise TaxonomyChangedOnDisk(
+                    f"`{path.name}` changed on disk since this tab read it (saved at {when} by another "
+                    "tab or program): nothing was written. **Reload taxonomy** takes the file's version "
+                    "(your edits stay in Undo); **Overwrite taxonomy file** writes yours over it (the "
+                    f"file's version is kept as `{path.name}{BACKUP_SUFFIX}`)."
+                )
+            if path.is_file():
+                previous = path.read_bytes()
+                atomic_write(path.with_name(path.name + BACKUP_SUFFIX), lambda f: f.write(previous))
+            self.taxonomy.save(path)
+            reloaded, digest = self._read_taxonomy(self.gripper)
         if reloaded != self.taxonomy:
             raise WorkbenchError(f"{path}: the file read back differs from the taxonomy written")
         self.saved_taxonomy = reloaded
+        self._taxonomy_digest = digest
         return path
 
     def reload_taxonomy(self) -> None:
         """Drop unsaved edits: read the gripper's taxonomy file again (undo keeps the edits)."""
-        self._apply(Taxonomy.for_gripper(self.gripper))
+        taxonomy, digest = self._read_taxonomy(self.gripper)
+        self._apply(taxonomy)
         self.saved_taxonomy = self.taxonomy
+        self._taxonomy_digest = digest
 
     # Object and palm pose -----------------------------------------------------------------------
 
@@ -492,6 +695,13 @@ class Session:
         with tempfile.TemporaryDirectory(prefix="goag-upload-") as folder:
             path = Path(folder) / f"{stem}{Path(base).suffix.lower()}"
             path.write_bytes(content)
+            faces = _face_count(path)
+            if faces > self.max_upload_faces:
+                raise WorkbenchError(
+                    f"{base}: {faces:,} faces is over the upload limit of {self.max_upload_faces:,} "
+                    "(preparing the object would take minutes): simplify the mesh first, e.g. with "
+                    "quadric edge collapse decimation in MeshLab or Blender's Decimate modifier"
+                )
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
                 try:
@@ -505,13 +715,29 @@ class Session:
                 if obj.mesh is None:
                     # The optimiser queries the SDF at every step: a grid beats a neighbour search.
                     obj = obj.with_sdf_grid()
+        self.uploaded = UploadedObject(base, obj)
         self._set_object(obj, base)
         return [str(w.message).replace(str(path), base) for w in caught]
 
+    def load_uploaded_again(self) -> None:
+        """Go back to the tab's last uploaded object."""
+        if self.uploaded is None:
+            raise WorkbenchError("no object was uploaded in this tab")
+        self._set_object(self.uploaded.obj, self.uploaded.label)
+
+    @property
+    def showing_upload(self) -> bool:
+        """Whether the object shown is the tab's uploaded one."""
+        return self.uploaded is not None and self.obj is self.uploaded.obj
+
     def _set_object(self, obj: GraspObject, label: str) -> None:
+        """Show another object, from the open hand (the joints closed on the previous object mean
+        nothing on this one) at a new palm pose."""
         self.obj, self.object_label = obj, label
+        self._object_planner = self.resources.object_planner(self.gripper_name, obj, self)
         self.prediction = None
         self.optimisation = None
+        self.open_hand()
         self.sample_palm_pose(self.pose_seed)
 
     def sample_palm_pose(self, seed: int | None = None) -> np.ndarray:
@@ -525,12 +751,68 @@ class Session:
             T[:, :3, 3] -= T[:, :3, :3] @ torch.tensor(self.gripper.config.palm_center, dtype=T.dtype)
         self.T_object_palm = T[0].cpu().numpy().astype(np.float64)
         self.optimisation = None
+        self._z = None  # the next prediction is the planner's proposal at this pose
         return self.T_object_palm
 
     def set_palm_pose(self, wxyz: np.ndarray, position: np.ndarray) -> None:
         """The palm pose from a gizmo: orientation ``wxyz`` and position [m] in the object frame."""
         self.T_object_palm = _rigid_from(wxyz, position)
         self.optimisation = None
+
+    def _palm_points(self) -> np.ndarray:
+        """(P, 3) the palm link's surface and handprint samples in the palm frame (none when the
+        palm link carries no geometry)."""
+        g = self.gripper
+        if g.palm_link not in g.link_names:
+            return np.zeros((0, 3))
+        palm = g.link_index(g.palm_link)
+        q = torch.as_tensor(self.q, dtype=torch.float32)[None]
+        with torch.no_grad():
+            parts = [
+                posed(q)[0][0][template.link_index == palm]
+                for posed, template in ((g.surface_at, g.surface), (g.handprint_at, g.handprint))
+            ]
+        return torch.cat(parts).cpu().numpy().astype(np.float64)
+
+    def palm_clearance(self, T_object_palm: np.ndarray | None = None) -> float:
+        """The object's least signed distance over the palm link's surface and handprint samples at
+        the palm pose [m]: negative when the palm is inside the object (inf without palm geometry).
+
+        The optimiser moves the fingers only, so a palm inside the object stays there: the
+        penetration energy is flat in the joints and the hand does not close."""
+        points = self._palm_points()
+        if not len(points):
+            return float("inf")
+        T = self.T_object_palm if T_object_palm is None else T_object_palm
+        x = torch.as_tensor(points @ T[:3, :3].T + T[:3, 3], dtype=torch.float32)
+        with torch.no_grad():
+            return float(self.obj.signed_distance(x).min())
+
+    def palm_penetration(self) -> float:
+        """How deep the palm link is inside the object [m] (0 when it is clear)."""
+        return max(0.0, -self.palm_clearance())
+
+    def back_palm_out(self, clearance: float = PALM_CLEARANCE) -> float:
+        """Move the palm back along its normal until the palm link is ``clearance`` outside the
+        object; returns the distance moved [m] (0 when it was clear already)."""
+        T = self.T_object_palm.copy()
+        back = -(T[:3, :3] @ self.gripper.palm_normal)
+        moved = 0.0
+        for _ in range(100):
+            gap = self.palm_clearance(T)
+            if gap >= clearance:
+                break
+            # The signed distance grows by at most the distance moved: never overshoots by more
+            # than the tolerance, and converges in a few steps.
+            step = clearance - gap + 1e-5
+            T[:3, 3] += step * back
+            moved += step
+        else:
+            raise WorkbenchError("the palm could not be backed out of the object along its normal")
+        if moved > 0:
+            self.T_object_palm = T
+            self.optimisation = None
+        return moved
 
     # Planner stages -----------------------------------------------------------------------------
 
@@ -539,23 +821,34 @@ class Session:
         return self.planner is not None
 
     def _need_planner(self) -> Any:
-        if self.planner is None:
+        """The planner for the object shown, prepared for it."""
+        if self._object_planner is None:
             raise WorkbenchError(self.planner_message)
-        return self.planner
+        return self._object_planner.prepared()
 
     def _encode(self, planner: Any) -> Any:
-        with self.resources.encode_lock(self.gripper_name):
-            return planner.encode(self.obj, torch.as_tensor(self.T_object_palm, dtype=torch.float32)[None])
+        return planner.encode(self.obj, torch.as_tensor(self.T_object_palm, dtype=torch.float32)[None])
 
-    def predict(self, resample_z: bool = False) -> Prediction:
-        """Encode the object at the palm pose and decode the contact field with the current latent
-        (a new one with ``resample_z``); then select contacts and map them to links."""
+    def close(self) -> None:
+        """The tab closed: let go of the per-object planner state it used."""
+        self.resources.release(self)
+        self._object_planner = None
+
+    def predict(self) -> Prediction:
+        """Encode the object at the palm pose and decode the contact field with the current latent;
+        then select contacts and map them to links.
+
+        Without a latent to keep (a new tab, gripper, object or sampled palm pose) this is the
+        planner's proposal, :meth:`resample_latent`: a single raw latent, unchecked, is not what
+        the planner would ever use (on the Allegro hand and the mug the first one selects 8 points,
+        all of them labelled ``base_link``, which fails the force-closure test)."""
+        if self._z is None:
+            return self.resample_latent()
         planner = self._need_planner()
         start = time.perf_counter()
         with torch.no_grad():
             enc = self._encode(planner)
-            z = None if resample_z or self._z is None else self._z
-            pred = planner.predict_contacts(enc, generator=self.generator, z=z)
+            pred = planner.predict_contacts(enc, generator=self.generator, z=self._z)
             sel = planner.select_contacts(pred, generator=self.generator)
             labels, q_init = planner.assign_links(self.obj, enc, sel)
             sel = planner.project_contacts(self.obj, enc, sel)
@@ -639,6 +932,7 @@ class Session:
             q=q,
             T_object_palm=T,
             energies=_energies_row(result.energies),
+            weights=self.energy_weights,
             history=history,
             penetration=float(result.max_penetration[0]),
             contact_distance=float(result.contact_distance[0]),
@@ -646,22 +940,63 @@ class Session:
             seconds=seconds,
             prediction=prediction,
             result=result,
+            best_step=int(result.best_step[0]),
         )
         return self.optimisation
 
-    def simulate(self) -> Any:
-        """Run the physics success test (``goag.sim``, protocol goag-mj-v1) on the optimised grasp."""
+    @property
+    def energy_weights(self) -> dict[str, float]:
+        """The optimiser's weight of each energy term (the planner's ``OptimizeConfig``)."""
+        if self.planner is None:
+            raise WorkbenchError(self.planner_message)
+        return energy_weights(self.planner.cfg.optimizer)
+
+    @staticmethod
+    def physics_protocols() -> dict[str, Any]:
+        """The physics protocols by name (``goag.sim.PROTOCOLS``)."""
+        from goag.sim import PROTOCOLS
+
+        return dict(PROTOCOLS)
+
+    def simulate(
+        self, protocol: str = DEFAULT_PROTOCOL, on_phase: Callable[[str], None] | None = None
+    ) -> PhysicsRun:
+        """Run the physics success test (``goag.sim.simulate_grasp``) on the optimised grasp under
+        the named protocol of ``goag.sim.PROTOCOLS``.
+
+        Two phases, each announced to ``on_phase`` as it starts: ``"decomposing"``, the object's
+        collision shape for the protocol (``goag.sim.object_spec``: its CoACD convex decomposition,
+        tens of seconds the first time an object is tested, then read from the disk cache) and
+        ``"simulating"``, the test itself."""
         if self.optimisation is None:
             raise WorkbenchError("optimise a grasp first")
         if self.obj.mesh is None:
             raise WorkbenchError("the physics test needs a mesh; this object is a point cloud")
-        from goag.sim import simulate_grasp
+        from goag.sim import object_spec, simulate_grasp
 
+        protocols = self.physics_protocols()
+        if protocol not in protocols:
+            raise WorkbenchError(f"unknown physics protocol '{protocol}' (known: {', '.join(protocols)})")
+        chosen = protocols[protocol]
+        start = time.perf_counter()
+        if on_phase is not None:
+            on_phase("decomposing")
+        spec = object_spec(self.obj.mesh, chosen)
+        prepared = time.perf_counter()
+        if on_phase is not None:
+            on_phase("simulating")
         result = simulate_grasp(
-            self.gripper, self.obj.mesh, self.optimisation.T_object_palm, self.optimisation.q
+            self.gripper, self.obj.mesh, self.optimisation.T_object_palm, self.optimisation.q, chosen
         )
-        self.optimisation.physics = result
-        return result
+        run = PhysicsRun(
+            result=result,
+            protocol=chosen,
+            decomposition=spec.decomposition,
+            preparation_seconds=prepared - start,
+            seconds=time.perf_counter() - start,
+        )
+        self.optimisation.physics = run
+        return run
 
     def grasps(self) -> Any:
         """The optimised grasp as goag ``Grasps`` (one grasp)."""
