@@ -24,8 +24,11 @@ import trimesh
 from .errors import GoagError
 from .objects import GraspObject
 
-DEFAULT_HULL_DILATION = 1.1
-"""The paper's pose-sampling hull: the convex hull scaled to 110 % about its centroid."""
+DEFAULT_HULL_DILATION = 1.0
+"""The pose-sampling hull: the object's raw convex hull, as the authors' release samples it (the
+paper states 110 %). With ``palm_center`` at the finger roots, the raw hull puts the object where the
+fingers close; on the demo objects it raised strict success for GOAG and random contacts alike, on
+the Allegro and Barrett hands and under both physics protocols (docs/results/prior_factors.md)."""
 
 
 class PalmPoseError(GoagError):
@@ -52,7 +55,7 @@ def sample_palm_poses(
         obj: the object, in its own frame.
         n: number of poses (>= 0).
         palm_normal: (3,) palm-facing direction in the palm frame (need not be unit).
-        dilation: hull scale factor about its centroid (> 0; 1.1 in the paper).
+        dilation: hull scale factor about its centroid (> 0; 1.0 in the release, 1.1 in the paper).
         seed: seed of the positions and rolls.
         roll: fixed roll angle(s) [rad]; None draws them uniformly.
     """

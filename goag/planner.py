@@ -47,7 +47,7 @@ from .models.links_mapper import LinksMapper, padding_originals, select_contact_
 from .object_field import ObjectField, ObjectFieldConfig
 from .objects import GraspObject, load_object, resolve_object
 from .optimize import OptimizationResult, OptimizeConfig, optimize_grasps
-from .palm_poses import sample_palm_poses, validate_palm_poses
+from .palm_poses import DEFAULT_HULL_DILATION, sample_palm_poses, validate_palm_poses
 from .recipe import basis_meta, default_weights
 from .settings import check_choices, convert_field
 from .taxonomy import Taxonomy
@@ -79,8 +79,9 @@ class PlannerConfig:
     """Selected points a link needs before it counts as a contact in the force-closure check."""
     optimizer: OptimizeConfig = field(default_factory=OptimizeConfig)
     """Joint optimisation settings."""
-    hull_dilation: float = 1.1
-    """Scale of the convex hull on which palm poses are sampled."""
+    hull_dilation: float = DEFAULT_HULL_DILATION
+    """Scale of the convex hull on which palm poses are sampled (``goag.palm_poses.DEFAULT_HULL_DILATION``:
+    the raw hull, as the release; the paper states 1.1)."""
     field_method: Literal["grid", "exact"] = "grid"
     """How the object's distance field is computed (see the module docstring)."""
     object_field: ObjectFieldConfig = field(default_factory=ObjectFieldConfig)

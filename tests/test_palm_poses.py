@@ -39,7 +39,7 @@ def assert_rigid(poses: torch.Tensor) -> None:
 
 @pytest.mark.parametrize("palm_normal", [PALM_NORMAL, np.array([1.0, 0.0, 0.0]), np.array([0.3, -2.0, 0.5])])
 def test_box_poses_sit_on_the_dilated_faces_and_face_them(box: GraspObject, palm_normal: np.ndarray) -> None:
-    poses = sample_palm_poses(box, 500, palm_normal=palm_normal, seed=1)
+    poses = sample_palm_poses(box, 500, palm_normal=palm_normal, dilation=1.1, seed=1)
     assert poses.shape == (500, 4, 4) and poses.dtype == torch.float32
     assert_rigid(poses)
     positions = poses[:, :3, 3].double().numpy()
@@ -58,7 +58,7 @@ def test_box_poses_sit_on_the_dilated_faces_and_face_them(box: GraspObject, palm
 
 
 def test_positions_are_uniform_by_area(box: GraspObject) -> None:
-    poses = sample_palm_poses(box, 6000, palm_normal=PALM_NORMAL, seed=2)
+    poses = sample_palm_poses(box, 6000, palm_normal=PALM_NORMAL, dilation=1.1, seed=2)
     positions = poses[:, :3, 3].double().numpy()
     axis = np.argmax(np.abs(positions) / (1.1 * HALF), axis=1)
     sizes = 2 * HALF
