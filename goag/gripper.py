@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
 import tomllib
 import warnings
 import xml.etree.ElementTree as ElementTree
@@ -30,8 +31,12 @@ from torch import Tensor
 
 from .errors import GripperError
 
-GRIPPERS_ROOT = Path(__file__).resolve().parent.parent / "grippers"
-"""Folder of the shipped grippers (``grippers/<name>/gripper.toml``)."""
+GRIPPERS_ROOT = Path(
+    os.environ.get("GOAG_GRIPPERS_ROOT") or Path(__file__).resolve().parent.parent / "grippers"
+).resolve()
+"""Folder of the registered grippers (``<root>/<name>/gripper.toml``): ``$GOAG_GRIPPERS_ROOT`` when
+set, else the ``grippers/`` folder beside the package (the shipped hands). ``goag gripper add``
+writes there and says so."""
 
 CONFIG_FILE = "gripper.toml"
 

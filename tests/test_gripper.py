@@ -474,3 +474,19 @@ def test_closing_directions_of_the_tiny_hand_and_an_override(tiny_hand_folder: P
     (tiny_hand_folder / "gripper.toml").write_text(text + f'\n[closing]\n"{first}" = 2\n')
     with pytest.raises(GripperError, match=r"\+1, -1 or 0"):
         Gripper.load(tiny_hand_folder)
+
+
+def test_grippers_root_is_settable(tmp_path: Path) -> None:
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "GOAG_GRIPPERS_ROOT": str(tmp_path)}
+    out = subprocess.run(
+        [sys.executable, "-c", "import goag.gripper as g; print(g.GRIPPERS_ROOT, g.available_grippers())"],
+        capture_output=True,
+        text=True,
+        env=env,
+        check=True,
+    )
+    assert out.stdout.split() == [str(tmp_path.resolve()), "[]"]

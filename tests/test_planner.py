@@ -107,10 +107,14 @@ def test_near_object_mask_equals_the_quantile_test(size, quantile):
 
 
 def test_palm_centre_is_put_on_the_dilated_hull(planner, sphere):
-    T = planner.sample_poses(sphere, 16, seed=1)
-    centre = torch.tensor(planner.gripper.config.palm_center)
-    on_hull = T[:, :3, :3] @ centre + T[:, :3, 3]
-    assert torch.allclose(on_hull.norm(dim=1), torch.full((16,), 0.033), atol=2e-3)
+    # The sphere's hull has radius ~0.03 m: palm_center lands on it scaled by hull_dilation.
+    for dilation in (1.0, 1.1):
+        T = planner.with_config(dataclasses.replace(planner.cfg, hull_dilation=dilation)).sample_poses(
+            sphere, 16, seed=1
+        )
+        centre = torch.tensor(planner.gripper.config.palm_center)
+        on_hull = T[:, :3, :3] @ centre + T[:, :3, 3]
+        assert torch.allclose(on_hull.norm(dim=1), torch.full((16,), 0.030 * dilation), atol=1.5e-3)
 
 
 def test_grid_field_matches_the_exact_field(planner, sphere):
