@@ -22,8 +22,8 @@ from pathlib import Path
 import torch
 
 from goag.errors import GoagError
-from goag.objects import load_object
-from goag.planner import GraspPlanner, PlannerConfig, planner_changes, resolve_object_path
+from goag.objects import load_object, resolve_object
+from goag.planner import GraspPlanner, PlannerConfig, planner_changes
 
 
 def main() -> None:
@@ -43,7 +43,7 @@ def main() -> None:
     except GoagError as error:
         raise SystemExit(f"error: {error}") from None
     planner = GraspPlanner.from_pretrained(args.gripper, cfg, device=args.device)
-    obj = load_object(resolve_object_path(args.object))
+    obj = load_object(resolve_object(args.object))
     start = time.perf_counter()
     planner.object_field(obj)
     changes = f", planner {' '.join(args.planner)}" if args.planner else ""

@@ -22,8 +22,7 @@ import torch
 
 from goag.grasps import Grasps
 from goag.gripper import Gripper
-from goag.objects import GraspObject, load_object
-from goag.planner import resolve_object_path
+from goag.objects import GraspObject, load_object, resolve_object
 
 
 def main() -> None:
@@ -45,7 +44,7 @@ def main() -> None:
         tries = np.concatenate([g.force_closure_tries for g in grasps])
         objects: dict[str, GraspObject] = {}
         for name in {g.object_name for g in grasps}:
-            objects[name] = load_object(resolve_object_path(name))
+            objects[name] = load_object(resolve_object(name))
         split = [projected_distances(gripper, g, objects[g.object_name]) for g in grasps]
         depth = np.concatenate([d for d, _ in split])
         reach = np.concatenate([r for _, r in split])

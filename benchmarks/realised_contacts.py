@@ -28,8 +28,7 @@ from _shared import benchmark_output, grasp_rows, rows_of_protocol
 from goag.force_closure import FrictionConfig, force_closure_batch
 from goag.grasps import Grasps
 from goag.gripper import Gripper
-from goag.objects import GraspObject, load_object
-from goag.planner import resolve_object_path
+from goag.objects import GraspObject, load_object, resolve_object
 from goag.sim import GOAG_MJ_V1
 
 
@@ -93,7 +92,7 @@ def main() -> None:
             for file in sorted(variant.glob("*.npz")):
                 grasps = Grasps.load(file)
                 if grasps.object_name not in objects:
-                    objects[grasps.object_name] = load_object(resolve_object_path(grasps.object_name))
+                    objects[grasps.object_name] = load_object(resolve_object(grasps.object_name))
                 obj = objects[grasps.object_name]
                 results = [
                     outcome[(hand.name, variant.name, grasps.object_name, b)] for b in range(len(grasps))

@@ -18,8 +18,8 @@ from dataclasses import replace
 
 import torch
 
-from goag.objects import load_object
-from goag.planner import GraspPlanner, resolve_object_path
+from goag.objects import load_object, resolve_object
+from goag.planner import GraspPlanner
 
 
 def main() -> None:
@@ -36,7 +36,7 @@ def main() -> None:
         f"{'object':10s} {'source':7s} {'points':>7s} {'height mm':>10s} {'lateral mm':>11s} {'spread mm':>10s}"
     )
     for name in args.objects:
-        obj = load_object(resolve_object_path(name))
+        obj = load_object(resolve_object(name))
         enc = base.encode(obj, base.sample_poses(obj, args.poses, seed=0))
         for source in ("cvae", "random"):
             planner = base.with_config(replace(base.cfg, contact_source=source))

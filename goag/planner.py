@@ -60,10 +60,8 @@ class PlannerConfig:
 
     tau: float = 0.8
     """Contact threshold τ on ĉ."""
-    selection: Literal["threshold", "top_k"] = "threshold"
-    """``threshold`` keeps ĉ > τ (the paper); ``top_k`` keeps the ``top_k`` best (the release)."""
     top_k: int = 100
-    """Points kept by ``top_k`` selection, and the fallback when fewer than ``min_contacts`` pass τ."""
+    """Points kept when fewer than ``min_contacts`` pass τ (their top ``top_k`` by ĉ)."""
     min_contacts: int = 8
     """Fewest selected points; below it the top ``top_k`` are used instead."""
     max_contacts: int = 128
@@ -365,9 +363,10 @@ class GraspPlanner:
         """Basis points with ĉ > τ (or the top k), at most ``max_contacts`` per grasp."""
         contact = pred.contact
         threshold = self.cfg.tau
-        # Rows with too few points above τ (and every row under top-k selection) keep their top k.
+        # Rows with too few points above τ keep their top k. (Top-k for every row, the release's
+        # selection, measured no better on objects: docs/results/prior_factors.md.)
         keep = contact > threshold
-        use_topk = (keep.sum(1) < self.cfg.min_contacts) | (self.cfg.selection == "top_k")
+        use_topk = keep.sum(1) < self.cfg.min_contacts
         rows = use_topk.nonzero().squeeze(1)
         if len(rows) > 0:
             k = min(self.cfg.top_k, contact.shape[1])
@@ -693,12 +692,6 @@ class PlanCommand:
     ``tau=0.7 optimizer.iterations=300``), as ``goag benchmark --planner`` takes them."""
 
 
-def resolve_object_path(name: Path | str) -> Path:
-    """A path as given, or the demo object of that name in ``objects/`` (`goag.objects.resolve_object`:
-    an :class:`~goag.objects.ObjectLoadError` says when neither exists)."""
-    return resolve_object(name)
-
-
 def check_plan_command(cmd: PlanCommand) -> tuple[PlannerConfig, Path]:
     """The planner settings and the object file of ``goag plan``, after checking what can be
     checked before anything is loaded: ``--num``, the ``--out`` folder, ``--planner`` and
@@ -720,7 +713,7 @@ def check_plan_command(cmd: PlanCommand) -> tuple[PlannerConfig, Path]:
             f"--out {cmd.out}: the folder {out.parent} is not writable; expected a folder you can write to"
         )
     cfg = planner_changes(cmd.planner, PlannerConfig(force_closure=not cmd.no_force_closure))
-    return cfg, resolve_object_path(cmd.object)
+    return cfg, resolve_object(cmd.object)
 
 
 def run_plan_command(cmd: PlanCommand) -> None:

@@ -43,8 +43,8 @@ def _cases(tmp: Path) -> dict[str, tuple[list[str], list[str]]]:
         "num_negative": (_plan(tmp, "--num", "-5"), ["--num must be >= 1", "got -5"]),
         "planner_type": (_plan(tmp, "--planner", "tau=banana"), ["'tau=banana'", "tau must be a number"]),
         "planner_choice": (
-            _plan(tmp, "--planner", "selection=topk"),
-            ["'selection=topk'", "selection must be one of 'threshold', 'top_k'"],
+            _plan(tmp, "--planner", "contact_source=randm"),
+            ["'contact_source=randm'", "contact_source must be one of 'cvae', 'random'"],
         ),
         "demo_typo": (
             _plan(tmp, obj="mugg"),

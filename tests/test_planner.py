@@ -189,7 +189,7 @@ def test_plan_refuses_no_grasps(planner, sphere):
 @pytest.mark.parametrize(
     ("settings", "message"),
     [
-        ({"selection": "topk"}, "PlannerConfig.selection must be one of 'threshold', 'top_k'; got 'topk'"),
+        ({"field_method": "grd"}, "PlannerConfig.field_method must be one of 'grid', 'exact'; got 'grd'"),
         (
             {"link_assignment": "links-mapper"},
             "link_assignment must be one of 'links_mapper', 'configurations'",
@@ -210,17 +210,17 @@ def test_planner_config_refuses_an_unknown_choice(settings, message):
 
 def test_planner_changes_are_type_checked_and_converted():
     cfg = planner_changes(
-        ["tau=1", "surface_gate=None", "optimizer.iterations=3", "selection=top_k"], PlannerConfig()
+        ["tau=1", "surface_gate=None", "optimizer.iterations=3", "field_method=exact"], PlannerConfig()
     )
     assert cfg.tau == 1.0 and isinstance(cfg.tau, float) and cfg.surface_gate is None
-    assert cfg.optimizer.iterations == 3 and cfg.selection == "top_k"
+    assert cfg.optimizer.iterations == 3 and cfg.field_method == "exact"
     bad = {
         "tau=banana": "PlannerConfig.tau must be a number; got 'banana'",
         "max_tries=2.5": "PlannerConfig.max_tries must be an integer; got 2.5",
         "max_tries=True": "max_tries must be an integer; got True",
         "force_closure=1": "force_closure must be True or False; got 1",
         "surface_gate=high": "surface_gate must be a number or None; got 'high'",
-        "selection=topk": "selection must be one of 'threshold', 'top_k'; got 'topk'",
+        "field_method=grd": "field_method must be one of 'grid', 'exact'; got 'grd'",
         "optimizer.optimizer=lbfgs": "OptimizeConfig.optimizer must be one of 'adam', 'sgd'; got 'lbfgs'",
         "friction.mu=[1]": r"FrictionConfig.mu must be a number; got \[1\]",
         "library.start=closed": "LibraryConfig.start must be one of 'configuration', 'open'",

@@ -529,9 +529,8 @@ def test_a_wrong_closing_direction_fails(pinch, cache):
 
 
 def test_closing_needs_closing_directions(pinch, cache):
-    sim = GraspSimulator(pinch, _box(0.034), GOAG_MJ_CLOSE, cache_dir=cache)
     with pytest.raises(GripperError, match="closing directions"):
-        sim.simulate(np.eye(4), STRAIGHT_Q)
+        GraspSimulator(pinch, _box(0.034), GOAG_MJ_CLOSE, cache_dir=cache)
 
 
 def test_strict_closing_judges_the_planned_penetration(pinch_closing, sphere, cache):

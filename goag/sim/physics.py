@@ -127,6 +127,11 @@ class GraspSimulator:
     ):
         self.protocol = protocol
         self.hand = hand if isinstance(hand, HandSpec) else hand_spec(hand)
+        if protocol.closes and not self.hand.closing:
+            raise GripperError(
+                f"{self.hand.name}: protocol {protocol.name} closes the hand, but the gripper has no "
+                "closing directions (Gripper.closing_directions, gripper.toml [closing])"
+            )
         if isinstance(obj, trimesh.Trimesh):
             obj = object_spec(obj, protocol, cache_dir=cache_dir)
         self.object = obj
@@ -205,8 +210,10 @@ class GraspSimulator:
         """Start and servo target of each closing joint under the protocol's closing controller:
         joint → (outer, inner) (see ``PhysicsProtocol.close_outer``). Joints without limits or with
         closing direction 0 are left out (they stay at Q*)."""
+        return self._close_targets(self.hand.full_values(q))
+
+    def _close_targets(self, values: Mapping[str, float]) -> dict[str, tuple[float, float]]:
         p = self.protocol
-        values = self.hand.full_values(q)
         out: dict[str, tuple[float, float]] = {}
         for name, joint in self.hand.joints.items():
             sign = self.hand.closing.get(name, 0)
@@ -221,13 +228,8 @@ class GraspSimulator:
     def _start_closing(self, q: np.ndarray | Sequence[float] | Mapping[str, float]) -> None:
         """Open the closing joints to their outer values and aim their servos at the inner ones."""
         m, d = self.model, self.data
-        if self.protocol.closes and not self.hand.closing:
-            raise GripperError(
-                f"{self.hand.name}: protocol {self.protocol.name} closes the hand, but the gripper has no "
-                "closing directions (Gripper.closing_directions, gripper.toml [closing])"
-            )
-        targets = self.close_start(q)
         values = self.hand.full_values(q)
+        targets = self._close_targets(values)
         start = {n: values[n] for n in self.hand.joint_names}
         start.update({n: outer for n, (outer, _) in targets.items() if n in start})
         opened = self.hand.full_values(start)
