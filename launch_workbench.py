@@ -38,7 +38,7 @@ What the tabs do:
 - **Optimise**: runs the joint optimiser; the hand closes step by step and E and its weighted
   terms are plotted; then the final terms with their weights (the weighted terms sum to E),
   penetration and contact distance; *Physics test* runs the MuJoCo success test under the chosen
-  *Physics protocol* (``goag.sim.PROTOCOLS``, default goag-mj-v1; the first test of an object
+  *Physics protocol* (``goag.eval.sim.PROTOCOLS``, default goag-mj-v1; the first test of an object
   first decomposes it into convex parts, tens of seconds, then cached); *Export grasp* downloads
   the grasp (NPZ + JSON).
 

@@ -7,8 +7,8 @@ import csv
 import json
 from pathlib import Path
 
-from goag.benchmark import PROTOCOLS
-from goag.sim import GOAG_MJ_V1, PhysicsProtocol
+from goag.eval.benchmark import PROTOCOLS
+from goag.eval.sim import GOAG_MJ_V1, PhysicsProtocol
 
 
 def benchmark_output(out: Path, inside: str) -> Path:
@@ -57,7 +57,7 @@ def rows_of_protocol(rows: list[dict[str, str]], protocol: str, out: Path) -> li
 
 
 def named_protocols(names: list[str]) -> list[PhysicsProtocol]:
-    """The protocols of ``goag.benchmark.PROTOCOLS`` with these names; exits on an unknown one."""
+    """The protocols of ``goag.eval.benchmark.PROTOCOLS`` with these names; exits on an unknown one."""
     unknown = [n for n in names if n not in PROTOCOLS]
     if unknown:
         raise SystemExit(f"error: unknown protocols {unknown}; available: {', '.join(PROTOCOLS)}")

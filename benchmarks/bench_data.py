@@ -14,10 +14,10 @@ import time
 
 import torch
 
-from goag.data import DataConfig, SampleGenerator
-from goag.gripper import Gripper
-from goag.taxonomy import Taxonomy
-from goag.workspace import Workspace
+from goag.hand.gripper import Gripper
+from goag.hand.taxonomy import Taxonomy
+from goag.hand.workspace import Workspace
+from goag.learn.data import DataConfig, SampleGenerator
 
 
 def _run(task: tuple[str, int, int, int]) -> int:

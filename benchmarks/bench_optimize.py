@@ -1,4 +1,4 @@
-"""Seconds taken by the batched joint optimiser (`goag.optimize.optimize_grasps`).
+"""Seconds taken by the batched joint optimiser (`goag.plan.optimize.optimize_grasps`).
 
 For each batch size B the benchmark draws B random joint configurations Q* of the gripper, centres
 the demo object on each one's handprint (clear of the palm), and takes as targets the K object surface points nearest
@@ -22,9 +22,9 @@ from pathlib import Path
 
 import torch
 
-from goag.gripper import Gripper
-from goag.objects import GraspObject, load_object
-from goag.optimize import OptimizeConfig, optimize_grasps
+from goag.hand.gripper import Gripper
+from goag.plan.objects import GraspObject, load_object
+from goag.plan.optimize import OptimizeConfig, optimize_grasps
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -22,8 +22,8 @@ from pathlib import Path
 import torch
 
 from goag.errors import GoagError
-from goag.objects import load_object, resolve_object
-from goag.planner import GraspPlanner, PlannerConfig, planner_changes
+from goag.plan.objects import load_object, resolve_object
+from goag.plan.planner import GraspPlanner, PlannerConfig, planner_changes
 
 
 def main() -> None:

@@ -13,9 +13,9 @@ import argparse
 
 import numpy as np
 
-from goag.gripper import GRIPPERS_ROOT
-from goag.objects import load_object, load_object_set
-from goag.planner import GraspPlanner, PlannerConfig
+from goag.hand.gripper import GRIPPERS_ROOT
+from goag.plan.objects import load_object, load_object_set
+from goag.plan.planner import GraspPlanner, PlannerConfig
 
 
 def main() -> None:

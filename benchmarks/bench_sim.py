@@ -1,4 +1,4 @@
-"""Speed of the physics success test (`goag.sim.GraspSimulator`): grasps per second on one core.
+"""Speed of the physics success test (`goag.eval.sim.GraspSimulator`): grasps per second on one core.
 
 For each shipped hand and three simple objects (sphere, box, cylinder) the benchmark makes a few
 grasps: the hand closes on the object held static (80 % of the way from open to the upper limits
@@ -29,9 +29,9 @@ import numpy as np
 import trimesh
 from _shared import parse_protocol_variant
 
-from goag.gripper import Gripper
-from goag.sim import GOAG_MJ_V1, GraspSimulator, HandSpec, hand_spec
-from goag.sim.mjcf import OBJECT_JOINT, PALM_PREFIX
+from goag.eval.sim import GOAG_MJ_V1, GraspSimulator, HandSpec, hand_spec
+from goag.eval.sim.mjcf import OBJECT_JOINT, PALM_PREFIX
+from goag.hand.gripper import Gripper
 
 OBJECTS: dict[str, Callable[[], trimesh.Trimesh]] = {
     "sphere r4cm": lambda: trimesh.creation.icosphere(subdivisions=3, radius=0.04),

@@ -27,10 +27,10 @@ from pathlib import Path
 import trimesh
 from _shared import grasp_rows, mesh_file, named_protocols, parse_protocol_variant, rows_of_protocol
 
-from goag.benchmark import PROTOCOLS
-from goag.grasps import Grasps
-from goag.gripper import Gripper
-from goag.sim import GOAG_MJ_V1, GraspSimulator, hand_spec
+from goag.eval.benchmark import PROTOCOLS
+from goag.eval.sim import GOAG_MJ_V1, GraspSimulator, hand_spec
+from goag.hand.gripper import Gripper
+from goag.plan.grasps import Grasps
 
 
 def main() -> None:

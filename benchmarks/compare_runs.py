@@ -8,7 +8,7 @@ Both runs plan grasp i of object o from the same palm pose and latent seeds, so 
 up. For each physics protocol both runs simulated (``grasps.csv``'s protocol column; a run written
 before that column counts as its one protocol), and for each gripper (and all together), it prints
 the success rates and the grasps that succeeded in only one of the runs, with the exact McNemar
-test (:func:`goag.metrics.mcnemar_exact`, a two-sided binomial test on those discordant pairs): a
+test (:func:`goag.eval.metrics.mcnemar_exact`, a two-sided binomial test on those discordant pairs): a
 small p says the difference is not the luck of the draw. ``--variants A B`` pairs variant A of the
 first run with variant B of the second (every variant plans from the same palm poses), e.g. the
 planner against the random-contact baseline; ``--protocol`` keeps only the protocols named.
@@ -21,7 +21,7 @@ from pathlib import Path
 
 from _shared import grasp_rows, protocols_in
 
-from goag.metrics import mcnemar_exact
+from goag.eval.metrics import mcnemar_exact
 
 Key = tuple[str, str, str, str, str]
 """(protocol, gripper, variant, object, grasp)."""

@@ -23,10 +23,10 @@ import argparse
 import numpy as np
 import torch
 
-from goag.data import SampleGenerator
-from goag.gripper import Gripper
-from goag.taxonomy import Taxonomy
-from goag.workspace import Workspace
+from goag.hand.gripper import Gripper
+from goag.hand.taxonomy import Taxonomy
+from goag.hand.workspace import Workspace
+from goag.learn.data import SampleGenerator
 
 
 def main() -> None:

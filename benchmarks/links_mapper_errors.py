@@ -17,12 +17,11 @@ import torch
 import yourdfpy
 from torch.utils.data import DataLoader
 
-from goag.checkpoint import load_links_mapper
-from goag.data import CachedDataset
-from goag.gripper import Gripper
-from goag.recipe import basis_meta, default_weights
-from goag.train import _links_mapper_forward
-from goag.workspace import Workspace
+from goag.hand.gripper import Gripper
+from goag.hand.workspace import Workspace
+from goag.learn.data import CachedDataset
+from goag.learn.train import _links_mapper_forward
+from goag.models.checkpoint import basis_meta, default_weights, load_links_mapper
 
 
 def adjacent_links(gripper: Gripper) -> np.ndarray:

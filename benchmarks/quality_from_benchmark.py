@@ -8,7 +8,7 @@ the mean number of tries. Reads ``<out>/grasps/<gripper>/**/*.npz``; plans nothi
 
 The contact distance is split in two by projecting every contact on the object (its nearest
 surface sample): how far the predicted contacts lie from the object's surface (signed: > 0 inside
-the object, where the contact field puts them, see `goag.fields`), and the distance from that
+the object, where the contact field puts them, see `goag.hand.fields`), and the distance from that
 surface point to the assigned link, i.e. whether the link touches the object where it was told to.
 """
 
@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from goag.grasps import Grasps
-from goag.gripper import Gripper
-from goag.objects import GraspObject, load_object, resolve_object
+from goag.hand.gripper import Gripper
+from goag.plan.grasps import Grasps
+from goag.plan.objects import GraspObject, load_object, resolve_object
 
 
 def main() -> None:

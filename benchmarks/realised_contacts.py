@@ -8,7 +8,7 @@ plans and simulates nothing. The success rates are those under ``--protocol`` (d
 optimised joint values, takes each link with a sample within ``--touch-mm`` of the object (signed
 distance below it) as a realised contact, puts one contact per such link at the nearest object
 surface sample to that link's touching samples (with its outward normal), and runs the planner's
-own force-closure test on them (μ = 0.3, 8 edges, as `goag.force_closure.FrictionConfig`).
+own force-closure test on them (μ = 0.3, 8 edges, as `goag.plan.force_closure.FrictionConfig`).
 
 Printed per gripper and variant and per threshold: the mean number of touching links, the share of
 grasps whose realised contacts are in force closure, and the strict and plain success rates of the
@@ -25,11 +25,11 @@ import numpy as np
 import torch
 from _shared import benchmark_output, grasp_rows, rows_of_protocol
 
-from goag.force_closure import FrictionConfig, force_closure_batch
-from goag.grasps import Grasps
-from goag.gripper import Gripper
-from goag.objects import GraspObject, load_object, resolve_object
-from goag.sim import GOAG_MJ_V1
+from goag.eval.sim import GOAG_MJ_V1
+from goag.hand.gripper import Gripper
+from goag.plan.force_closure import FrictionConfig, force_closure_batch
+from goag.plan.grasps import Grasps
+from goag.plan.objects import GraspObject, load_object, resolve_object
 
 
 def touch_distances(gripper: Gripper, grasps: Grasps, obj: GraspObject) -> tuple[np.ndarray, np.ndarray]:

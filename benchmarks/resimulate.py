@@ -5,7 +5,7 @@
 Reads ``<out>/grasps/<gripper>/<variant>/<object>.npz`` and the meshes (``--objects-dir``), runs
 the physics test (early stop, as ``goag benchmark`` does) under each protocol given, and prints
 strict and plain success per gripper and variant, with the share of grasps whose object was
-thrown more than 2 cm while settling. Protocols are those of ``goag.benchmark.PROTOCOLS``.
+thrown more than 2 cm while settling. Protocols are those of ``goag.eval.benchmark.PROTOCOLS``.
 """
 
 from __future__ import annotations
@@ -18,9 +18,9 @@ import numpy as np
 import trimesh
 from _shared import benchmark_output, mesh_file, named_protocols
 
-from goag.benchmark import PROTOCOLS
-from goag.grasps import Grasps
-from goag.sim import GOAG_MJ_V1, simulate_many
+from goag.eval.benchmark import PROTOCOLS
+from goag.eval.sim import GOAG_MJ_V1, simulate_many
+from goag.plan.grasps import Grasps
 
 
 def main() -> None:

@@ -18,8 +18,8 @@ from dataclasses import replace
 
 import torch
 
-from goag.objects import load_object, resolve_object
-from goag.planner import GraspPlanner
+from goag.plan.objects import load_object, resolve_object
+from goag.plan.planner import GraspPlanner
 
 
 def main() -> None:

@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from goag.grasps import Grasps
-from goag.gripper import Gripper
-from goag.objects import load_object
-from goag.sim import GOAG_MJ_CLOSE, GOAG_MJ_V1, GraspSimulator, hand_spec
+from goag.eval.sim import GOAG_MJ_CLOSE, GOAG_MJ_V1, GraspSimulator, hand_spec
+from goag.hand.gripper import Gripper
+from goag.plan.grasps import Grasps
+from goag.plan.objects import load_object
 
 
 def main() -> None:

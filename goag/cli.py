@@ -12,12 +12,12 @@ from pathlib import Path
 import tyro
 
 from .errors import GoagError
-from .recipe import TrainingRecipe
+from .learn.recipe import TrainingRecipe
 
 
 def gripper_list() -> None:
     """List the registered grippers."""
-    from .gripper_commands import list_grippers
+    from .hand.commands import list_grippers
 
     print(list_grippers())
 
@@ -25,7 +25,7 @@ def gripper_list() -> None:
 def gripper_check(gripper: tyro.conf.Positional[str]) -> None:
     """Load a gripper (registered name, gripper folder or URDF path) and print what it holds,
     or every problem found (non-zero exit status on errors)."""
-    from .gripper_commands import check_gripper
+    from .hand.commands import check_gripper
 
     text, code = check_gripper(gripper)
     print(text)
@@ -40,7 +40,7 @@ def gripper_add(
 ) -> None:
     """Register a URDF as ``grippers/<name>/`` with a config skeleton, a guessed palm direction,
     a taxonomy template and its workspace; prints what to check and edit next."""
-    from .gripper_commands import add_gripper
+    from .hand.commands import add_gripper
 
     print(add_gripper(urdf, name, palm_link=palm_link, build_workspace=not no_workspace))
 
@@ -61,10 +61,10 @@ class DataCommand:
 
 def data(cmd: DataCommand) -> None:
     """Generate an offline training-data cache (sharded, resumable)."""
-    from .data import DataConfig, SampleGenerator, build_cache
-    from .gripper import Gripper
-    from .taxonomy import Taxonomy
-    from .workspace import Workspace
+    from .hand.gripper import Gripper
+    from .hand.taxonomy import Taxonomy
+    from .hand.workspace import Workspace
+    from .learn.data import DataConfig, SampleGenerator, build_cache
 
     g = Gripper.from_name(cmd.gripper)
     ws = Workspace.for_gripper(g)
@@ -74,7 +74,7 @@ def data(cmd: DataCommand) -> None:
 
 
 def _train(recipe: TrainingRecipe) -> None:
-    from .recipe import train_gripper
+    from .learn.recipe import train_gripper
 
     train_gripper(recipe)
 
@@ -107,13 +107,13 @@ def main(argv: list[str] | None = None) -> None:
 
 
 def _plan(args: list[str]) -> None:
-    from .planner import PlanCommand, run_plan_command
+    from .plan.planner import PlanCommand, run_plan_command
 
     run_plan_command(tyro.cli(PlanCommand, args=args, prog="goag plan"))
 
 
 def _benchmark(args: list[str]) -> None:
-    from .benchmark import BenchmarkCommand, run_benchmark_command
+    from .eval.benchmark import BenchmarkCommand, run_benchmark_command
 
     run_benchmark_command(tyro.cli(BenchmarkCommand, args=args, prog="goag benchmark"))
 

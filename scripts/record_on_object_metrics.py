@@ -14,7 +14,7 @@ import json
 from pathlib import Path
 
 from goag.files import atomic_write
-from goag.recipe import default_weights
+from goag.models.checkpoint import default_weights
 
 
 def main() -> None:

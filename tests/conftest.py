@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from goag.gripper import Gripper, available_grippers
+from goag.hand.gripper import Gripper, available_grippers
 
 
 def _finger(prefix: str, origin: str, mimic: str = "") -> str:

@@ -14,7 +14,8 @@ import torch
 import trimesh
 import tyro
 
-from goag.benchmark import (
+from goag.errors import GoagError
+from goag.eval.benchmark import (
     GRASP_COLUMNS,
     OBJECT_COLUMNS,
     BenchmarkCommand,
@@ -31,16 +32,15 @@ from goag.benchmark import (
     run_benchmark_command,
     wilson_interval,
 )
-from goag.errors import GoagError
-from goag.gripper import GRIPPERS_ROOT, Gripper
-from goag.metrics import Diversity
+from goag.eval.metrics import Diversity
+from goag.eval.sim import GOAG_MJ_CLOSE, GOAG_MJ_V1
+from goag.hand.gripper import GRIPPERS_ROOT, Gripper
+from goag.hand.workspace import Workspace
 from goag.models.cvae import CVAE, CVAEConfig
 from goag.models.links_mapper import LinksMapper, LinksMapperConfig
-from goag.object_field import ObjectFieldConfig
-from goag.optimize import OptimizeConfig
-from goag.planner import GraspPlanner, PlannerConfig
-from goag.sim import GOAG_MJ_CLOSE, GOAG_MJ_V1
-from goag.workspace import Workspace
+from goag.plan.object_field import ObjectFieldConfig
+from goag.plan.optimize import OptimizeConfig
+from goag.plan.planner import GraspPlanner, PlannerConfig
 
 OBJECTS = GRIPPERS_ROOT.parent / "objects"
 
@@ -486,7 +486,7 @@ def test_paired_table_in_every_report(tmp_path: Path, capsys: pytest.CaptureFixt
 def test_a_hand_that_cannot_close_fails_before_planning(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import goag.benchmark as benchmark
+    import goag.eval.benchmark as benchmark
 
     real = benchmark.hand_spec
     monkeypatch.setattr(benchmark, "hand_spec", lambda gripper: replace(real(gripper), closing={}))

@@ -8,7 +8,8 @@ import sys
 import pytest
 import torch
 
-from goag.checkpoint import (
+from goag.models import CVAE, CVAEConfig, LinksMapper, LinksMapperConfig
+from goag.models.checkpoint import (
     CheckpointMismatchError,
     check_card,
     config_from_dict,
@@ -18,7 +19,6 @@ from goag.checkpoint import (
     load_links_mapper,
     save_checkpoint,
 )
-from goag.models import CVAE, CVAEConfig, LinksMapper, LinksMapperConfig
 
 
 @pytest.fixture(autouse=True)

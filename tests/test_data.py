@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 import torch
 
-from goag.data import CachedDataset, DataConfig, OnTheFlyDataset, SampleGenerator, build_cache
-from goag.fields import distance_field
-from goag.gripper import Gripper
-from goag.taxonomy import default_taxonomy
-from goag.workspace import Workspace
+from goag.hand.fields import distance_field
+from goag.hand.gripper import Gripper
+from goag.hand.taxonomy import default_taxonomy
+from goag.hand.workspace import Workspace
+from goag.learn.data import CachedDataset, DataConfig, OnTheFlyDataset, SampleGenerator, build_cache
 
 SMALL = DataConfig(sets_per_type=3, seeds_per_region=2)
 

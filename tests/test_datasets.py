@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import trimesh
 
-from goag.datasets import (
+from goag.eval.datasets import (
     DatasetError,
     DatasetObject,
     find_contactdb_objects,
@@ -16,7 +16,7 @@ from goag.datasets import (
     is_dataset_entry,
     resolve_set_list,
 )
-from goag.gripper import GRIPPERS_ROOT
+from goag.hand.gripper import GRIPPERS_ROOT
 
 MULTIDEX_CONTACTDB = ("apple", "camera", "cylinder_medium", "rubber_duck", "door_knob", "water_bottle")
 MULTIDEX_YCB = ("baseball", "pear", "potted_meat_can", "tomato_soup_can")

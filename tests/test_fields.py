@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 
-from goag.fields import (
+from goag.hand.fields import (
     FieldConfig,
     contact_field,
     contact_from_distance,

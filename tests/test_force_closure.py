@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from goag.force_closure import (
+from goag.plan.force_closure import (
     ForceClosureResult,
     FrictionConfig,
     contact_wrenches,
@@ -279,7 +279,7 @@ def test_fast_outside_test_agrees_with_the_wrench_hull():
     # The least-squares shortcut for sets whose origin is outside must give Qhull's verdict.
     from scipy.spatial import ConvexHull
 
-    from goag.force_closure import contact_wrenches
+    from goag.plan.force_closure import contact_wrenches
 
     rng = np.random.default_rng(3)
     passed = 0
@@ -361,7 +361,7 @@ def test_interior_certificates_bound_the_exact_margin() -> None:
     # alone usually suffices, and a set whose origin lies on the hull's boundary is never certified.
     from scipy.spatial import ConvexHull
 
-    from goag.force_closure import _analytic_centre, _bound_from_weights, _inside_bound
+    from goag.plan.force_closure import _analytic_centre, _bound_from_weights, _inside_bound
 
     rng = np.random.default_rng(11)
     inside, by_centre = 0, 0

@@ -1,4 +1,4 @@
-"""Kinematics, geometry and loading of grippers (goag.gripper)."""
+"""Kinematics, geometry and loading of grippers (goag.hand.gripper)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import trimesh
 import yourdfpy
 
 from goag.errors import GripperError
-from goag.gripper import Gripper, GripperConfig, available_grippers
+from goag.hand.gripper import Gripper, GripperConfig, available_grippers
 
 SHIPPED = ("allegro", "barrett", "shadow")
 
@@ -483,7 +483,11 @@ def test_grippers_root_is_settable(tmp_path: Path) -> None:
 
     env = {**os.environ, "GOAG_GRIPPERS_ROOT": str(tmp_path)}
     out = subprocess.run(
-        [sys.executable, "-c", "import goag.gripper as g; print(g.GRIPPERS_ROOT, g.available_grippers())"],
+        [
+            sys.executable,
+            "-c",
+            "import goag.hand.gripper as g; print(g.GRIPPERS_ROOT, g.available_grippers())",
+        ],
         capture_output=True,
         text=True,
         env=env,

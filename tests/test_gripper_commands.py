@@ -1,4 +1,4 @@
-"""The ``goag gripper list|check|add`` commands (goag.gripper_commands)."""
+"""The ``goag gripper list|check|add`` commands (goag.hand.commands)."""
 
 from __future__ import annotations
 
@@ -11,9 +11,9 @@ import pytest
 import trimesh
 
 from goag.errors import GripperError
-from goag.gripper import Gripper
-from goag.gripper_commands import add_gripper, check_gripper, guess_palm_normal, list_grippers
-from goag.taxonomy import Taxonomy
+from goag.hand.commands import add_gripper, check_gripper, guess_palm_normal, list_grippers
+from goag.hand.gripper import Gripper
+from goag.hand.taxonomy import Taxonomy
 
 
 def _vendor_package(root: Path) -> Path:
@@ -197,7 +197,7 @@ def test_add_refuses_bad_input(tmp_path: Path, write_urdf, tiny_hand_urdf: Path)
 
 
 def test_add_builds_the_workspace_when_available(tiny_hand_urdf: Path, tmp_path: Path, monkeypatch) -> None:
-    import goag.workspace
+    import goag.hand.workspace
 
     calls = []
 
@@ -205,6 +205,6 @@ def test_add_builds_the_workspace_when_available(tiny_hand_urdf: Path, tmp_path:
         calls.append(gripper.name)
         return SimpleNamespace(num_points=64)
 
-    monkeypatch.setattr(goag.workspace.Workspace, "for_gripper", staticmethod(fake_for_gripper))
+    monkeypatch.setattr(goag.hand.workspace.Workspace, "for_gripper", staticmethod(fake_for_gripper))
     text = add_gripper(tiny_hand_urdf, "tiny", root=tmp_path, build_workspace=True)
     assert calls == ["tiny"] and "workspace: 64 basis points built" in text

@@ -1,4 +1,4 @@
-"""The configuration library (goag/hand_library.py) and the planner stages that use it."""
+"""The configuration library (goag/hand/library.py) and the planner stages that use it."""
 
 import dataclasses
 
@@ -8,14 +8,14 @@ import torch
 import trimesh
 
 from goag.errors import GoagError
-from goag.gripper import Gripper
-from goag.hand_library import ConfigurationLibrary, LibraryConfig
+from goag.hand.gripper import Gripper
+from goag.hand.library import ConfigurationLibrary, LibraryConfig
+from goag.hand.workspace import Workspace
 from goag.models.cvae import CVAE, CVAEConfig
 from goag.models.links_mapper import LinksMapper, LinksMapperConfig
-from goag.objects import GraspObject
-from goag.optimize import OptimizeConfig
-from goag.planner import GraspPlanner, PlannerConfig
-from goag.workspace import Workspace
+from goag.plan.objects import GraspObject
+from goag.plan.optimize import OptimizeConfig
+from goag.plan.planner import GraspPlanner, PlannerConfig
 
 SMALL = LibraryConfig(num_configs=40, surface_points=64, candidates=4)
 

@@ -9,7 +9,7 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from goag.metrics import Diversity, diversity, mcnemar_exact, seconds_per_grasp, success_rate
+from goag.eval.metrics import Diversity, diversity, mcnemar_exact, seconds_per_grasp, success_rate
 
 
 def _poses(rot: np.ndarray, pos: np.ndarray) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""Tests of goag.objects: loading, normals, signed distance, caching, set lists, demo objects."""
+"""Tests of goag.plan.objects: loading, normals, signed distance, caching, set lists, demo objects."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 import torch
 import trimesh
 
-from goag.objects import (
+from goag.plan.objects import (
     SUPPORTED_EXTENSIONS,
     GraspObject,
     NonWatertightMeshWarning,
@@ -555,7 +555,7 @@ def test_every_demo_object_loads(path: Path) -> None:
 
 def test_cdist_nearest_search_matches_the_tree(objects: dict[str, GraspObject]) -> None:
     # The cdist search is what runs on accelerators; check it against the CPU k-d tree here.
-    from goag.objects import _nearest_by_cdist
+    from goag.plan.objects import _nearest_by_cdist
 
     cloud = objects["sphere_cloud"]
     queries = torch.from_numpy(probe_points("sphere"))

@@ -1,4 +1,4 @@
-"""Energies and the batched joint optimiser (goag.optimize)."""
+"""Energies and the batched joint optimiser (goag.plan.optimize)."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ import pytest
 import torch
 
 from goag.errors import GoagError
-from goag.gripper import Gripper
-from goag.objects import GraspObject, SdfGrid, load_object
-from goag.optimize import (
+from goag.hand.gripper import Gripper
+from goag.plan.objects import GraspObject, SdfGrid, load_object
+from goag.plan.optimize import (
     Energies,
     OptimizeConfig,
     _InsideCandidates,
@@ -99,7 +99,7 @@ def test_contact_distance_uses_only_the_assigned_link():
 
 
 def test_contact_distance_chunked_search_matches_brute_force(monkeypatch):
-    import goag.optimize as optimize
+    import goag.plan.optimize as optimize
 
     generator = torch.Generator().manual_seed(0)
     hand = torch.rand(3, 50, 3, generator=generator)

@@ -1,4 +1,4 @@
-"""Tests of goag.palm_poses: sampling on the dilated hull, building and validating palm poses."""
+"""Tests of goag.plan.palm_poses: sampling on the dilated hull, building and validating palm poses."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import pytest
 import torch
 import trimesh
 
-from goag.objects import GraspObject, SdfGridConfig
-from goag.palm_poses import PalmPoseError, palm_pose_from, sample_palm_poses, validate_palm_poses
+from goag.plan.objects import GraspObject, SdfGridConfig
+from goag.plan.palm_poses import PalmPoseError, palm_pose_from, sample_palm_poses, validate_palm_poses
 
 HALF = np.array([0.03, 0.02, 0.04])
 PALM_NORMAL = np.array([0.0, 0.0, 1.0])

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 
 from goag.cli import main
-from goag.grasps import Grasps
-from goag.recipe import default_weights
+from goag.models.checkpoint import default_weights
+from goag.plan.grasps import Grasps
 
 pytestmark = pytest.mark.skipif(
     not default_weights("allegro")["cvae"].with_suffix(".safetensors").is_file(), reason="no shipped weights"

@@ -10,15 +10,16 @@ import torch
 import trimesh
 
 from goag.errors import GoagError
-from goag.fields import FieldConfig
-from goag.grasps import Grasps
-from goag.gripper import Gripper
-from goag.hand_library import LibraryConfig
+from goag.hand.fields import FieldConfig
+from goag.hand.gripper import Gripper
+from goag.hand.library import LibraryConfig
+from goag.hand.workspace import Workspace
 from goag.models.cvae import CVAE, CVAEConfig
 from goag.models.links_mapper import LinksMapper, LinksMapperConfig
-from goag.objects import GraspObject
-from goag.optimize import OptimizeConfig
-from goag.planner import (
+from goag.plan.grasps import Grasps
+from goag.plan.objects import GraspObject
+from goag.plan.optimize import OptimizeConfig
+from goag.plan.planner import (
     ContactPrediction,
     GraspPlanner,
     ObjectEncoding,
@@ -26,7 +27,6 @@ from goag.planner import (
     _near_object,
     planner_changes,
 )
-from goag.workspace import Workspace
 
 
 @pytest.fixture
@@ -271,13 +271,13 @@ def test_with_config_keeps_the_planner_and_its_state(planner, sphere):
     assert not changed.cfg.force_closure and marked.cfg.force_closure
     assert changed._field is None and marked._field is not None
     # The benchmark's variants are built this way, so a planner factory's subclass is what runs.
-    from goag.benchmark import _with_config
+    from goag.eval.benchmark import _with_config
 
     assert isinstance(_with_config(marked, {"contact_source": "random"}), Marked)
 
 
 def test_reach_mask_restricts_labels_to_links_that_reach_the_point(planner, sphere):
-    from goag.workspace import reach_table
+    from goag.hand.workspace import reach_table
 
     table = reach_table(planner.gripper, planner.basis, num_configs=40, radius=0.02)
     assert (

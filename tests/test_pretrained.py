@@ -6,10 +6,10 @@ import pytest
 import torch
 import trimesh
 
-from goag.gripper import available_grippers
-from goag.objects import GraspObject
-from goag.planner import GraspPlanner, PlannerConfig
-from goag.recipe import default_weights
+from goag.hand.gripper import available_grippers
+from goag.models.checkpoint import default_weights
+from goag.plan.objects import GraspObject
+from goag.plan.planner import GraspPlanner, PlannerConfig
 
 TRAINED = [
     g for g in available_grippers() if default_weights(g)["cvae"].with_suffix(".safetensors").is_file()

@@ -11,8 +11,8 @@ import pytest
 import torch
 import trimesh
 
-from goag.gripper import Gripper
-from goag.objects import GraspObject
+from goag.hand.gripper import Gripper
+from goag.plan.objects import GraspObject
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
 from realised_contacts import realised_contacts, touch_distances  # noqa: E402

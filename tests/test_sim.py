@@ -1,4 +1,4 @@
-"""The MuJoCo success test (goag.sim): MJCF export, the protocol's verdicts, coupling, caching."""
+"""The MuJoCo success test (goag.eval.sim): MJCF export, the protocol's verdicts, coupling, caching."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import trimesh
 import yourdfpy
 
 from goag.errors import GripperError
-from goag.sim import (
+from goag.eval.sim import (
     GOAG_MJ_CLOSE,
     GOAG_MJ_V1,
     GOAG_MJ_V1_REST,
@@ -28,7 +28,7 @@ from goag.sim import (
     simulate_grasp,
     simulate_many,
 )
-from goag.sim.mjcf import compile_mjcf
+from goag.eval.sim.mjcf import compile_mjcf
 
 # A palm plate and two opposing 2-link fingers closing in the xz plane; b1 mimics a1.
 # Closed around a sphere of radius 3 cm centred 3.2 cm above the palm, the proximal links touch
@@ -60,7 +60,7 @@ DEEP_Q = [0.14, 1.3, 1.3]  # distal links ~13 mm inside the sphere
 
 
 class UrdfHand:
-    """The attributes of goag.Gripper that goag.sim reads, from an inline URDF."""
+    """The attributes of goag.Gripper that goag.eval.sim reads, from an inline URDF."""
 
     def __init__(
         self,
@@ -373,7 +373,7 @@ def test_bad_inputs_are_refused(sim):
 
 
 def test_simulate_grasp_reuses_the_scene(pinch, sphere, cache):
-    from goag.sim import physics
+    from goag.eval.sim import physics
 
     a = simulate_grasp(pinch, sphere, _sphere_pose(), CLOSED_Q, cache_dir=cache)
     entries = len(physics._SIMULATORS)
@@ -455,7 +455,7 @@ def test_simulate_many_from_an_unguarded_script_says_what_to_fix(tmp_path, cache
     script = tmp_path / "unguarded.py"
     script.write_text(
         "import numpy as np, trimesh\n"
-        "from goag.sim import simulate_many\n"
+        "from goag.eval.sim import simulate_many\n"
         "sphere = trimesh.creation.icosphere(radius=0.03)\n"
         "grasps = [(np.eye(4), np.zeros(4))] * 4\n"
         f"simulate_many('barrett', sphere, grasps, workers=2, progress=False, cache_dir={str(cache)!r})\n"

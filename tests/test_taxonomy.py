@@ -1,4 +1,4 @@
-"""Grasp taxonomies (goag.taxonomy): files, masks, editing and the default types."""
+"""Grasp taxonomies (goag.hand.taxonomy): files, masks, editing and the default types."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import pytest
 import torch
 
 from goag.errors import TaxonomyError
-from goag.gripper import Gripper
-from goag.taxonomy import (
+from goag.hand.gripper import Gripper
+from goag.hand.taxonomy import (
     DEFAULT_TYPES,
     FORMAT,
     GraspType,

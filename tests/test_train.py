@@ -15,8 +15,8 @@ import torch
 from torch.utils.data import Dataset, IterableDataset
 
 from goag.errors import GoagError
+from goag.learn.train import TrainConfig, train_cvae, train_links_mapper
 from goag.models import CVAEConfig, LinksMapperConfig
-from goag.train import TrainConfig, train_cvae, train_links_mapper
 
 M = 64
 META = {
@@ -190,7 +190,7 @@ import sys
 import torch
 sys.path.insert(0, {tests!r})
 from test_train import TINY_CVAE, META, Blobs, config
-from goag.train import train_cvae
+from goag.learn.train import train_cvae
 
 torch.set_num_threads(1)
 result = train_cvae(TINY_CVAE, config({out!r}, epochs=2), Blobs(16), Blobs(4, offset=100), META)
@@ -225,7 +225,7 @@ def test_torchrun_two_processes_on_gloo(tmp_path):
     [(2500, 90_000, 32, (1, 2500)), (9000, 90_000, 32, (4, 2250)), (10, 5, 32, (10, 1)), (7, 64, 32, (4, 2))],
 )
 def test_links_mapper_runs_longer_than_one_pass_take_several_epochs(steps, samples, batch, expected):
-    from goag.recipe import epochs_for_steps
+    from goag.learn.recipe import epochs_for_steps
 
     epochs, per_epoch = epochs_for_steps(steps, samples, batch)
     assert (epochs, per_epoch) == expected

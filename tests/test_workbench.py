@@ -13,8 +13,8 @@ import torch
 import trimesh
 
 from goag.errors import GoagError, TaxonomyError
-from goag.gripper import GRIPPERS_ROOT, Gripper
-from goag.taxonomy import Taxonomy
+from goag.hand.gripper import GRIPPERS_ROOT, Gripper
+from goag.hand.taxonomy import Taxonomy
 from workbench import colors
 from workbench.picking import CameraView, pick_on_ray, project_to_screen, select_in_rect
 from workbench.state import Resources, Session, WorkbenchError, no_weights_message
@@ -54,9 +54,9 @@ def tiny_planner_loader(**changes):
     ``changes`` are further ``PlannerConfig`` fields."""
     from goag.models.cvae import CVAEConfig
     from goag.models.links_mapper import LinksMapperConfig
-    from goag.object_field import ObjectFieldConfig
-    from goag.optimize import OptimizeConfig
-    from goag.planner import PlannerConfig
+    from goag.plan.object_field import ObjectFieldConfig
+    from goag.plan.optimize import OptimizeConfig
+    from goag.plan.planner import PlannerConfig
     from workbench.untrained import untrained_planner_loader
 
     return untrained_planner_loader(
@@ -458,12 +458,12 @@ def test_taxonomy_colours() -> None:
 
 @pytest.fixture(scope="module")
 def planner_session(grippers_root: Path) -> Session:
-    pytest.importorskip("goag.planner")
+    pytest.importorskip("goag.plan.planner")
     return Session(Resources(grippers_root, planner_loader=tiny_planner_loader()), GRIPPER, OBJECT)
 
 
 def test_library_assignment_starts_the_optimiser_at_its_configuration(grippers_root: Path) -> None:
-    from goag.hand_library import LibraryConfig
+    from goag.hand.library import LibraryConfig
 
     loader = tiny_planner_loader(
         link_assignment="configurations", library=LibraryConfig(num_configs=24, surface_points=32)
@@ -511,16 +511,16 @@ def test_tabs_on_different_objects_keep_their_own_object_state(
 ) -> None:
     """Issue 17: the shared planner kept the field of one object, so tabs on two objects rebuilt
     each other's at every step (Resample z 0.32 s -> 2.55 s median)."""
-    import goag.planner
+    import goag.plan.planner
 
     builds: list[str] = []
 
-    class CountingField(goag.planner.ObjectField):
+    class CountingField(goag.plan.planner.ObjectField):
         def __init__(self, obj, *args, **kwargs) -> None:
             builds.append(obj.name)
             super().__init__(obj, *args, **kwargs)
 
-    monkeypatch.setattr(goag.planner, "ObjectField", CountingField)
+    monkeypatch.setattr(goag.plan.planner, "ObjectField", CountingField)
     resources = Resources(grippers_root, planner_loader=tiny_planner_loader(), idle_objects=1)
     a, b = Session(resources, GRIPPER, OBJECT), Session(resources, GRIPPER, "box")
     for _ in range(3):
@@ -559,7 +559,7 @@ def test_the_first_prediction_is_the_planners_proposal() -> None:
 
 
 def test_optimise_reports_every_step_and_exports(planner_session: Session, tmp_path: Path) -> None:
-    from goag.grasps import Grasps
+    from goag.plan.grasps import Grasps
 
     s = planner_session
     steps: list[int] = []

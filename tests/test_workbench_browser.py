@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from goag.gripper import GRIPPERS_ROOT
-from goag.taxonomy import Taxonomy
+from goag.hand.gripper import GRIPPERS_ROOT
+from goag.hand.taxonomy import Taxonomy
 
 pytestmark = pytest.mark.browser
 
@@ -42,7 +42,7 @@ PANEL_WIDTH = 420
 playwright_sync = pytest.importorskip("playwright.sync_api")
 if not CHROMIUM.is_file():
     pytest.skip(f"no Chromium at {CHROMIUM}", allow_module_level=True)
-pytest.importorskip("goag.planner")
+pytest.importorskip("goag.plan.planner")
 
 
 def _free_port() -> int:
@@ -114,9 +114,9 @@ class App:
 def app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[App]:
     from goag.models.cvae import CVAEConfig
     from goag.models.links_mapper import LinksMapperConfig
-    from goag.object_field import ObjectFieldConfig
-    from goag.optimize import OptimizeConfig
-    from goag.planner import PlannerConfig
+    from goag.plan.object_field import ObjectFieldConfig
+    from goag.plan.optimize import OptimizeConfig
+    from goag.plan.planner import PlannerConfig
     from workbench import Workbench, WorkbenchConfig
     from workbench.untrained import untrained_planner_loader
 

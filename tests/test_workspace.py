@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import torch
 
-from goag.gripper import Gripper
-from goag.workspace import Workspace, farthest_point_sampling
+from goag.hand.gripper import Gripper
+from goag.hand.workspace import Workspace, farthest_point_sampling
 
 
 def test_farthest_point_sampling_spreads_points():

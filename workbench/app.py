@@ -29,8 +29,8 @@ import viser
 import viser.transforms as vtf
 import viser.uplot
 
-from goag.gripper import GRIPPERS_ROOT
-from goag.taxonomy import TaxonomyError
+from goag.hand.gripper import GRIPPERS_ROOT
+from goag.hand.taxonomy import TaxonomyError
 
 from . import colors
 from .picking import CameraView, pick_on_ray, select_in_rect
@@ -548,7 +548,7 @@ class ClientView:
             "Physics protocol",
             tuple(protocols),
             initial_value=DEFAULT_PROTOCOL,
-            hint="The physics test's constants (goag.sim.PROTOCOLS); see 'About the protocol'",
+            hint="The physics test's constants (goag.eval.sim.PROTOCOLS); see 'About the protocol'",
         )
         with gui.add_folder("About the protocol", expand_by_default=False):
             self.protocol_md = gui.add_markdown(protocols[DEFAULT_PROTOCOL].describe())

@@ -30,11 +30,13 @@ import numpy as np
 import torch
 import trimesh
 
-from goag.data import SampleGenerator
 from goag.errors import GoagError
 from goag.files import atomic_write
-from goag.gripper import GRIPPERS_ROOT, Gripper, available_grippers
-from goag.objects import (
+from goag.hand.gripper import GRIPPERS_ROOT, Gripper, available_grippers
+from goag.hand.taxonomy import TAXONOMY_FILE, Region, Taxonomy, TaxonomyError
+from goag.hand.workspace import Workspace
+from goag.learn.data import SampleGenerator
+from goag.plan.objects import (
     MESH_EXTENSIONS,
     GraspObject,
     ObjectLoadError,
@@ -42,9 +44,7 @@ from goag.objects import (
     load_object_set,
     resolve_object,
 )
-from goag.palm_poses import sample_palm_poses
-from goag.taxonomy import TAXONOMY_FILE, Region, Taxonomy, TaxonomyError
-from goag.workspace import Workspace
+from goag.plan.palm_poses import sample_palm_poses
 
 DEMO_OBJECTS = Path(__file__).resolve().parent.parent / "objects" / "demo.txt"
 """The shipped demo object set (one mesh path per line)."""
@@ -80,7 +80,7 @@ PlannerLoader = Callable[[Gripper], Any]
 def load_pretrained_planner(gripper: Gripper, changes: Sequence[str] = ()) -> Any:
     """``GraspPlanner.from_pretrained`` with the weights in the gripper's folder (``weights/``) and
     the planner settings changed as ``goag plan --planner`` takes them (``field=value``)."""
-    from goag.planner import GraspPlanner, PlannerConfig, planner_changes
+    from goag.plan.planner import GraspPlanner, PlannerConfig, planner_changes
 
     cfg = planner_changes(changes, PlannerConfig())
     return GraspPlanner.from_pretrained(gripper.name, cfg, root=gripper.folder.parent)
@@ -89,7 +89,7 @@ def load_pretrained_planner(gripper: Gripper, changes: Sequence[str] = ()) -> An
 def pretrained_planner_loader(changes: Sequence[str] = ()) -> PlannerLoader:
     """A ``planner_loader`` for :func:`load_pretrained_planner` with these settings; a bad setting
     raises a ``GoagError`` here, before anything is served."""
-    from goag.planner import PlannerConfig, planner_changes
+    from goag.plan.planner import PlannerConfig, planner_changes
 
     planner_changes(changes, PlannerConfig())
     return lambda gripper: load_pretrained_planner(gripper, changes)
@@ -318,7 +318,7 @@ class Prediction:
 
 
 DEFAULT_PROTOCOL = "goag-mj-v1"
-"""The physics protocol chosen when a tab opens (a key of ``goag.sim.PROTOCOLS``)."""
+"""The physics protocol chosen when a tab opens (a key of ``goag.eval.sim.PROTOCOLS``)."""
 
 
 @dataclass
@@ -326,11 +326,11 @@ class PhysicsRun:
     """A finished physics test."""
 
     result: Any
-    """Its ``goag.sim.PhysicsResult`` (``wall_time``: the simulation alone)."""
+    """Its ``goag.eval.sim.PhysicsResult`` (``wall_time``: the simulation alone)."""
     protocol: Any
-    """The ``goag.sim.PhysicsProtocol`` it ran under."""
+    """The ``goag.eval.sim.PhysicsProtocol`` it ran under."""
     decomposition: Any
-    """The object's ``goag.sim.ConvexDecomposition`` (its method and parts)."""
+    """The object's ``goag.eval.sim.ConvexDecomposition`` (its method and parts)."""
     preparation_seconds: float
     """Time to get the object's collision shape: its convex decomposition, computed the first
     time an object is tested and read from the disk cache after that."""
@@ -377,13 +377,13 @@ class Optimisation:
 
 
 ENERGY_TERMS = ("total", "dist", "pen", "spen", "joints")
-"""The optimiser's energy terms (goag.optimize.Energies fields)."""
+"""The optimiser's energy terms (goag.plan.optimize.Energies fields)."""
 WEIGHTED_TERMS = ENERGY_TERMS[1:]
 """The terms whose weighted sum is ``total``."""
 
 
 def energy_weights(cfg: Any) -> dict[str, float]:
-    """The weight of each term in ``goag.optimize.OptimizeConfig`` ``cfg`` (dist, pen, spen, joints)."""
+    """The weight of each term in ``goag.plan.optimize.OptimizeConfig`` ``cfg`` (dist, pen, spen, joints)."""
     return {k: float(getattr(cfg, f"weight_{k}")) for k in WEIGHTED_TERMS}
 
 
@@ -953,26 +953,26 @@ class Session:
 
     @staticmethod
     def physics_protocols() -> dict[str, Any]:
-        """The physics protocols by name (``goag.sim.PROTOCOLS``)."""
-        from goag.sim import PROTOCOLS
+        """The physics protocols by name (``goag.eval.sim.PROTOCOLS``)."""
+        from goag.eval.sim import PROTOCOLS
 
         return dict(PROTOCOLS)
 
     def simulate(
         self, protocol: str = DEFAULT_PROTOCOL, on_phase: Callable[[str], None] | None = None
     ) -> PhysicsRun:
-        """Run the physics success test (``goag.sim.simulate_grasp``) on the optimised grasp under
-        the named protocol of ``goag.sim.PROTOCOLS``.
+        """Run the physics success test (``goag.eval.sim.simulate_grasp``) on the optimised grasp under
+        the named protocol of ``goag.eval.sim.PROTOCOLS``.
 
         Two phases, each announced to ``on_phase`` as it starts: ``"decomposing"``, the object's
-        collision shape for the protocol (``goag.sim.object_spec``: its CoACD convex decomposition,
+        collision shape for the protocol (``goag.eval.sim.object_spec``: its CoACD convex decomposition,
         tens of seconds the first time an object is tested, then read from the disk cache) and
         ``"simulating"``, the test itself."""
         if self.optimisation is None:
             raise WorkbenchError("optimise a grasp first")
         if self.obj.mesh is None:
             raise WorkbenchError("the physics test needs a mesh; this object is a point cloud")
-        from goag.sim import object_spec, simulate_grasp
+        from goag.eval.sim import object_spec, simulate_grasp
 
         protocols = self.physics_protocols()
         if protocol not in protocols:
@@ -1002,7 +1002,7 @@ class Session:
         """The optimised grasp as goag ``Grasps`` (one grasp)."""
         if self.optimisation is None:
             raise WorkbenchError("optimise a grasp first")
-        from goag.grasps import Grasps
+        from goag.plan.grasps import Grasps
 
         opt, p = self.optimisation, self.optimisation.prediction
         _, _, sel, labels, _ = p.stages

@@ -13,11 +13,11 @@ from dataclasses import replace
 
 import torch
 
-from goag.gripper import Gripper
+from goag.hand.gripper import Gripper
+from goag.hand.workspace import Workspace
 from goag.models.cvae import CVAE, CVAEConfig
 from goag.models.links_mapper import LinksMapper, LinksMapperConfig
-from goag.planner import GraspPlanner, PlannerConfig
-from goag.workspace import Workspace
+from goag.plan.planner import GraspPlanner, PlannerConfig
 
 
 def untrained_planner_loader(

@@ -1,4 +1,4 @@
-"""The two networks of goag: the contact CVAE and the PointNet++ links mapper."""
+"""The two networks of goag (the contact CVAE and the PointNet++ links mapper) and their checkpoints."""
 
 from .cvae import CVAE as CVAE
 from .cvae import CVAEConfig as CVAEConfig

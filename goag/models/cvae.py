@@ -6,7 +6,7 @@ fully-connected residual blocks) reads ``[z, F_P]`` and predicts c^ in [0, 1]. A
 encoder is bypassed and z ~ N(0, I).
 
 Size at the defaults (M = 8192, psi = 128, hidden = 256): 8.75 M parameters, 17.5 MB when the
-checkpoint stores them as float16 (:func:`goag.checkpoint.save_checkpoint` does by default).
+checkpoint stores them as float16 (:func:`goag.models.checkpoint.save_checkpoint` does by default).
 """
 
 from __future__ import annotations

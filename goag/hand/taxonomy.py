@@ -45,8 +45,8 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from .errors import TaxonomyError
-from .files import atomic_write
+from ..errors import TaxonomyError
+from ..files import atomic_write
 from .gripper import Gripper
 
 FORMAT = "goag-taxonomy/1"
@@ -1038,7 +1038,7 @@ def default_taxonomy(
     }
     finger_text = "; ".join(f"{n} = {', '.join(fingers[n])}" for n in digits)
     description = (
-        f"Default taxonomy of {gripper.name} (goag.taxonomy.default_taxonomy). Fingers: {finger_text}. "
+        f"Default taxonomy of {gripper.name} (goag.hand.taxonomy.default_taxonomy). Fingers: {finger_text}. "
         "Edit the regions here or in the workbench."
     )
     return Taxonomy(gripper, grasp_types, description, _where=f"default taxonomy of {gripper.name}")

@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 import trimesh
 
-from ..errors import GripperError
+from ...errors import GripperError
 from .decomposition import mesh_hash
 from .mjcf import (
     OBJECT_BODY,
@@ -45,7 +45,7 @@ _REST_LEVER = 0.01
 
 @dataclass(frozen=True)
 class PhysicsResult:
-    """Outcome of one grasp under a :class:`~goag.sim.protocol.PhysicsProtocol`.
+    """Outcome of one grasp under a :class:`~goag.eval.sim.protocol.PhysicsProtocol`.
 
     Displacements are distances of the object's centre of mass from its settled position [m];
     rotations are angles of its rotation away from the settled orientation [rad]; both are the
@@ -109,10 +109,10 @@ class GraspSimulator:
     """A compiled MuJoCo scene of one gripper and one object, reused for many grasps.
 
     Args:
-        hand: a gripper (``goag.Gripper`` or any :class:`~goag.sim.mjcf.GripperLike`) or its
-            :class:`~goag.sim.mjcf.HandSpec`.
+        hand: a gripper (``goag.Gripper`` or any :class:`~goag.eval.sim.mjcf.GripperLike`) or its
+            :class:`~goag.eval.sim.mjcf.HandSpec`.
         obj: the object mesh [m] (decomposed with CoACD, cached) or its
-            :class:`~goag.sim.mjcf.ObjectSpec`; None simulates the hand alone.
+            :class:`~goag.eval.sim.mjcf.ObjectSpec`; None simulates the hand alone.
         protocol: the test's constants.
         cache_dir: decomposition cache folder (default ``objects/cache/``).
     """
@@ -415,7 +415,7 @@ def simulate_grasp(
 
     The compiled scene is kept for the last few (gripper, object, protocol) triples, so calling
     this in a loop over one object's grasps compiles once. For many grasps prefer
-    :class:`GraspSimulator` or :func:`goag.sim.parallel.simulate_many`.
+    :class:`GraspSimulator` or :func:`goag.eval.sim.parallel.simulate_many`.
     """
     key = (id(gripper), mesh_hash(obj_mesh), protocol)
     entry = _SIMULATORS.get(key)

@@ -32,7 +32,7 @@ from typing import Literal
 import torch
 from torch import Tensor
 
-from .errors import GoagError
+from ..errors import GoagError
 
 
 @dataclass(frozen=True)

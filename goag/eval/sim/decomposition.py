@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from ..files import atomic_write
+from ...files import atomic_write
 
 CACHE_ENV = "GOAG_OBJECT_CACHE"
 """Environment variable naming the decomposition cache folder (default: ``objects/cache/``)."""
@@ -68,7 +68,7 @@ def default_cache_dir() -> Path:
     env = os.environ.get(CACHE_ENV)
     if env:
         return Path(env)
-    return Path(__file__).resolve().parents[2] / "objects" / "cache"
+    return Path(__file__).resolve().parents[3] / "objects" / "cache"
 
 
 def mesh_hash(mesh: trimesh.Trimesh) -> str:

@@ -7,7 +7,7 @@ resumable training state and the exported weights + model card under ``out_dir``
 
     out_dir/train_config.json          the resolved configs and the git revision
     out_dir/<kind>_state.pt            model, optimizer, epoch, step, RNG states (resume)
-    out_dir/<kind>.safetensors/.json   latest weights + model card (goag.checkpoint)
+    out_dir/<kind>.safetensors/.json   latest weights + model card (goag.models.checkpoint)
     out_dir/<kind>_best.safetensors/.json   the weights with the best validation loss
     out_dir/<kind>_metrics.csv         one row per validation
 
@@ -42,17 +42,17 @@ from torch import Tensor, nn
 from torch.utils.data import DataLoader, Dataset, DistributedSampler, IterableDataset, RandomSampler, Sampler
 from tqdm.auto import tqdm
 
-from .checkpoint import (
+from ..errors import GoagError
+from ..files import atomic_write
+from ..models.checkpoint import (
     EXPECTED_KEYS,
     config_to_dict,
     git_revision,
     hardware_string,
     save_checkpoint,
 )
-from .errors import GoagError
-from .files import atomic_write
-from .models.cvae import CVAE, CVAEConfig, contact_iou, cvae_loss, sample_diversity
-from .models.links_mapper import LinksMapper, LinksMapperConfig, links_mapper_loss, select_contact_points
+from ..models.cvae import CVAE, CVAEConfig, contact_iou, cvae_loss, sample_diversity
+from ..models.links_mapper import LinksMapper, LinksMapperConfig, links_mapper_loss, select_contact_points
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ import torch
 from torch import Tensor
 from tqdm.auto import tqdm
 
-from .files import atomic_write
+from ..files import atomic_write
 from .gripper import Gripper
 
 POOL_POINTS = 100_000

@@ -6,7 +6,7 @@
   list every problem found; returns the text and an exit code (0 = usable, 1 = problems).
 - :func:`add_gripper`: make ``grippers/<name>/`` from a URDF: the URDF and its meshes, a
   commented ``gripper.toml`` with a guessed palm link and palm normal, a default taxonomy, and
-  the workspace when :mod:`goag.workspace` is available.
+  the workspace when :mod:`goag.hand.workspace` is available.
 
 Errors of :func:`add_gripper` are raised as :class:`goag.GripperError` (the CLI prints the
 message and exits with 2).
@@ -28,7 +28,8 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from .errors import GoagError, GripperError, TaxonomyError
+from ..errors import GoagError, GripperError, TaxonomyError
+from ..models.checkpoint import WEIGHTS_DIR, default_weights
 from .gripper import (
     CONFIG_FILE,
     GRIPPERS_ROOT,
@@ -40,7 +41,6 @@ from .gripper import (
     _parse_urdf,
     available_grippers,
 )
-from .recipe import WEIGHTS_DIR, default_weights
 from .taxonomy import TAXONOMY_FILE, Taxonomy, default_taxonomy, distal_links, finger_chains, guess_thumb
 
 CLOSING_FRACTION = 0.6
@@ -71,11 +71,11 @@ def guess_palm_normal(gripper: Gripper, fraction: float = CLOSING_FRACTION) -> P
     """Guess the direction the palm faces from how the fingertips close.
 
     Every optimised joint goes from 0 (clipped to its limits) to ``lower + fraction·(upper −
-    lower)`` (couplings follow). For each finger of :func:`goag.taxonomy.finger_chains`, the
+    lower)`` (couplings follow). For each finger of :func:`goag.hand.taxonomy.finger_chains`, the
     fingertip (the distal-link vertex farthest from the finger's base at the start) moves by d;
     the component of d along the finger (base → tip at the start) is removed, since curling also
     pulls the tip back along the finger. The mean of these over the fingers (the thumb left out
-    when there are three or more, see :func:`goag.taxonomy.guess_thumb`) is the measured
+    when there are three or more, see :func:`goag.hand.taxonomy.guess_thumb`) is the measured
     direction, snapped to the nearest ±x/±y/±z axis. This is how the fact sheets of the shipped
     hands define their palm normals; it assumes that the fingers curl towards the palm side, so
     check it (a parallel-jaw gripper, whose fingers close towards each other, gets no useful guess).
@@ -200,7 +200,7 @@ def _split(message: str) -> list[str]:
 
 def _workspace_status(gripper: Gripper) -> str:
     try:
-        workspace = importlib.import_module("goag.workspace")
+        workspace = importlib.import_module("goag.hand.workspace")
         path = workspace.Workspace.cache_path(gripper)
     except (ImportError, AttributeError):
         files = sorted(gripper.folder.glob("workspace*"))
@@ -505,7 +505,7 @@ palm_normal = [{normal}]
 # above this at reference_pose (pads and inner sides of the fingers); lower it to keep more.
 handprint_threshold = {DEFAULT_THRESHOLD}
 
-# Optional settings, with their defaults (see goag.gripper.GripperConfig):
+# Optional settings, with their defaults (see goag.hand.gripper.GripperConfig):
 {chr(10).join(defaults)}
 #
 # [locked_joints]       # movable joints held at a constant (e.g. a wrist) [rad or m]
@@ -530,8 +530,8 @@ def add_gripper(
 
     The folder gets the URDF with its meshes (see :func:`_copy_urdf_with_meshes`), a commented
     ``gripper.toml`` with the palm link (default: the root link) and the palm normal guessed by
-    :func:`guess_palm_normal`, ``taxonomy.json`` from :func:`goag.taxonomy.default_taxonomy`,
-    and, with ``build_workspace`` and when :mod:`goag.workspace` is importable, the workspace.
+    :func:`guess_palm_normal`, ``taxonomy.json`` from :func:`goag.hand.taxonomy.default_taxonomy`,
+    and, with ``build_workspace`` and when :mod:`goag.hand.workspace` is importable, the workspace.
     It is built in a hidden temporary folder and renamed into place, so a failure leaves nothing
     behind. An existing folder is never overwritten.
     """
@@ -635,10 +635,10 @@ def _build_workspace(folder: Path, build: bool) -> str:
     if not build:
         return "not built (skipped); `goag train` builds it"
     try:
-        workspace = importlib.import_module("goag.workspace")
+        workspace = importlib.import_module("goag.hand.workspace")
         for_gripper = workspace.Workspace.for_gripper
     except (ImportError, AttributeError):
-        return "not built: goag.workspace is not available in this version; `goag train` builds it"
+        return "not built: goag.hand.workspace is not available in this version; `goag train` builds it"
     try:
         ws = for_gripper(Gripper.load(folder), progress=False)
     except Exception as exc:  # the gripper folder stays usable; report and go on

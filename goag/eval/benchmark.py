@@ -2,7 +2,7 @@
 
 For every gripper × object × variant the planner produces ``grasps`` grasps (timed: generation only,
 the physics test excluded, as the paper's "Efficiency" metric), then every grasp goes through the
-MuJoCo physics test (:mod:`goag.sim`) under each protocol of ``--protocol`` (default ``goag-mj-v1``,
+MuJoCo physics test (:mod:`goag.eval.sim`) under each protocol of ``--protocol`` (default ``goag-mj-v1``,
 joints held at the planned Q*, and ``goag-mj-close``, the hand closing on the object): the grasps are
 planned once and the same grasps are tested under every protocol. Reported per protocol and variant:
 
@@ -11,7 +11,7 @@ planned once and the same grasps are tested under every protocol. Reported per p
   per gripper (pooled over its objects) and their mean over the grippers;
 - seconds per grasp per gripper: planning wall time of all its objects / grasps planned (after one
   untimed warm-up call per gripper; building an object's distance field is part of the time);
-- diversity T (m), R (rad), Q (rad) (:func:`goag.metrics.diversity`) over the grasps that pass the
+- diversity T (m), R (rad), Q (rad) (:func:`goag.eval.metrics.diversity`) over the grasps that pass the
   strict test, computed per object (poses of different objects are in different frames) and
   averaged over objects, then over grippers.
 
@@ -20,7 +20,7 @@ Variants (:data:`VARIANTS`): ``goag`` (the method), ``no-fc`` (the paper's "w/o 
 learned contact prior's value is measured, not assumed). Every variant of a gripper plans from the
 same palm poses (same seeds), so their rates are paired comparisons: when ``goag`` and ``random``
 both ran, each protocol's report adds, per gripper, the grasps (paired by object and index) that
-only one of them held strictly and the exact McNemar p-value (:func:`goag.metrics.mcnemar_exact`).
+only one of them held strictly and the exact McNemar p-value (:func:`goag.eval.metrics.mcnemar_exact`).
 
 Outputs in ``--out``: ``grasps.csv`` (one row per protocol × grasp), ``objects.csv`` (one row per
 protocol × gripper × variant × object), ``results.json`` (schema ``goag-benchmark/2``: one block per
@@ -28,7 +28,7 @@ protocol with its constants, rates, timings, diversity and paired comparison; co
 and hardware once), ``results.md`` (one results section per protocol, then the paper's numbers as a
 separate reference block), ``success.png`` (bar chart, one panel per protocol) and
 ``grasps/<gripper>/<variant>/<object>.npz`` (the planned grasps, the same for every protocol,
-:meth:`goag.grasps.Grasps.save`). Our numbers come from another simulator than the paper's
+:meth:`goag.plan.grasps.Grasps.save`). Our numbers come from another simulator than the paper's
 (MuJoCo, not Isaac Gym): every report names the protocol and its constants.
 """
 
@@ -54,14 +54,14 @@ import torch
 import tyro
 from tqdm.auto import tqdm
 
+from ..errors import GoagError
+from ..hand.gripper import GRIPPERS_ROOT, available_grippers
+from ..models.checkpoint import default_weights
+from ..plan.grasps import Grasps
+from ..plan.objects import SUPPORTED_EXTENSIONS, GraspObject, load_object
+from ..plan.planner import GraspPlanner, PlannerConfig, planner_changes
 from .datasets import DatasetObject, find_objects, resolve_set_list
-from .errors import GoagError
-from .grasps import Grasps
-from .gripper import GRIPPERS_ROOT, available_grippers
 from .metrics import Diversity, diversity, mcnemar_exact
-from .objects import SUPPORTED_EXTENSIONS, GraspObject, load_object
-from .planner import GraspPlanner, PlannerConfig, planner_changes
-from .recipe import default_weights
 from .sim import (
     GOAG_MJ_CLOSE,
     GOAG_MJ_V1,
@@ -106,7 +106,7 @@ class Variant(NamedTuple):
     """Row label in the tables."""
     description: str
     overrides: dict[str, Any]
-    """:class:`~goag.planner.PlannerConfig` fields changed from the base planner's config."""
+    """:class:`~goag.plan.planner.PlannerConfig` fields changed from the base planner's config."""
 
 
 VARIANTS: dict[str, Variant] = {
@@ -175,7 +175,7 @@ class BenchmarkCommand:
     grippers: tuple[str, ...] = ("allegro", "barrett", "shadow")
     """Registered grippers; those without trained weights are skipped with a message."""
     objects: Path = DEFAULT_OBJECTS
-    """A folder of meshes (YCB or ContactDB layout, see goag/datasets.py), a set list (paths, or
+    """A folder of meshes (YCB or ContactDB layout, see goag/eval/datasets.py), a set list (paths, or
     ``<dataset>/<name>`` lines such as ``objects/multidex_test.txt``), or one mesh file."""
     grasps: int = 100
     """Grasps planned per gripper × object × variant."""
@@ -195,7 +195,7 @@ class BenchmarkCommand:
         GOAG_MJ_V1.name,
         GOAG_MJ_CLOSE.name,
     )
-    """Physics protocols (names in goag.benchmark.PROTOCOLS): the grasps are planned once and the
+    """Physics protocols (names in goag.eval.benchmark.PROTOCOLS): the grasps are planned once and the
     same grasps are tested under each; every report has one block per protocol."""
     ycb_root: Path | None = None
     """YCB folder for ``ycb/<name>`` set-list entries."""

@@ -16,16 +16,14 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..hand.gripper import Gripper
+from ..hand.taxonomy import Taxonomy
+from ..hand.workspace import Workspace
+from ..models.checkpoint import WEIGHTS_DIR, basis_meta
+from ..models.cvae import CVAEConfig
+from ..models.links_mapper import LinksMapperConfig
 from .data import CachedDataset, DataConfig, SampleGenerator, build_cache
-from .gripper import GRIPPERS_ROOT, Gripper
-from .models.cvae import CVAEConfig
-from .models.links_mapper import LinksMapperConfig
-from .taxonomy import Taxonomy
 from .train import TrainConfig, train_cvae, train_links_mapper
-from .workspace import Workspace
-
-WEIGHTS_DIR = "weights"
-"""Sub-folder of a gripper folder holding its shipped checkpoints."""
 
 
 @dataclass(frozen=True)
@@ -80,24 +78,15 @@ class TrainingRecipe:
     """Show progress bars."""
 
 
-def basis_meta(gripper: Gripper, workspace: Workspace, recipe: TrainingRecipe | None = None) -> dict:
-    """What a checkpoint must match to be used with this gripper (see goag.checkpoint)."""
-    meta = {
-        "gripper": gripper.name,
-        "joint_names": list(gripper.joint_names),
-        "link_names": list(gripper.link_names),
-        "num_basis": workspace.num_points,
-        "workspace_hash": workspace.hash,
+def _data_recipe(recipe: TrainingRecipe) -> dict:
+    """How the training data was made, for the model card (``samples_per_config`` set once known)."""
+    return {
+        "train_configs": recipe.train_configs,
+        "val_configs": recipe.val_configs,
+        "samples_per_config": None,
+        "data_config": json.loads(json.dumps(dataclasses.asdict(recipe.data), default=str)),
+        "seed": recipe.seed,
     }
-    if recipe is not None:
-        meta["data_recipe"] = {
-            "train_configs": recipe.train_configs,
-            "val_configs": recipe.val_configs,
-            "samples_per_config": None,
-            "data_config": json.loads(json.dumps(dataclasses.asdict(recipe.data), default=str)),
-            "seed": recipe.seed,
-        }
-    return meta
 
 
 def train_gripper(recipe: TrainingRecipe) -> dict[str, Path]:
@@ -111,7 +100,7 @@ def train_gripper(recipe: TrainingRecipe) -> dict[str, Path]:
     taxonomy = Taxonomy.for_gripper(gripper)
     generator = SampleGenerator(gripper, taxonomy, workspace.points, recipe.data)
     data_root = recipe.data_dir / gripper.name
-    meta = basis_meta(gripper, workspace, recipe)
+    meta = {**basis_meta(gripper, workspace), "data_recipe": _data_recipe(recipe)}
     meta["data_recipe"]["samples_per_config"] = generator.samples_per_config
     cache_meta = {"workspace_hash": workspace.hash}
     t0 = time.time()
@@ -218,9 +207,3 @@ def _install(checkpoint: Path | None, weights: Path, kind: str, install: bool) -
         shutil.copyfile(stem.with_suffix(suffix), tmp)
         tmp.replace(weights / f"{kind}{suffix}")
     return weights / kind
-
-
-def default_weights(gripper_name: str, root: Path = GRIPPERS_ROOT) -> dict[str, Path]:
-    """Stems of the shipped checkpoints of a gripper."""
-    folder = Path(gripper_name) if (Path(gripper_name) / "gripper.toml").is_file() else root / gripper_name
-    return {kind: folder / WEIGHTS_DIR / kind for kind in ("cvae", "links_mapper")}

@@ -50,8 +50,8 @@ import torch
 from jaxtyping import Bool, Float, Int
 from torch import Tensor
 
-from .errors import GoagError
-from .gripper import Gripper, Handprint
+from ..errors import GoagError
+from ..hand.gripper import Gripper, Handprint
 from .objects import GraspObject
 
 __all__ = [

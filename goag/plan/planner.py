@@ -4,7 +4,7 @@ Stages (each callable on its own; :meth:`GraspPlanner.plan` runs them all):
 
 1. palm poses ``T_object_palm`` (B, 4, 4): sampled on the object's dilated convex hull, or imposed;
 2. :meth:`~GraspPlanner.encode`: the object's aligned distance field F_O on the basis points W,
-   object normals negated (see :mod:`goag.fields`);
+   object normals negated (see :mod:`goag.hand.fields`);
 3. :meth:`~GraspPlanner.predict_contacts`: z ~ N(0, I), the CVAE decoder gives ĉ (B, M);
 4. :meth:`~GraspPlanner.select_contacts`: basis points with ĉ > τ (or the top k);
 5. :meth:`~GraspPlanner.map_links`: the links mapper labels each selected point with a link;
@@ -14,7 +14,7 @@ Stages (each callable on its own; :meth:`GraspPlanner.plan` runs them all):
 7. :meth:`~GraspPlanner.optimize`: batched joint optimisation of all grasps at once.
 
 Distance field speed-up: ``field_method="grid"`` (default) precomputes the object's field once in
-its own frame and reads it at the basis points for any pose (:mod:`goag.object_field`);
+its own frame and reads it at the basis points for any pose (:mod:`goag.plan.object_field`);
 ``"exact"`` computes the minimum over every object point for every pose (M × P per pose).
 """
 
@@ -35,23 +35,22 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from .checkpoint import load_cvae, load_links_mapper
-from .errors import GoagError
-from .fields import FieldConfig, distance_field
+from ..errors import GoagError
+from ..hand.fields import FieldConfig, distance_field
+from ..hand.gripper import GRIPPERS_ROOT, Gripper
+from ..hand.library import ConfigurationLibrary, LibraryConfig
+from ..hand.taxonomy import Taxonomy
+from ..hand.workspace import Workspace, reach_table
+from ..models.checkpoint import basis_meta, default_weights, load_cvae, load_links_mapper
+from ..models.cvae import CVAE
+from ..models.links_mapper import LinksMapper, padding_originals, select_contact_points
+from ..settings import check_choices, convert_field
 from .force_closure import FrictionConfig, force_closure_batch, link_barycentres_batch
 from .grasps import Grasps
-from .gripper import GRIPPERS_ROOT, Gripper
-from .hand_library import ConfigurationLibrary, LibraryConfig
-from .models.cvae import CVAE
-from .models.links_mapper import LinksMapper, padding_originals, select_contact_points
 from .object_field import ObjectField, ObjectFieldConfig
 from .objects import GraspObject, load_object, resolve_object
 from .optimize import OptimizationResult, OptimizeConfig, optimize_grasps
 from .palm_poses import DEFAULT_HULL_DILATION, sample_palm_poses, validate_palm_poses
-from .recipe import basis_meta, default_weights
-from .settings import check_choices, convert_field
-from .taxonomy import Taxonomy
-from .workspace import Workspace, reach_table
 
 
 @dataclass(frozen=True)
@@ -78,7 +77,7 @@ class PlannerConfig:
     optimizer: OptimizeConfig = field(default_factory=OptimizeConfig)
     """Joint optimisation settings."""
     hull_dilation: float = DEFAULT_HULL_DILATION
-    """Scale of the convex hull on which palm poses are sampled (``goag.palm_poses.DEFAULT_HULL_DILATION``:
+    """Scale of the convex hull on which palm poses are sampled (``goag.plan.palm_poses.DEFAULT_HULL_DILATION``:
     the raw hull, as the release; the paper states 1.1)."""
     field_method: Literal["grid", "exact"] = "grid"
     """How the object's distance field is computed (see the module docstring)."""
@@ -100,14 +99,14 @@ class PlannerConfig:
     for ``link_assignment="configurations"``."""
     reach_mask: bool = False
     """Let the links mapper choose, for each point, only among the links that can reach that basis
-    point at all (:func:`goag.workspace.reach_table`, built from the gripper on first use, ~10 s).
+    point at all (:func:`goag.hand.workspace.reach_table`, built from the gripper on first use, ~10 s).
     Off by default (the paper's pipeline): on the 14 demo objects it helped Allegro (strict (plain)
     success 20.4 (27.7) → 21.6 (29.6) % with 100 grasps each, 17.1 → 23.6 % with 10) and not
     Barrett (12.1 → 11.4 %, 10 grasps) or Shadow (7.1 → 3.6 %, 10 grasps)."""
     link_assignment: Literal["links_mapper", "configurations"] = "links_mapper"
     """How the selected points get their links. ``links_mapper``: the paper's, each point labelled
     by the links mapper, the optimiser starting from the open hand. ``configurations``: the
-    configuration of the gripper's own library (:mod:`goag.hand_library`) whose handprint comes
+    configuration of the gripper's own library (:mod:`goag.hand.library`) whose handprint comes
     closest to the selected points without entering the object labels them, and is the start
     (``library.start="open"``: the labels only). Off by default because success did not follow
     (README, "Jointly reachable labels"): with ``inside_gate=0.002`` and the open start, 14 demo
@@ -421,7 +420,7 @@ class GraspPlanner:
 
     @property
     def reach(self) -> Tensor:
-        """(M, L) bool: the links that can reach each basis point (:func:`goag.workspace.reach_table`),
+        """(M, L) bool: the links that can reach each basis point (:func:`goag.hand.workspace.reach_table`),
         built on first use and shared with the planners :meth:`with_config` derives."""
         if "table" not in self._reach:
             self._reach["table"] = reach_table(self.gripper, self.basis)
@@ -459,7 +458,7 @@ class GraspPlanner:
         exact_margins: bool = False,
     ) -> ForceClosureCheck:
         """Per grasp: contacts grouped by link, one barycentre per link projected on the object
-        surface (its outward normal), then the wrench-hull test of :mod:`goag.force_closure`.
+        surface (its outward normal), then the wrench-hull test of :mod:`goag.plan.force_closure`.
         The margins are exact with ``exact_margins``, else some are bounds (`force_closure_batch`)."""
         B = links.shape[0]
         passed = torch.zeros(B, dtype=torch.bool)

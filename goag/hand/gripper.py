@@ -29,10 +29,10 @@ import trimesh
 import yourdfpy
 from torch import Tensor
 
-from .errors import GripperError
+from ..errors import GripperError
 
 GRIPPERS_ROOT = Path(
-    os.environ.get("GOAG_GRIPPERS_ROOT") or Path(__file__).resolve().parent.parent / "grippers"
+    os.environ.get("GOAG_GRIPPERS_ROOT") or Path(__file__).resolve().parents[2] / "grippers"
 ).resolve()
 """Folder of the registered grippers (``<root>/<name>/gripper.toml``): ``$GOAG_GRIPPERS_ROOT`` when
 set, else the ``grippers/`` folder beside the package (the shipped hands). ``goag gripper add``

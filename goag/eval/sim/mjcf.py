@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 import trimesh
 
-from ..errors import GripperError
+from ...errors import GripperError
 from .decomposition import ConvexDecomposition, convex_decomposition
 from .protocol import GOAG_MJ_V1, PhysicsProtocol
 

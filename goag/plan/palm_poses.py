@@ -21,7 +21,7 @@ import numpy as np
 import torch
 import trimesh
 
-from .errors import GoagError
+from ..errors import GoagError
 from .objects import GraspObject
 
 DEFAULT_HULL_DILATION = 1.0

@@ -40,10 +40,10 @@ from torch import Tensor
 from torch.utils.data import Dataset, IterableDataset
 from tqdm.auto import tqdm
 
-from .fields import FieldConfig, contact_from_distance, finish_distance, pair_cost_matrix
-from .files import atomic_write
-from .gripper import Gripper
-from .taxonomy import Taxonomy
+from ..files import atomic_write
+from ..hand.fields import FieldConfig, contact_from_distance, finish_distance, pair_cost_matrix
+from ..hand.gripper import Gripper
+from ..hand.taxonomy import Taxonomy
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """Many grasps through the physics test: a process pool, or Ray tasks on a cluster.
 
-Workers rebuild the MuJoCo scenes from picklable specs (:class:`~goag.sim.mjcf.HandSpec`,
-:class:`~goag.sim.mjcf.ObjectSpec`, poses and joint values as arrays), so the pool uses the
+Workers rebuild the MuJoCo scenes from picklable specs (:class:`~goag.eval.sim.mjcf.HandSpec`,
+:class:`~goag.eval.sim.mjcf.ObjectSpec`, poses and joint values as arrays), so the pool uses the
 ``spawn`` start method and works the same on Linux, macOS and Windows. Scripts that call
 :func:`simulate_many` with ``workers > 1`` need the usual ``if __name__ == "__main__":`` guard.
 Object decompositions are computed (or read from the cache) once, in the calling process.
@@ -22,7 +22,7 @@ import numpy as np
 import trimesh
 from tqdm.auto import tqdm
 
-from ..errors import GoagError
+from ...errors import GoagError
 from .decomposition import mesh_hash
 from .mjcf import GripperLike, HandSpec, ObjectSpec, _as_numpy, hand_spec, object_spec
 from .physics import GraspSimulator, PhysicsResult
@@ -113,7 +113,7 @@ def _hand(gripper: str | HandSpec | GripperLike) -> HandSpec:
     if isinstance(gripper, HandSpec):
         return gripper
     if isinstance(gripper, str):
-        from ..gripper import Gripper
+        from ...hand.gripper import Gripper
 
         gripper = Gripper.from_name(gripper)  # type: ignore[assignment]
     return hand_spec(gripper)  # type: ignore[arg-type]

@@ -34,10 +34,10 @@ from scipy.spatial import KDTree
 from torch import Tensor
 from tqdm.auto import tqdm
 
-from .errors import GoagError
-from .files import atomic_write
+from ..errors import GoagError
+from ..files import atomic_write
+from ..plan.objects import GraspObject
 from .gripper import Gripper
-from .objects import GraspObject
 from .workspace import collision_free_batches
 
 

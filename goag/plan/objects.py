@@ -47,8 +47,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
 from scipy.spatial import KDTree
 
-from .errors import GoagError
-from .files import atomic_write
+from ..errors import GoagError
+from ..files import atomic_write
 
 MESH_EXTENSIONS: tuple[str, ...] = (".obj", ".stl", ".ply", ".off", ".glb")
 """File extensions read as triangle meshes (a PLY without faces is read as a point cloud)."""
@@ -61,9 +61,9 @@ MILLIMETRE_SUSPECT_EXTENT_M = 1.0
 """A largest extent above this [m] is taken as a sign that the file is in millimetres."""
 SURFEL_RADIUS_FACTOR = 2.0
 """Surfel radius of the point-cloud SDF, in median nearest-neighbour spacings (fewer gaps than 1.0)."""
-DEFAULT_SDF_CACHE_DIR: Path = Path(__file__).resolve().parent.parent / "objects" / "cache"
+DEFAULT_SDF_CACHE_DIR: Path = Path(__file__).resolve().parents[2] / "objects" / "cache"
 """Where mesh SDF grids are cached: the repository's ``objects/cache/``."""
-DEMO_OBJECTS: Path = Path(__file__).resolve().parent.parent / "objects" / "demo.txt"
+DEMO_OBJECTS: Path = Path(__file__).resolve().parents[2] / "objects" / "demo.txt"
 """The shipped demo object set (an object-set file, see `load_object_set`); each is named by its stem."""
 
 _SDF_CACHE_VERSION = b"goag-sdf-grid-v1"

@@ -21,21 +21,29 @@ import time
 import typing
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Literal, TypeVar
+from typing import TYPE_CHECKING, Any, Literal, TypeVar
 
 import torch
 from safetensors.torch import load_file, save
 from torch import nn
 
-from .errors import GoagError
-from .files import atomic_write
-from .models.cvae import CVAE, CVAEConfig
-from .models.links_mapper import LinksMapper, LinksMapperConfig
+from ..errors import GoagError
+from ..files import atomic_write
+from ..hand.gripper import GRIPPERS_ROOT
+from .cvae import CVAE, CVAEConfig
+from .links_mapper import LinksMapper, LinksMapperConfig
 
 CARD_FORMAT = 1
 EXPECTED_KEYS = ("gripper", "joint_names", "link_names", "num_basis", "workspace_hash")
 
 C = TypeVar("C")
+
+if TYPE_CHECKING:
+    from ..hand.gripper import Gripper
+    from ..hand.workspace import Workspace
+
+WEIGHTS_DIR = "weights"
+"""Sub-folder of a gripper folder holding its shipped checkpoints."""
 
 
 class CheckpointMismatchError(GoagError):
@@ -46,6 +54,23 @@ class CheckpointMismatchError(GoagError):
         self.mismatches = mismatches
         lines = "\n".join(f"  - {m}" for m in mismatches)
         super().__init__(f"checkpoint {path} does not match the gripper it is loaded for:\n{lines}")
+
+
+def basis_meta(gripper: Gripper, workspace: Workspace) -> dict:
+    """What a checkpoint must match to be used with this gripper (see :func:`check_card`)."""
+    return {
+        "gripper": gripper.name,
+        "joint_names": list(gripper.joint_names),
+        "link_names": list(gripper.link_names),
+        "num_basis": workspace.num_points,
+        "workspace_hash": workspace.hash,
+    }
+
+
+def default_weights(gripper_name: str, root: Path = GRIPPERS_ROOT) -> dict[str, Path]:
+    """Stems of the shipped checkpoints of a gripper."""
+    folder = Path(gripper_name) if (Path(gripper_name) / "gripper.toml").is_file() else root / gripper_name
+    return {kind: folder / WEIGHTS_DIR / kind for kind in ("cvae", "links_mapper")}
 
 
 def _stem(path: str | os.PathLike[str]) -> Path:

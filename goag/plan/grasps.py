@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import atomic_write
+from ..files import atomic_write
 
 SCHEMA = "goag-grasps/1"
 _ARRAYS = (

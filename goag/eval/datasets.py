@@ -10,13 +10,13 @@ Layouts (``root`` is the folder given by the user, e.g. ``--ycb-root``):
   then any other mesh in the folder (shallowest first). Folders without the numeric prefix
   (``<root>/<name>/<name>.stl``, as MultiDex repackages YCB) are accepted too.
 - **ContactDB / MultiDex** (``layout="contactdb"``): ``<root>/<name>/<name>.stl`` or
-  ``<root>/<name>.stl`` (any mesh extension of :data:`goag.objects.MESH_EXTENSIONS`).
+  ``<root>/<name>.stl`` (any mesh extension of :data:`goag.plan.objects.MESH_EXTENSIONS`).
 
 Dataset set lists (UTF-8, ``#`` comments, blank lines ignored) name one object per line as
 ``<dataset>/<name>`` (``contactdb/apple``, ``ycb/baseball``; a YCB name may keep its id,
 ``ycb/055_baseball``), resolved against one root per dataset by :func:`resolve_set_list`. A line
 with a mesh or point-cloud extension is a path, relative to the list file (the format of
-:func:`goag.objects.load_object_set`), so plain and dataset entries can be mixed.
+:func:`goag.plan.objects.load_object_set`), so plain and dataset entries can be mixed.
 """
 
 from __future__ import annotations
@@ -28,8 +28,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from .errors import GoagError
-from .objects import MESH_EXTENSIONS, SUPPORTED_EXTENSIONS
+from ..errors import GoagError
+from ..plan.objects import MESH_EXTENSIONS, SUPPORTED_EXTENSIONS
 
 __all__ = [
     "DATASET_LAYOUTS",

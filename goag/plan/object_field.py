@@ -22,7 +22,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from .fields import FieldConfig, finish_distance, min_pair_cost
+from ..hand.fields import FieldConfig, finish_distance, min_pair_cost
 from .objects import GraspObject
 
 

@@ -1,0 +1,1 @@
+"""Evaluation: physics success test, metrics, object datasets and the benchmark."""

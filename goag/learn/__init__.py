@@ -1,0 +1,1 @@
+"""Training: sample generation from the gripper alone, the training loops and the one-command recipe."""

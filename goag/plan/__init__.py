@@ -1,0 +1,1 @@
+"""Planning: objects, palm poses, force closure, the grasp optimiser and the planner pipeline."""
