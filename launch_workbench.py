@@ -6,7 +6,7 @@ Usage::
     python launch_workbench.py --gripper barrett --object banana
     python launch_workbench.py --object path/to/scan.ply --port 8081
     python launch_workbench.py --grippers-root /tmp/my_grippers   # edit a copy of the grippers
-    python launch_workbench.py --planner link_assignment=configurations   # any PlannerConfig field
+    python launch_workbench.py --planner tau=0.7 optimizer.iterations=100   # any PlannerConfig field
 
 then open the printed URL (``http://127.0.0.1:8080`` by default). The server binds to 127.0.0.1;
 pass ``--host 0.0.0.0`` to reach it from other machines. Stop it with Ctrl-C.

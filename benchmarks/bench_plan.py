@@ -45,18 +45,18 @@ def main() -> None:
     planner = GraspPlanner.from_pretrained(args.gripper, cfg, device=args.device)
     obj = load_object(resolve_object(args.object))
     start = time.perf_counter()
-    planner.object_field(obj)
+    prepared = planner.prepare(obj)
     changes = f", planner {' '.join(args.planner)}" if args.planner else ""
     print(
         f"{args.gripper} on {obj.name}, device {planner.device}, torch threads {torch.get_num_threads()}{changes}"
     )
-    print(f"object field grid (once per object): {time.perf_counter() - start:.2f} s")
-    planner.plan(obj, num_grasps=2, seed=123)  # warm-up
+    print(f"object preparation (once per object): {time.perf_counter() - start:.2f} s")
+    planner.plan(prepared, num_grasps=2, seed=123)  # warm-up
     header = f"{'grasps':>7} {'best s':>8} {'median':>8} {'s/grasp':>8}  stages of the best run (s)"
     print(header)
     steal_start = _cpu_steal()
     for n in args.sizes:
-        runs = [planner.plan(obj, num_grasps=n, seed=0).timings for _ in range(max(1, args.repeats))]
+        runs = [planner.plan(prepared, num_grasps=n, seed=0).timings for _ in range(max(1, args.repeats))]
         t = min(runs, key=lambda r: r["total"])
         median = statistics.median(r["total"] for r in runs)
         stages = ", ".join(f"{k} {v:.3f}" for k, v in t.items() if k != "total")

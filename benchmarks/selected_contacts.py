@@ -37,7 +37,7 @@ def main() -> None:
     )
     for name in args.objects:
         obj = load_object(resolve_object(name))
-        enc = base.encode(obj, base.sample_poses(obj, args.poses, seed=0))
+        enc = base.encode(base.prepare(obj), base.sample_poses(obj, args.poses, seed=0))
         for source in ("cvae", "random"):
             planner = base.with_config(replace(base.cfg, contact_source=source))
             generator = torch.Generator().manual_seed(0)

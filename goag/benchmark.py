@@ -597,16 +597,21 @@ def _concatenate(parts: Sequence[Grasps]) -> Grasps:
 def _plan(
     planner: GraspPlanner, obj: GraspObject, n: int, seed: int, batch_size: int | None
 ) -> tuple[Grasps, float]:
-    """``n`` grasps and the wall time [s] it took (the returned arrays are on the CPU, so any
-    asynchronous device work is included)."""
+    """``n`` grasps and the wall time [s] it took, the object's preparation included (the returned
+    arrays are on the CPU, so any asynchronous device work is included)."""
     size = n if batch_size is None else max(1, batch_size)
     parts = []
     start = time.perf_counter()
+    prepared = planner.prepare(obj)  # once for all batches
+    once = time.perf_counter() - start
     for b, first in enumerate(range(0, n, size)):
-        parts.append(planner.plan(obj, min(size, n - first), seed=_batch_seed(seed, b)))
+        parts.append(planner.plan(prepared, min(size, n - first), seed=_batch_seed(seed, b)))
     if torch.cuda.is_available():
         torch.cuda.synchronize()
-    return _concatenate(parts), time.perf_counter() - start
+    grasps = _concatenate(parts)
+    grasps.timings["prepare_object"] = once
+    grasps.timings["total"] = grasps.timings.get("total", 0.0) + once
+    return grasps, time.perf_counter() - start
 
 
 def _record(

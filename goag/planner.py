@@ -1,17 +1,31 @@
 """GOAG inference: from an unseen object to optimised, force-closure-checked grasps.
 
-Stages (each callable on its own; :meth:`GraspPlanner.plan` runs them all):
+:meth:`GraspPlanner.plan` runs one fixed pipeline; every stage is a public method as well:
 
-1. palm poses ``T_object_palm`` (B, 4, 4): sampled on the object's dilated convex hull, or imposed;
-2. :meth:`~GraspPlanner.encode`: the object's aligned distance field F_O on the basis points W,
-   object normals negated (see :mod:`goag.fields`);
-3. :meth:`~GraspPlanner.predict_contacts`: z ~ N(0, I), the CVAE decoder gives ĉ (B, M);
-4. :meth:`~GraspPlanner.select_contacts`: basis points with ĉ > τ (or the top k);
-5. :meth:`~GraspPlanner.map_links`: the links mapper labels each selected point with a link;
-6. :meth:`~GraspPlanner.check_force_closure`: one barycentre per link projected on the object,
-   friction cones, origin strictly inside the wrench hull; grasps that fail get a new z (up to
-   ``max_tries``) and the ones that never pass are reported;
-7. :meth:`~GraspPlanner.optimize`: batched joint optimisation of all grasps at once.
+* :meth:`~GraspPlanner.prepare`: what planning needs of the object, built once, as a
+  :class:`PreparedObject` (its precomputed distance field; its hull and surface tree are cached on
+  the object) that every later stage takes;
+* palm poses ``T_object_palm`` (B, 4, 4): sampled on the object's dilated convex hull
+  (:meth:`~GraspPlanner.sample_poses`), or imposed;
+* :meth:`~GraspPlanner.encode`: the object's aligned distance field F_O on the basis points W seen
+  from each palm pose, object normals negated (see :mod:`goag.fields`);
+
+then, in :meth:`~GraspPlanner.propose`,
+
+1. contact source, :meth:`~GraspPlanner.predict_contacts`: z ~ N(0, I), the CVAE decoder gives
+   ĉ (B, M) (or noise, the random-contact baseline);
+2. selection, :meth:`~GraspPlanner.select_contacts`: basis points with ĉ > τ (the top k when too
+   few pass);
+3. link assignment, :meth:`~GraspPlanner.map_links`: the links mapper labels each selected point
+   with a link;
+4. force-closure filter, :meth:`~GraspPlanner.check_force_closure`: one barycentre per link
+   projected on the object, friction cones, origin strictly inside the wrench hull. Stages 1-4 are
+   one :meth:`~GraspPlanner.draw`; the grasps that fail get a new draw (up to ``max_tries``) and
+   the ones that never pass are reported;
+
+and, in :meth:`~GraspPlanner.realise`,
+
+5. optimiser, :meth:`~GraspPlanner.optimize`: batched joint optimisation of all grasps at once.
 
 Distance field speed-up: ``field_method="grid"`` (default) precomputes the object's field once in
 its own frame and reads it at the basis points for any pose (:mod:`goag.object_field`);
@@ -41,7 +55,6 @@ from .fields import FieldConfig, distance_field
 from .force_closure import FrictionConfig, force_closure_batch, link_barycentres_batch
 from .grasps import Grasps
 from .gripper import GRIPPERS_ROOT, Gripper
-from .hand_library import ConfigurationLibrary, LibraryConfig
 from .models.cvae import CVAE
 from .models.links_mapper import LinksMapper, padding_originals, select_contact_points
 from .object_field import ObjectField, ObjectFieldConfig
@@ -51,12 +64,15 @@ from .palm_poses import DEFAULT_HULL_DILATION, sample_palm_poses, validate_palm_
 from .recipe import basis_meta, default_weights
 from .settings import check_choices, convert_field
 from .taxonomy import Taxonomy
-from .workspace import Workspace, reach_table
+from .workspace import Workspace
 
 
 @dataclass(frozen=True)
 class PlannerConfig:
-    """Inference settings (defaults: the paper's, where the release differs see DESIGN.md)."""
+    """Inference settings: the paper's, except where a field says otherwise.
+
+    Measurements behind the defaults: ``docs/results/planner_settings.md``; options measured not to
+    help and removed: ``docs/results/removed_options.md``."""
 
     tau: float = 0.8
     """Contact threshold τ on ĉ."""
@@ -65,10 +81,10 @@ class PlannerConfig:
     min_contacts: int = 8
     """Fewest selected points; below it the top ``top_k`` are used instead."""
     max_contacts: int = 128
-    """Most selected points per grasp (a random subset beyond it), the links mapper's input size
-    (128, as it was trained; the optimiser's cost grows with it)."""
+    """Most selected points per grasp (a random subset beyond it): the links mapper's input size,
+    as it was trained."""
     friction: FrictionConfig = field(default_factory=FrictionConfig)
-    """Friction model of the force-closure check (μ = 0.3, 8 cone edges)."""
+    """Friction model of the force-closure check."""
     force_closure: bool = True
     """Run the force-closure check with resampling (off: the paper's ablation "w/o FC")."""
     max_tries: int = 20
@@ -78,8 +94,8 @@ class PlannerConfig:
     optimizer: OptimizeConfig = field(default_factory=OptimizeConfig)
     """Joint optimisation settings."""
     hull_dilation: float = DEFAULT_HULL_DILATION
-    """Scale of the convex hull on which palm poses are sampled (``goag.palm_poses.DEFAULT_HULL_DILATION``:
-    the raw hull, as the release; the paper states 1.1)."""
+    """Scale of the convex hull on which palm poses are sampled (default: the raw hull, as the
+    release; the paper states 1.1)."""
     field_method: Literal["grid", "exact"] = "grid"
     """How the object's distance field is computed (see the module docstring)."""
     object_field: ObjectFieldConfig = field(default_factory=ObjectFieldConfig)
@@ -87,50 +103,31 @@ class PlannerConfig:
     fields: FieldConfig = field(default_factory=FieldConfig)
     """Aligned-distance formulas; must match those the CVAE was trained with."""
     surface_gate: float | None = 0.05
-    """Keep ĉ only on the basis points nearest the object: those whose F_O is within this lowest
-    quantile of the grasp's field (the same restriction the random-contact baseline has); ``None``:
-    the paper's pipeline, ĉ everywhere. A deviation from the paper, on by default because it is
-    measured: the shipped CVAEs put some of their points above τ 10-40 mm off the object, and on the
-    14 demo objects × 10 grasps (same seeds) strict success went from 12.9 / 7.9 / 1.4 % (Allegro /
-    Barrett / Shadow, ``None``) to 17.1 / 12.1 / 7.1 % with 0.05 (15.7 / 7.9 / 2.9 % with 0.1)."""
-    inside_gate: float | None = None
-    """Drop ĉ on the basis points more than this far inside the object [m] (its signed distance at
-    each palm pose): no link can touch there. ``None``: the paper's pipeline, no such test. Alone
-    it lowered Allegro's strict success (21.1 → 17.0 %, 14 demo objects × 50 grasps); it is meant
-    for ``link_assignment="configurations"``."""
-    reach_mask: bool = False
-    """Let the links mapper choose, for each point, only among the links that can reach that basis
-    point at all (:func:`goag.workspace.reach_table`, built from the gripper on first use, ~10 s).
-    Off by default (the paper's pipeline): on the 14 demo objects it helped Allegro (strict (plain)
-    success 20.4 (27.7) → 21.6 (29.6) % with 100 grasps each, 17.1 → 23.6 % with 10) and not
-    Barrett (12.1 → 11.4 %, 10 grasps) or Shadow (7.1 → 3.6 %, 10 grasps)."""
-    link_assignment: Literal["links_mapper", "configurations"] = "links_mapper"
-    """How the selected points get their links. ``links_mapper``: the paper's, each point labelled
-    by the links mapper, the optimiser starting from the open hand. ``configurations``: the
-    configuration of the gripper's own library (:mod:`goag.hand_library`) whose handprint comes
-    closest to the selected points without entering the object labels them, and is the start
-    (``library.start="open"``: the labels only). Off by default because success did not follow
-    (README, "Jointly reachable labels"): with ``inside_gate=0.002`` and the open start, 14 demo
-    objects × 100 grasps, strict success 19.6 / 15.0 / 6.6 % against 20.4 / 15.9 / 5.6 % (Allegro /
-    Barrett / Shadow; median contact distance 13 / 28 / 14 mm against 25 / 44 / 20 mm); with the
-    random contacts (``contact_source="random"``) it raised Allegro's from 23.0 to 29.6 % and lowered
-    Barrett's from 21.5 to 17.4 % (Shadow 13.9 → 12.6 %)."""
-    library: LibraryConfig = field(default_factory=LibraryConfig)
-    """The configuration library of ``link_assignment="configurations"``."""
+    """Keep ĉ only on the basis points nearest the object, those whose F_O is within this lowest
+    quantile of the grasp's field (the restriction the random-contact baseline has); ``None``: the
+    paper's pipeline, ĉ everywhere. On by default, a deviation from the paper that measured better
+    (``docs/results/planner_settings.md``)."""
     contact_source: Literal["cvae", "random"] = "cvae"
     """``random`` replaces ĉ by noise (a baseline measuring what the learned prior adds)."""
-    project_contacts: bool = False
-    """Move each selected basis point onto the nearest sample of the object's surface before the
-    force-closure test and the optimisation (:meth:`GraspPlanner.project_contacts`). The predicted
-    points lie off the surface (median 14 mm for the shipped Allegro CVAE on primitives); projected,
-    they are on it but often out of the fingers' reach from the fixed palm pose (measured: median
-    contact distance 13-44 mm per demo object with it, 24-37 mm without). ``False`` (default):
-    the paper's pipeline, the basis points themselves."""
 
     def __post_init__(self) -> None:
         check_choices(self)
         if self.surface_gate is not None and not 0.0 < self.surface_gate <= 1.0:
             raise GoagError(f"PlannerConfig: surface_gate must be in (0, 1] or None, got {self.surface_gate}")
+
+
+@dataclass(frozen=True, eq=False)
+class PreparedObject:
+    """An object with what planning needs of it built once (:meth:`GraspPlanner.prepare`).
+
+    Every stage takes it instead of keeping per-object state in the planner, so one planner serves
+    any number of objects (and threads) at once, and any planner with the same field settings can
+    use it."""
+
+    obj: GraspObject
+    """The object (its convex hull and, when force closure is checked, its surface tree built)."""
+    field: ObjectField | None
+    """Its precomputed distance field (``field_method="grid"``); None for ``"exact"``."""
 
 
 class ObjectEncoding(NamedTuple):
@@ -140,9 +137,10 @@ class ObjectEncoding(NamedTuple):
     """(B, M) aligned distance field F_O on the basis points."""
     T_object_palm: Tensor
     """(B, 4, 4) palm poses in the object frame."""
-    inside: Tensor | None = None
-    """(B, M) bool: basis points deeper inside the object than ``PlannerConfig.inside_gate``
-    (None when that gate is off)."""
+
+    def rows(self, index: Tensor) -> ObjectEncoding:
+        """The encoding of the grasps ``index`` (R,) only."""
+        return ObjectEncoding(self.field[index], self.T_object_palm[index])
 
 
 class ContactPrediction(NamedTuple):
@@ -163,13 +161,6 @@ class ContactSelection(NamedTuple):
     """(B, K) their ĉ."""
 
 
-class LinkAssignment(NamedTuple):
-    links: Tensor
-    """(B, K) link label of each selected point (index into ``gripper.link_names``)."""
-    q_init: Tensor | None
-    """(B, D) the optimiser's start, or None for the open hand."""
-
-
 class ForceClosureCheck(NamedTuple):
     passed: Tensor
     """(B,) bool."""
@@ -180,18 +171,16 @@ class ForceClosureCheck(NamedTuple):
 
 
 class Proposal(NamedTuple):
-    """What :meth:`GraspPlanner.propose` accepted for each grasp."""
+    """What stages 1-4 (:meth:`GraspPlanner.draw`, :meth:`GraspPlanner.propose`) give each grasp."""
 
     prediction: ContactPrediction
     selection: ContactSelection
     links: Tensor
-    """(B, K) link labels."""
+    """(B, K) link labels (index into ``gripper.link_names``)."""
     force_closure: ForceClosureCheck | None
     """None when the check is off."""
     tries: Tensor
     """(B,) latent samples tried."""
-    q_init: Tensor | None
-    """(B, D) the optimiser's start, None for the open hand."""
 
 
 def _device(device: str | torch.device) -> torch.device:
@@ -201,7 +190,10 @@ def _device(device: str | torch.device) -> torch.device:
 
 
 class GraspPlanner:
-    """The GOAG pipeline for one gripper with its trained CVAE and links mapper."""
+    """The GOAG pipeline for one gripper with its trained CVAE and links mapper.
+
+    It holds no per-object state: :meth:`prepare` returns what an object needs, and the stages
+    take it."""
 
     def __init__(
         self,
@@ -222,11 +214,6 @@ class GraspPlanner:
         self.cards = cards or {}
         self.device = gripper.device
         self.basis = workspace.points.to(self.device)
-        self._basis_np = workspace.points.cpu().numpy().astype(np.float64)
-        self._field: ObjectField | None = None
-        self._field_for: GraspObject | None = None
-        self._reach: dict[str, Tensor] = {}
-        self._library: dict[tuple, ConfigurationLibrary] = {}
 
     @classmethod
     def from_pretrained(
@@ -256,13 +243,23 @@ class GraspPlanner:
 
     def with_config(self, cfg: PlannerConfig) -> GraspPlanner:
         """This planner with other settings: a shallow copy (same class, networks and any state a
-        subclass added) whose object-field cache starts empty."""
+        subclass added)."""
         planner = copy.copy(self)
         planner.cfg = cfg
-        planner._field, planner._field_for = None, None
         return planner
 
-    # Stage 1 -------------------------------------------------------------------------------------
+    # The object and the palm poses ---------------------------------------------------------------
+
+    def prepare(self, obj: GraspObject) -> PreparedObject:
+        """Build what planning needs of ``obj`` once: its convex hull (for the palm poses), its
+        object field (``field_method="grid"``) and its surface tree (for the force-closure check)."""
+        obj.convex_hull  # noqa: B018 - cached on the object
+        lookup = None
+        if self.cfg.field_method == "grid":
+            lookup = ObjectField(obj, self.cfg.fields, self.cfg.object_field)
+        if self.cfg.force_closure:
+            obj.surface_tree  # noqa: B018 - cached on the object
+        return PreparedObject(obj, lookup)
 
     def sample_poses(self, obj: GraspObject, n: int, seed: int = 0) -> Tensor:
         """(n, 4, 4) palm poses on the dilated hull, the palm centre on the hull (T_object_palm)."""
@@ -277,12 +274,11 @@ class GraspPlanner:
         offset[:3, 3] = -torch.tensor(self.gripper.config.palm_center)
         return (T @ offset).to(self.device)
 
-    # Stage 2 -------------------------------------------------------------------------------------
-
-    def encode(self, obj: GraspObject, T_object_palm: Tensor | np.ndarray) -> ObjectEncoding:
+    def encode(self, prepared: PreparedObject, T_object_palm: Tensor | np.ndarray) -> ObjectEncoding:
         """F_O (B, M) of the object seen from each palm pose (normals negated)."""
         T = validate_palm_poses(torch.as_tensor(T_object_palm, dtype=torch.float32)).to(self.device)
         if self.cfg.field_method == "exact":
+            obj = prepared.obj
             Rt = T[:, :3, :3].transpose(1, 2)
             pts = torch.as_tensor(obj.points, device=self.device)
             nrm = torch.as_tensor(obj.normals, device=self.device)
@@ -290,35 +286,21 @@ class GraspPlanner:
             n_palm = nrm[None] @ Rt.transpose(1, 2)
             field = distance_field(p_palm, -n_palm, self.basis, self.cfg.fields)
         else:
-            lookup = self.object_field(obj)
+            lookup = self._object_field(prepared)
             field = torch.cat([lookup(T[rows], self.basis) for rows in _batches(len(T), _FIELD_BATCH)])
-        return ObjectEncoding(field, T, self._inside(obj, T))
+        return ObjectEncoding(field, T)
 
-    @torch.no_grad()
-    def _inside(self, obj: GraspObject, T: Tensor) -> Tensor | None:
-        if self.cfg.inside_gate is None:
-            return None
-        x = self.basis @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]
-        return obj.signed_distance(x) < -self.cfg.inside_gate
+    def _object_field(self, prepared: PreparedObject) -> ObjectField:
+        """The prepared object's field, checked to be the one this planner's settings build."""
+        lookup = prepared.field
+        if lookup is None or lookup.fields != self.cfg.fields or lookup.cfg != self.cfg.object_field:
+            raise GoagError(
+                f"object '{prepared.obj.name}' was prepared with other field settings than this planner's "
+                "(field_method, fields, object_field): prepare it with this planner (GraspPlanner.prepare)"
+            )
+        return lookup
 
-    def prepare(self, obj: GraspObject) -> None:
-        """Build what planning needs of ``obj`` once (its convex hull, its object field, its surface
-        tree); later calls, and the stages, reuse them."""
-        obj.convex_hull  # noqa: B018 - cached on the object
-        if self.cfg.field_method != "exact":
-            self.object_field(obj)
-        if self.cfg.force_closure or self.cfg.project_contacts:
-            obj.surface_tree  # noqa: B018 - cached on the object
-
-    def object_field(self, obj: GraspObject) -> ObjectField:
-        """The object's precomputed field (built on first use, then reused for every pose)."""
-        if self._field_for is not obj:
-            self._field = ObjectField(obj, self.cfg.fields, self.cfg.object_field)
-            self._field_for = obj
-        assert self._field is not None
-        return self._field
-
-    # Stage 3-5 -----------------------------------------------------------------------------------
+    # Stages 1-4: contact source, selection, link assignment, force-closure filter ----------------
 
     @torch.no_grad()
     def predict_contacts(
@@ -353,8 +335,6 @@ class GraspPlanner:
             contact = self.cvae.decode(enc.field, z)
         if near is not None:
             contact = contact * near
-        if enc.inside is not None:
-            contact = contact.masked_fill(enc.inside, 0.0)
         return ContactPrediction(contact, z)
 
     def select_contacts(
@@ -395,64 +375,11 @@ class GraspPlanner:
                 for rows in _batches(len(sel.points))
             ]
         )
-        if self.cfg.reach_mask:
-            allowed = self.reach[sel.index]  # (B, K, L)
-            allowed = allowed | ~allowed.any(-1, keepdim=True)  # a point no link reaches: unmasked
-            logits = logits.masked_fill(~allowed, -torch.inf)
         return logits.argmax(-1)
-
-    def assign_links(self, obj: GraspObject, enc: ObjectEncoding, sel: ContactSelection) -> LinkAssignment:
-        """Links of the selected points and the optimiser's start, as ``cfg.link_assignment`` says:
-        the links mapper's labels and the open hand, or a library configuration's."""
-        if self.cfg.link_assignment == "links_mapper":
-            return LinkAssignment(self.map_links(sel), None)
-        match = self.library.match(obj, enc.T_object_palm, sel.index, sel.valid)
-        return LinkAssignment(match.links, match.q if self.cfg.library.start == "configuration" else None)
-
-    @property
-    def library(self) -> ConfigurationLibrary:
-        """The gripper's configuration library for ``cfg.library`` (loaded or built on first use;
-        its tables are shared with the planners :meth:`with_config` derives, whatever their search
-        settings)."""
-        key = self.cfg.library.tables
-        if key not in self._library:
-            self._library[key] = ConfigurationLibrary.for_gripper(self.gripper, self.basis, self.cfg.library)
-        return self._library[key].searched_with(self.cfg.library)
-
-    @property
-    def reach(self) -> Tensor:
-        """(M, L) bool: the links that can reach each basis point (:func:`goag.workspace.reach_table`),
-        built on first use and shared with the planners :meth:`with_config` derives."""
-        if "table" not in self._reach:
-            self._reach["table"] = reach_table(self.gripper, self.basis)
-        return self._reach["table"]
-
-    @reach.setter
-    def reach(self, table: Tensor) -> None:
-        self._reach["table"] = table
-
-    @torch.no_grad()
-    def project_contacts(
-        self, obj: GraspObject, enc: ObjectEncoding, sel: ContactSelection
-    ) -> ContactSelection:
-        """The selection with each point moved onto the nearest object surface sample (palm frame);
-        unchanged when ``cfg.project_contacts`` is off."""
-        if not self.cfg.project_contacts:
-            return sel
-        T = enc.T_object_palm
-        R, t = T[:, :3, :3], T[:, None, :3, 3]
-        p_obj = sel.points @ R.transpose(1, 2) + t  # (B, K, 3)
-        surface = torch.as_tensor(obj.points, dtype=p_obj.dtype, device=p_obj.device)
-        nearest = torch.cat(
-            [torch.cdist(chunk, surface[None]).argmin(-1) for chunk in p_obj.split(16)], dim=0
-        )
-        return sel._replace(points=(surface[nearest] - t) @ R)
-
-    # Stage 6 -------------------------------------------------------------------------------------
 
     def check_force_closure(
         self,
-        obj: GraspObject,
+        prepared: PreparedObject,
         enc: ObjectEncoding,
         sel: ContactSelection,
         links: Tensor,
@@ -461,6 +388,7 @@ class GraspPlanner:
         """Per grasp: contacts grouped by link, one barycentre per link projected on the object
         surface (its outward normal), then the wrench-hull test of :mod:`goag.force_closure`.
         The margins are exact with ``exact_margins``, else some are bounds (`force_closure_batch`)."""
+        obj = prepared.obj
         B = links.shape[0]
         passed = torch.zeros(B, dtype=torch.bool)
         margin = torch.full((B,), -float("inf"))
@@ -484,115 +412,158 @@ class GraspPlanner:
             margin[b] = res.margin
         return ForceClosureCheck(passed.to(self.device), margin.to(self.device), count.to(self.device))
 
-    # Stage 7 -------------------------------------------------------------------------------------
+    def draw(
+        self,
+        prepared: PreparedObject,
+        enc: ObjectEncoding,
+        generator: torch.Generator | None = None,
+        z: Tensor | None = None,
+        check: bool = True,
+        exact_margins: bool = False,
+    ) -> Proposal:
+        """Stages 1-4 once: contacts for latent samples z ~ N(0, I) (or the given z (B, ψ)),
+        their selection and links, and the force-closure check (when ``cfg.force_closure`` and
+        ``check``; ``exact_margins`` as for :meth:`check_force_closure`)."""
+        return self._draw(prepared, enc, self._near(enc.field), generator, z, check, exact_margins)
+
+    def _draw(
+        self,
+        prepared: PreparedObject,
+        enc: ObjectEncoding,
+        near: Tensor | None,
+        generator: torch.Generator | None,
+        z: Tensor | None,
+        check: bool,
+        exact_margins: bool,
+    ) -> Proposal:
+        """`draw` with the surface gate's mask given (see `_predict`)."""
+        prediction = self._predict(enc, near, generator, z)
+        selection = self.select_contacts(prediction, generator)
+        links = self.map_links(selection)
+        fc = (
+            self.check_force_closure(prepared, enc, selection, links, exact_margins)
+            if check and self.cfg.force_closure
+            else None
+        )
+        tries = torch.ones(len(links), dtype=torch.long, device=self.device)
+        return Proposal(prediction, selection, links, fc, tries)
+
+    def propose(
+        self,
+        prepared: PreparedObject,
+        enc: ObjectEncoding,
+        generator: torch.Generator,
+        exact_margins: bool = False,
+    ) -> Proposal:
+        """Stages 1-4 with resampling: a :meth:`draw` for every grasp, then new draws for the
+        grasps that fail the force-closure check, until they pass or ``max_tries`` were drawn;
+        ``exact_margins`` as for :meth:`check_force_closure`."""
+        near = self._near(enc.field)
+        proposal = self._draw(prepared, enc, near, generator, None, True, exact_margins)
+        for _ in range(self.cfg.max_tries - 1):
+            if proposal.force_closure is None:
+                break
+            todo = (~proposal.force_closure.passed).nonzero().squeeze(1)
+            if len(todo) == 0:
+                break
+            again = self._draw(
+                prepared,
+                enc.rows(todo),
+                None if near is None else near[todo],
+                generator,
+                None,
+                True,
+                exact_margins,
+            )
+            proposal = _accept(proposal, todo, again)
+        return proposal
+
+    # Stage 5: optimiser ---------------------------------------------------------------------------
 
     def optimize(
         self,
-        obj: GraspObject,
+        prepared: PreparedObject,
         enc: ObjectEncoding,
         sel: ContactSelection,
         links: Tensor,
         callback: Callable[[int, Tensor, object], None] | None = None,
-        q_init: Tensor | None = None,
     ) -> OptimizationResult:
         """Joint values that put the assigned links on the selected points, for all grasps at once,
-        from ``q_init`` (B, D) or the open hand."""
+        from the open hand."""
         cfg = self.cfg.optimizer
         if cfg.self_penetration_margin is None:
             cfg = replace(cfg, self_penetration_margin=self.gripper.config.self_penetration_margin)
         return optimize_grasps(
-            self.gripper, obj, enc.T_object_palm, sel.points, links, sel.valid, cfg, q_init, callback
+            self.gripper,
+            prepared.obj,
+            enc.T_object_palm,
+            sel.points,
+            links,
+            sel.valid,
+            cfg,
+            callback=callback,
         )
+
+    def realise(
+        self,
+        prepared: PreparedObject,
+        enc: ObjectEncoding,
+        proposal: Proposal,
+        callback: Callable[[int, Tensor, object], None] | None = None,
+    ) -> OptimizationResult:
+        """The stages after the proposal, for all its grasps at once: the optimiser (``callback``
+        sees its iterates). :meth:`plan` and the workbench both run them through here."""
+        return self.optimize(prepared, enc, proposal.selection, proposal.links, callback)
 
     # All stages ----------------------------------------------------------------------------------
 
-    def propose(
-        self, obj: GraspObject, enc: ObjectEncoding, generator: torch.Generator, exact_margins: bool = False
-    ) -> Proposal:
-        """Stages 3–6 with resampling: the accepted prediction, selection, links and start, the
-        force-closure check and the number of tries per grasp (B,); ``exact_margins`` as for
-        :meth:`check_force_closure`."""
-        near = self._near(enc.field)
-        pred = self._predict(enc, near, generator)
-        sel = self.select_contacts(pred, generator)
-        links, q_init = self.assign_links(obj, enc, sel)
-        sel = self.project_contacts(obj, enc, sel)
-        tries = torch.ones(len(links), dtype=torch.long, device=self.device)
-        if not self.cfg.force_closure:
-            return Proposal(pred, sel, links, None, tries, q_init)
-        fc = self.check_force_closure(obj, enc, sel, links, exact_margins)
-        for _ in range(self.cfg.max_tries - 1):
-            todo = (~fc.passed).nonzero().squeeze(1)
-            if len(todo) == 0:
-                break
-            sub = ObjectEncoding(
-                enc.field[todo], enc.T_object_palm[todo], None if enc.inside is None else enc.inside[todo]
-            )
-            p2 = self._predict(sub, None if near is None else near[todo], generator)
-            s2 = self.select_contacts(p2, generator)
-            l2, q2 = self.assign_links(obj, sub, s2)
-            s2 = self.project_contacts(obj, sub, s2)
-            f2 = self.check_force_closure(obj, sub, s2, l2, exact_margins)
-            tries[todo] += 1
-            better = f2.passed
-            upd = todo[better]
-            if len(upd) == 0:
-                continue
-            pred = ContactPrediction(
-                _put(pred.contact, upd, p2.contact[better]), _put(pred.z, upd, p2.z[better])
-            )
-            sel = ContactSelection(*(_put(a, upd, b[better]) for a, b in zip(sel, s2, strict=True)))
-            links = _put(links, upd, l2[better])
-            if q_init is not None and q2 is not None:
-                q_init = _put(q_init, upd, q2[better])
-            fc = ForceClosureCheck(*(_put(a, upd, b[better]) for a, b in zip(fc, f2, strict=True)))
-        return Proposal(pred, sel, links, fc, tries, q_init)
-
     def plan(
         self,
-        obj: GraspObject,
+        obj: GraspObject | PreparedObject,
         num_grasps: int = 100,
         seed: int = 0,
         palm_poses: Tensor | np.ndarray | None = None,
         callback: Callable[[int, Tensor, object], None] | None = None,
     ) -> Grasps:
-        """``num_grasps`` grasps of ``obj`` (palm poses sampled on its hull unless imposed)."""
+        """``num_grasps`` grasps of ``obj`` (palm poses sampled on its hull unless imposed).
+
+        ``obj`` may be prepared already (:meth:`prepare`), so that several calls on one object
+        build its field once."""
         if palm_poses is None and not num_grasps >= 1:
             raise GoagError(f"GraspPlanner.plan: num_grasps must be >= 1, got {num_grasps}")
         if palm_poses is not None and len(palm_poses) == 0:
             raise GoagError("GraspPlanner.plan: palm_poses is empty; expected (n, 4, 4) poses with n >= 1")
-        if self.cfg.link_assignment == "configurations":
-            self.library  # noqa: B018 - loaded (or built) once per gripper, outside the timings
         timings: dict[str, float] = {}
         t_all = t = time.perf_counter()
-        self.prepare(obj)
+        prepared = obj if isinstance(obj, PreparedObject) else self.prepare(obj)
         timings["prepare_object"], t = time.perf_counter() - t, time.perf_counter()
         generator = torch.Generator().manual_seed(seed)
         if palm_poses is None:
-            T = self.sample_poses(obj, num_grasps, seed)
+            T = self.sample_poses(prepared.obj, num_grasps, seed)
         else:
             T = validate_palm_poses(torch.as_tensor(palm_poses, dtype=torch.float32)).to(self.device)
         timings["poses"], t = time.perf_counter() - t, time.perf_counter()
-        enc = self.encode(obj, T)
+        enc = self.encode(prepared, T)
         timings["encode"], t = time.perf_counter() - t, time.perf_counter()
-        pred, sel, links, fc, tries, q_init = self.propose(obj, enc, generator)
+        proposal = self.propose(prepared, enc, generator)
         timings["contacts_and_force_closure"], t = time.perf_counter() - t, time.perf_counter()
-        result = self.optimize(obj, enc, sel, links, callback, q_init)
+        result = self.realise(prepared, enc, proposal, callback)
         timings["optimize"] = time.perf_counter() - t
         timings["total"] = time.perf_counter() - t_all
+        sel, fc = proposal.selection, proposal.force_closure
         return Grasps(
             gripper=self.gripper.name,
-            object_name=obj.name,
+            object_name=prepared.obj.name,
             joint_names=list(self.gripper.joint_names),
             link_names=list(self.gripper.link_names),
             T_object_palm=result.T_object_palm.detach().cpu().numpy(),
             q=result.q.detach().cpu().numpy(),
             contacts=sel.points.cpu().numpy(),
             contact_valid=sel.valid.cpu().numpy(),
-            contact_links=links.cpu().numpy(),
+            contact_links=proposal.links.cpu().numpy(),
             force_closure=(fc.passed.cpu().numpy() if fc is not None else np.zeros(len(T), dtype=bool)),
             force_closure_checked=fc is not None,
-            force_closure_tries=tries.cpu().numpy(),
+            force_closure_tries=proposal.tries.cpu().numpy(),
             energies={k: v.detach().cpu().numpy() for k, v in result.energies._asdict().items()},
             max_penetration=result.max_penetration.detach().cpu().numpy(),
             contact_distance=result.contact_distance.detach().cpu().numpy(),
@@ -608,10 +579,32 @@ def _near_object(field: Tensor, quantile: float) -> Tensor:
     return field <= kth if position > math.floor(position) else field < kth
 
 
+def _accept(proposal: Proposal, rows: Tensor, again: Proposal) -> Proposal:
+    """``proposal`` after a new draw ``again`` for its grasps ``rows`` (R,): each of them counts
+    one more try, and takes the new draw where that passed the force-closure check."""
+    assert again.force_closure is not None and proposal.force_closure is not None
+    tries = proposal.tries.clone()
+    tries[rows] += 1
+    better = again.force_closure.passed
+    upd = rows[better]
+    if len(upd) == 0:
+        return proposal._replace(tries=tries)
+
+    def take(old: tuple, new: tuple) -> list[Tensor]:
+        return [_put(a, upd, b[better]) for a, b in zip(old, new, strict=True)]
+
+    return Proposal(
+        ContactPrediction(*take(proposal.prediction, again.prediction)),
+        ContactSelection(*take(proposal.selection, again.selection)),
+        _put(proposal.links, upd, again.links[better]),
+        ForceClosureCheck(*take(proposal.force_closure, again.force_closure)),
+        tries,
+    )
+
+
 _NETWORK_BATCH = 64
-"""Grasps per pass through the links mapper. Past about a hundred its time per grasp grows with
-the batch, as the activations outgrow the caches: 0.8-0.9 ms per grasp at 50-100, 1.5 ms at 400
-and 2.0 ms at 1000 (Allegro, P = 128, this 2-core VM, session 7)."""
+"""Grasps per pass through the links mapper: past about a hundred its time per grasp grows with
+the batch, as the activations outgrow the caches (``docs/results/planner_settings.md``)."""
 _FIELD_BATCH = 128
 """Palm poses per object-field lookup (M points each), for the same reason."""
 

@@ -138,35 +138,3 @@ class Workspace:
             "seed": np.array(self.seed),
         }
         atomic_write(path, lambda f: np.savez(f, **arrays))
-
-
-def reach_table(
-    gripper: Gripper,
-    basis: Tensor,
-    num_configs: int = 3000,
-    radius: float = 0.01,
-    seed: int = 0,
-) -> Tensor:
-    """Which links can reach each basis point at all: (M, L) bool, in ``gripper.link_names`` order.
-
-    Entry (m, l) is True when link l's handprint passes within ``radius`` [m] of basis point m in
-    at least one of ``num_configs`` collision-free configurations drawn uniformly within the
-    limits (seeded, so the table is deterministic). Built from the gripper alone, like W.
-    """
-    from scipy.spatial import KDTree
-
-    if basis.ndim != 2 or basis.shape[1] != 3:
-        raise ValueError(f"basis must have shape (M, 3), got {tuple(basis.shape)}")
-    generator = torch.Generator().manual_seed(seed)
-    points_np = basis.detach().cpu().numpy().astype(np.float64)
-    tree = KDTree(points_np)
-    table = np.zeros((len(points_np), len(gripper.link_names)), dtype=bool)
-    link = gripper.handprint.link_index.cpu().numpy()
-    for q in collision_free_batches(gripper, num_configs, generator):
-        with torch.no_grad():
-            hand, _ = gripper.handprint_at(q)
-        _, index = tree.query(hand.reshape(-1, 3).cpu().numpy(), k=8, distance_upper_bound=radius)
-        hit = index < len(points_np)
-        links = np.broadcast_to(np.tile(link, len(q))[:, None], index.shape)
-        table[index[hit], links[hit]] = True
-    return torch.as_tensor(table, device=basis.device)

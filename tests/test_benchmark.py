@@ -38,7 +38,7 @@ from goag.models.cvae import CVAE, CVAEConfig
 from goag.models.links_mapper import LinksMapper, LinksMapperConfig
 from goag.object_field import ObjectFieldConfig
 from goag.optimize import OptimizeConfig
-from goag.planner import GraspPlanner, PlannerConfig
+from goag.planner import GraspPlanner, PlannerConfig, PreparedObject
 from goag.sim import GOAG_MJ_CLOSE, GOAG_MJ_V1
 from goag.workspace import Workspace
 
@@ -349,7 +349,8 @@ def test_benchmark_end_to_end(
     plan = GraspPlanner.plan
 
     def counting_plan(self: GraspPlanner, obj, num_grasps: int = 100, seed: int = 0, **kwargs):  # type: ignore[no-untyped-def]
-        calls.append((obj.name, num_grasps, seed))
+        # The benchmark prepares each object once and plans its batches on the prepared object.
+        calls.append((obj.obj.name if isinstance(obj, PreparedObject) else obj.name, num_grasps, seed))
         return plan(self, obj, num_grasps, seed=seed, **kwargs)
 
     monkeypatch.setattr(GraspPlanner, "plan", counting_plan)

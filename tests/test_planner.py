@@ -13,7 +13,6 @@ from goag.errors import GoagError
 from goag.fields import FieldConfig
 from goag.grasps import Grasps
 from goag.gripper import Gripper
-from goag.hand_library import LibraryConfig
 from goag.models.cvae import CVAE, CVAEConfig
 from goag.models.links_mapper import LinksMapper, LinksMapperConfig
 from goag.objects import GraspObject
@@ -50,7 +49,8 @@ def sphere():
 def test_stages_have_the_documented_shapes(planner, sphere):
     T = planner.sample_poses(sphere, 4, seed=0)
     assert T.shape == (4, 4, 4)
-    enc = planner.encode(sphere, T)
+    prepared = planner.prepare(sphere)
+    enc = planner.encode(prepared, T)
     assert enc.field.shape == (4, 256) and torch.isfinite(enc.field).all()
     pred = planner.predict_contacts(enc, torch.Generator().manual_seed(0))
     assert pred.contact.shape == (4, 256) and pred.z.shape == (4, 8)
@@ -58,29 +58,17 @@ def test_stages_have_the_documented_shapes(planner, sphere):
     assert sel.points.shape == (4, 32, 3) and sel.valid.shape == (4, 32)
     links = planner.map_links(sel)
     assert links.shape == (4, 32) and (links >= 0).all() and (links < len(planner.gripper.link_names)).all()
-    fc = planner.check_force_closure(sphere, enc, sel, links)
+    fc = planner.check_force_closure(prepared, enc, sel, links)
     assert fc.passed.shape == (4,) and fc.num_links.shape == (4,)
-
-
-def test_projected_contacts_lie_on_the_surface_and_keep_their_order(planner, sphere):
-    T = planner.sample_poses(sphere, 3, seed=4)
-    enc = planner.encode(sphere, T)
-    sel = planner.select_contacts(planner.predict_contacts(enc, torch.Generator().manual_seed(0)))
-    assert planner.project_contacts(sphere, enc, sel) is sel  # off by default (the paper's pipeline)
-    on = dataclasses.replace(planner.cfg, project_contacts=True)
-    projecting = GraspPlanner(planner.gripper, planner.workspace, planner.cvae, planner.links_mapper, on)
-    moved = projecting.project_contacts(sphere, enc, sel)
-    assert torch.equal(moved.index, sel.index) and torch.equal(moved.valid, sel.valid)
-    p_obj = moved.points @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]
-    # On the 3 cm sphere (its surface samples are on it), each moved point is the nearest sample.
-    assert torch.allclose(p_obj.norm(dim=-1), torch.full(p_obj.shape[:2], 0.03), atol=1e-3)
-    before = sel.points @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]
-    radial = before / before.norm(dim=-1, keepdim=True)
-    assert (torch.nn.functional.cosine_similarity(p_obj, radial, dim=-1) > 0.95).all()
+    drawn = planner.draw(prepared, enc, torch.Generator().manual_seed(0))
+    assert drawn.force_closure is not None and drawn.force_closure.passed.shape == (4,)
+    assert drawn.selection.points.shape == (4, 32, 3) and (drawn.tries == 1).all()
+    unchecked = planner.draw(prepared, enc, torch.Generator().manual_seed(0), check=False)
+    assert unchecked.force_closure is None and torch.equal(unchecked.links, drawn.links)
 
 
 def test_surface_gate_keeps_contacts_only_near_the_object(planner, sphere):
-    enc = planner.encode(sphere, planner.sample_poses(sphere, 3, seed=2))
+    enc = planner.encode(planner.prepare(sphere), planner.sample_poses(sphere, 3, seed=2))
     z = torch.randn(3, 8, generator=torch.Generator().manual_seed(1))
     ungated_cfg = dataclasses.replace(planner.cfg, surface_gate=None)
     ungated = GraspPlanner(
@@ -119,18 +107,9 @@ def test_palm_centre_is_put_on_the_dilated_hull(planner, sphere):
 
 def test_grid_field_matches_the_exact_field(planner, sphere):
     T = planner.sample_poses(sphere, 3, seed=2)
-    grid = planner.encode(sphere, T).field
-    exact = (
-        GraspPlanner(
-            planner.gripper,
-            planner.workspace,
-            planner.cvae,
-            planner.links_mapper,
-            PlannerConfig(field_method="exact"),
-        )
-        .encode(sphere, T)
-        .field
-    )
+    grid = planner.encode(planner.prepare(sphere), T).field
+    exact_planner = planner.with_config(PlannerConfig(field_method="exact"))
+    exact = exact_planner.encode(exact_planner.prepare(sphere), T).field
     rel = ((grid - exact).abs() / exact).flatten()
     assert rel.median() < 0.02
 
@@ -147,8 +126,9 @@ def test_threshold_selection_and_top_k_fallback(planner):
 
 def test_resampling_counts_tries_and_only_replaces_failures(planner, sphere):
     T = planner.sample_poses(sphere, 5, seed=3)
-    enc = planner.encode(sphere, T)
-    pred, sel, links, fc, tries, _ = planner.propose(sphere, enc, torch.Generator().manual_seed(0))
+    prepared = planner.prepare(sphere)
+    enc = planner.encode(prepared, T)
+    pred, sel, links, fc, tries = planner.propose(prepared, enc, torch.Generator().manual_seed(0))
     assert fc is not None
     assert ((tries >= 1) & (tries <= planner.cfg.max_tries)).all()
     # A grasp that passed stopped resampling; one that never passed used every try.
@@ -190,17 +170,12 @@ def test_plan_refuses_no_grasps(planner, sphere):
     ("settings", "message"),
     [
         ({"field_method": "grd"}, "PlannerConfig.field_method must be one of 'grid', 'exact'; got 'grd'"),
-        (
-            {"link_assignment": "links-mapper"},
-            "link_assignment must be one of 'links_mapper', 'configurations'",
-        ),
         ({"contact_source": "noise"}, "contact_source must be one of 'cvae', 'random'"),
         ({"field_method": "fast"}, "field_method must be one of 'grid', 'exact'"),
         (
             {"fields": FieldConfig(distance="exact")},
             r"PlannerConfig.fields.distance must be one of 'release', 'paper'",
         ),
-        ({"library": LibraryConfig(start="closed")}, "PlannerConfig.library.start must be one of"),
     ],
 )
 def test_planner_config_refuses_an_unknown_choice(settings, message):
@@ -223,7 +198,6 @@ def test_planner_changes_are_type_checked_and_converted():
         "field_method=grd": "field_method must be one of 'grid', 'exact'; got 'grd'",
         "optimizer.optimizer=lbfgs": "OptimizeConfig.optimizer must be one of 'adam', 'sgd'; got 'lbfgs'",
         "friction.mu=[1]": r"FrictionConfig.mu must be a number; got \[1\]",
-        "library.start=closed": "LibraryConfig.start must be one of 'configuration', 'open'",
     }
     for item, message in bad.items():
         with pytest.raises(GoagError, match=f"--planner '{re.escape(item)}': .*{message}"):
@@ -249,12 +223,8 @@ def test_encoding_is_pose_equivariant(planner, sphere):
     shift = torch.eye(4)
     shift[:3, 3] = torch.tensor([0.01, -0.02, 0.005])
     moved = sphere.transformed(shift.numpy())
-    a = planner.encode(sphere, T).field
-    b = (
-        GraspPlanner(planner.gripper, planner.workspace, planner.cvae, planner.links_mapper, planner.cfg)
-        .encode(moved, shift @ T)
-        .field
-    )
+    a = planner.encode(planner.prepare(sphere), T).field
+    b = planner.encode(planner.prepare(moved), shift @ T).field
     assert torch.allclose(a, b, rtol=0.05, atol=0.02)
     assert isinstance(ObjectEncoding(a, T), tuple)
 
@@ -265,33 +235,30 @@ def test_with_config_keeps_the_planner_and_its_state(planner, sphere):
 
     marked = Marked(planner.gripper, planner.workspace, planner.cvae, planner.links_mapper, planner.cfg)
     marked.extra = [1, 2]
-    marked.object_field(sphere)
     changed = marked.with_config(dataclasses.replace(planner.cfg, force_closure=False))
     assert isinstance(changed, Marked) and changed.extra is marked.extra and changed.mark == "subclass state"
     assert not changed.cfg.force_closure and marked.cfg.force_closure
-    assert changed._field is None and marked._field is not None
     # The benchmark's variants are built this way, so a planner factory's subclass is what runs.
     from goag.benchmark import _with_config
 
     assert isinstance(_with_config(marked, {"contact_source": "random"}), Marked)
 
 
-def test_reach_mask_restricts_labels_to_links_that_reach_the_point(planner, sphere):
-    from goag.workspace import reach_table
+def test_a_prepared_object_serves_planners_with_its_field_settings(planner, sphere):
+    prepared = planner.prepare(sphere)
+    T = planner.sample_poses(sphere, 3, seed=6)
+    other = planner.with_config(dataclasses.replace(planner.cfg, tau=0.5))
+    assert torch.equal(other.encode(prepared, T).field, planner.encode(prepared, T).field)
+    coarser = dataclasses.replace(planner.cfg.object_field, fine_spacing=0.008)
+    refusing = planner.with_config(dataclasses.replace(planner.cfg, object_field=coarser))
+    with pytest.raises(GoagError, match="prepared with other field settings"):
+        refusing.encode(prepared, T)
+    with pytest.raises(GoagError, match="prepared with other field settings"):
+        planner.encode(planner.with_config(PlannerConfig(field_method="exact")).prepare(sphere), T)
 
-    table = reach_table(planner.gripper, planner.basis, num_configs=40, radius=0.02)
-    assert (
-        table.shape == (planner.basis.shape[0], len(planner.gripper.link_names)) and table.dtype == torch.bool
-    )
-    assert table.any(1).float().mean() > 0.5  # the basis came from the same handprints
-    assert torch.equal(table, reach_table(planner.gripper, planner.basis, num_configs=40, radius=0.02))
 
-    enc = planner.encode(sphere, planner.sample_poses(sphere, 4, seed=1))
-    sel = planner.select_contacts(planner.predict_contacts(enc, torch.Generator().manual_seed(0)))
-    masked = planner.with_config(dataclasses.replace(planner.cfg, reach_mask=True))
-    only = torch.zeros_like(table)
-    only[:, 1] = True  # pretend only link 1 reaches anything
-    masked.reach = only
-    assert (masked.map_links(sel) == 1).all()
-    only[:, 1] = False  # no link reaches: the links mapper's own choice stands
-    assert torch.equal(masked.map_links(sel), planner.map_links(sel))
+def test_planning_a_prepared_object_gives_the_same_grasps(planner, sphere):
+    once = planner.plan(sphere, num_grasps=2, seed=7)
+    again = planner.plan(planner.prepare(sphere), num_grasps=2, seed=7)
+    np.testing.assert_array_equal(once.q, again.q)
+    np.testing.assert_array_equal(once.contact_links, again.contact_links)

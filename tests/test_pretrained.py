@@ -37,7 +37,7 @@ def test_enough_predicted_contacts_to_form_a_grasp(planner, shape):
     mesh = _shapes()[shape]
     obj = GraspObject.from_mesh(mesh, name=shape, num_points=2048, cache_dir=None)
     T = planner.sample_poses(obj, 16, seed=0)
-    pred = planner.predict_contacts(planner.encode(obj, T), torch.Generator().manual_seed(0))
+    pred = planner.predict_contacts(planner.encode(planner.prepare(obj), T), torch.Generator().manual_seed(0))
     counts = (pred.contact > planner.cfg.tau).sum(1)
     assert counts.float().median() >= 5, f"too few points above tau: {counts.tolist()}"
 
@@ -60,7 +60,7 @@ def test_predicted_contacts_lie_on_the_object(planner, shape):
     mesh = _shapes()[shape]
     obj = GraspObject.from_mesh(mesh, name=shape, num_points=2048, cache_dir=None)
     T = planner.sample_poses(obj, 16, seed=0)
-    enc = planner.encode(obj, T)
+    enc = planner.encode(planner.prepare(obj), T)
     pred = planner.predict_contacts(enc, torch.Generator().manual_seed(0))
     above = pred.contact > planner.cfg.tau
     counts = above.sum(1)

@@ -462,21 +462,6 @@ def planner_session(grippers_root: Path) -> Session:
     return Session(Resources(grippers_root, planner_loader=tiny_planner_loader()), GRIPPER, OBJECT)
 
 
-def test_library_assignment_starts_the_optimiser_at_its_configuration(grippers_root: Path) -> None:
-    from goag.hand_library import LibraryConfig
-
-    loader = tiny_planner_loader(
-        link_assignment="configurations", library=LibraryConfig(num_configs=24, surface_points=32)
-    )
-    s = Session(Resources(grippers_root, planner_loader=loader), GRIPPER, OBJECT)
-    prediction = s.predict()
-    q_init = prediction.stages[-1]
-    assert q_init is not None and q_init.shape == (1, s.gripper.num_joints)
-    steps: list[np.ndarray] = []
-    s.optimise(lambda step, q, energies: steps.append(q) if step == 0 else None)
-    np.testing.assert_allclose(steps[0], q_init[0].numpy(), atol=1e-6)
-
-
 def test_pretrained_loader_takes_planner_settings_and_refuses_bad_ones() -> None:
     from workbench.state import pretrained_planner_loader
 
@@ -528,19 +513,57 @@ def test_tabs_on_different_objects_keep_their_own_object_state(
     assert sorted(builds) == sorted([OBJECT, "box"]), "a field was rebuilt"
     c = Session(resources, GRIPPER, OBJECT)  # a third tab on the first tab's object shares its state
     c.predict()
-    assert len(builds) == 2 and c._object_planner is a._object_planner
-    assert a._object_planner is not None and a._object_planner.planner is not a.planner
+    assert len(builds) == 2 and c._object_state is a._object_state
+    # One planner serves every object: the per-object state is the prepared object alone.
+    assert a._object_state is not None and a._object_state.planner is a.planner is b.planner
 
     b.load_uploaded_object("box.stl", _stl_box())
     b.predict()
     upload = b.obj
     assert builds[-1] == "box" and len(builds) == 3
     b.close()  # the tab's upload is its own: its state goes with it
-    assert all(entry.obj is not upload for entry in resources.object_planners())
+    assert all(entry.obj is not upload for entry in resources.object_states())
     a.close()
     c.close()
-    kept = resources.object_planners()
+    kept = resources.object_states()
     assert len(kept) == 1 and kept[0].obj.name == OBJECT and not len(kept[0].users)
+
+
+def test_tabs_preparing_one_object_at_once_build_it_once(
+    grippers_root: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The first tab builds the prepared object, outside the resources' lock; one that asks
+    meanwhile waits for it, and a failed build is tried again by the next tab."""
+    import time
+
+    import goag.planner
+
+    builds: list[str] = []
+    fail = [True]
+
+    class SlowField(goag.planner.ObjectField):
+        def __init__(self, obj, *args, **kwargs) -> None:
+            builds.append(obj.name)
+            time.sleep(0.2)  # long enough for the second tab to ask while it builds
+            if fail[0]:
+                fail[0] = False
+                raise RuntimeError("field build failed")
+            super().__init__(obj, *args, **kwargs)
+
+    monkeypatch.setattr(goag.planner, "ObjectField", SlowField)
+    resources = Resources(grippers_root, planner_loader=tiny_planner_loader())
+    a, b = Session(resources, GRIPPER, OBJECT), Session(resources, GRIPPER, OBJECT)
+    entry = a._object_state
+    assert entry is not None and b._object_state is entry
+    with pytest.raises(RuntimeError, match="field build failed"):
+        resources.prepared(entry)
+    got: list[object] = []
+    threads = [threading.Thread(target=lambda: got.append(resources.prepared(entry))) for _ in range(2)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert len(builds) == 2 and len(got) == 2 and got[0] is got[1] is resources.prepared(entry)
 
 
 def test_the_first_prediction_is_the_planners_proposal() -> None:

@@ -471,7 +471,7 @@ def test_two_tabs_do_not_share_state(app: App) -> None:
         # The tabs work on different objects side by side, each with its own object state.
         second.submit(lambda: second._load_object("box"), "loading box")
         assert second.worker.wait_idle(120)
-        assert second.session._object_planner is not first.session._object_planner
+        assert second.session._object_state is not first.session._object_state
         app.page.bring_to_front()
         before_first, before_second = first.session.prediction.digest, second.session.prediction.digest
         # Both tabs resample at once: the first by a click, the second through its own session
@@ -496,6 +496,6 @@ def test_two_tabs_do_not_share_state(app: App) -> None:
     wait_until(lambda: len(app.workbench.views) == 1, what="the closed tab's session to end")
     # The closed tab let go of its object: no per-object state is held for it any more.
     resources = first.session.resources
-    assert second.session._object_planner is None
-    assert all(second.session not in entry.users for entry in resources.object_planners())
-    assert first.session in first.session._object_planner.users
+    assert second.session._object_state is None
+    assert all(second.session not in entry.users for entry in resources.object_states())
+    assert first.session in first.session._object_state.users

@@ -93,7 +93,7 @@ class WorkbenchConfig:
     """Seed of each tab's latent and palm-pose samples."""
     planner: tuple[str, ...] = ()
     """Planner settings changed from the defaults, as ``goag plan --planner`` takes them
-    (``field=value``, e.g. ``link_assignment=configurations``)."""
+    (``field=value``, e.g. ``tau=0.7``)."""
 
 
 def _give_memory_back() -> None:

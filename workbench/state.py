@@ -22,6 +22,7 @@ import warnings
 import weakref
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -133,35 +134,25 @@ IDLE_OBJECTS = 2
 """Demo objects whose prepared planner state is kept after their last tab left them."""
 
 
-class ObjectPlanner:
-    """A gripper's planner for one object: a copy of the shared planner
-    (``GraspPlanner.with_config``: the same networks and tables) whose object-field cache holds
-    this object, so that tabs on different objects do not rebuild each other's field. Shared by
-    every tab on that object."""
+class ObjectState:
+    """A gripper's planner's preparation of one object (``GraspPlanner.prepare``: its field, hull
+    and surface tree), shared by every tab on that object and built once, by the first tab that
+    needs it (:meth:`Resources.prepared`)."""
 
     def __init__(self, planner: Any, obj: GraspObject) -> None:
-        self.planner = planner.with_config(planner.cfg)
+        self.planner = planner
         self.obj = obj
         self.users: weakref.WeakSet[Any] = weakref.WeakSet()
         """The sessions showing this object (a collected session leaves by itself)."""
-        self._lock = threading.Lock()
-        self._prepared = False
-
-    def prepared(self) -> Any:
-        """The planner, with what it needs of the object built (``GraspPlanner.prepare``: the
-        object field, the hull, the surface tree), once, by the first tab that asks."""
-        with self._lock:
-            if not self._prepared:
-                self.planner.prepare(self.obj)
-                self._prepared = True
-        return self.planner
+        self.preparation: Future | None = None
+        """The ``PreparedObject``, once a tab started building it."""
 
 
 class Resources:
     """Grippers, workspaces, demo objects and planners, loaded once and shared by every session
     (treat what they return as read-only).
 
-    Each (gripper, object) pair a session shows gets its :class:`ObjectPlanner`; it lives while a
+    Each (gripper, object) pair a session shows gets its :class:`ObjectState`; it lives while a
     session uses it, then, for a demo object, among the last ``idle_objects`` ones (an uploaded
     object is one tab's own: its state goes with the tab)."""
 
@@ -183,7 +174,7 @@ class Resources:
         self._workspaces: dict[str, Workspace] = {}
         self._planners: dict[str, tuple[Any | None, str]] = {}
         self._objects: dict[str, GraspObject] = {}
-        self._object_planners: OrderedDict[tuple[str, int], ObjectPlanner] = OrderedDict()
+        self._object_states: OrderedDict[tuple[str, int], ObjectState] = OrderedDict()
 
     def gripper_names(self) -> list[str]:
         """The grippers of the root folder."""
@@ -210,48 +201,67 @@ class Resources:
                 self._planners[name] = self._load_planner(name)
             return self._planners[name]
 
-    def object_planner(self, gripper: str, obj: GraspObject, user: Any) -> ObjectPlanner | None:
-        """The gripper's planner for ``obj`` (None without a planner), now used by ``user`` (a
-        session), which leaves the object it used before."""
+    def object_state(self, gripper: str, obj: GraspObject, user: Any) -> ObjectState | None:
+        """The gripper's planner state for ``obj`` (None without a planner), now used by ``user``
+        (a session), which leaves the object it used before."""
         planner, _ = self.planner(gripper)
         with self._lock:
-            for entry in self._object_planners.values():
+            for entry in self._object_states.values():
                 entry.users.discard(user)
             if planner is None:
                 self._evict()
                 return None
             key = (gripper, id(obj))
-            entry = self._object_planners.get(key)
+            entry = self._object_states.get(key)
             if entry is None or entry.obj is not obj:
-                entry = self._object_planners[key] = ObjectPlanner(planner, obj)
-            self._object_planners.move_to_end(key)
+                entry = self._object_states[key] = ObjectState(planner, obj)
+            self._object_states.move_to_end(key)
             entry.users.add(user)
             self._evict()
             return entry
 
+    def prepared(self, entry: ObjectState) -> Any:
+        """The ``PreparedObject`` of ``entry``: built by the first caller, outside the lock (other
+        objects' tabs go on meanwhile), waited for by the others; a failed build is tried again
+        by the next caller."""
+        with self._lock:
+            build = entry.preparation is None
+            if build:
+                entry.preparation = Future()
+            preparation = entry.preparation
+        assert preparation is not None
+        if build:
+            try:
+                preparation.set_result(entry.planner.prepare(entry.obj))
+            except BaseException as exc:
+                with self._lock:
+                    entry.preparation = None
+                preparation.set_exception(exc)
+        return preparation.result()
+
     def release(self, user: Any) -> None:
         """``user`` (a closed session) no longer shows any object."""
         with self._lock:
-            for entry in self._object_planners.values():
+            for entry in self._object_states.values():
                 entry.users.discard(user)
             self._evict()
 
-    def object_planners(self) -> list[ObjectPlanner]:
-        """The per-object planners kept now, least recently used first."""
+    def object_states(self) -> list[ObjectState]:
+        """The per-object planner states kept now, least recently used first."""
         with self._lock:
-            return list(self._object_planners.values())
+            return list(self._object_states.values())
 
     def _evict(self) -> None:
         """Drop the states no session uses: an uploaded object's at once, a demo object's beyond
         the ``idle_objects`` most recently used."""
         demos = {id(o) for o in self._objects.values()}
         idle = 0
-        for key, entry in reversed(list(self._object_planners.items())):
+        for key, entry in reversed(list(self._object_states.items())):
             if len(entry.users):
                 continue
             idle += id(entry.obj) in demos
             if id(entry.obj) not in demos or idle > self.idle_objects:
-                del self._object_planners[key]
+                del self._object_states[key]
 
     def _load_planner(self, name: str) -> tuple[Any | None, str]:
         if self.planner_loader is None:
@@ -308,8 +318,7 @@ class Prediction:
     tries: int = 0
     """Latent samples drawn for the verdict (0: not checked)."""
     stages: tuple[Any, ...] = field(default=(), repr=False)
-    """The planner's raw (encoding, prediction, selection, labels, optimiser start or None), for the
-    next stages."""
+    """The planner's raw (encoding, proposal), for the next stages."""
 
     @property
     def digest(self) -> str:
@@ -436,7 +445,7 @@ class Session:
         self.selection = np.zeros(len(gripper.handprint.points), dtype=bool)
         self.examples = np.zeros(0, dtype=np.int64)
         self.planner, self.planner_message = self.resources.planner(name)
-        self._object_planner = self.resources.object_planner(name, self.obj, self)
+        self._object_state = self.resources.object_state(name, self.obj, self)
         self.prediction: Prediction | None = None
         self.optimisation: Optimisation | None = None
         self._z: torch.Tensor | None = None
@@ -734,7 +743,7 @@ class Session:
         """Show another object, from the open hand (the joints closed on the previous object mean
         nothing on this one) at a new palm pose."""
         self.obj, self.object_label = obj, label
-        self._object_planner = self.resources.object_planner(self.gripper_name, obj, self)
+        self._object_state = self.resources.object_state(self.gripper_name, obj, self)
         self.prediction = None
         self.optimisation = None
         self.open_hand()
@@ -820,19 +829,19 @@ class Session:
     def has_planner(self) -> bool:
         return self.planner is not None
 
-    def _need_planner(self) -> Any:
-        """The planner for the object shown, prepared for it."""
-        if self._object_planner is None:
+    def _need_planner(self) -> tuple[Any, Any]:
+        """The planner and the object shown, prepared for it."""
+        if self._object_state is None:
             raise WorkbenchError(self.planner_message)
-        return self._object_planner.prepared()
+        return self._object_state.planner, self.resources.prepared(self._object_state)
 
-    def _encode(self, planner: Any) -> Any:
-        return planner.encode(self.obj, torch.as_tensor(self.T_object_palm, dtype=torch.float32)[None])
+    def _encode(self, planner: Any, prepared: Any) -> Any:
+        return planner.encode(prepared, torch.as_tensor(self.T_object_palm, dtype=torch.float32)[None])
 
     def close(self) -> None:
         """The tab closed: let go of the per-object planner state it used."""
         self.resources.release(self)
-        self._object_planner = None
+        self._object_state = None
 
     def predict(self) -> Prediction:
         """Encode the object at the palm pose and decode the contact field with the current latent;
@@ -844,37 +853,35 @@ class Session:
         all of them labelled ``base_link``, which fails the force-closure test)."""
         if self._z is None:
             return self.resample_latent()
-        planner = self._need_planner()
+        planner, prepared = self._need_planner()
         start = time.perf_counter()
         with torch.no_grad():
-            enc = self._encode(planner)
-            pred = planner.predict_contacts(enc, generator=self.generator, z=self._z)
-            sel = planner.select_contacts(pred, generator=self.generator)
-            labels, q_init = planner.assign_links(self.obj, enc, sel)
-            sel = planner.project_contacts(self.obj, enc, sel)
-        self._z = pred.z
-        self.prediction = self._prediction(enc, pred, sel, labels, q_init, time.perf_counter() - start)
+            enc = self._encode(planner, prepared)
+            proposal = planner.draw(prepared, enc, self.generator, z=self._z, check=False)
+        self._z = proposal.prediction.z
+        self.prediction = self._prediction(enc, proposal, time.perf_counter() - start)
         return self.prediction
 
-    def _prediction(
-        self, enc: Any, pred: Any, sel: Any, labels: Any, q_init: Any, latency: float
-    ) -> Prediction:
+    def _prediction(self, enc: Any, proposal: Any, latency: float) -> Prediction:
+        sel = proposal.selection
         valid = sel.valid[0].cpu().numpy().astype(bool)
         return Prediction(
-            contact=pred.contact[0].detach().cpu().numpy(),
+            contact=proposal.prediction.contact[0].detach().cpu().numpy(),
             index=sel.index[0].cpu().numpy()[valid],
             points=sel.points[0].detach().cpu().numpy()[valid],
-            links=labels[0].cpu().numpy()[valid],
+            links=proposal.links[0].cpu().numpy()[valid],
             latency=latency,
-            stages=(enc, pred, sel, labels, q_init),
+            stages=(enc, proposal),
         )
 
     def check_force_closure(self) -> Prediction:
         """Force-closure verdict of the current prediction (one try)."""
-        planner = self._need_planner()
+        planner, prepared = self._need_planner()
         prediction = self.prediction or self.predict()
-        enc, _, sel, labels, _ = prediction.stages
-        check = planner.check_force_closure(self.obj, enc, sel, labels, exact_margins=True)
+        enc, proposal = prediction.stages
+        check = planner.check_force_closure(
+            prepared, enc, proposal.selection, proposal.links, exact_margins=True
+        )
         prediction.force_closure = bool(check.passed[0])
         prediction.margin = float(check.margin[0])
         prediction.tries = max(prediction.tries, 1)
@@ -883,17 +890,16 @@ class Session:
     def resample_latent(self) -> Prediction:
         """New latents until the contacts pass the force-closure test (the planner's ``propose``:
         at most ``max_tries`` samples); the verdict records the tries."""
-        planner = self._need_planner()
+        planner, prepared = self._need_planner()
         start = time.perf_counter()
         with torch.no_grad():
-            enc = self._encode(planner)
+            enc = self._encode(planner, prepared)
             # Exact margins: the batch test may report bounds, and this one is shown.
-            pred, sel, labels, check, tries, q_init = planner.propose(
-                self.obj, enc, self.generator, exact_margins=True
-            )
-        self._z = pred.z
-        prediction = self._prediction(enc, pred, sel, labels, q_init, time.perf_counter() - start)
-        prediction.tries = int(tries[0])
+            proposal = planner.propose(prepared, enc, self.generator, exact_margins=True)
+        self._z = proposal.prediction.z
+        prediction = self._prediction(enc, proposal, time.perf_counter() - start)
+        prediction.tries = int(proposal.tries[0])
+        check = proposal.force_closure
         if check is not None:
             prediction.force_closure = bool(check.passed[0])
             prediction.margin = float(check.margin[0])
@@ -903,14 +909,14 @@ class Session:
     def optimise(
         self, callback: Callable[[int, np.ndarray, dict[str, float]], None] | None = None
     ) -> Optimisation:
-        """Run the joint optimiser towards the selected contacts, from the start the planner chose
-        (the open hand, or the configuration that labelled the contacts).
+        """Run the planner's stages after the proposal (``GraspPlanner.realise``: the joint
+        optimiser, from the open hand) towards the selected contacts.
 
         ``callback(step, q (D,), energies)`` sees every iterate (the view throttles its redraws).
         """
-        planner = self._need_planner()
+        planner, prepared = self._need_planner()
         prediction = self.prediction or self.predict()
-        enc, _, sel, labels, q_init = prediction.stages
+        enc, proposal = prediction.stages
         rows: list[dict[str, float]] = []
 
         def on_step(step: int, q: torch.Tensor, energies: Any) -> None:
@@ -920,7 +926,7 @@ class Session:
                 callback(int(step), q[0].detach().cpu().numpy().astype(np.float64), row)
 
         start = time.perf_counter()
-        result = planner.optimize(self.obj, enc, sel, labels, callback=on_step, q_init=q_init)
+        result = planner.realise(prepared, enc, proposal, callback=on_step)
         seconds = time.perf_counter() - start
         q = result.q[0].detach().cpu().numpy().astype(np.float64)
         T = result.T_object_palm[0].detach().cpu().numpy().astype(np.float64)
@@ -1005,7 +1011,8 @@ class Session:
         from goag.grasps import Grasps
 
         opt, p = self.optimisation, self.optimisation.prediction
-        _, _, sel, labels, _ = p.stages
+        _, proposal = p.stages
+        sel, labels = proposal.selection, proposal.links
         result = opt.result
         return Grasps(
             gripper=self.gripper.name,
