@@ -40,7 +40,7 @@ from goag.models.cvae import CVAE, CVAEConfig
 from goag.models.links_mapper import LinksMapper, LinksMapperConfig
 from goag.plan.object_field import ObjectFieldConfig
 from goag.plan.optimize import OptimizeConfig
-from goag.plan.planner import GraspPlanner, PlannerConfig
+from goag.plan.planner import GraspPlanner, PlannerConfig, PreparedObject
 
 OBJECTS = GRIPPERS_ROOT.parent / "objects"
 
@@ -349,7 +349,8 @@ def test_benchmark_end_to_end(
     plan = GraspPlanner.plan
 
     def counting_plan(self: GraspPlanner, obj, num_grasps: int = 100, seed: int = 0, **kwargs):  # type: ignore[no-untyped-def]
-        calls.append((obj.name, num_grasps, seed))
+        # The benchmark prepares each object once and plans its batches on the prepared object.
+        calls.append((obj.obj.name if isinstance(obj, PreparedObject) else obj.name, num_grasps, seed))
         return plan(self, obj, num_grasps, seed=seed, **kwargs)
 
     monkeypatch.setattr(GraspPlanner, "plan", counting_plan)
