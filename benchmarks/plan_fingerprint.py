@@ -2,6 +2,7 @@
 
     python benchmarks/plan_fingerprint.py --out before.npz
     python benchmarks/plan_fingerprint.py --out after.npz --compare before.npz
+    python benchmarks/plan_fingerprint.py --out after.npz --compare before.npz --planner closing=None
 
 For each shipped gripper and each object it plans ``--grasps`` grasps with the shipped weights, the
 default settings and a fixed seed on the CPU, and saves per (gripper, object) the joint values
@@ -21,7 +22,7 @@ import numpy as np
 import torch
 
 from goag.plan.objects import load_object, resolve_object
-from goag.plan.planner import GraspPlanner
+from goag.plan.planner import GraspPlanner, PlannerConfig, planner_changes
 
 GRIPPERS = ("allegro", "barrett", "shadow")
 OBJECTS = ("sphere", "mug")
@@ -37,10 +38,12 @@ def basis_indices(basis: np.ndarray, contacts: np.ndarray) -> np.ndarray:
     return index.reshape(contacts.shape[:2])
 
 
-def fingerprint(grippers: list[str], objects: list[str], grasps: int, seed: int) -> dict[str, np.ndarray]:
+def fingerprint(
+    grippers: list[str], objects: list[str], grasps: int, seed: int, cfg: PlannerConfig
+) -> dict[str, np.ndarray]:
     arrays: dict[str, np.ndarray] = {}
     for name in grippers:
-        planner = GraspPlanner.from_pretrained(name, device="cpu")
+        planner = GraspPlanner.from_pretrained(name, cfg=cfg, device="cpu")
         basis = planner.basis.cpu().numpy()
         for obj_name in objects:
             obj = load_object(resolve_object(obj_name))
@@ -73,9 +76,13 @@ def main() -> None:
     parser.add_argument("--objects", nargs="+", default=list(OBJECTS))
     parser.add_argument("--grasps", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--planner", nargs="*", default=[], help="planner settings changed, as for goag plan (e.g. closing=None)"
+    )
     args = parser.parse_args()
     torch.manual_seed(0)
-    arrays = fingerprint(args.grippers, args.objects, args.grasps, args.seed)
+    cfg = planner_changes(args.planner, PlannerConfig())
+    arrays = fingerprint(args.grippers, args.objects, args.grasps, args.seed, cfg)
     np.savez(args.out, **arrays)
     print(f"{'gripper':8s} {'digest':16s} {'fc %':>5s} {'tries':>6s} {'points':>7s} {'|q| mean':>9s}")
     for name in args.grippers:

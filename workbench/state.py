@@ -373,7 +373,7 @@ class Optimisation:
     prediction: Prediction = field(repr=False)
     """The contacts it went for."""
     result: Any = field(default=None, repr=False)
-    """The planner's OptimizationResult."""
+    """The planner's Realisation (the optimiser's result and the closed hand)."""
     physics: PhysicsRun | None = None
     """The physics test, once run."""
     best_step: int = 0
@@ -910,7 +910,7 @@ class Session:
         self, callback: Callable[[int, np.ndarray, dict[str, float]], None] | None = None
     ) -> Optimisation:
         """Run the planner's stages after the proposal (``GraspPlanner.realise``: the joint
-        optimiser, from the open hand) towards the selected contacts.
+        optimiser, from the open hand, towards the selected contacts, then closing the hand).
 
         ``callback(step, q (D,), energies)`` sees every iterate (the view throttles its redraws).
         """
@@ -926,9 +926,10 @@ class Session:
                 callback(int(step), q[0].detach().cpu().numpy().astype(np.float64), row)
 
         start = time.perf_counter()
-        result = planner.realise(prepared, enc, proposal, callback=on_step)
+        realised = planner.realise(prepared, enc, proposal, callback=on_step)
+        result = realised.optimisation
         seconds = time.perf_counter() - start
-        q = result.q[0].detach().cpu().numpy().astype(np.float64)
+        q = realised.q[0].detach().cpu().numpy().astype(np.float64)
         T = result.T_object_palm[0].detach().cpu().numpy().astype(np.float64)
         history = {k: np.array([r[k] for r in rows]) for k in ENERGY_TERMS}
         history["step"] = np.arange(len(rows), dtype=np.float64)
@@ -940,12 +941,12 @@ class Session:
             energies=_energies_row(result.energies),
             weights=self.energy_weights,
             history=history,
-            penetration=float(result.max_penetration[0]),
+            penetration=float(realised.max_penetration[0]),
             contact_distance=float(result.contact_distance[0]),
             steps=max(len(rows) - 1, 0),
             seconds=seconds,
             prediction=prediction,
-            result=result,
+            result=realised,
             best_step=int(result.best_step[0]),
         )
         return self.optimisation
@@ -1008,30 +1009,10 @@ class Session:
         """The optimised grasp as goag ``Grasps`` (one grasp)."""
         if self.optimisation is None:
             raise WorkbenchError("optimise a grasp first")
-        from goag.plan.grasps import Grasps
 
-        opt, p = self.optimisation, self.optimisation.prediction
-        _, proposal = p.stages
-        sel, labels = proposal.selection, proposal.links
-        result = opt.result
-        return Grasps(
-            gripper=self.gripper.name,
-            object_name=self.obj.name,
-            joint_names=list(self.gripper.joint_names),
-            link_names=list(self.gripper.link_names),
-            T_object_palm=result.T_object_palm.detach().cpu().numpy(),
-            q=result.q.detach().cpu().numpy(),
-            contacts=sel.points.detach().cpu().numpy(),
-            contact_valid=sel.valid.cpu().numpy(),
-            contact_links=labels.cpu().numpy(),
-            force_closure=np.array([bool(p.force_closure)]),
-            force_closure_checked=p.force_closure is not None,
-            force_closure_tries=np.array([p.tries]),
-            energies={k: v.detach().cpu().numpy() for k, v in result.energies._asdict().items()},
-            max_penetration=result.max_penetration.detach().cpu().numpy(),
-            contact_distance=result.contact_distance.detach().cpu().numpy(),
-            timings={"optimize": opt.seconds},
-        )
+        opt = self.optimisation
+        _, proposal = opt.prediction.stages
+        return self._need_planner()[0].grasps(self.obj.name, proposal, opt.result, {"optimize": opt.seconds})
 
     def export_grasp(self) -> dict[str, bytes]:
         """The optimised grasp as files (name → bytes), written by ``Grasps.save`` (NPZ + JSON)."""

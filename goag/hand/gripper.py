@@ -848,6 +848,11 @@ class Gripper:
         out.update({k: v for k, v in self.config.closing.items() if k in out})
         return out
 
+    @cached_property
+    def joint_link_moves(self) -> Tensor:
+        """(D, L) bool: whether optimised joint d moves link l (directly or through a coupling)."""
+        return ((self._expand != 0).float() @ self._joint_moves) > 0
+
     def sample_q(self, n: int, generator: torch.Generator | None = None) -> Tensor:
         """(n, D) joint values uniform within the limits."""
         u = torch.rand(n, self.num_joints, generator=generator).to(self.device)

@@ -58,6 +58,7 @@ from ..models.checkpoint import basis_meta, default_weights, load_cvae, load_lin
 from ..models.cvae import CVAE
 from ..models.links_mapper import LinksMapper, padding_originals, select_contact_points
 from ..settings import check_choices, convert_field
+from .closing import ClosingConfig, close_hand
 from .force_closure import FrictionConfig, force_closure_batch, link_barycentres_batch
 from .grasps import Grasps
 from .object_field import ObjectField, ObjectFieldConfig
@@ -92,6 +93,10 @@ class PlannerConfig:
     """Selected points a link needs before it counts as a contact in the force-closure check."""
     optimizer: OptimizeConfig = field(default_factory=OptimizeConfig)
     """Joint optimisation settings."""
+    closing: ClosingConfig | None = field(default_factory=ClosingConfig)
+    """Close the hand onto the object after the optimisation (:mod:`goag.plan.closing`): every
+    closing joint advances until a link it moves touches; ``None``: the optimiser's Q* as it is
+    (the paper). A deviation from the paper, measured in docs/results/closing.md."""
     hull_dilation: float = DEFAULT_HULL_DILATION
     """Scale of the convex hull on which palm poses are sampled (default: the raw hull, as the
     release; the paper states 1.1)."""
@@ -180,6 +185,18 @@ class Proposal(NamedTuple):
     """None when the check is off."""
     tries: Tensor
     """(B,) latent samples tried."""
+
+
+class Realisation(NamedTuple):
+    """What :meth:`GraspPlanner.realise` made of a proposal."""
+
+    optimisation: OptimizationResult
+    """The joint optimiser's result (Q* and its energies)."""
+    q: Tensor
+    """(B, D) the planned joint values: Q* after closing the hand (Q* itself without closing)."""
+    max_penetration: Tensor
+    """(B,) deepest penetration into the object at ``q`` [m] (after closing: over the collision
+    points, `goag.plan.closing`)."""
 
 
 def _device(device: str | torch.device) -> torch.device:
@@ -509,10 +526,15 @@ class GraspPlanner:
         enc: ObjectEncoding,
         proposal: Proposal,
         callback: Callable[[int, Tensor, object], None] | None = None,
-    ) -> OptimizationResult:
+    ) -> Realisation:
         """The stages after the proposal, for all its grasps at once: the optimiser (``callback``
-        sees its iterates). :meth:`plan` and the workbench both run them through here."""
-        return self.optimize(prepared, enc, proposal.selection, proposal.links, callback)
+        sees its iterates), then closing the hand (``PlannerConfig.closing``). :meth:`plan` and the
+        workbench both run them through here."""
+        result = self.optimize(prepared, enc, proposal.selection, proposal.links, callback)
+        if self.cfg.closing is None:
+            return Realisation(result, result.q, result.max_penetration)
+        q, depth = close_hand(self.gripper, prepared.obj, result.T_object_palm, result.q, self.cfg.closing)
+        return Realisation(result, q, depth)
 
     # All stages ----------------------------------------------------------------------------------
 
@@ -546,25 +568,33 @@ class GraspPlanner:
         timings["encode"], t = time.perf_counter() - t, time.perf_counter()
         proposal = self.propose(prepared, enc, generator)
         timings["contacts_and_force_closure"], t = time.perf_counter() - t, time.perf_counter()
-        result = self.realise(prepared, enc, proposal, callback)
+        realised = self.realise(prepared, enc, proposal, callback)
         timings["optimize"] = time.perf_counter() - t
         timings["total"] = time.perf_counter() - t_all
-        sel, fc = proposal.selection, proposal.force_closure
+        return self.grasps(prepared.obj.name, proposal, realised, timings)
+
+    def grasps(
+        self, object_name: str, proposal: Proposal, realised: Realisation, timings: dict[str, float]
+    ) -> Grasps:
+        """The planned grasps of a proposal and its realisation, with everything that produced them."""
+        sel, fc, result = proposal.selection, proposal.force_closure, realised.optimisation
         return Grasps(
             gripper=self.gripper.name,
-            object_name=prepared.obj.name,
+            object_name=object_name,
             joint_names=list(self.gripper.joint_names),
             link_names=list(self.gripper.link_names),
             T_object_palm=result.T_object_palm.detach().cpu().numpy(),
-            q=result.q.detach().cpu().numpy(),
-            contacts=sel.points.cpu().numpy(),
+            q=realised.q.detach().cpu().numpy(),
+            contacts=sel.points.detach().cpu().numpy(),
             contact_valid=sel.valid.cpu().numpy(),
             contact_links=proposal.links.cpu().numpy(),
-            force_closure=(fc.passed.cpu().numpy() if fc is not None else np.zeros(len(T), dtype=bool)),
+            force_closure=(
+                fc.passed.cpu().numpy() if fc is not None else np.zeros(len(realised.q), dtype=bool)
+            ),
             force_closure_checked=fc is not None,
             force_closure_tries=proposal.tries.cpu().numpy(),
             energies={k: v.detach().cpu().numpy() for k, v in result.energies._asdict().items()},
-            max_penetration=result.max_penetration.detach().cpu().numpy(),
+            max_penetration=realised.max_penetration.detach().cpu().numpy(),
             contact_distance=result.contact_distance.detach().cpu().numpy(),
             timings=timings,
         )

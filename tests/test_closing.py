@@ -1,0 +1,103 @@
+"""Closing the hand onto the object after the optimisation (goag.closing), on the tiny test hand."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from goag.errors import GoagError
+from goag.hand.gripper import Gripper
+from goag.plan.closing import ClosingConfig, close_hand
+from goag.plan.objects import GraspObject
+from goag.plan.planner import PlannerConfig, planner_changes
+
+
+def _sphere(centre: tuple[float, float, float], radius: float) -> GraspObject:
+    mesh = trimesh.creation.icosphere(subdivisions=3, radius=radius)
+    mesh.apply_translation(centre)
+    return GraspObject.from_mesh(mesh, name="sphere")
+
+
+def _link_distances(gripper: Gripper, obj: GraspObject, q: torch.Tensor) -> np.ndarray:
+    """(L,) closest signed distance of each link's collision points to the object at q (one grasp)."""
+    template = gripper.collision_surface
+    poses = gripper.link_poses(q)[0]
+    pts = (poses[template.link_index, :3, :3] @ template.points[:, :, None]).squeeze(-1)
+    pts = pts + poses[template.link_index, :3, 3]
+    phi = obj.signed_distance(pts).numpy()
+    owner = template.link_index.numpy()
+    return np.array([phi[owner == i].min() for i in range(len(gripper.link_names))])
+
+
+EYE = torch.eye(4)[None]
+# In front of the palm (+x), between the fingers' roots and their curled tips.
+BALL = ((0.035, 0.0, 0.075), 0.022)
+
+
+def test_each_digit_stops_at_first_touch(tiny_hand):
+    obj = _sphere(*BALL)
+    cfg = ClosingConfig()
+    q0 = tiny_hand.open_q[None]
+    closed = close_hand(tiny_hand, obj, EYE, q0, cfg)
+    q = closed.q
+    assert (q >= q0 - 1e-6).all(), "every tiny-hand joint closes upwards"
+    distal = [
+        tiny_hand.link_index(f"{d}_{part}") for d in ("finger1", "finger2") for part in ("distal", "tip")
+    ]
+    distances = _link_distances(tiny_hand, obj, q)
+    # The two fingers reach the ball: each stops with a distal link within a coarse increment of it.
+    for finger in ("finger1", "finger2"):
+        links = [tiny_hand.link_index(f"{finger}_{p}") for p in ("proximal", "distal", "tip")]
+        assert distances[links].min() < cfg.touch + 0.004, finger
+    assert distances[distal].min() > -0.001
+    assert float(closed.max_penetration[0]) < 0.001
+    # The thumb, on the side of the palm, never meets the ball and closes to its limits.
+    thumb = [tiny_hand.joint_names.index(n) for n in ("thumb_j1", "thumb_j2")]
+    assert torch.allclose(q[0, thumb], tiny_hand.upper[thumb])
+
+
+def test_without_an_object_in_reach_every_closing_joint_reaches_its_limit(tiny_hand):
+    far = _sphere((1.0, 0.0, 0.0), 0.02)
+    q = close_hand(tiny_hand, far, EYE, tiny_hand.open_q[None]).q
+    assert torch.allclose(q[0], tiny_hand.upper)
+
+
+def test_touching_links_keep_their_joints_and_spread_joints_stay(tiny_hand_folder: Path):
+    toml = tiny_hand_folder / "gripper.toml"
+    toml.write_text(toml.read_text() + "\n[closing]\nthumb_j1 = 0\n")
+    hand = Gripper.load(tiny_hand_folder)
+    obj = _sphere(*BALL)
+    first = close_hand(hand, obj, EYE, hand.open_q[None]).q
+    again = close_hand(hand, obj, EYE, first).q
+    # From a closed hand nothing moves by more than one fine increment: each link already touches.
+    step = float((hand.upper - hand.lower).max()) * 0.125 / ClosingConfig().coarse_steps
+    assert torch.allclose(again, first, atol=step + 1e-6)
+    assert float(first[0, hand.joint_names.index("thumb_j1")]) == 0.0
+
+
+def test_a_batch_closes_like_single_grasps(tiny_hand):
+    obj = _sphere(*BALL)
+    q0 = torch.stack([tiny_hand.open_q, tiny_hand.open_q + 0.2])
+    both = close_hand(tiny_hand, obj, EYE.expand(2, 4, 4), q0).q
+    for b in range(2):
+        alone = close_hand(tiny_hand, obj, EYE, q0[b : b + 1]).q
+        assert torch.allclose(both[b], alone[0])
+
+
+def test_bad_settings_and_shapes_are_refused(tiny_hand):
+    with pytest.raises(GoagError, match="coarse_steps"):
+        ClosingConfig(coarse_steps=0)
+    with pytest.raises(GoagError, match="touch"):
+        ClosingConfig(touch=-0.01)
+    with pytest.raises(GoagError, match="T_object_palm"):
+        close_hand(tiny_hand, _sphere(*BALL), torch.eye(4)[None].expand(2, 4, 4), tiny_hand.open_q[None])
+
+
+def test_planner_setting_turns_closing_off_and_tunes_it():
+    assert PlannerConfig().closing == ClosingConfig()
+    assert planner_changes(["closing=None"], PlannerConfig()).closing is None
+    assert planner_changes(["closing.touch=0.002"], PlannerConfig()).closing == ClosingConfig(touch=0.002)
