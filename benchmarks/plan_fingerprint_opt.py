@@ -1,7 +1,7 @@
 """Planning fingerprint: plan a few grasps with fixed seeds and save (or compare) the outputs.
 
     python benchmarks/plan_fingerprint_opt.py --save before.npz
-    python benchmarks/plan_fingerprint_opt.py --compare before.npz
+    python benchmarks/plan_fingerprint_opt.py --compare before.npz [--save after.npz]
 
 A refactoring that claims to leave the planner's arithmetic unchanged runs it before and after:
 ``--compare`` prints, per gripper and object, the largest difference in the joint values, the palm
@@ -52,23 +52,32 @@ def compare(before: dict[str, np.ndarray], after: dict[str, np.ndarray]) -> bool
             continue
         same = np.array_equal(a, b)
         identical &= same
-        print(f"{key}: {'identical' if same else f'max |diff| {np.abs(a - b).max():.3g}'}")
+        if same:
+            print(f"{key}: identical")
+            continue
+        per_grasp = np.abs(a - b).reshape(len(a), -1).max(axis=1)
+        print(
+            f"{key}: max |diff| {per_grasp.max():.3g}, median {np.median(per_grasp):.3g}, "
+            f"{int((per_grasp > 1e-3).sum())} of {len(a)} grasps above 1e-3"
+        )
     return identical
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    action = parser.add_mutually_exclusive_group(required=True)
-    action.add_argument("--save", type=Path, help="write the fingerprint to this .npz")
-    action.add_argument("--compare", type=Path, help="compare with the fingerprint in this .npz")
+    parser.add_argument("--save", type=Path, help="write the fingerprint to this .npz")
+    parser.add_argument("--compare", type=Path, help="compare with the fingerprint in this .npz")
     parser.add_argument("--grasps", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
+    if args.save is None and args.compare is None:
+        parser.error("give --save, --compare or both")
     torch.set_num_threads(1)
     now = fingerprint(args.grasps, args.seed)
     if args.save is not None:
         np.savez(args.save, **now)
         print(f"wrote {args.save}")
+    if args.compare is None:
         return
     with np.load(args.compare) as stored:
         before = {k: stored[k] for k in stored.files}

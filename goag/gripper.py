@@ -174,16 +174,6 @@ def _origin_matrix(origin: np.ndarray | None) -> np.ndarray:
     return np.eye(4) if origin is None else np.asarray(origin, dtype=float)
 
 
-class Kinematics(NamedTuple):
-    """Frames of a batch of configurations in the palm frame (`Gripper.kinematics`, no autograd)."""
-
-    links: Tensor
-    """(B, L, 4, 4) T_palm_link of every link in ``link_names``."""
-    joints: Tensor
-    """(B, F, 4, 4) T_palm_child of the child link of every joint in ``movable_joint_names``; the
-    joint's axis is fixed in that frame."""
-
-
 class _MeshResolver:
     """Finds mesh files named in a URDF: relative, absolute, ``file://`` and ``package://``."""
 
@@ -574,7 +564,6 @@ class Gripper:
         self._link_col = {n: i for i, n in enumerate(order)}
         self._link_frames = self._chain.get_frame_indices(*order).to(self.device)
         self._palm_frame = int(self._chain.frame_to_idx[cfg.palm_link])
-        self._build_joint_tables()
 
         rng = np.random.default_rng(cfg.seed)
         mesh_list = [self.link_meshes[n] for n in order]
@@ -617,37 +606,16 @@ class Gripper:
             torch.tensor(owner[order], dtype=torch.long, device=self.device),
         )
 
-    def _tree_order(self, root: str | None = None) -> list[str]:
-        """The links of the subtree below ``root`` (the whole tree by default), breadth first."""
+    def _tree_order(self) -> list[str]:
+        """The links of the kinematic tree, breadth first."""
         children: dict[str, list[str]] = {}
         for joint in self.urdf.robot.joints:
             children.setdefault(joint.parent, []).append(joint.child)
-        order, frontier = [], [self.root_link if root is None else root]
+        order, frontier = [], [self.root_link]
         while frontier:
             order.extend(frontier)
             frontier = [c for link in frontier for c in children.get(link, [])]
         return order
-
-    def _build_joint_tables(self) -> None:
-        """Each movable joint's child frame, axis and type, and the links it moves (``joint_gradient``)."""
-        joints = {j.name: j for j in self.urdf.robot.joints}
-        movable = [joints[name] for name in self.movable_joint_names]
-        moved = [set(self._tree_order(j.child)) for j in movable]
-        axes = [
-            np.asarray(j.axis if j.axis is not None else (1.0, 0.0, 0.0), dtype=np.float64) for j in movable
-        ]
-        as_tensor = lambda a, **kw: torch.as_tensor(np.asarray(a), **kw).to(self.device)  # noqa: E731
-        self._joint_frames = self._chain.get_frame_indices(*(j.child for j in movable)).to(self.device)
-        self._joint_axes = as_tensor([a / max(np.linalg.norm(a), 1e-12) for a in axes], dtype=torch.float32)
-        self._joint_revolute = as_tensor([j.type != "prismatic" for j in movable], dtype=torch.bool)
-        self._joint_moves = as_tensor(
-            [[name in links for name in self.link_names] for links in moved], dtype=torch.float32
-        )
-        driven = (self._expand != 0).any(dim=0).tolist()  # locked joints never move
-        self.analytic_joint_gradient = not any(
-            self.config.palm_link in links for links, on in zip(moved, driven, strict=True) if on
-        )
-        """Whether `joint_gradient` applies: no joint that the joint values drive moves the palm link."""
 
     # Kinematics -----------------------------------------------------------------------------
 
@@ -693,7 +661,12 @@ class Gripper:
         return q @ self._expand + self._offset
 
     def link_poses(self, q: Tensor) -> Tensor:
-        """T_palm_link of every link in ``link_names``: (B, D) → (B, L, 4, 4), differentiable."""
+        """T_palm_link of every link in ``link_names``: (B, D) → (B, L, 4, 4), differentiable.
+
+        The backward pass is pytorch-kinematics' analytical one (the joints' geometric Jacobian,
+        `forward_kinematics_tensor`), then autograd through the palm frame's inverse, so joints
+        that move the palm link are covered too. It replaced a written-out copy of the same Jacobian
+        that gave the same gradient at about the same speed (docs/results/one_implementation.md)."""
         q = self.check_q(q) if not isinstance(q, Tensor) or q.ndim != 2 else q
         # Every frame at once, (frames, B, 4, 4), without a Transform3d per frame.
         every = self._chain.forward_kinematics_tensor(self.full_joint_values(q))
@@ -701,44 +674,6 @@ class Gripper:
         if self.config.palm_link == self.root_link:
             return stacked
         return torch.linalg.inv(every[self._palm_frame])[:, None] @ stacked
-
-    @torch.no_grad()
-    def kinematics(self, q: Tensor) -> Kinematics:
-        """Link and joint frames (`Kinematics`) of joint values (B, D), without autograd."""
-        every = self._chain.forward_kinematics_tensor(self.full_joint_values(q.detach()))
-        frames = torch.cat([self._link_frames, self._joint_frames])
-        stacked = every.index_select(0, frames).transpose(0, 1)
-        if self.config.palm_link != self.root_link:
-            stacked = torch.linalg.inv(every[self._palm_frame])[:, None] @ stacked
-        num_links = len(self.link_names)
-        return Kinematics(stacked[:, :num_links], stacked[:, num_links:])
-
-    def joint_gradient(self, kinematics: Kinematics, d_links: Tensor) -> Tensor:
-        """∂E/∂q (B, D) of a value E of the link poses, from its gradient with respect to each link
-        pose [R | t] (B, L, 3, 4) at ``kinematics``: the joints' geometric Jacobian, written out.
-
-        Turning revolute joint j (unit axis z through o, palm frame) by δ turns every link it moves
-        about that axis: δR = [z]× R δ and δt = z × (t − o) δ, so
-        ∂E/∂q_j = z · Σ_l (Σ_c R_c × ∂E/∂R_c + t_l × ∂E/∂t_l − o × ∂E/∂t_l) over the links l it
-        moves (R_c the columns of R_l); a prismatic joint gives z · Σ_l ∂E/∂t_l. Coupled joints
-        add up through ``full_joint_values``. Requires ``analytic_joint_gradient``.
-        """
-        if not self.analytic_joint_gradient:
-            raise GripperError(
-                f"{self.name}: a driven joint moves the palm link '{self.config.palm_link}', so link poses in "
-                "the palm frame are not rotations about fixed joint axes; differentiate link_poses instead"
-            )
-        links = kinematics.links
-        d_rotation, d_translation = d_links[..., :3], d_links[..., 3]
-        moment = torch.linalg.cross(links[..., :3, :3], d_rotation, dim=-2).sum(-1)
-        moment += torch.linalg.cross(links[..., :3, 3], d_translation, dim=-1)  # (B, L, 3)
-        moment = self._joint_moves @ moment  # (B, F, 3)
-        force = self._joint_moves @ d_translation
-        joints = kinematics.joints
-        axis = (joints[..., :3, :3] @ self._joint_axes[:, :, None]).squeeze(-1)
-        turning = moment - torch.linalg.cross(joints[..., :3, 3], force, dim=-1)
-        full = (axis * torch.where(self._joint_revolute[:, None], turning, force)).sum(-1)
-        return full @ self._expand.T
 
     def _posed(self, template: Handprint, q: Tensor) -> tuple[Tensor, Tensor]:
         poses = self.link_poses(q)

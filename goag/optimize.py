@@ -3,16 +3,18 @@ predicted contacts without hand–object or self penetration.
 
     Q* = argmin_Q  λ_d E_dist + λ_p E_pen + λ_s E_spen + λ_j E_j
 
-Each term is a small pure function returning one value per grasp (B,): `contact_distance_energy`,
-`penetration_energy`, `self_penetration_energy`, `joint_limit_energy`. `optimize_grasps` composes
-them into ONE energy summed over all B grasps and runs one optimiser over all of them at once. The
-grasps share no term, so the gradient of the sum with respect to grasp b's parameters is the
-gradient of grasp b's own energy; Adam (and SGD) update every parameter element-wise from its own
-gradient alone, so the batched run equals B separate runs up to floating-point error.
+Each term is computed by one function returning one value per grasp (B,) and, when asked, its
+gradient with respect to the link poses [R | t] (B, L, 3, 4): `_LinkFrameTargets.value_and_gradient`
+(E_dist), `_PosedTemplate.penetration_and_gradient` (E_pen), `_self_penetration` (E_spen); E_j is
+`joint_limit_energy` with `_joint_limit_gradient`. `optimize_grasps` weights and sums them over all
+B grasps and runs one optimiser (torch.optim.Adam or SGD) over all of them at once. The grasps
+share no term, so the gradient of the sum with respect to grasp b's parameters is the gradient of
+grasp b's own energy; Adam (and SGD) update every parameter element-wise from its own gradient
+alone, so the batched run equals B separate runs up to floating-point error.
 
 Frames and units: targets, hand points and link poses are in the **palm frame** [m];
-``T_object_palm`` (B, 4, 4) is the palm pose in the object frame; the object's signed distance Φ is
-evaluated in the object frame [m], positive outside. Joint values [rad or m].
+``T_object_palm`` (B, 4, 4) is the palm pose in the object frame (fixed); the object's signed
+distance Φ is evaluated in the object frame [m], positive outside. Joint values [rad or m].
 
 Speed. Per step the optimiser needs one forward kinematics (pytorch-kinematics) and the energies;
 on the CPU they cost more than the kinematics unless computed with care. Four exact rewritings
@@ -28,20 +30,21 @@ on the CPU they cost more than the kinematics unless computed with care. Four ex
   others contribute neither value nor gradient.
 - Hand points are posed by one matrix product over all links (`_PosedTemplate`).
 - E_dist, E_pen and E_spen are computed without autograd, and their gradients with respect to the
-  link poses are written out. With the palm pose fixed (the default) they are weighted, summed
-  and taken to the joints by the joints' geometric Jacobian in one step
-  (`Gripper.joint_gradient`), E_j's gradient is added, and no autograd runs at all
-  (`_Problem.energies_and_gradient`); refining the pose (or a hand whose joints move its palm
-  link) tapes the same values through `_KnownGradient` and autograd instead. On a grid, Φ's
-  gradient is the trilinear interpolant's, also written out (`SdfGrid.value_and_gradient`).
+  link poses are written out; weighted and summed, they go to the joints in one backward pass of
+  the forward kinematics (pytorch-kinematics' analytical Jacobian, `Gripper.link_poses`), and E_j's
+  gradient is added (`_Problem.energies_and_gradient`). On a grid, Φ's gradient is the trilinear
+  interpolant's, also written out (`SdfGrid.value_and_gradient`).
 - Approximation: E_pen uses an evenly spread subset of the hand points
   (`OptimizeConfig.penetration_samples`), rescaled to estimate the sum over all of them.
+
+The naive energies (posed points, brute-force nearest points, autograd) live in
+tests/test_optimize.py as the reference these are checked against.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal, NamedTuple
 
@@ -58,12 +61,9 @@ __all__ = [
     "Energies",
     "OptimizationResult",
     "OptimizeConfig",
-    "contact_distance_energy",
     "joint_limit_energy",
     "link_box_centres",
     "optimize_grasps",
-    "penetration_energy",
-    "self_penetration_energy",
 ]
 
 _SEARCH_CHUNK = 1 << 20
@@ -88,75 +88,6 @@ class Energies(NamedTuple):
 
 
 # Energies ---------------------------------------------------------------------------------------
-
-
-def contact_distance_energy(
-    targets: Float[Tensor, "B K 3"],
-    target_links: Int[Tensor, "B K"],
-    valid: Bool[Tensor, "B K"],
-    hand_points: Float[Tensor, "B N 3"],
-    hand_links: Int[Tensor, " N"],
-) -> Float[Tensor, " B"]:
-    """Contact distance E_dist [m²] per grasp (palm frame):
-
-        E_dist = Σ_{p valid} min_{h ∈ H_l(p)} ‖p − h‖²
-
-    with ``H_l`` the hand points whose link label (``hand_links``) is l(p) = ``target_links``. A target
-    whose link has no hand point contributes nothing. The nearest point is found without autograd,
-    one link at a time and in chunks (never B×K×N pairs at once); the gradient flows through the
-    selected points (and the targets), which is the gradient of the min.
-    """
-    nearest, found = _nearest_on_links(targets, target_links, valid, hand_points, hand_links)
-    h = hand_points.gather(1, nearest[..., None].expand(-1, -1, 3))
-    squared = ((targets - h) ** 2).sum(-1)
-    return torch.where(found, squared, torch.zeros_like(squared)).sum(1)
-
-
-def penetration_energy(
-    obj: GraspObject,
-    T_object_palm: Float[Tensor, "B 4 4"],
-    hand_points: Float[Tensor, "B N 3"],
-    margin: float = 0.0,
-) -> Float[Tensor, " B"]:
-    """Hand–object penetration E_pen [m] per grasp:
-
-        E_pen = Σ_h max(0, δ − Φ(T_object_palm h))
-
-    with ``hand_points`` h in the palm frame, Φ the object's signed distance (object frame,
-    positive outside) and δ = ``margin`` [m] (0 in the paper: points inside count by their depth).
-    The paper sums over the handprint H(Q); the optimiser passes the whole-surface samples by
-    default (`OptimizeConfig.penetration_points`). Φ is first evaluated without autograd and then,
-    with autograd, only where it is below δ: same value and gradient, cheaper.
-    """
-    R, t = T_object_palm[:, :3, :3], T_object_palm[:, :3, 3]
-    x = hand_points @ R.transpose(1, 2) + t[:, None]
-    with torch.no_grad():
-        inside = obj.signed_distance(x) < margin
-    b, n = inside.nonzero(as_tuple=True)
-    depth = torch.relu(margin - obj.signed_distance(x[b, n]))
-    return x.new_zeros(x.shape[0]).index_add(0, b, depth)
-
-
-def self_penetration_energy(
-    link_poses: Float[Tensor, "B L 4 4"],
-    centres: Float[Tensor, "L 3"],
-    pairs: Sequence[tuple[int, int]] | Int[Tensor, "P 2"],
-    margin: float,
-) -> Float[Tensor, " B"]:
-    """Self-penetration E_spen [m²] per grasp:
-
-        E_spen = Σ_{(i,j) ∈ pairs} max(0, ε − ‖k_i − k_j‖)²
-
-    with k_i = T_palm_link_i c_i the centre of link i's bounding box (``centres``, link frames [m])
-    in the palm frame and ε = ``margin`` [m]. ``pairs`` are the disjoint link pairs
-    (`Gripper.collision_pairs`).
-    """
-    pair = torch.as_tensor(pairs, dtype=torch.long, device=link_poses.device).reshape(-1, 2)
-    if pair.shape[0] == 0:
-        return link_poses.new_zeros(link_poses.shape[0])
-    k = (link_poses[..., :3, :3] @ centres[..., None]).squeeze(-1) + link_poses[..., :3, 3]
-    distance = torch.linalg.vector_norm(k.index_select(1, pair[:, 0]) - k.index_select(1, pair[:, 1]), dim=-1)
-    return torch.relu(margin - distance).square().sum(1)
 
 
 def joint_limit_energy(
@@ -210,11 +141,6 @@ class OptimizeConfig:
     """λ_j, weight of the joint-limit violation E_j."""
     optimizer: Literal["adam", "sgd"] = "adam"
     """``adam`` (the release's choice) or plain ``sgd``."""
-    refine_pose: bool = False
-    """Also optimise a small palm-pose delta per grasp (a translation and an axis-angle rotation,
-    applied in the palm frame: T_object_palm ← T_object_palm · Δ). The release keeps the pose fixed."""
-    pose_lr: float = 0.002
-    """Learning rate of the palm-pose delta [m and rad per step, for Adam]."""
     penetration_points: Literal["surface", "collision", "handprint"] = "surface"
     """Hand points of E_pen. ``surface`` (default): area samples over the whole link surfaces
     (`Gripper.surface`), because the backs and sides of the fingers (and the palm's edges) can sink
@@ -255,8 +181,8 @@ class OptimizeConfig:
 
     def __post_init__(self) -> None:
         problems = []
-        if not self.lr > 0 or not self.pose_lr > 0:
-            problems.append(f"lr and pose_lr must be > 0, got {self.lr} and {self.pose_lr}")
+        if not self.lr > 0:
+            problems.append(f"lr must be > 0, got {self.lr}")
         if self.iterations < 0:
             problems.append(f"iterations must be >= 0, got {self.iterations}")
         weights = (self.weight_dist, self.weight_pen, self.weight_spen, self.weight_joints)
@@ -285,7 +211,7 @@ class OptimizationResult:
     q: Float[Tensor, "B D"]
     """Joint values, within the limits when ``clamp_to_limits``."""
     T_object_palm: Float[Tensor, "B 4 4"]
-    """Palm poses in the object frame (the input ones unless ``refine_pose``)."""
+    """Palm poses in the object frame (the input ones: the optimiser keeps them fixed)."""
     energies: Energies
     """Energies of the returned iterate, as optimised (E_pen on the ``penetration_samples``)."""
     max_penetration: Float[Tensor, " B"]
@@ -343,67 +269,46 @@ def optimize_grasps(
             raise GoagError(f"q_init must have shape ({B}, {D}) or ({D},), got {tuple(q0.shape)}")
     if cfg.clamp_to_limits:
         q0 = gripper.clamp_q(q0)
-    q = q0.detach().clone().requires_grad_(True)
-    groups: list[tuple[Tensor, float]] = [(q, cfg.lr)]
-    pose: Tensor | None = None
-    if cfg.refine_pose:
-        pose = torch.zeros(B, 6, device=gripper.device, requires_grad=True)
-        groups.append((pose, cfg.pose_lr))
-    optimizer = _Steps(groups, adam=cfg.optimizer == "adam")
+    q = q0.detach().clone()
+    # torch.optim's Adam and SGD on the CPU take bit for bit the steps of the hand-written loop
+    # they replaced; a process's first torch.optim optimiser imports torch._dynamo (about a second,
+    # once per process).
+    optimizer = (
+        torch.optim.Adam([q], lr=cfg.lr) if cfg.optimizer == "adam" else torch.optim.SGD([q], lr=cfg.lr)
+    )
 
     best_total = torch.full((B,), math.inf, device=gripper.device)
     best_q = q0.detach().clone()
-    best_pose = torch.zeros(B, 6, device=gripper.device)
     best_terms = [torch.zeros(B, device=gripper.device) for _ in Energies._fields]
     best_step = torch.zeros(B, dtype=torch.long, device=gripper.device)
     history: list[Energies] = []
     search: _Search | None = None
-    # Without a pose to refine, the gradient is written out (`_Problem.energies_and_gradient`).
-    written_out = pose is None and gripper.analytic_joint_gradient
-    gradient: Tensor | None = None
     for step in range(cfg.iterations + 1):
         last = step == cfg.iterations
-        if written_out:
-            energies, gradient, search = problem.energies_and_gradient(q, search, not last)
-        else:
-            with torch.set_grad_enabled(not last):
-                energies, search = problem.energies(q, pose, search)
-        seen = Energies(*(e.detach() for e in energies))
-        with torch.no_grad():
-            better = (
-                (seen.total < best_total) if cfg.keep_best else torch.ones_like(best_step, dtype=torch.bool)
-            )
-            best_total = torch.where(better, seen.total, best_total)
-            best_q = torch.where(better[:, None], q.detach(), best_q)
-            if pose is not None:
-                best_pose = torch.where(better[:, None], pose.detach(), best_pose)
-            best_terms = [torch.where(better, e, b) for e, b in zip(seen, best_terms, strict=True)]
-            best_step = torch.where(better, torch.full_like(best_step, step), best_step)
+        seen, gradient, search = problem.energies_and_gradient(q, search, not last)
+        better = (seen.total < best_total) if cfg.keep_best else torch.ones_like(best_step, dtype=torch.bool)
+        best_total = torch.where(better, seen.total, best_total)
+        best_q = torch.where(better[:, None], q, best_q)
+        best_terms = [torch.where(better, e, b) for e, b in zip(seen, best_terms, strict=True)]
+        best_step = torch.where(better, torch.full_like(best_step, step), best_step)
         if cfg.record_history:
             history.append(seen)
         if callback is not None:
-            callback(step, q.detach().clone(), seen)
+            callback(step, q.clone(), seen)
         if last:
             break
-        optimizer.zero_grad()
-        if written_out:
-            q.grad = gradient
-        elif energies.total.requires_grad:
-            energies.total.sum().backward()
+        q.grad = gradient
         optimizer.step()
         if cfg.clamp_to_limits:
-            with torch.no_grad():
-                q.copy_(gripper.clamp_q(q))
+            q.copy_(gripper.clamp_q(q))
 
     with torch.no_grad():
-        delta = _pose_delta(best_pose)
-        T_final = problem.T_object_palm @ delta
-        poses = delta[:, None] @ gripper.link_poses(best_q)
-        max_penetration = problem.max_penetration(poses, T_final)
+        poses = gripper.link_poses(best_q)
+        max_penetration = problem.max_penetration(poses, problem.T_object_palm)
         contact_distance = problem.contact_distance(poses)
     return OptimizationResult(
         q=best_q,
-        T_object_palm=T_final,
+        T_object_palm=problem.T_object_palm,
         energies=Energies(*best_terms),
         max_penetration=max_penetration,
         contact_distance=contact_distance,
@@ -412,46 +317,10 @@ def optimize_grasps(
     )
 
 
-class _Steps:
-    """Adam with torch's defaults (β = (0.9, 0.999), ε = 1e-8, no weight decay), or plain SGD, on
-    a few tensors with a learning rate each: the same arithmetic as ``torch.optim.Adam`` and
-    ``torch.optim.SGD`` on the CPU, step for step. Written out because building a process's first
-    ``torch.optim`` optimiser imports ``torch._dynamo``, about 1.1 s here, paid by every ``goag
-    plan`` and the workbench's first optimisation."""
-
-    betas = (0.9, 0.999)
-    eps = 1e-8
-
-    def __init__(self, groups: list[tuple[Tensor, float]], adam: bool = True):
-        self.groups = groups
-        self.adam = adam
-        self.step_count = 0
-        self.moments = [(torch.zeros_like(p), torch.zeros_like(p)) for p, _ in groups]
-
-    def zero_grad(self) -> None:
-        for p, _ in self.groups:
-            p.grad = None
-
-    @torch.no_grad()
-    def step(self) -> None:
-        self.step_count += 1
-        beta1, beta2 = self.betas
-        for (p, lr), (mean, square) in zip(self.groups, self.moments, strict=True):
-            if p.grad is None:
-                continue
-            if not self.adam:
-                p.add_(p.grad, alpha=-lr)
-                continue
-            mean.lerp_(p.grad, 1 - beta1)
-            square.mul_(beta2).addcmul_(p.grad, p.grad, value=1 - beta2)
-            denom = (square.sqrt() / (1 - beta2**self.step_count) ** 0.5).add_(self.eps)
-            p.addcdiv_(mean, denom, value=-lr / (1 - beta1**self.step_count))
-
-
 class _Problem:
     """The energy of one `optimize_grasps` call, with every index tensor built once.
 
-    ``energies(q, pose, search)`` is a pure function of the joint values and the palm-pose delta
+    ``energies_and_gradient(q, search, gradient)`` is a pure function of the joint values
     (``search`` only saves work, see `_LinkFrameTargets`).
     """
 
@@ -518,20 +387,6 @@ class _Problem:
         self.surface = _PosedTemplate(measured, L, None)
         self.inside = _InsideCandidates(obj, dev, cfg.penetration_margin)
 
-    def energies(self, q: Tensor, pose: Tensor | None, search: _Search | None) -> tuple[Energies, _Search]:
-        cfg = self.cfg
-        poses = self.gripper.link_poses(q)
-        if pose is not None:
-            poses = _pose_delta(pose)[:, None] @ poses
-        dist, search = self.targets.energy(poses, search)
-        pen = self.penetration.penetration(
-            self.obj, self.inside, self.T_object_palm, poses, cfg.penetration_margin
-        )
-        spen = _self_penetration(poses, self.centres, self.pairs, self.margin)
-        return self._weighted(
-            dist, pen, spen, joint_limit_energy(q, self.gripper.lower, self.gripper.upper)
-        ), search
-
     def _weighted(self, dist: Tensor, pen: Tensor, spen: Tensor, joints: Tensor) -> Energies:
         cfg = self.cfg
         total = (
@@ -546,18 +401,20 @@ class _Problem:
     def energies_and_gradient(
         self, q: Tensor, search: _Search | None, gradient: bool
     ) -> tuple[Energies, Tensor | None, _Search]:
-        """`energies` (palm pose fixed) and, with ``gradient``, ∂total/∂q (B, D), without autograd:
-        each term's gradient with respect to the link poses, weighted and summed, goes through
-        the joints' Jacobian once (`Gripper.joint_gradient`). Same values and gradients as
-        autograd through `energies`, up to float rounding."""
+        """The energies of joint values (B, D) and, with ``gradient``, ∂total/∂q (B, D) (else None),
+        and the next search state. Each term's gradient with respect to the link poses is written
+        out; weighted and summed, it goes to the joints in one backward pass of the forward
+        kinematics (`Gripper.link_poses`), the only autograd of a step."""
         cfg, gripper = self.cfg, self.gripper
-        kinematics = gripper.kinematics(q)
-        poses = kinematics.links
+        with torch.enable_grad():
+            leaf = q.detach().requires_grad_(gradient)
+            taped = gripper.link_poses(leaf)
+        poses = taped.detach()
         dist, d_dist, search = self.targets.value_and_gradient(poses, search, gradient)
         pen, d_pen = self.penetration.penetration_and_gradient(
             self.obj, self.inside, self.T_object_palm, poses, cfg.penetration_margin, gradient
         )
-        spen, d_spen = _self_penetration_gradient(poses, self.centres, self.pairs, self.margin, gradient)
+        spen, d_spen = _self_penetration(poses, self.centres, self.pairs, self.margin, gradient)
         energies = self._weighted(dist, pen, spen, joint_limit_energy(q, gripper.lower, gripper.upper))
         if not gradient:
             return energies, None, search
@@ -565,7 +422,8 @@ class _Problem:
         d_links = (
             d_dist.mul_(cfg.weight_dist).add_(d_pen, alpha=cfg.weight_pen).add_(d_spen, alpha=cfg.weight_spen)
         )
-        d_q = gripper.joint_gradient(kinematics, d_links)
+        with torch.enable_grad():
+            (d_q,) = torch.autograd.grad(taped[..., :3, :], leaf, d_links)
         if cfg.weight_joints != 0.0:
             d_q += cfg.weight_joints * _joint_limit_gradient(q, gripper.lower, gripper.upper)
         return energies, d_q, search
@@ -692,20 +550,19 @@ class _LinkFrameTargets:
         nearest, search = self._nearest(local, search)
         return local - nearest, search
 
-    def energy(self, poses: Tensor, search: _Search | None = None) -> tuple[Tensor, _Search]:
-        """E_dist (B,) from link poses T_palm_link (B, L, 4, 4), differentiable in the poses, and
-        the next search state."""
-        value, gradient, search = self.value_and_gradient(poses.detach(), search, _needs_gradient(poses))
-        if gradient is None:
-            return value, search
-        return _KnownGradient.apply(poses, value, gradient), search
-
     @torch.no_grad()
     def value_and_gradient(
         self, poses: Tensor, search: _Search | None, gradient: bool
     ) -> tuple[Tensor, Tensor | None, _Search]:
-        """E_dist (B,), with ``gradient`` its gradient with respect to the poses [R | t]
-        (B, L, 3, 4) (else None), and the next search state."""
+        """Contact distance E_dist [m²] (B,) from link poses T_palm_link (B, L, 4, 4), with
+        ``gradient`` its gradient with respect to the poses [R | t] (B, L, 3, 4) (else None), and
+        the next search state:
+
+            E_dist = Σ_{p valid} min_{h ∈ H_l(p)} ‖p − h‖²
+
+        with H_l the handprint points of the link l(p) assigned to target p; a target whose link
+        has no handprint point contributes nothing. The gradient of the min is the gradient at the
+        nearest point."""
         local, offset, rotation = self._local(poses)
         nearest, search = self._nearest(local, search)
         residual = local - nearest
@@ -728,22 +585,19 @@ class _LinkFrameTargets:
         return torch.where(self.count > 0, total / self.count.clamp(min=1), torch.full_like(total, math.nan))
 
 
-def _self_penetration(poses: Tensor, centres: Tensor, pairs: Tensor, margin: float) -> Tensor:
-    """`self_penetration_energy` (B,) with its gradient written out (`_self_penetration_gradient`);
-    ``pairs`` is a (P, 2) tensor."""
-    value, gradient = _self_penetration_gradient(
-        poses.detach(), centres, pairs, margin, _needs_gradient(poses)
-    )
-    return value if gradient is None else _KnownGradient.apply(poses, value, gradient)
-
-
 @torch.no_grad()
-def _self_penetration_gradient(
+def _self_penetration(
     poses: Tensor, centres: Tensor, pairs: Tensor, margin: float, gradient: bool
 ) -> tuple[Tensor, Tensor | None]:
-    """E_spen (B,) and, with ``gradient``, its gradient (B, L, 3, 4) with respect to the link poses:
-    with d = k_i − k_j and s = max(0, ε − ‖d‖), ∂E/∂k_i = −2 s d / ‖d‖ = −∂E/∂k_j, and k = R c + t
-    gives ∂E/∂R = (∂E/∂k) cᵀ, ∂E/∂t = ∂E/∂k."""
+    """Self-penetration E_spen [m²] (B,) of link poses T_palm_link (B, L, 4, 4) and, with
+    ``gradient``, its gradient (B, L, 3, 4) with respect to the link poses [R | t] (else None):
+
+        E_spen = Σ_{(i,j) ∈ pairs} max(0, ε − ‖k_i − k_j‖)²
+
+    with k_i = T_palm_link_i c_i the centre of link i's bounding box (``centres`` (L, 3), link
+    frames [m], `link_box_centres`), ε = ``margin`` [m] and ``pairs`` (P, 2) the disjoint link
+    pairs (`Gripper.collision_pairs`). With d = k_i − k_j and s = max(0, ε − ‖d‖),
+    ∂E/∂k_i = −2 s d / ‖d‖ = −∂E/∂k_j, and k = R c + t gives ∂E/∂R = (∂E/∂k) cᵀ, ∂E/∂t = ∂E/∂k."""
     B, L = poses.shape[:2]
     if pairs.shape[0] == 0:
         return poses.new_zeros(B), poses.new_zeros(B, L, 3, 4) if gradient else None
@@ -790,27 +644,6 @@ _DIRECT = "donot_use_mm_for_euclid_dist"
 """`torch.cdist`'s mode that computes each distance from the coordinate differences."""
 
 
-def _needs_gradient(poses: Tensor) -> bool:
-    return torch.is_grad_enabled() and poses.requires_grad
-
-
-class _KnownGradient(torch.autograd.Function):
-    """A per-grasp value (B,) of the link poses (B, L, 4, 4), computed without autograd, joined to
-    the graph with its gradient ∂value_b/∂poses_b[..., :3, :] (B, L, 3, 4): the backward pass is
-    one product instead of the reverse of every gather and sum that made the value."""
-
-    @staticmethod
-    def forward(ctx, poses: Tensor, value: Tensor, gradient: Tensor) -> Tensor:  # noqa: ARG004
-        ctx.save_for_backward(gradient)
-        return value.clone()
-
-    @staticmethod
-    def backward(ctx, grad_value: Tensor) -> tuple[Tensor, None, None]:  # type: ignore[override]
-        (gradient,) = ctx.saved_tensors
-        grad = grad_value[:, None, None, None] * gradient
-        return torch.nn.functional.pad(grad, (0, 0, 0, 1)), None, None
-
-
 class _PosedTemplate:
     """Hand points on their links (an optional even subset), posed in one matrix product.
 
@@ -838,22 +671,6 @@ class _PosedTemplate:
         rows = poses[:, :, :3, :].permute(0, 2, 1, 3).reshape(B, 3, self.num_links * 4)
         return (rows @ self.matrix).transpose(1, 2)
 
-    def penetration(
-        self,
-        obj: GraspObject,
-        inside: _InsideCandidates,
-        T_object_palm: Tensor,
-        poses: Tensor,
-        margin: float = 0.0,
-    ) -> Tensor:
-        """E_pen (B,) from palm poses (B, 4, 4) and link poses T_palm_link (B, L, 4, 4), scaled by
-        N / n; points closer to the surface than ``margin`` [m] count by how much closer.
-        Differentiable in the link poses (`penetration_and_gradient`)."""
-        value, gradient = self.penetration_and_gradient(
-            obj, inside, T_object_palm, poses.detach(), margin, _needs_gradient(poses)
-        )
-        return value if gradient is None else _KnownGradient.apply(poses, value, gradient)
-
     @torch.no_grad()
     def penetration_and_gradient(
         self,
@@ -864,8 +681,15 @@ class _PosedTemplate:
         margin: float,
         gradient: bool,
     ) -> tuple[Tensor, Tensor | None]:
-        """E_pen (B,) and, with ``gradient``, its gradient (B, L, 3, 4) with respect to the link
-        poses [R | t] (else None).
+        """Hand–object penetration E_pen [m] (B,) from palm poses T_object_palm (B, 4, 4) and link
+        poses T_palm_link (B, L, 4, 4) and, with ``gradient``, its gradient (B, L, 3, 4) with
+        respect to the link poses [R | t] (else None):
+
+            E_pen = (N / n) Σ_h max(0, δ − Φ(T_object_palm h))
+
+        over the n template points h (palm frame), Φ the object's signed distance (object frame,
+        positive outside) and δ = ``margin`` [m] (0 in the paper: points inside count by their
+        depth); N / n rescales an even subset to the sum over all N points.
 
         Only the points that may be inside are evaluated, and Φ's gradient g (object frame) is taken
         on those alone; with R_p the palm's rotation and h a point in its link's frame,
@@ -943,46 +767,3 @@ class _InsideCandidates:
         else:
             flat = (node.long() * self.strides).sum(-1)
         return self.values[flat] < self.bound
-
-
-def _nearest_on_links(
-    targets: Tensor, target_links: Tensor, valid: Tensor, hand_points: Tensor, hand_links: Tensor
-) -> tuple[Tensor, Tensor]:
-    """Index (B, K) into N of the nearest hand point on each target's link, and whether one exists."""
-    B, K = target_links.shape
-    nearest = torch.zeros(B, K, dtype=torch.long, device=targets.device)
-    found = torch.zeros(B, K, dtype=torch.bool, device=targets.device)
-    with torch.no_grad():
-        for link in torch.unique(hand_links).tolist():
-            columns = (hand_links == link).nonzero(as_tuple=True)[0]
-            b, k = (valid & (target_links == link)).nonzero(as_tuple=True)
-            if len(b) == 0:
-                continue
-            on_link = hand_points[:, columns]
-            step = max(1, _SEARCH_CHUNK // len(columns))
-            for chunk in torch.arange(len(b), device=targets.device).split(step):
-                bc, kc = b[chunk], k[chunk]
-                squared = ((on_link[bc] - targets[bc, kc][:, None]) ** 2).sum(-1)
-                nearest[bc, kc] = columns[squared.argmin(dim=1)]
-            found[b, k] = True
-    return nearest, found
-
-
-def _pose_delta(pose: Tensor) -> Tensor:
-    """(B, 6) translation [m] and axis-angle rotation [rad] → (B, 4, 4) rigid transform."""
-    w, t = pose[:, 3:], pose[:, :3]
-    theta2 = (w * w).sum(-1)[:, None, None]
-    theta = torch.sqrt(theta2.clamp(min=1e-12))
-    small = theta2 < 1e-8
-    # Taylor expansions near zero keep the value and the gradient finite at the identity.
-    a = torch.where(small, 1 - theta2 / 6, torch.sin(theta) / theta)
-    b = torch.where(small, 0.5 - theta2 / 24, (1 - torch.cos(theta)) / theta2.clamp(min=1e-12))
-    zero = torch.zeros_like(w[:, 0])
-    skew = torch.stack(
-        [zero, -w[:, 2], w[:, 1], w[:, 2], zero, -w[:, 0], -w[:, 1], w[:, 0], zero], dim=-1
-    ).reshape(-1, 3, 3)
-    eye = torch.eye(3, dtype=pose.dtype, device=pose.device)
-    rotation = eye + a * skew + b * (skew @ skew)
-    top = torch.cat([rotation, t[:, :, None]], dim=2)
-    bottom = torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=pose.dtype, device=pose.device).expand(len(pose), 1, 4)
-    return torch.cat([top, bottom], dim=1)

@@ -178,19 +178,18 @@ def test_batched_equals_looped(name: str, load_gripper) -> None:
         torch.testing.assert_close(normals[i], n[0], atol=1e-6, rtol=0)
 
 
-@pytest.mark.parametrize("name", SHIPPED)
-def test_link_position_gradient_matches_finite_differences(name: str, load_gripper) -> None:
-    # The pytorch-kinematics chain is float32, so torch.autograd.gradcheck (float64) does not
-    # apply; central differences with a step of 1e-3 rad have an error of ~1e-4 here.
-    gripper = load_gripper(name)
-    gen = torch.Generator().manual_seed(4)
-    weights = torch.randn(len(gripper.link_names), 3, generator=gen)
+def _check_link_pose_gradient(gripper: Gripper, seed: int) -> None:
+    """Autograd through `Gripper.link_poses` (pytorch-kinematics' analytical backward) against
+    central differences of a random weighting of every link pose [R | t]. The chain is float32, so
+    torch.autograd.gradcheck (float64) does not apply; a step of 1e-3 rad errs by ~1e-4 here."""
+    gen = torch.Generator().manual_seed(seed)
+    weights = torch.randn(len(gripper.link_names), 3, 4, generator=gen)
     q0 = gripper.lower + (gripper.upper - gripper.lower) * (
         0.2 + 0.6 * torch.rand(gripper.num_joints, generator=gen)
     )
 
     def f(q: torch.Tensor) -> torch.Tensor:
-        return (gripper.link_poses(q[None])[0, :, :3, 3] * weights).sum()
+        return (gripper.link_poses(q[None])[0, :, :3, :] * weights).sum()
 
     q = q0.clone().requires_grad_(True)
     (grad,) = torch.autograd.grad(f(q), q)
@@ -203,39 +202,27 @@ def test_link_position_gradient_matches_finite_differences(name: str, load_gripp
 
 
 @pytest.mark.parametrize("name", [*SHIPPED, "tiny_hand"])
-def test_joint_gradient_equals_autograd_through_link_poses(name: str, load_gripper, tiny_hand) -> None:
-    # Revolute, coupled (Barrett, Shadow, the tiny hand's mimic tag) and locked joints (Shadow's
-    # wrist, which moves the palm: locked, it does not count against the written-out Jacobian).
-    gripper = tiny_hand if name == "tiny_hand" else load_gripper(name)
-    assert gripper.analytic_joint_gradient
-    gen = torch.Generator().manual_seed(5)
-    q = gripper.lower + (gripper.upper - gripper.lower) * torch.rand(4, gripper.num_joints, generator=gen)
-    weights = torch.randn(4, len(gripper.link_names), 3, 4, generator=gen)
-    leaf = q.clone().requires_grad_(True)
-    poses = gripper.link_poses(leaf)
-    (want,) = torch.autograd.grad((poses[..., :3, :] * weights).sum(), leaf)
-    kinematics = gripper.kinematics(q)
-    torch.testing.assert_close(kinematics.links, poses.detach(), atol=1e-6, rtol=0)
-    torch.testing.assert_close(gripper.joint_gradient(kinematics, weights), want, atol=1e-5, rtol=1e-5)
+def test_link_pose_gradient_matches_finite_differences(name: str, load_gripper, tiny_hand) -> None:
+    # Revolute, coupled (Barrett, Shadow, the tiny hand's mimic tag) and locked joints (Shadow's wrist).
+    _check_link_pose_gradient(tiny_hand if name == "tiny_hand" else load_gripper(name), seed=4)
 
 
-def test_joint_gradient_refuses_a_palm_that_a_joint_moves(write_urdf) -> None:
+def test_link_pose_gradient_with_a_joint_that_moves_the_palm(write_urdf) -> None:
+    # The wrist turns the palm link: in the palm frame it turns every other link the other way.
     urdf = write_urdf(
         """<robot name="wristed">
-  <link name="base"/>
+  <link name="base"><collision><geometry><box size="0.03 0.03 0.01"/></geometry></collision></link>
   <link name="palm"><collision><geometry><box size="0.05 0.05 0.01"/></geometry></collision></link>
   <link name="finger"><collision><geometry><box size="0.01 0.01 0.04"/></geometry></collision></link>
   <joint name="wrist" type="revolute"><parent link="base"/><child link="palm"/><axis xyz="1 0 0"/>
-    <limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+    <origin xyz="0 0 0.01"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
   <joint name="knuckle" type="revolute"><parent link="palm"/><child link="finger"/><axis xyz="0 1 0"/>
     <origin xyz="0 0 0.02"/><limit lower="0" upper="1.5" effort="1" velocity="1"/></joint>
 </robot>"""
     )
     gripper = Gripper.from_urdf(urdf, palm_link="palm", handprint_threshold=-1.0)
-    assert not gripper.analytic_joint_gradient
-    q = gripper.open_q[None]
-    with pytest.raises(GripperError, match="moves the palm link"):
-        gripper.joint_gradient(gripper.kinematics(q), torch.zeros(1, len(gripper.link_names), 3, 4))
+    assert gripper.joint_names == ["wrist", "knuckle"] and "base" in gripper.link_names
+    _check_link_pose_gradient(gripper, seed=5)
 
 
 # Handprint ----------------------------------------------------------------------------------

@@ -17,15 +17,11 @@ from goag.optimize import (
     OptimizeConfig,
     _InsideCandidates,
     _LinkFrameTargets,
-    _pose_delta,
     _Problem,
-    _Steps,
-    contact_distance_energy,
+    _self_penetration,
     joint_limit_energy,
     link_box_centres,
     optimize_grasps,
-    penetration_energy,
-    self_penetration_energy,
 )
 
 OBJECTS = Path(__file__).resolve().parent.parent / "objects"
@@ -75,6 +71,47 @@ def handprint_targets(
     return points[:, index], labels.clone()
 
 
+# Reference energies -----------------------------------------------------------------------------
+# The naive forms the optimiser's written-out energies are checked against: hand points posed in
+# the palm frame, nearest points by brute force, gradients by autograd.
+
+
+def contact_distance_energy(
+    targets: torch.Tensor,
+    target_links: torch.Tensor,
+    valid: torch.Tensor,
+    hand_points: torch.Tensor,
+    hand_links: torch.Tensor,
+) -> torch.Tensor:
+    """E_dist (B,) = Σ_{p valid} min_{h ∈ H_l(p)} ‖p − h‖², H_l the hand points (B, N, 3) whose
+    label ``hand_links`` (N,) is the target's link; a target whose link has no point adds nothing."""
+    squared = ((targets[:, :, None] - hand_points[:, None]) ** 2).sum(-1)  # (B, K, N)
+    on_link = target_links[:, :, None] == hand_links
+    nearest = torch.where(on_link, squared, torch.full_like(squared, math.inf)).amin(dim=2)
+    counts = valid & on_link.any(dim=2)
+    return torch.where(counts, nearest, torch.zeros_like(nearest)).sum(1)
+
+
+def penetration_energy(
+    obj: GraspObject, T_object_palm: torch.Tensor, hand_points: torch.Tensor, margin: float = 0.0
+) -> torch.Tensor:
+    """E_pen (B,) = Σ_h max(0, δ − Φ(T_object_palm h)), hand points (B, N, 3) in the palm frame."""
+    R, t = T_object_palm[:, :3, :3], T_object_palm[:, :3, 3]
+    x = hand_points @ R.transpose(1, 2) + t[:, None]
+    return torch.relu(margin - obj.signed_distance(x.reshape(-1, 3)).view(x.shape[:2])).sum(1)
+
+
+def self_penetration_energy(
+    link_poses: torch.Tensor, centres: torch.Tensor, pairs: list[tuple[int, int]], margin: float
+) -> torch.Tensor:
+    """E_spen (B,) = Σ_{(i,j) ∈ pairs} max(0, ε − ‖k_i − k_j‖)², k_i = T_palm_link_i c_i."""
+    if not pairs:
+        return link_poses.new_zeros(link_poses.shape[0])
+    k = (link_poses[..., :3, :3] @ centres[..., None]).squeeze(-1) + link_poses[..., :3, 3]
+    i, j = torch.tensor(pairs).T
+    return torch.relu(margin - torch.linalg.vector_norm(k[:, i] - k[:, j], dim=-1)).square().sum(1)
+
+
 # Energies against hand-computed values -----------------------------------------------------------
 
 
@@ -98,23 +135,18 @@ def test_contact_distance_uses_only_the_assigned_link():
     torch.testing.assert_close(energy, torch.tensor([1.0]))
 
 
-def test_contact_distance_chunked_search_matches_brute_force(monkeypatch):
+def test_link_frame_search_in_small_chunks_matches_brute_force(tiny_hand, monkeypatch):
     import goag.optimize as optimize
 
-    generator = torch.Generator().manual_seed(0)
-    hand = torch.rand(3, 50, 3, generator=generator)
-    hand_links = torch.randint(0, 4, (50,), generator=generator)
-    targets = torch.rand(3, 20, 3, generator=generator)
-    links = torch.randint(0, 4, (3, 20), generator=generator)
-    valid = torch.rand(3, 20, generator=generator) > 0.2
-    brute = torch.zeros(3)
-    for b in range(3):
-        for k in range(20):
-            if valid[b, k]:
-                on_link = hand[b, hand_links == links[b, k]]
-                brute[b] += ((on_link - targets[b, k]) ** 2).sum(-1).min()
+    q, targets, links, valid = _problem_inputs(tiny_hand)
+    q = q.detach()
+    want = contact_distance_energy(
+        targets, links, valid, tiny_hand.handprint_at(q)[0], tiny_hand.handprint.link_index
+    )
     monkeypatch.setattr(optimize, "_SEARCH_CHUNK", 7)
-    torch.testing.assert_close(contact_distance_energy(targets, links, valid, hand, hand_links), brute)
+    search = _LinkFrameTargets(targets, links, valid, tiny_hand.handprint, len(tiny_hand.link_names))
+    got, _, _ = search.value_and_gradient(tiny_hand.link_poses(q), None, False)
+    torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-8)
 
 
 def test_penetration_energy_by_hand(sphere):
@@ -157,9 +189,14 @@ def test_self_penetration_energy_by_hand():
     # Link 2 is turned by 90° about z: its centre (0.05, 0, 0) lands at (0, 0.1, 0).
     poses[0, 2, :3, :3] = torch.tensor([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
     centres = torch.tensor([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.05, 0.0, 0.0]])
-    energy = self_penetration_energy(poses, centres, [(0, 1), (0, 2)], margin=0.03)
+    pairs = [(0, 1), (0, 2)]
+    energy = self_penetration_energy(poses, centres, pairs, margin=0.03)
     torch.testing.assert_close(energy, torch.tensor([(0.03 - 0.01) ** 2]))
     assert self_penetration_energy(poses, centres, [], margin=0.03).item() == 0.0
+    fast, _ = _self_penetration(poses, centres, torch.tensor(pairs), 0.03, False)
+    torch.testing.assert_close(fast, energy)
+    none, gradient = _self_penetration(poses, centres, torch.zeros(0, 2, dtype=torch.long), 0.03, True)
+    assert none.item() == 0.0 and gradient is not None and not gradient.any()
 
 
 def test_joint_limit_energy_by_hand():
@@ -221,17 +258,6 @@ def test_joint_limit_gradient():
     assert torch.equal(inside.grad, torch.zeros_like(inside))  # no NaN from the norm of zero
 
 
-def test_pose_delta_is_the_exponential_map_and_smooth_at_zero():
-    pose = torch.tensor([[0.01, -0.02, 0.03, 0.3, -0.2, 0.5], [0.0] * 6], dtype=torch.float64)
-    delta = _pose_delta(pose)
-    w = pose[0, 3:]
-    skew = torch.tensor([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]], dtype=torch.float64)
-    torch.testing.assert_close(delta[0, :3, :3], torch.linalg.matrix_exp(skew))
-    torch.testing.assert_close(delta[0, :3, 3], pose[0, :3])
-    torch.testing.assert_close(delta[1], torch.eye(4, dtype=torch.float64))
-    assert torch.autograd.gradcheck(_pose_delta, (pose.clone().requires_grad_(True),))
-
-
 # The optimiser's fast paths against the reference energies --------------------------------------
 
 
@@ -247,15 +273,25 @@ def _problem_inputs(gripper: Gripper, batch: int = 3):
     return q_eval, targets, links, valid
 
 
+def _one_term(term: str, **settings) -> OptimizeConfig:
+    """Settings whose total is the one term ``term`` (weight 1), so that its gradient is the total's."""
+    names = ("dist", "pen", "spen", "joints")
+    weights = {f"weight_{name}": float(name == term) for name in names}
+    return OptimizeConfig(**settings, **weights)
+
+
+def _value_and_gradient(problem: _Problem, q: torch.Tensor) -> tuple[Energies, torch.Tensor]:
+    energies, gradient, _ = problem.energies_and_gradient(q.detach(), None, True)
+    assert gradient is not None
+    return energies, gradient
+
+
 @pytest.mark.parametrize("where", ["surface", "collision", "handprint"])
 def test_problem_energies_equal_the_reference_energies(tiny_hand, sphere, where):
     q, targets, links, valid = _problem_inputs(tiny_hand)
     tip = tiny_hand.link_poses(q)[:, tiny_hand.link_index("finger1_distal"), :3, 3].detach()
     T = translation(0.0, batch=3)
     T[:, :3, 3] = -tip  # the ball around finger1's distal phalanx
-    cfg = OptimizeConfig(penetration_points=where, penetration_samples=None)
-    problem = _Problem(tiny_hand, sphere, T, targets, links, valid, cfg)
-    fast, _ = problem.energies(q, None, None)
     template = {"surface": tiny_hand.surface, "collision": tiny_hand.collision_surface}.get(
         where, tiny_hand.handprint
     )
@@ -269,11 +305,12 @@ def test_problem_energies_equal_the_reference_energies(tiny_hand, sphere, where)
         tiny_hand.link_poses(q), link_box_centres(tiny_hand), tiny_hand.collision_pairs, 0.025
     )
     assert pen.min() > 0 and len(template.points) == points.shape[1]
-    for got, want in ((fast.dist, dist), (fast.pen, pen), (fast.spen, spen)):
-        torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-7)
-        (grad_fast,) = torch.autograd.grad(got.sum(), q, retain_graph=True)
+    for term, want in (("dist", dist), ("pen", pen), ("spen", spen)):
+        cfg = _one_term(term, penetration_points=where, penetration_samples=None)
+        fast, gradient = _value_and_gradient(_Problem(tiny_hand, sphere, T, targets, links, valid, cfg), q)
+        torch.testing.assert_close(getattr(fast, term), want.detach(), rtol=1e-5, atol=1e-7)
         (grad_ref,) = torch.autograd.grad(want.sum(), q, retain_graph=True)
-        torch.testing.assert_close(grad_fast, grad_ref, rtol=1e-4, atol=1e-6)
+        torch.testing.assert_close(gradient, grad_ref, rtol=1e-4, atol=1e-6)
 
 
 def test_problem_penetration_with_a_margin_equals_the_reference(tiny_hand, sphere):
@@ -281,14 +318,13 @@ def test_problem_penetration_with_a_margin_equals_the_reference(tiny_hand, spher
     tip = tiny_hand.link_poses(q)[:, tiny_hand.link_index("finger1_distal"), :3, 3].detach()
     T = translation(0.0, batch=3)
     T[:, :3, 3] = -tip + torch.tensor([0.0, 0.0, SPHERE_RADIUS + 0.004])  # ball just below the tip
-    cfg = OptimizeConfig(penetration_points="collision", penetration_samples=None, penetration_margin=0.01)
-    fast, _ = _Problem(tiny_hand, sphere, T, targets, links, valid, cfg).energies(q, None, None)
+    cfg = _one_term("pen", penetration_points="collision", penetration_samples=None, penetration_margin=0.01)
+    fast, gradient = _value_and_gradient(_Problem(tiny_hand, sphere, T, targets, links, valid, cfg), q)
     want = penetration_energy(sphere, T, tiny_hand.collision_surface_at(q)[0], margin=0.01)
     assert want.min() > 0
-    torch.testing.assert_close(fast.pen, want, rtol=1e-5, atol=1e-7)
-    (grad_fast,) = torch.autograd.grad(fast.pen.sum(), q, retain_graph=True)
+    torch.testing.assert_close(fast.pen, want.detach(), rtol=1e-5, atol=1e-7)
     (grad_ref,) = torch.autograd.grad(want.sum(), q)
-    torch.testing.assert_close(grad_fast, grad_ref, rtol=1e-4, atol=1e-6)
+    torch.testing.assert_close(gradient, grad_ref, rtol=1e-4, atol=1e-6)
 
 
 def test_penetration_margin_keeps_a_clearance(tiny_hand, sphere):
@@ -325,8 +361,9 @@ def test_penetration_subset_is_rescaled(tiny_hand, sphere):
     assert len(subset.points) == 64 and subset.scale == len(tiny_hand.surface.points) / 64
     posed = subset.posed(tiny_hand.link_poses(q))
     want = subset.scale * penetration_energy(sphere, T, posed)
-    torch.testing.assert_close(part.energies(q, None, None)[0].pen, want, rtol=1e-5, atol=1e-7)
-    assert full.energies(q, None, None)[0].pen.sum() > 0
+    got = part.energies_and_gradient(q.detach(), None, False)[0].pen
+    torch.testing.assert_close(got, want.detach(), rtol=1e-5, atol=1e-7)
+    assert full.energies_and_gradient(q.detach(), None, False)[0].pen.sum() > 0
 
 
 def test_incremental_search_equals_fresh_search(tiny_hand):
@@ -392,7 +429,7 @@ def test_inside_test_never_misses_a_point_inside(name):
 
 
 @pytest.mark.parametrize("margin", [0.0, 0.01])
-def test_written_out_gradient_equals_autograd_through_the_energies(tiny_hand, sphere, margin):
+def test_written_out_gradient_equals_autograd_through_the_reference_energies(tiny_hand, sphere, margin):
     # Every term active: targets off the hand, the ball around finger1's distal phalanx, fingers
     # close enough to self-penetrate, and joint values beyond the limits.
     q, targets, links, valid = _problem_inputs(tiny_hand)
@@ -402,35 +439,35 @@ def test_written_out_gradient_equals_autograd_through_the_energies(tiny_hand, sp
     tip = tiny_hand.link_poses(q)[:, tiny_hand.link_index("finger1_distal"), :3, 3]
     T = translation(0.0, batch=3)
     T[:, :3, 3] = -tip
-    cfg = OptimizeConfig(penetration_margin=margin, self_penetration_margin=0.06)
+    cfg = OptimizeConfig(penetration_margin=margin, self_penetration_margin=0.06, penetration_samples=None)
     problem = _Problem(tiny_hand, sphere, T, targets, links, valid, cfg)
     leaf = q.clone().requires_grad_(True)
-    taped, _ = problem.energies(leaf, None, None)
-    (want,) = torch.autograd.grad(taped.total.sum(), leaf)
+    poses = tiny_hand.link_poses(leaf)
+    terms = {
+        "dist": contact_distance_energy(
+            targets, links, valid, tiny_hand.handprint_at(leaf)[0], tiny_hand.handprint.link_index
+        ),
+        "pen": penetration_energy(sphere, T, tiny_hand.surface_at(leaf)[0], margin),
+        "spen": self_penetration_energy(poses, link_box_centres(tiny_hand), tiny_hand.collision_pairs, 0.06),
+        "joints": joint_limit_energy(leaf, tiny_hand.lower, tiny_hand.upper),
+    }
+    total = (
+        cfg.weight_dist * terms["dist"]
+        + cfg.weight_pen * terms["pen"]
+        + cfg.weight_spen * terms["spen"]
+        + cfg.weight_joints * terms["joints"]
+    )
+    (want,) = torch.autograd.grad(total.sum(), leaf)
     written, gradient, _ = problem.energies_and_gradient(q, None, True)
-    for term in Energies._fields:
-        assert getattr(taped, term).min() > 0 or term == "joints"
-        torch.testing.assert_close(
-            getattr(written, term), getattr(taped, term).detach(), rtol=1e-6, atol=1e-9
-        )
-    assert taped.joints[:2].min() > 0
+    for term, value in terms.items():
+        assert value.min() > 0 or term == "joints"
+        torch.testing.assert_close(getattr(written, term), value.detach(), rtol=1e-5, atol=1e-8)
+    assert terms["joints"][:2].min() > 0
+    torch.testing.assert_close(written.total, total.detach(), rtol=1e-5, atol=1e-8)
     assert gradient is not None
     torch.testing.assert_close(gradient, want, rtol=1e-4, atol=1e-5)
     values, none, _ = problem.energies_and_gradient(q, None, False)
     assert none is None and torch.equal(values.total, written.total)
-
-
-def test_optimiser_with_written_out_gradient_follows_the_taped_one(tiny_hand, sphere, monkeypatch):
-    q_start, targets, links, valid = _problem_inputs(tiny_hand)
-    T = translation(-0.02, 0.0, -0.06, batch=3)  # the ball touches the fingers
-    cfg = OptimizeConfig(iterations=25)
-    written = optimize_grasps(tiny_hand, sphere, T, targets, links, valid, cfg, q_init=q_start.detach())
-    monkeypatch.setattr(
-        tiny_hand, "analytic_joint_gradient", False
-    )  # as for a hand whose joints move its palm
-    taped = optimize_grasps(tiny_hand, sphere, T, targets, links, valid, cfg, q_init=q_start.detach())
-    torch.testing.assert_close(written.q, taped.q, atol=1e-5, rtol=0)
-    torch.testing.assert_close(written.energies.total, taped.energies.total, atol=1e-7, rtol=1e-4)
 
 
 def test_batched_equals_one_by_one(tiny_hand, sphere):
@@ -561,27 +598,6 @@ def test_result_layout_history_and_callback(tiny_hand, sphere):
     assert (last.best_step == 5).all()
 
 
-def test_refine_pose_moves_the_palm_rigidly(tiny_hand, sphere):
-    q_star = torch.tensor([[0.6, 0.5, 0.7, 0.6, 0.4]])
-    targets, links = handprint_targets(tiny_hand, q_star, ["finger1_tip", "finger2_tip", "thumb_tip", "palm"])
-    targets = targets + torch.tensor([0.0, 0.0, 0.02])  # 2 cm beyond the joints' reach of the palm
-    valid = torch.ones(links.shape, dtype=torch.bool)
-    fixed = optimize_grasps(tiny_hand, sphere, FAR, targets, links, valid, OptimizeConfig(iterations=60))
-    moved = optimize_grasps(
-        tiny_hand,
-        sphere,
-        FAR,
-        targets,
-        links,
-        valid,
-        OptimizeConfig(iterations=60, refine_pose=True),
-    )
-    R = moved.T_object_palm[0, :3, :3]
-    torch.testing.assert_close(R.T @ R, torch.eye(3), atol=1e-5, rtol=0)
-    assert not torch.allclose(moved.T_object_palm, FAR)
-    assert moved.energies.dist.item() < 0.5 * fixed.energies.dist.item()
-
-
 def test_smoke_every_registered_gripper(registered, sphere):
     q, targets, links, valid = _problem_inputs(registered, batch=2)
     result = optimize_grasps(
@@ -638,28 +654,5 @@ def test_config_validation(bad):
 
 def test_release_defaults():
     cfg = OptimizeConfig()
-    assert (cfg.lr, cfg.iterations, cfg.optimizer, cfg.refine_pose) == (0.02, 150, "adam", False)
+    assert (cfg.lr, cfg.iterations, cfg.optimizer) == (0.02, 150, "adam")
     assert (cfg.weight_dist, cfg.weight_pen, cfg.weight_spen, cfg.weight_joints) == (1.0, 50.0, 0.1, 1.0)
-
-
-@pytest.mark.parametrize("adam", [True, False])
-def test_written_out_steps_equal_torch_optim(adam: bool) -> None:
-    """`_Steps` takes the same steps as torch.optim.Adam / SGD, bit for bit, with one learning
-    rate per tensor."""
-    generator = torch.Generator().manual_seed(0)
-    a, c = torch.randn(20, 16, generator=generator), torch.randn(20, 6, generator=generator)
-    mine = [a.clone().requires_grad_(True), c.clone().requires_grad_(True)]
-    theirs = [a.clone().requires_grad_(True), c.clone().requires_grad_(True)]
-    steps = _Steps([(mine[0], 0.02), (mine[1], 0.002)], adam=adam)
-    groups = [{"params": [theirs[0]], "lr": 0.02}, {"params": [theirs[1]], "lr": 0.002}]
-    reference = torch.optim.Adam(groups) if adam else torch.optim.SGD(groups)
-    for _ in range(60):
-        grads = [torch.randn(20, 16, generator=generator), torch.randn(20, 6, generator=generator)]
-        steps.zero_grad()
-        reference.zero_grad(set_to_none=True)
-        for x, y, g in zip(mine, theirs, grads, strict=True):
-            x.grad, y.grad = g.clone(), g.clone()
-        steps.step()
-        reference.step()
-    for x, y in zip(mine, theirs, strict=True):
-        assert torch.equal(x, y)
