@@ -270,9 +270,9 @@ def optimize_grasps(
     if cfg.clamp_to_limits:
         q0 = gripper.clamp_q(q0)
     q = q0.detach().clone()
-    # torch.optim's Adam and SGD on the CPU take bit for bit the steps of the hand-written loop
-    # they replaced; a process's first torch.optim optimiser imports torch._dynamo (about a second,
-    # once per process).
+    # torch.optim's Adam and SGD take on the CPU bit for bit the steps of the hand-written loop they
+    # replaced; their one cost is that a process's first optimiser imports torch._dynamo
+    # (docs/results/one_implementation.md).
     optimizer = (
         torch.optim.Adam([q], lr=cfg.lr) if cfg.optimizer == "adam" else torch.optim.SGD([q], lr=cfg.lr)
     )
@@ -463,7 +463,7 @@ class _LinkFrameTargets:
     than that, it is the nearest point; otherwise that target is searched again. Links are searched
     in a few buckets of similar template size (`_width_buckets`), one batched search per bucket.
 
-    The gradient is written out rather than taped (`energy`): with r = Rᵀ(p − t) − h the residual,
+    The gradient is written out (`value_and_gradient`): with r = Rᵀ(p − t) − h the residual,
     ∂‖r‖²/∂R = (p − t) (2r)ᵀ and ∂‖r‖²/∂t = −R 2r, summed per link pose by one scatter.
     """
 

@@ -43,7 +43,7 @@ from .grasps import Grasps
 from .gripper import GRIPPERS_ROOT, Gripper
 from .hand_library import ConfigurationLibrary, LibraryConfig
 from .models.cvae import CVAE
-from .models.links_mapper import LinksMapper, padding_originals, select_contact_points
+from .models.links_mapper import LinksMapper, select_contact_points
 from .object_field import ObjectField, ObjectFieldConfig
 from .objects import GraspObject, load_object, resolve_object
 from .optimize import OptimizationResult, OptimizeConfig, optimize_grasps
@@ -386,12 +386,9 @@ class GraspPlanner:
     def map_links(self, sel: ContactSelection) -> Tensor:
         """(B, K) link label of each selected point (index into ``gripper.link_names``)."""
         features = sel.values[..., None] if self.links_mapper.config.point_features else None
-        copy_of = padding_originals(sel.valid)
         logits = torch.cat(
             [
-                self.links_mapper(
-                    sel.points[rows], None if features is None else features[rows], copy_of[rows]
-                )
+                self.links_mapper(sel.points[rows], None if features is None else features[rows])
                 for rows in _batches(len(sel.points))
             ]
         )

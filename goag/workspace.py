@@ -22,25 +22,10 @@ from tqdm.auto import tqdm
 
 from .files import atomic_write
 from .gripper import Gripper
+from .models.links_mapper import farthest_point_sampling
 
 POOL_POINTS = 100_000
 """Points drawn at random from the pooled handprints before farthest point sampling."""
-
-
-def farthest_point_sampling(points: Tensor, m: int, generator: torch.Generator | None = None) -> Tensor:
-    """Indices (m,) of ``m`` well-spread points of ``points`` (P, 3), starting from a random one."""
-    P = points.shape[0]
-    if m > P:
-        raise ValueError(f"cannot pick {m} points out of {P}")
-    chosen = torch.empty(m, dtype=torch.long)
-    dist = torch.full((P,), float("inf"))
-    current = int(torch.randint(P, (1,), generator=generator))
-    for i in range(m):
-        chosen[i] = current
-        d = ((points - points[current]) ** 2).sum(-1)
-        dist = torch.minimum(dist, d)
-        current = int(torch.argmax(dist))
-    return chosen
 
 
 def collision_free_batches(
@@ -127,7 +112,8 @@ class Workspace:
             raise ValueError(
                 f"only {len(pool)} pooled points for {num_points} basis points; raise num_configs"
             )
-        idx = farthest_point_sampling(pool, num_points, gen)
+        start = torch.randint(len(pool), (1,), generator=gen)
+        idx = farthest_point_sampling(pool[None], num_points, start)[0]
         return cls(pool[idx].to(gripper.device), gripper.geometry_hash, gripper.config.seed)
 
     def save(self, path: Path) -> None:

@@ -234,21 +234,6 @@ def test_select_contact_points_pads_and_masks_when_few_or_none():
     assert more_than_basis.points.shape == (2, 64, 3) and int(more_than_basis.valid[0].sum()) == 3
 
 
-def test_padding_originals_names_the_points_the_selection_repeats():
-    from goag.models.links_mapper import padding_originals
-
-    basis = torch.rand(50, 3)
-    contact = torch.zeros(3, 50)
-    contact[0, [3, 7, 11]] = 1.0
-    contact[2, :20] = 1.0  # more kept points than slots: no padding
-    sel = select_contact_points(basis, contact, None, threshold=0.75, num_points=8)
-    copy_of = padding_originals(sel.valid)
-    assert torch.equal(sel.index.gather(1, copy_of), sel.index)
-    assert torch.equal(copy_of.gather(1, copy_of), copy_of)
-    assert copy_of[0].tolist() == [0, 1, 2, 0, 1, 2, 0, 1]
-    assert copy_of[1].tolist() == copy_of[2].tolist() == list(range(8))  # none kept; all distinct
-
-
 def test_farthest_point_sampling_covers_clusters():
     centres = torch.tensor([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
     points = (centres[:, None] + 0.01 * torch.randn(4, 10, 3)).reshape(1, 40, 3)
@@ -256,20 +241,33 @@ def test_farthest_point_sampling_covers_clusters():
     assert sorted((index[0] // 10).tolist()) == [0, 1, 2, 3]
 
 
-@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
-def test_farthest_point_sampling_numpy_and_torch_loops_agree(dtype):
-    # The CPU runs the numpy loop, other devices the torch one: the same indices, copies included
-    # (a padded row, and a row of one point repeated, whose ties go to the first point).
-    from goag.models.links_mapper import _farthest_point_sampling_numpy, _farthest_point_sampling_torch
+def test_farthest_point_sampling_spreads_points_from_a_given_start():
+    g = torch.Generator().manual_seed(0)
+    clustered = torch.cat([torch.randn(500, 3, generator=g) * 0.001, torch.tensor([[1.0, 0.0, 0.0]])])
+    index = farthest_point_sampling(clustered[None], 2, torch.tensor([7]))
+    assert index[0].tolist() == [7, 500]  # the isolated point is the farthest from any other
 
-    generator = torch.Generator().manual_seed(2)
-    points = (0.05 * torch.randn(6, 128, 3, generator=generator)).to(dtype)
-    points[:, 70:] = points[:, :58]
-    points[5] = points[5, :1]
-    for samples in (16, 64):
-        numpy_index = _farthest_point_sampling_numpy(points, samples)
-        assert torch.equal(numpy_index, _farthest_point_sampling_torch(points, samples))
-        assert numpy_index[:, 0].eq(0).all() and numpy_index[5].eq(0).all()
+
+def test_farthest_point_sampling_naive_reference():
+    g = torch.Generator().manual_seed(1)
+    points = torch.rand(3, 200, 3, generator=g)
+    index = farthest_point_sampling(points, 20, torch.tensor([5, 0, 199]))
+    assert index[:, 0].tolist() == [5, 0, 199]
+    # Naive reference: each next point maximises its distance to the chosen set.
+    for row, idx in zip(points, index.tolist(), strict=True):
+        for k in range(1, 20):
+            d = torch.cdist(row, row[idx[:k]]).min(dim=1).values
+            assert d[idx[k]] == pytest.approx(d.max().item())
+
+
+def test_farthest_point_sampling_of_repeated_points_returns_to_the_first():
+    # A padded row (its points repeated) and a row of one point repeated: ties go to the first.
+    points = 0.05 * torch.randn(2, 128, 3, generator=torch.Generator().manual_seed(2))
+    points[0, 70:] = points[0, :58]
+    points[1] = points[1, :1]
+    index = farthest_point_sampling(points, 80)
+    assert index[1].eq(0).all()
+    assert len(set(index[0].tolist())) == 70 and index[0, 70:].eq(0).all()
 
 
 def test_ball_query_keeps_the_ball_and_falls_back_to_nearest():
@@ -327,34 +325,10 @@ def test_links_mapper_overfits_a_tiny_labelled_set():
     assert accuracy > 0.9
 
 
-def test_shared_mlp_in_evaluation_folds_batch_norm_without_changing_the_output():
-    """Evaluation multiplies by the batch norm folded into each linear layer: the same map as
-    running the layers one by one."""
-    from goag.models.links_mapper import SharedMLP
-
-    torch.manual_seed(0)
-    mlp = SharedMLP(5, (7, 3))
-    for layer in mlp.layers:  # trained-looking statistics and affine parameters
-        if isinstance(layer, torch.nn.BatchNorm1d):
-            layer.running_mean.uniform_(-1, 1)
-            layer.running_var.uniform_(0.5, 2)
-            torch.nn.init.uniform_(layer.weight, 0.5, 1.5)
-            torch.nn.init.uniform_(layer.bias, -0.5, 0.5)
-    x = torch.randn(4, 6, 5)
-    mlp.eval()
-    layered = x.reshape(-1, 5)
-    for layer in mlp.layers:
-        layered = layer(layered)
-    assert torch.allclose(mlp(x), layered.view(4, 6, 3), atol=1e-6)
-    mlp.train()
-    assert not torch.allclose(mlp(x), layered.view(4, 6, 3), atol=1e-3)  # batch statistics in training
-
-
 @pytest.mark.parametrize("point_features", [0, 1])
-def test_links_mapper_evaluation_path_equals_the_layer_by_layer_network(point_features):
-    """In evaluation the set abstractions apply their first layer per point before grouping, the
-    feature propagations before interpolating, and the head folds its batch norm: the same logits
-    as the training-mode code run with the batch norms' running statistics and no dropout."""
+def test_links_mapper_in_evaluation_labels_each_row_on_its_own(point_features):
+    """In evaluation the batch norms use their running statistics and dropout is off: a batch gives
+    each row the logits it gets alone, and the same logits twice."""
     torch.manual_seed(0)
     model = LinksMapper(LinksMapperConfig(num_links=5, point_features=point_features))
     for layer in model.modules():  # trained-looking statistics and affine parameters
@@ -366,36 +340,12 @@ def test_links_mapper_evaluation_path_equals_the_layer_by_layer_network(point_fe
     points = torch.randn(3, 128, 3) * 0.04
     points[:, 100:] = points[:, :28]  # padding repeats points, as the selection does
     features = torch.rand(3, 128, 1) if point_features else None
-    model.train()
-    for layer in model.modules():
-        if isinstance(layer, (torch.nn.BatchNorm1d, torch.nn.Dropout)):
-            layer.eval()
+    model.eval()
     with torch.no_grad():
-        layered = model(points, features)
-        model.eval()
-        fast = model(points, features)
-    torch.testing.assert_close(fast, layered, rtol=1e-4, atol=1e-4)
-    assert fast.argmax(-1).eq(layered.argmax(-1)).float().mean() > 0.99
-
-
-def test_links_mapper_runs_its_last_layers_once_per_distinct_point():
-    """Rows padded by repeating their points (as the selection pads them) give the same logits
-    with ``copy_of`` as without, bit for bit (every layer then runs once per distinct point, group
-    member and centroid), and a wrong shape or a copy of a copy is refused."""
-    torch.manual_seed(1)
-    model = LinksMapper(LinksMapperConfig(num_links=5, point_features=1)).eval()
-    points, features = torch.randn(4, 64, 3) * 0.04, torch.rand(4, 64, 1)
-    slots = torch.arange(64)
-    copy_of = torch.stack([slots, slots % 10, slots % 37, slots % 1])
-    points, features = (
-        points.gather(1, copy_of[..., None].expand(-1, -1, 3)),
-        features.gather(1, copy_of[..., None]),
-    )
-    with torch.no_grad():
-        assert torch.equal(model(points, features, copy_of), model(points, features))
-    with pytest.raises(ValueError, match="copy_of"):
-        model(points, features, copy_of[:, :10])
-    chained = copy_of.clone()
-    chained[1, 20] = 10  # point 10 is itself a copy of point 0
-    with pytest.raises(ValueError, match="originals"):
-        model(points, features, chained)
+        batched = model(points, features)
+        for b in range(3):
+            alone = model(points[b : b + 1], None if features is None else features[b : b + 1])
+            torch.testing.assert_close(batched[b : b + 1], alone, rtol=1e-5, atol=1e-5)
+        assert torch.equal(model(points, features), batched)
+        model.train()
+        assert not torch.allclose(model(points, features), batched, atol=1e-3)  # batch statistics

@@ -1,32 +1,11 @@
-"""Workspace basis: farthest point sampling, determinism, caching and staleness."""
+"""Workspace basis: determinism, caching and staleness (its farthest point sampling: test_models)."""
 
 import numpy as np
 import pytest
 import torch
 
 from goag.gripper import Gripper
-from goag.workspace import Workspace, farthest_point_sampling
-
-
-def test_farthest_point_sampling_spreads_points():
-    g = torch.Generator().manual_seed(0)
-    clustered = torch.cat([torch.randn(500, 3, generator=g) * 0.001, torch.tensor([[1.0, 0.0, 0.0]])])
-    idx = farthest_point_sampling(clustered, 2, g)
-    # The isolated point is always one of the two farthest-spread points.
-    assert 500 in idx.tolist()
-    with pytest.raises(ValueError, match="cannot pick"):
-        farthest_point_sampling(clustered, 1000)
-
-
-def test_fps_naive_reference():
-    g = torch.Generator().manual_seed(1)
-    points = torch.rand(200, 3, generator=g)
-    idx = farthest_point_sampling(points, 20, torch.Generator().manual_seed(5)).tolist()
-    # Naive reference: each next point maximises its distance to the chosen set.
-    for k in range(1, 20):
-        chosen = points[idx[:k]]
-        d = torch.cdist(points, chosen).min(dim=1).values
-        assert d[idx[k]] == pytest.approx(d.max().item())
+from goag.workspace import Workspace
 
 
 def test_workspace_is_deterministic_and_covers_the_handprint(tiny_hand_folder):

@@ -4,10 +4,10 @@ Paper, "Links Mapper": a PointNet++ (Qi et al. 2017, segmentation variant, singl
 grouping) is trained on the contact points of the training samples, as they will appear at
 inference: the basis points whose contact value passes a threshold (:func:`select_contact_points`).
 Plain torch (no compiled extensions): farthest point sampling, ball query, two set-abstraction
-levels and inverse-distance-weighted 3-NN feature propagation back to every input point.
+levels and inverse-distance-weighted 3-NN feature propagation back to every input point. Training
+and evaluation run the same layers (in evaluation the batch norms use their running statistics).
 
-Size at the defaults: 155 k parameters (16 links; 0.3 MB as float16), about 10 ms of CPU time
-per sample for a training step at P = 256.
+Size at the defaults: 155 k parameters (16 links; 0.3 MB as float16).
 
 Input points are in the palm frame [m]. Absolute coordinates are a feature too (divided by
 ``coordinate_scale``): which link a point belongs to depends on where it is relative to the palm.
@@ -18,7 +18,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, NamedTuple
 
-import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -125,56 +124,28 @@ def select_contact_points(
     return ContactSelection(basis[index], out_labels, valid, index, contact.gather(1, index))
 
 
-def padding_originals(valid: Bool[Tensor, "B P"]) -> Int[Tensor, "B P"]:
-    """The ``copy_of`` map (`LinksMapper.forward`) of rows padded as `select_contact_points` pads
-    them: slot s repeats slot s mod count, count = the row's valid slots (a row with none holds
-    distinct points)."""
-    slots = torch.arange(valid.shape[1], device=valid.device)
-    count = valid.sum(1, keepdim=True)
-    return torch.where(valid | (count == 0), slots, slots % count.clamp(min=1))
-
-
-def farthest_point_sampling(points: Float[Tensor, "B P 3"], num_samples: int) -> Int[Tensor, "B S"]:
-    """Indices of ``num_samples`` well-spread points per row, greedy, starting at point 0 (ties go
-    to the first point). On the CPU the loop runs in numpy (its per-step overhead is a few times
-    smaller than torch's), with the same arithmetic and so the same indices as elsewhere."""
-    if points.device.type == "cpu":
-        return _farthest_point_sampling_numpy(points.detach(), num_samples)
-    return _farthest_point_sampling_torch(points, num_samples)
-
-
-def _farthest_point_sampling_torch(points: Tensor, num_samples: int) -> Tensor:
+def farthest_point_sampling(
+    points: Float[Tensor, "B P 3"], num_samples: int, start: Int[Tensor, " B"] | None = None
+) -> Int[Tensor, "B S"]:
+    """Indices of ``num_samples`` well-spread points per row, greedy: each next point is the one
+    farthest from those already chosen (ties go to the first), starting at ``start`` (default
+    point 0). A row with fewer distinct points than ``num_samples`` returns to its first point."""
     b, p, _ = points.shape
     index = torch.zeros(b, num_samples, dtype=torch.long, device=points.device)
     nearest = torch.full((b, p), float("inf"), device=points.device, dtype=points.dtype)
-    current = torch.zeros(b, dtype=torch.long, device=points.device)
+    current = (
+        torch.zeros(b, dtype=torch.long, device=points.device)
+        if start is None
+        else start.to(device=points.device, dtype=torch.long)
+    )
     rows = torch.arange(b, device=points.device)
-    planar = points.permute(2, 0, 1).contiguous()  # (3, B, P): the distance sums over a leading axis
+    planar = points.detach().permute(2, 0, 1).contiguous()  # (3, B, P): the distance sums over a leading axis
     for i in range(num_samples):
         index[:, i] = current
         d = (planar - planar[:, rows, current][..., None]).square().sum(0)
         nearest = torch.minimum(nearest, d)
         current = nearest.argmax(-1)
     return index
-
-
-def _farthest_point_sampling_numpy(points: Tensor, num_samples: int) -> Tensor:
-    b, p, _ = points.shape
-    planar = points.permute(2, 0, 1).contiguous().numpy()
-    index = np.zeros((b, num_samples), dtype=np.int64)
-    nearest = np.full((b, p), np.inf, dtype=planar.dtype)
-    current = np.zeros(b, dtype=np.int64)
-    rows = np.arange(b)
-    d = np.empty((b, p), dtype=planar.dtype)
-    for i in range(num_samples):
-        index[:, i] = current
-        diff = planar - planar[:, rows, current][..., None]
-        np.square(diff, out=diff)
-        np.add(diff[0], diff[1], out=d)
-        d += diff[2]
-        np.minimum(nearest, d, out=nearest)
-        current = nearest.argmax(-1)
-    return torch.from_numpy(index)
 
 
 def ball_query(
@@ -217,46 +188,9 @@ class SharedMLP(nn.Module):
     def forward(self, x: Tensor) -> Tensor:
         shape = x.shape[:-1]
         x = x.reshape(-1, x.shape[-1])
-        if self.training:
-            for layer in self.layers:
-                x = layer(x)
-        else:
-            # In evaluation the batch norm is affine: folded into the linear layer, one product.
-            for weight, bias in self.folded():
-                x = torch.relu_(F.linear(x, weight, bias))
+        for layer in self.layers:
+            x = layer(x)
         return x.view(*shape, -1)
-
-    def folded(self) -> list[tuple[Tensor, Tensor]]:
-        """Evaluation-mode layers as (weight, bias), each batch norm folded into its linear layer."""
-        pairs = []
-        for i in range(0, len(self.layers), 3):
-            linear, norm = self.layers[i], self.layers[i + 1]
-            assert isinstance(linear, nn.Linear) and isinstance(norm, nn.BatchNorm1d)
-            pairs.append(_fold_batch_norm(linear, norm))
-        return pairs
-
-    def after_first(self, pre: Tensor, folded: list[tuple[Tensor, Tensor]]) -> Tensor:
-        """Evaluation mode, from the first layer's pre-activation (..., widths[0]) on, with the
-        layers as `folded` gives them; ``pre`` is overwritten."""
-        shape = pre.shape[:-1]
-        x = torch.relu_(pre.reshape(-1, pre.shape[-1]))
-        for weight, bias in folded[1:]:
-            x = torch.relu_(F.linear(x, weight, bias))
-        return x.view(*shape, -1)
-
-
-def _fold_batch_norm(linear: nn.Linear, norm: nn.BatchNorm1d) -> tuple[Tensor, Tensor]:
-    """Weight and bias of ``norm(linear(x))`` in evaluation mode as one linear map."""
-    assert norm.running_mean is not None and norm.running_var is not None
-    scale = torch.rsqrt(norm.running_var + norm.eps)
-    if norm.weight is not None:
-        scale = scale * norm.weight
-    bias = -norm.running_mean * scale
-    if norm.bias is not None:
-        bias = bias + norm.bias
-    if linear.bias is not None:
-        bias = bias + linear.bias * scale
-    return linear.weight * scale[:, None], bias
 
 
 class SetAbstraction(nn.Module):
@@ -267,72 +201,15 @@ class SetAbstraction(nn.Module):
         self.num_points, self.radius, self.num_samples = num_points, radius, num_samples
         self.mlp = SharedMLP(in_features + 3, tuple(mlp))
 
-    def forward(
-        self, xyz: Tensor, features: Tensor, copy_of: Tensor | None = None
-    ) -> tuple[Tensor, Tensor, Tensor | None]:
+    def forward(self, xyz: Tensor, features: Tensor) -> tuple[Tensor, Tensor]:
         """Centroids (B, S, 3) and their features (B, S, C) of points (B, P, 3) with features
-        (B, P, F); in evaluation with ``copy_of`` (B, P) (see `LinksMapper.forward`) also the
-        centroids' own copy map (B, S), else None."""
+        (B, P, F)."""
         index = farthest_point_sampling(xyz, min(self.num_points, xyz.shape[1]))
         centroids = _gather(xyz, index)
         group = ball_query(xyz, centroids, self.radius, self.num_samples)
-        if self.training:
-            local = (_gather(xyz, group) - centroids[:, :, None, :]) / self.radius
-            grouped = torch.cat([local, _gather(features, group)], dim=-1)  # (B, S, K, 3 + C)
-            return centroids, self.mlp(grouped).amax(dim=2), None
-        # The first layer is linear in [(x - c) / r, f]: applied to each point once, before
-        # grouping repeats it, and the centroid's share is taken off per group. Same result.
-        folded = self.mlp.folded()
-        weight, bias = folded[0]
-        position, feature = weight[:, :3] / self.radius, weight[:, 3:]
-        per_point = F.linear(xyz, position) + F.linear(features, feature)
-        per_centroid = F.linear(centroids, position, -bias)
-        if copy_of is None:
-            pre = _gather(per_point, group) - per_centroid[:, :, None, :]
-            return centroids, self.mlp.after_first(pre, folded).amax(dim=2), None
-        return centroids, *self._pooled_once(per_point, per_centroid, index, group, copy_of, folded)
-
-    def _pooled_once(
-        self,
-        per_point: Tensor,
-        per_centroid: Tensor,
-        index: Tensor,
-        group: Tensor,
-        copy_of: Tensor,
-        folded: list[tuple[Tensor, Tensor]],
-    ) -> tuple[Tensor, Tensor]:
-        """The pooled features (B, S, C) with the MLP run once per distinct (centroid, point) pair,
-        and the centroids' copy map (B, S); ``index`` (B, S) names the centroids' points.
-
-        A group names copies of one point (padding repeats points, and a ball with few points is
-        filled with the nearest), and a centroid can repeat another (farthest point sampling of a
-        row with fewer distinct points than centroids returns to its first point). Copies have the
-        same first-layer values, so the MLP gives them the same outputs and the max over a group
-        is the max over its distinct points; a repeated centroid has its original's group and so
-        its features.
-        """
-        B, P, _ = per_point.shape
-        S = group.shape[1]
-        slots = torch.arange(S, device=group.device)
-        original = copy_of.gather(1, group.reshape(B, -1)).view_as(group)  # (B, S, K)
-        # A centroid repeats the first centroid that is a copy of the same point.
-        centroid_point = copy_of.gather(1, index)
-        first = torch.full((B, P), S, dtype=torch.long, device=group.device)
-        first.scatter_reduce_(1, centroid_point, slots.expand(B, S), reduce="amin")
-        centroid_copy = first.gather(1, centroid_point)
-        ordered = original.sort(dim=-1).values
-        keep = torch.ones_like(ordered, dtype=torch.bool)
-        keep[..., 1:] = ordered[..., 1:] != ordered[..., :-1]
-        keep &= (centroid_copy == slots)[..., None]
-        b, s, k = keep.nonzero(as_tuple=True)
-        row = b * S + s
-        pre = per_point.reshape(B * P, -1).index_select(0, b * P + ordered[b, s, k])
-        pre -= per_centroid.reshape(B * S, -1).index_select(0, row)
-        out = self.mlp.after_first(pre, folded)
-        pooled = out.new_zeros(B * S, out.shape[-1])
-        pooled.scatter_reduce_(0, row[:, None].expand_as(out), out, reduce="amax", include_self=False)
-        pooled = pooled.view(B, S, -1)
-        return pooled.gather(1, centroid_copy[..., None].expand_as(pooled)), centroid_copy
+        local = (_gather(xyz, group) - centroids[:, :, None, :]) / self.radius
+        grouped = torch.cat([local, _gather(features, group)], dim=-1)  # (B, S, K, 3 + C)
+        return centroids, self.mlp(grouped).amax(dim=2)
 
 
 class FeaturePropagation(nn.Module):
@@ -342,35 +219,13 @@ class FeaturePropagation(nn.Module):
         super().__init__()
         self.mlp = SharedMLP(in_features, tuple(mlp))
 
-    def forward(
-        self, xyz_dense: Tensor, xyz_sparse: Tensor, dense: Tensor, sparse: Tensor, rows: Tensor | None = None
-    ) -> Tensor:
-        """Features (B, P, C) of the dense points; in evaluation with ``rows`` (flat indices into
-        B × P), only those points' features, (len(rows), C)."""
+    def forward(self, xyz_dense: Tensor, xyz_sparse: Tensor, dense: Tensor, sparse: Tensor) -> Tensor:
+        """Features (B, P, C) of the dense points (B, P, 3) with skip features ``dense``, from
+        the sparse points (B, S, 3) and their features ``sparse``."""
         k = min(3, xyz_sparse.shape[1])
         d, index = torch.cdist(xyz_dense, xyz_sparse).square().topk(k, dim=-1, largest=False)
         w = 1.0 / (d + 1e-8)
         w = w / w.sum(-1, keepdim=True)
-        if not self.training:
-            # The first layer is linear in the interpolated features: it is applied to the fewer
-            # sparse points and the results are interpolated instead. Same result.
-            folded = self.mlp.folded()
-            weight, bias = folded[0]
-            b, p, s = index.shape[0], index.shape[1], sparse.shape[1]
-            width = sparse.shape[-1]
-            projected = F.linear(sparse, weight[:, :width]).reshape(b * s, -1)
-            flat = index + (torch.arange(b, device=index.device) * s)[:, None, None]
-            w, flat, dense = w.reshape(b * p, k), flat.reshape(b * p, k), dense.reshape(b * p, -1)
-            if rows is not None:
-                w, flat, dense = w[rows], flat[rows], dense[rows]
-            # Σ_j w_j projected[n_j], neighbour by neighbour (the same sums, in the same order, as
-            # reducing a gathered (rows, k, C) tensor, without building it).
-            pre = projected.index_select(0, flat[:, 0]).mul_(w[:, :1])
-            for j in range(1, k):
-                pre += projected.index_select(0, flat[:, j]).mul_(w[:, j : j + 1])
-            pre += F.linear(dense, weight[:, width:], bias)
-            x = self.mlp.after_first(pre, folded)
-            return x if rows is not None else x.view(b, p, -1)
         interpolated = (_gather(sparse, index) * w[..., None]).sum(2)
         return self.mlp(torch.cat([interpolated, dense], dim=-1))
 
@@ -402,19 +257,9 @@ class LinksMapper(nn.Module):
         )
 
     def forward(
-        self,
-        points: Float[Tensor, "B P 3"],
-        features: Float[Tensor, "B P F"] | None = None,
-        copy_of: Int[Tensor, "B P"] | None = None,
+        self, points: Float[Tensor, "B P 3"], features: Float[Tensor, "B P F"] | None = None
     ) -> Float[Tensor, "B P L"]:
-        """Link logits for every input point. ``features``: (B, P, point_features) or None.
-
-        ``copy_of`` (evaluation only): for each point, the index of a point of its row with the
-        same coordinates and features that is its own original (itself if none), as
-        `select_contact_points` pads rows. The network's values are the same at both, so each
-        layer runs once per distinct point (and per distinct group member and centroid in the first
-        set abstraction); the logits are bit for bit those computed without it.
-        """
+        """Link logits for every input point. ``features``: (B, P, point_features) or None."""
         if points.ndim != 3 or points.shape[-1] != 3:
             raise ValueError(f"points must have shape (B, P, 3), got {tuple(points.shape)}")
         nf = self.config.point_features
@@ -426,49 +271,10 @@ class LinksMapper(nn.Module):
             assert features is not None
             x0 = torch.cat([x0, features], dim=-1)
         b, p, _ = points.shape
-        if self.training:
-            xyz1, x1, _ = self.sa1(points, x0)
-            xyz2, x2, _ = self.sa2(xyz1, x1)
-            x1 = self.fp2(xyz1, xyz2, x1, x2)
-            return self.head(self.fp1(points, xyz1, x0, x1).reshape(b * p, -1)).view(b, p, -1)
-        if copy_of is not None:
-            if copy_of.shape != (b, p):
-                raise ValueError(f"copy_of must have shape {(b, p)}, got {tuple(copy_of.shape)}")
-            if not torch.equal(copy_of.gather(1, copy_of), copy_of):
-                raise ValueError("copy_of must name originals: copy_of[copy_of[i]] == copy_of[i]")
-        xyz1, x1, copy1 = self.sa1(points, x0, copy_of)
-        # The second level's groups repeat too little to gain from the same (measured).
-        xyz2, x2, _ = self.sa2(xyz1, x1)
-        if copy1 is None:
-            x1 = self.fp2(xyz1, xyz2, x1, x2)
-        else:
-            rows1 = _originals(copy1)
-            x1 = _spread(self.fp2(xyz1, xyz2, x1, x2, rows1), rows1, copy1)
-        rows = None if copy_of is None else _originals(copy_of)
-        x0 = self.fp1(points, xyz1, x0, x1, rows)
-        hidden, norm, _, _, out = self.head
-        assert (
-            isinstance(hidden, nn.Linear) and isinstance(norm, nn.BatchNorm1d) and isinstance(out, nn.Linear)
-        )
-        logits = out(torch.relu_(F.linear(x0.reshape(-1, x0.shape[-1]), *_fold_batch_norm(hidden, norm))))
-        if rows is None:
-            return logits.view(b, p, -1)
-        assert copy_of is not None
-        return _spread(logits, rows, copy_of)
-
-
-def _originals(copy_of: Tensor) -> Tensor:
-    """Flat indices into B × P of the points that are their own originals in ``copy_of`` (B, P)."""
-    slots = torch.arange(copy_of.shape[1], device=copy_of.device)
-    return (copy_of == slots).reshape(-1).nonzero().squeeze(1)
-
-
-def _spread(values: Tensor, rows: Tensor, copy_of: Tensor) -> Tensor:
-    """(B, P, C) from the values (len(rows), C) of the originals at flat ``rows``: each original's
-    at its slot, then every copy takes its original's."""
-    b, p = copy_of.shape
-    distinct = values.new_zeros(b * p, values.shape[-1]).index_copy_(0, rows, values).view(b, p, -1)
-    return distinct.gather(1, copy_of[..., None].expand(-1, -1, values.shape[-1]))
+        xyz1, x1 = self.sa1(points, x0)
+        xyz2, x2 = self.sa2(xyz1, x1)
+        x1 = self.fp2(xyz1, xyz2, x1, x2)
+        return self.head(self.fp1(points, xyz1, x0, x1).reshape(b * p, -1)).view(b, p, -1)
 
 
 def links_mapper_loss(
