@@ -20,6 +20,7 @@ import math
 import numpy as np
 import torch
 import trimesh
+from pytorch_kinematics.transforms import axis_and_angle_to_matrix_33
 
 from .errors import GoagError
 from .objects import GraspObject
@@ -130,7 +131,7 @@ def palm_pose_from(
     )
     a = (approach / approach_norm).expand(*batch, 3)
     p = (palm / torch.linalg.vector_norm(palm)).expand(*batch, 3)
-    rotation = _axis_angle_matrix(a, roll.expand(batch)) @ _align(p, a)
+    rotation = axis_and_angle_to_matrix_33(a, roll.expand(batch)) @ _align(p, a)
     pose = torch.zeros(*batch, 4, 4, dtype=dtype, device=position.device)
     pose[..., :3, :3] = rotation
     pose[..., :3, 3] = position.expand(*batch, 3)
@@ -181,16 +182,6 @@ def _broadcast_roll(roll: float | np.ndarray | torch.Tensor, n: int) -> np.ndarr
     return values
 
 
-def _axis_angle_matrix(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
-    """Rotation matrices (..., 3, 3) about unit axes (..., 3) by angles (...) [rad] (Rodrigues)."""
-    x, y, z = axis.unbind(-1)
-    zero = torch.zeros_like(x)
-    skew = torch.stack([zero, -z, y, z, zero, -x, -y, x, zero], dim=-1).reshape(*axis.shape[:-1], 3, 3)
-    sin, cos = torch.sin(angle)[..., None, None], torch.cos(angle)[..., None, None]
-    identity = torch.eye(3, dtype=axis.dtype, device=axis.device)
-    return identity + sin * skew + (1 - cos) * (skew @ skew)
-
-
 def _align(source: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """Smallest rotations (..., 3, 3) taking unit vectors ``source`` onto unit vectors ``target``.
 
@@ -206,4 +197,4 @@ def _align(source: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     perpendicular = perpendicular / torch.linalg.vector_norm(perpendicular, dim=-1, keepdim=True)
     degenerate = (sin < 1e-9)[..., None]
     axis = torch.where(degenerate, perpendicular, cross / sin.clamp(min=1e-12)[..., None])
-    return _axis_angle_matrix(axis, torch.atan2(sin, cos))
+    return axis_and_angle_to_matrix_33(axis, torch.atan2(sin, cos))
