@@ -112,6 +112,27 @@ def tiny_hand(tiny_hand_folder: Path) -> Gripper:
     return Gripper.load(tiny_hand_folder)
 
 
+WRISTED_URDF = """<robot name="wristed">
+  <link name="base"><collision><geometry><box size="0.03 0.03 0.01"/></geometry></collision></link>
+  <link name="palm"><collision><geometry><box size="0.05 0.05 0.01"/></geometry></collision></link>
+  <link name="finger"><collision><geometry><box size="0.01 0.01 0.04"/></geometry></collision></link>
+  <joint name="wrist" type="revolute"><parent link="base"/><child link="palm"/><axis xyz="1 0 0"/>
+    <origin xyz="0 0 0.01"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+  <joint name="knuckle" type="revolute"><parent link="palm"/><child link="finger"/><axis xyz="0 1 0"/>
+    <origin xyz="0 0 0.02"/><limit lower="0" upper="1.5" effort="1" velocity="1"/></joint>
+</robot>"""
+"""A hand whose driven wrist turns its palm link: in the palm frame it turns the base the other way."""
+
+
+@pytest.fixture
+def wristed_hand(tmp_path: Path) -> Gripper:
+    """The wristed hand (`WRISTED_URDF`), palm link ``palm``, loaded from a bare URDF."""
+    path = tmp_path / "wristed" / "wristed.urdf"
+    path.parent.mkdir(parents=True)
+    path.write_text(WRISTED_URDF)
+    return Gripper.from_urdf(path, palm_link="palm", handprint_threshold=-1.0)
+
+
 SHIPPED = ("allegro", "barrett", "shadow")
 """The grippers shipped in ``grippers/`` with fact sheets and default taxonomies."""
 

@@ -207,22 +207,9 @@ def test_link_pose_gradient_matches_finite_differences(name: str, load_gripper, 
     _check_link_pose_gradient(tiny_hand if name == "tiny_hand" else load_gripper(name), seed=4)
 
 
-def test_link_pose_gradient_with_a_joint_that_moves_the_palm(write_urdf) -> None:
-    # The wrist turns the palm link: in the palm frame it turns every other link the other way.
-    urdf = write_urdf(
-        """<robot name="wristed">
-  <link name="base"><collision><geometry><box size="0.03 0.03 0.01"/></geometry></collision></link>
-  <link name="palm"><collision><geometry><box size="0.05 0.05 0.01"/></geometry></collision></link>
-  <link name="finger"><collision><geometry><box size="0.01 0.01 0.04"/></geometry></collision></link>
-  <joint name="wrist" type="revolute"><parent link="base"/><child link="palm"/><axis xyz="1 0 0"/>
-    <origin xyz="0 0 0.01"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
-  <joint name="knuckle" type="revolute"><parent link="palm"/><child link="finger"/><axis xyz="0 1 0"/>
-    <origin xyz="0 0 0.02"/><limit lower="0" upper="1.5" effort="1" velocity="1"/></joint>
-</robot>"""
-    )
-    gripper = Gripper.from_urdf(urdf, palm_link="palm", handprint_threshold=-1.0)
-    assert gripper.joint_names == ["wrist", "knuckle"] and "base" in gripper.link_names
-    _check_link_pose_gradient(gripper, seed=5)
+def test_link_pose_gradient_with_a_joint_that_moves_the_palm(wristed_hand) -> None:
+    assert wristed_hand.joint_names == ["wrist", "knuckle"] and "base" in wristed_hand.link_names
+    _check_link_pose_gradient(wristed_hand, seed=5)
 
 
 # Handprint ----------------------------------------------------------------------------------

@@ -598,6 +598,27 @@ def test_result_layout_history_and_callback(tiny_hand, sphere):
     assert (last.best_step == 5).all()
 
 
+def test_optimises_a_hand_whose_wrist_moves_the_palm(wristed_hand, sphere):
+    # Targets on the base link, which in the palm frame only the wrist moves, and on the finger:
+    # per link the handprint points of largest and smallest y and of largest z, posed at q_star.
+    q_star = torch.tensor([[0.6, 0.8]])
+    template = wristed_hand.handprint
+    index = []
+    for name in ("base", "finger"):
+        columns = (template.link_index == wristed_hand.link_index(name)).nonzero(as_tuple=True)[0]
+        points = template.points[columns]
+        index += [columns[i] for i in (points[:, 1].argmax(), points[:, 1].argmin(), points[:, 2].argmax())]
+    chosen = torch.stack(index)
+    targets = wristed_hand.handprint_at(q_star)[0][:, chosen]
+    links = template.link_index[chosen][None]
+    valid = torch.ones(links.shape, dtype=torch.bool)
+    start = optimize_grasps(wristed_hand, sphere, FAR, targets, links, valid, OptimizeConfig(iterations=0))
+    result = optimize_grasps(wristed_hand, sphere, FAR, targets, links, valid, OptimizeConfig())
+    assert start.contact_distance.item() > 0.005
+    assert result.contact_distance.item() < 0.2 * start.contact_distance.item()
+    assert abs(result.q[0, 0].item() - 0.6) < 0.05  # the wrist found its angle
+
+
 def test_smoke_every_registered_gripper(registered, sphere):
     q, targets, links, valid = _problem_inputs(registered, batch=2)
     result = optimize_grasps(
