@@ -77,7 +77,10 @@ def main() -> None:
     parser.add_argument("--grasps", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
-        "--planner", nargs="*", default=[], help="planner settings changed, as for goag plan (e.g. closing=None)"
+        "--planner",
+        nargs="*",
+        default=[],
+        help="planner settings changed, as for goag plan (e.g. closing=None)",
     )
     args = parser.parse_args()
     torch.manual_seed(0)

@@ -56,7 +56,7 @@ from ..hand.taxonomy import Taxonomy
 from ..hand.workspace import Workspace
 from ..models.checkpoint import basis_meta, default_weights, load_cvae, load_links_mapper
 from ..models.cvae import CVAE
-from ..models.links_mapper import LinksMapper, padding_originals, select_contact_points
+from ..models.links_mapper import LinksMapper, select_contact_points
 from ..settings import check_choices, convert_field
 from .closing import ClosingConfig, close_hand
 from .force_closure import FrictionConfig, force_closure_batch, link_barycentres_batch
@@ -382,12 +382,9 @@ class GraspPlanner:
     def map_links(self, sel: ContactSelection) -> Tensor:
         """(B, K) link label of each selected point (index into ``gripper.link_names``)."""
         features = sel.values[..., None] if self.links_mapper.config.point_features else None
-        copy_of = padding_originals(sel.valid)
         logits = torch.cat(
             [
-                self.links_mapper(
-                    sel.points[rows], None if features is None else features[rows], copy_of[rows]
-                )
+                self.links_mapper(sel.points[rows], None if features is None else features[rows])
                 for rows in _batches(len(sel.points))
             ]
         )
