@@ -15,24 +15,18 @@ import trimesh
 import tyro
 
 from goag.errors import GoagError
-from goag.eval.benchmark import (
+from goag.eval.benchmark import BenchmarkCommand, planner_changes, resolve_objects, run_benchmark_command
+from goag.eval.metrics import Diversity
+from goag.eval.reports import (
     GRASP_COLUMNS,
     OBJECT_COLUMNS,
-    BenchmarkCommand,
-    BenchmarkResults,
-    CellResult,
-    GraspRecord,
     format_object_table,
     format_paired_table,
     format_paper_reference,
     format_table_ii,
-    planner_changes,
-    resolve_objects,
     results_json,
-    run_benchmark_command,
-    wilson_interval,
 )
-from goag.eval.metrics import Diversity
+from goag.eval.results import BenchmarkResults, CellResult, GraspRecord, wilson_interval
 from goag.eval.sim import GOAG_MJ_CLOSE, GOAG_MJ_V1
 from goag.hand.gripper import GRIPPERS_ROOT, Gripper
 from goag.hand.workspace import Workspace
