@@ -1,8 +1,8 @@
 """Write the default taxonomies of the shipped grippers (``grippers/<name>/taxonomy.json``).
 
 The six default grasp types of the design (c1, c6, f27, f23, f34, f29), built by
-:func:`goag.hand.taxonomy.default_taxonomy` with the fingers named explicitly: each finger is the
-chain of :func:`goag.hand.taxonomy.finger_chains` that starts at the link named below.
+:func:`goag.hand.topology.default_taxonomy` with the fingers named explicitly: each finger is the
+chain of :func:`goag.hand.topology.finger_chains` that starts at the link named below.
 
 Run from anywhere (rerun after changing a URDF or a ``gripper.toml``, since the upper-palm box
 is measured on the handprint)::
@@ -16,7 +16,8 @@ import argparse
 from pathlib import Path
 
 from goag.hand.gripper import GRIPPERS_ROOT, Gripper
-from goag.hand.taxonomy import TAXONOMY_FILE, default_taxonomy, finger_chains
+from goag.hand.taxonomy import TAXONOMY_FILE
+from goag.hand.topology import default_taxonomy, finger_chains
 
 FINGERS: dict[str, dict[str, str]] = {
     # Allegro (right): three fingers and a thumb, no little finger.

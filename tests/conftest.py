@@ -8,6 +8,8 @@ from pathlib import Path
 import pytest
 
 from goag.hand.gripper import Gripper, available_grippers
+from goag.hand.taxonomy import Taxonomy
+from goag.hand.topology import default_taxonomy
 
 
 def _finger(prefix: str, origin: str, mimic: str = "") -> str:
@@ -110,6 +112,12 @@ def tiny_hand_folder_module(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def tiny_hand(tiny_hand_folder: Path) -> Gripper:
     """The tiny hand, loaded."""
     return Gripper.load(tiny_hand_folder)
+
+
+@pytest.fixture
+def tiny_taxonomy(tiny_hand: Gripper) -> Taxonomy:
+    """The default taxonomy of the tiny hand."""
+    return default_taxonomy(tiny_hand)
 
 
 SHIPPED = ("allegro", "barrett", "shadow")

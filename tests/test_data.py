@@ -6,7 +6,7 @@ import torch
 
 from goag.hand.fields import distance_field
 from goag.hand.gripper import Gripper
-from goag.hand.taxonomy import default_taxonomy
+from goag.hand.topology import default_taxonomy
 from goag.hand.workspace import Workspace
 from goag.learn.data import CachedDataset, DataConfig, OnTheFlyDataset, SampleGenerator, build_cache
 

@@ -41,7 +41,8 @@ from .gripper import (
     _parse_urdf,
     available_grippers,
 )
-from .taxonomy import TAXONOMY_FILE, Taxonomy, default_taxonomy, distal_links, finger_chains, guess_thumb
+from .taxonomy import TAXONOMY_FILE, Taxonomy
+from .topology import default_taxonomy, distal_links, finger_chains, guess_thumb
 
 CLOSING_FRACTION = 0.6
 """Fraction of each joint's range the palm-normal guess closes the hand to."""
@@ -71,11 +72,11 @@ def guess_palm_normal(gripper: Gripper, fraction: float = CLOSING_FRACTION) -> P
     """Guess the direction the palm faces from how the fingertips close.
 
     Every optimised joint goes from 0 (clipped to its limits) to ``lower + fraction·(upper −
-    lower)`` (couplings follow). For each finger of :func:`goag.hand.taxonomy.finger_chains`, the
+    lower)`` (couplings follow). For each finger of :func:`goag.hand.topology.finger_chains`, the
     fingertip (the distal-link vertex farthest from the finger's base at the start) moves by d;
     the component of d along the finger (base → tip at the start) is removed, since curling also
     pulls the tip back along the finger. The mean of these over the fingers (the thumb left out
-    when there are three or more, see :func:`goag.hand.taxonomy.guess_thumb`) is the measured
+    when there are three or more, see :func:`goag.hand.topology.guess_thumb`) is the measured
     direction, snapped to the nearest ±x/±y/±z axis. This is how the fact sheets of the shipped
     hands define their palm normals; it assumes that the fingers curl towards the palm side, so
     check it (a parallel-jaw gripper, whose fingers close towards each other, gets no useful guess).
@@ -530,7 +531,7 @@ def add_gripper(
 
     The folder gets the URDF with its meshes (see :func:`_copy_urdf_with_meshes`), a commented
     ``gripper.toml`` with the palm link (default: the root link) and the palm normal guessed by
-    :func:`guess_palm_normal`, ``taxonomy.json`` from :func:`goag.hand.taxonomy.default_taxonomy`,
+    :func:`guess_palm_normal`, ``taxonomy.json`` from :func:`goag.hand.topology.default_taxonomy`,
     and, with ``build_workspace`` and when :mod:`goag.hand.workspace` is importable, the workspace.
     It is built in a hidden temporary folder and renamed into place, so a failure leaves nothing
     behind. An existing folder is never overwritten.
