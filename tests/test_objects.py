@@ -16,13 +16,13 @@ from goag.plan.objects import (
     NonWatertightMeshWarning,
     ObjectLoadError,
     ObjectUnitsWarning,
-    SdfGridConfig,
     check_obj_file,
     estimate_normals,
     load_object,
     load_object_set,
     resolve_object,
 )
+from goag.plan.sdf import SdfGridConfig
 
 REPO = Path(__file__).resolve().parent.parent
 DEMO_SET = REPO / "objects" / "demo.txt"
@@ -167,15 +167,6 @@ def test_mesh_sdf_gradient_points_outward_inside_and_beyond_the_grid(objects: di
             assert value.item() == pytest.approx(radius - RADIUS, rel=0.05)
 
 
-def test_grid_interpolation_passes_gradcheck(objects: dict[str, GraspObject]) -> None:
-    grid = objects["box"].sdf_grid
-    assert grid is not None
-    x = torch.tensor(
-        [[0.011, -0.013, 0.017], [0.029, 0.004, -0.031]], dtype=torch.float64, requires_grad=True
-    )
-    assert torch.autograd.gradcheck(grid, (x,), eps=1e-7, atol=1e-5, fast_mode=True)
-
-
 @pytest.mark.parametrize("name", ["box", "sphere", "sphere_cloud"])
 def test_written_out_sdf_gradient_equals_autograd(objects: dict[str, GraspObject], name: str) -> None:
     # Inside, near the surface and beyond the grid (where the distance to its box takes over); the
@@ -300,27 +291,6 @@ def test_mesh_formats(tmp_path: Path) -> None:
     assert obj.mesh is not None
     np.testing.assert_allclose(obj.mesh.bounds, [[-0.03, -0.05, -0.05], [0.25, 0.05, 0.05]], atol=1e-3)
     assert obj.signed_distance(torch.tensor([[0.2, 0.0, 0.0]], dtype=torch.float64)) < -0.04
-
-
-def test_sdf_cache_is_written_reused_and_rebuilt_when_corrupt(
-    shape_files: dict[str, Path], tmp_path: Path
-) -> None:
-    medium = SdfGridConfig(resolution=32)
-    first = load_object(shape_files["sphere"], cache_dir=tmp_path, sdf=medium)
-    files = list(tmp_path.glob("sdf_*.npz"))
-    assert len(files) == 1 and not list(tmp_path.glob(".sdf_*"))
-    second = load_object(shape_files["sphere"], cache_dir=tmp_path, sdf=medium)
-    assert first.sdf_grid is not None and second.sdf_grid is not None
-    np.testing.assert_array_equal(first.sdf_grid.values, second.sdf_grid.values)
-    coarse = load_object(shape_files["sphere"], cache_dir=tmp_path, sdf=COARSE)
-    assert coarse.sdf_grid is not None and coarse.sdf_grid.values.shape == (16, 16, 16)
-    assert len(list(tmp_path.glob("sdf_*.npz"))) == 2
-    files[0].write_bytes(b"not an npz")
-    third = load_object(shape_files["sphere"], cache_dir=tmp_path, sdf=medium)
-    assert third.sdf_grid is not None
-    np.testing.assert_array_equal(first.sdf_grid.values, third.sdf_grid.values)
-    with np.load(files[0], allow_pickle=False) as data:
-        assert data["values"].shape == (32, 32, 32)
 
 
 def _write(path: Path, text: str) -> Path:

@@ -11,7 +11,7 @@ import torch
 
 from goag.errors import GoagError
 from goag.hand.gripper import Gripper
-from goag.plan.objects import GraspObject, SdfGrid, load_object
+from goag.plan.objects import GraspObject, load_object
 from goag.plan.optimize import (
     Energies,
     OptimizeConfig,
@@ -27,6 +27,7 @@ from goag.plan.optimize import (
     penetration_energy,
     self_penetration_energy,
 )
+from goag.plan.sdf import SdfGrid
 
 OBJECTS = Path(__file__).resolve().parent.parent / "objects"
 SPHERE_RADIUS = 0.035

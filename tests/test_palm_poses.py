@@ -9,8 +9,9 @@ import pytest
 import torch
 import trimesh
 
-from goag.plan.objects import GraspObject, SdfGridConfig
+from goag.plan.objects import GraspObject
 from goag.plan.palm_poses import PalmPoseError, palm_pose_from, sample_palm_poses, validate_palm_poses
+from goag.plan.sdf import SdfGridConfig
 
 HALF = np.array([0.03, 0.02, 0.04])
 PALM_NORMAL = np.array([0.0, 0.0, 1.0])
