@@ -578,53 +578,94 @@ def _fit(
 ) -> TrainResult:
     d, device = _setup(cfg)
     try:
-        return _fit_on(task, model_cfg, cfg, train_data, val_data, meta, d, device)
+        return _Run(task, model_cfg, cfg, train_data, val_data, meta, d, device).train()
     finally:
         if d.owns_group:
             dist.destroy_process_group()
 
 
-def _fit_on(
-    task: _Task,
-    model_cfg: Any,
-    cfg: TrainConfig,
-    train_data: Dataset | IterableDataset,
-    val_data: Dataset | IterableDataset | None,
-    meta: Mapping[str, Any],
-    d: _Dist,
-    device: torch.device,
-) -> TrainResult:
-    t_start = time.monotonic()
-    kind = task.kind
-    out_dir = Path(cfg.out_dir)
-    state_path = out_dir / f"{kind}_state.pt"
-    _seed_all(cfg.seed + d.rank)
-    model = task.build().to(device)
-    optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    steps_per_epoch = _steps_per_epoch(cfg, train_data, d.world)
-    total_steps = cfg.epochs * steps_per_epoch
+def _size(data: Dataset | IterableDataset | None) -> int | None:
+    try:
+        return len(data)  # type: ignore[arg-type]
+    except TypeError:
+        return None
 
-    step, best, prior_wall = 0, math.inf, 0.0
-    # What a resumed run must share with the saved one (the time budget and logging may change).
-    setup = json.dumps(
-        {
-            "model_config": config_to_dict(model_cfg),
-            "train_config": {
-                k: v
-                for k, v in config_to_dict(cfg).items()
-                if k
-                in ("epochs", "batch_size", "lr", "weight_decay", "lr_schedule", "seed", "steps_per_epoch")
+
+class _Run:
+    """One training run on this process: the model, its optimiser and the progress counters, with
+    the steps the loop takes (resume, validate, save, stop on the time budget)."""
+
+    def __init__(
+        self,
+        task: _Task,
+        model_cfg: Any,
+        cfg: TrainConfig,
+        train_data: Dataset | IterableDataset,
+        val_data: Dataset | IterableDataset | None,
+        meta: Mapping[str, Any],
+        d: _Dist,
+        device: torch.device,
+    ) -> None:
+        self.t_start = time.monotonic()
+        self.task, self.model_cfg, self.cfg, self.meta = task, model_cfg, cfg, meta
+        self.train_data, self.val_data, self.d, self.device = train_data, val_data, d, device
+        self.kind = task.kind
+        self.out_dir = Path(cfg.out_dir)
+        self.state_path = self.out_dir / f"{self.kind}_state.pt"
+        # Seeded before the model is built so that its initial weights depend on the seed only.
+        _seed_all(cfg.seed + d.rank)
+        self.model = task.build().to(device)
+        self.optimizer = torch.optim.AdamW(self.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+        self.steps_per_epoch = _steps_per_epoch(cfg, train_data, d.world)
+        self.total_steps = cfg.epochs * self.steps_per_epoch
+        self.step, self.best, self.prior_wall = 0, math.inf, 0.0
+        self.setup = self._setup_text()
+        if cfg.resume and self.state_path.exists():
+            self._resume()
+        self.logger = self._start_log() if d.main else None
+        self.train_model: nn.Module = self.model
+        if d.world > 1:
+            self.train_model = nn.parallel.DistributedDataParallel(
+                self.model, device_ids=[device.index] if device.type == "cuda" else None
+            )
+        self.val_loader = (
+            DataLoader(
+                val_data,
+                batch_size=cfg.batch_size,
+                shuffle=False,
+                num_workers=cfg.num_workers,
+                generator=torch.Generator().manual_seed(cfg.seed),
+            )
+            if val_data is not None
+            else None
+        )
+        self.hardware = hardware_string(device) + (f", {d.world} processes" if d.world > 1 else "")
+        self.history: list[dict[str, float]] = []
+        self.last_metrics: dict[str, float] = {}
+        self.latest = self.out_dir / self.kind
+        self.best_stem = self.out_dir / f"{self.kind}_best"
+        self.stopped_early = False
+        self.run_steps = 0
+        self.running = math.nan
+
+    def _setup_text(self) -> str:
+        """What a resumed run must share with the saved one (the time budget and logging may change)."""
+        shared = ("epochs", "batch_size", "lr", "weight_decay", "lr_schedule", "seed", "steps_per_epoch")
+        return json.dumps(
+            {
+                "model_config": config_to_dict(self.model_cfg),
+                "train_config": {k: v for k, v in config_to_dict(self.cfg).items() if k in shared},
             },
-        },
-        sort_keys=True,
-    )
-    if cfg.resume and state_path.exists():
-        state = torch.load(state_path, map_location="cpu", weights_only=True)
-        if state["kind"] != kind:
-            raise ValueError(f"{state_path} is a {state['kind']} state, not {kind}")
+            sort_keys=True,
+        )
+
+    def _resume(self) -> None:
+        state = torch.load(self.state_path, map_location="cpu", weights_only=True)
+        if state["kind"] != self.kind:
+            raise ValueError(f"{self.state_path} is a {state['kind']} state, not {self.kind}")
         saved = state.get("setup")
-        if saved is not None and saved != setup:
-            old, new = json.loads(saved), json.loads(setup)
+        if saved is not None and saved != self.setup:
+            old, new = json.loads(saved), json.loads(self.setup)
             diffs = [
                 f"{group}.{k}: saved {old[group].get(k)!r}, now {new[group].get(k)!r}"
                 for group in new
@@ -632,200 +673,190 @@ def _fit_on(
                 if old[group].get(k) != new[group].get(k)
             ]
             raise GoagError(
-                f"{state_path} was saved by a run with other settings, so it cannot be resumed:\n  - "
+                f"{self.state_path} was saved by a run with other settings, so it cannot be resumed:\n  - "
                 + "\n  - ".join(diffs)
-                + f"\ndelete {state_path} (or pass another out_dir) to start afresh, or resume=False"
+                + f"\ndelete {self.state_path} (or pass another out_dir) to start afresh, or resume=False"
             )
-        model.load_state_dict(state["model"])
-        optimizer.load_state_dict(state["optimizer"])
-        step, best, prior_wall = int(state["step"]), float(state["best"]), float(state["wall_time_s"])
+        self.model.load_state_dict(state["model"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.step, self.best = int(state["step"]), float(state["best"])
+        self.prior_wall = float(state["wall_time_s"])
         _set_rng_state(state["rng"])
-        if d.rank > 0:
-            _seed_all(cfg.seed + 1000 * d.rank + step)
-        if d.main:
-            tqdm.write(f"resuming {kind} from {state_path} at step {step}")
+        if self.d.rank > 0:
+            _seed_all(self.cfg.seed + 1000 * self.d.rank + self.step)
+        if self.d.main:
+            tqdm.write(f"resuming {self.kind} from {self.state_path} at step {self.step}")
 
-    logger = None
-    if d.main:
-        out_dir.mkdir(parents=True, exist_ok=True)
+    def _start_log(self) -> _Logger:
+        """Write the resolved configs next to the outputs and open the metrics log (rank 0)."""
+        self.out_dir.mkdir(parents=True, exist_ok=True)
         resolved = {
-            "kind": kind,
-            "model_config": config_to_dict(model_cfg),
-            "train_config": config_to_dict(cfg),
+            "kind": self.kind,
+            "model_config": config_to_dict(self.model_cfg),
+            "train_config": config_to_dict(self.cfg),
             "git_revision": git_revision(),
-            "world_size": d.world,
-            "device": str(device),
+            "world_size": self.d.world,
+            "device": str(self.device),
         }
         config_text = json.dumps(resolved, indent=2) + "\n"
-        atomic_write(out_dir / f"{kind}_train_config.json", lambda f: f.write(config_text), binary=False)
-        logger = _Logger(out_dir, kind, cfg)
-
-    train_model: nn.Module = model
-    if d.world > 1:
-        train_model = nn.parallel.DistributedDataParallel(
-            model, device_ids=[device.index] if device.type == "cuda" else None
+        atomic_write(
+            self.out_dir / f"{self.kind}_train_config.json", lambda f: f.write(config_text), binary=False
         )
-    val_loader = (
-        DataLoader(
-            val_data,
-            batch_size=cfg.batch_size,
-            shuffle=False,
-            num_workers=cfg.num_workers,
-            generator=torch.Generator().manual_seed(cfg.seed),
-        )
-        if val_data is not None
-        else None
-    )
-    hardware = hardware_string(device) + (f", {d.world} processes" if d.world > 1 else "")
-    history: list[dict[str, float]] = []
-    last_metrics: dict[str, float] = {}
-    latest = out_dir / kind
-    best_stem = out_dir / f"{kind}_best"
-    stopped_early = False
-    run_steps = 0
+        return _Logger(self.out_dir, self.kind, self.cfg)
 
-    def wall() -> float:
-        return prior_wall + time.monotonic() - t_start
+    def wall(self) -> float:
+        """Training wall time including the runs before a resume [s]."""
+        return self.prior_wall + time.monotonic() - self.t_start
 
-    def card(metrics: dict[str, float]) -> dict[str, Any]:
-        try:
-            train_size: int | None = len(train_data)  # type: ignore[arg-type]
-        except TypeError:
-            train_size = None
-        try:
-            val_size: int | None = len(val_data)  # type: ignore[arg-type]
-        except TypeError:
-            val_size = None
+    def card(self, metrics: dict[str, float]) -> dict[str, Any]:
+        """The model card saved with the weights."""
+        meta, cfg = self.meta, self.cfg
         return {
-            "kind": kind,
+            "kind": self.kind,
             "gripper": meta["gripper"],
             "joint_names": list(meta["joint_names"]),
             "link_names": list(meta["link_names"]),
             "num_basis": int(meta["num_basis"]),
             "workspace_hash": meta["workspace_hash"],
-            "model_config": config_to_dict(model_cfg),
+            "model_config": config_to_dict(self.model_cfg),
             "train_config": config_to_dict(cfg),
             "data": {
                 "recipe": meta.get("data_recipe"),
-                "train_size": train_size,
-                "val_size": val_size,
-                "samples_seen": step * cfg.batch_size * d.world,
+                "train_size": _size(self.train_data),
+                "val_size": _size(self.val_data),
+                "samples_seen": self.step * cfg.batch_size * self.d.world,
             },
-            "epochs": step / steps_per_epoch,
-            "steps": step,
-            "wall_time_s": round(wall(), 2),
-            "hardware": hardware,
+            "epochs": self.step / self.steps_per_epoch,
+            "steps": self.step,
+            "wall_time_s": round(self.wall(), 2),
+            "hardware": self.hardware,
             "metrics": metrics,
-            "best_val_loss": best if math.isfinite(best) else None,
+            "best_val_loss": self.best if math.isfinite(self.best) else None,
         }
 
-    def validate(epoch_float: float, train_loss: float) -> None:
-        nonlocal best, last_metrics
-        if d.main and val_loader is not None:
-            metrics = task.validate(model, val_loader, device)
-            last_metrics = metrics
-            row = {"step": step, "epoch": round(epoch_float, 4), "wall_time_s": round(wall(), 2)}
-            row |= {"train_loss": train_loss, "lr": optimizer.param_groups[0]["lr"]}
+    def validate(self, epoch_float: float, train_loss: float) -> None:
+        """Validate on rank 0, log a row and export the weights when the loss is the best so far."""
+        if self.d.main and self.val_loader is not None:
+            metrics = self.task.validate(self.model, self.val_loader, self.device)
+            self.last_metrics = metrics
+            row = {"step": self.step, "epoch": round(epoch_float, 4), "wall_time_s": round(self.wall(), 2)}
+            row |= {"train_loss": train_loss, "lr": self.optimizer.param_groups[0]["lr"]}
             row |= {f"val_{k}": v for k, v in metrics.items()}
-            history.append(row)
-            assert logger is not None
-            logger.log(row, step)
+            self.history.append(row)
+            assert self.logger is not None
+            self.logger.log(row, self.step)
             summary = ", ".join(f"{k} {v:.4g}" for k, v in metrics.items())
-            tqdm.write(f"[{kind}] step {step} epoch {epoch_float:.2f}: {summary}")
-            if metrics.get("loss", math.inf) < best:
-                best = metrics["loss"]
-                save_checkpoint(best_stem, model, card(metrics))
-        d.barrier()
+            tqdm.write(f"[{self.kind}] step {self.step} epoch {epoch_float:.2f}: {summary}")
+            if metrics.get("loss", math.inf) < self.best:
+                self.best = metrics["loss"]
+                save_checkpoint(self.best_stem, self.model, self.card(metrics))
+        self.d.barrier()
 
-    def save() -> None:
-        if d.main:
+    def save(self) -> None:
+        """Write the resumable state and export the latest weights (rank 0)."""
+        if self.d.main:
             state = {
-                "kind": kind,
-                "model": model.state_dict(),
-                "optimizer": optimizer.state_dict(),
-                "epoch": step // steps_per_epoch,
-                "step": step,
-                "best": best,
-                "wall_time_s": wall(),
+                "kind": self.kind,
+                "model": self.model.state_dict(),
+                "optimizer": self.optimizer.state_dict(),
+                "epoch": self.step // self.steps_per_epoch,
+                "step": self.step,
+                "best": self.best,
+                "wall_time_s": self.wall(),
                 "rng": _rng_state(),
-                "setup": setup,
+                "setup": self.setup,
             }
-            atomic_write(state_path, lambda f: torch.save(state, f))
-            save_checkpoint(latest, model, card(last_metrics))
-        d.barrier()
+            atomic_write(self.state_path, lambda f: torch.save(state, f))
+            save_checkpoint(self.latest, self.model, self.card(self.last_metrics))
+        self.d.barrier()
 
-    def out_of_time() -> bool:
-        if cfg.max_minutes is None:
+    def out_of_time(self) -> bool:
+        """Whether the time budget ran out on any process."""
+        if self.cfg.max_minutes is None:
             return False
-        flag = torch.tensor([float(time.monotonic() - t_start > 60.0 * cfg.max_minutes)], device=device)
-        if d.world > 1:
+        elapsed = time.monotonic() - self.t_start
+        flag = torch.tensor([float(elapsed > 60.0 * self.cfg.max_minutes)], device=self.device)
+        if self.d.world > 1:
             dist.all_reduce(flag, op=dist.ReduceOp.MAX)
         return bool(flag.item())
 
-    running = math.nan
-    t_loop = time.monotonic()
-    model.train()
-    while step < total_steps and not stopped_early:
-        epoch, in_epoch = divmod(step, steps_per_epoch)
-        loader = _train_loader(cfg, train_data, d, epoch, in_epoch, device)
+    def optimiser_step(self, batch: Mapping[str, Tensor]) -> dict:
+        """One optimiser step on a batch; returns the task's extra terms for the progress bar."""
+        cfg = self.cfg
+        for group in self.optimizer.param_groups:
+            group["lr"] = cfg.lr * _lr_factor(cfg.lr_schedule, self.step / max(self.total_steps, 1))
+        loss, extras = self.task.loss(self.train_model, batch, self.device)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if cfg.grad_clip is not None:
+            nn.utils.clip_grad_norm_(self.model.parameters(), cfg.grad_clip)
+        self.optimizer.step()
+        self.step, self.run_steps = self.step + 1, self.run_steps + 1
+        value = float(loss.detach())
+        self.running = value if math.isnan(self.running) else 0.95 * self.running + 0.05 * value
+        return extras
+
+    def epoch(self) -> None:
+        """Train to the end of the current epoch (or the time budget), then validate and save."""
+        cfg, spe = self.cfg, self.steps_per_epoch
+        epoch, in_epoch = divmod(self.step, spe)
+        loader = _train_loader(cfg, self.train_data, self.d, epoch, in_epoch, self.device)
         bar = tqdm(
-            total=steps_per_epoch,
+            total=spe,
             initial=in_epoch,
-            desc=f"{kind} epoch {epoch + 1}/{cfg.epochs}",
-            disable=not (cfg.progress and d.main),
+            desc=f"{self.kind} epoch {epoch + 1}/{cfg.epochs}",
+            disable=not (cfg.progress and self.d.main),
             leave=False,
             dynamic_ncols=True,
         )
         batches = iter(loader)
-        while in_epoch < steps_per_epoch:
+        while in_epoch < spe:
             try:
                 batch = next(batches)
             except StopIteration:
                 break
-            for group in optimizer.param_groups:
-                group["lr"] = cfg.lr * _lr_factor(cfg.lr_schedule, step / max(total_steps, 1))
-            loss, extras = task.loss(train_model, batch, device)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            if cfg.grad_clip is not None:
-                nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
-            optimizer.step()
-            step, in_epoch, run_steps = step + 1, in_epoch + 1, run_steps + 1
-            value = float(loss.detach())
-            running = value if math.isnan(running) else 0.95 * running + 0.05 * value
+            extras = self.optimiser_step(batch)
+            in_epoch += 1
             bar.update(1)
-            if d.main and bar.n % 5 == 0:
+            if self.d.main and bar.n % 5 == 0:
                 bar.set_postfix(
-                    {"loss": f"{running:.4f}"} | {k: f"{float(v):.3f}" for k, v in extras.items()}
+                    {"loss": f"{self.running:.4f}"} | {k: f"{float(v):.3f}" for k, v in extras.items()}
                 )
-            if cfg.val_every and step % cfg.val_every == 0 and in_epoch < steps_per_epoch:
-                validate(step / steps_per_epoch, running)
-            if cfg.checkpoint_every and step % cfg.checkpoint_every == 0 and in_epoch < steps_per_epoch:
-                save()
-            if out_of_time():
-                stopped_early = step < total_steps
+            if cfg.val_every and self.step % cfg.val_every == 0 and in_epoch < spe:
+                self.validate(self.step / spe, self.running)
+            if cfg.checkpoint_every and self.step % cfg.checkpoint_every == 0 and in_epoch < spe:
+                self.save()
+            if self.out_of_time():
+                self.stopped_early = self.step < self.total_steps
                 break
         bar.close()
-        if in_epoch < steps_per_epoch and not stopped_early:
+        if in_epoch < spe and not self.stopped_early:
             if in_epoch == 0:
                 raise ValueError("the training data yielded no batch")
             # An iterable dataset ran dry early: count the epoch as done.
-            step = (epoch + 1) * steps_per_epoch
-        validate(step / steps_per_epoch, running)
-        save()
-    elapsed = time.monotonic() - t_loop
-    if logger is not None:
-        logger.close()
-    model.eval()
-    return TrainResult(
-        model=model,
-        checkpoint=latest,
-        best_checkpoint=best_stem if (out_dir / f"{kind}_best.json").exists() else None,
-        metrics=last_metrics,
-        history=history,
-        steps=step,
-        epochs_completed=step / steps_per_epoch,
-        wall_time_s=wall(),
-        samples_per_s=run_steps * cfg.batch_size * d.world / max(elapsed, 1e-9),
-        stopped_early=stopped_early,
-    )
+            self.step = (epoch + 1) * spe
+        self.validate(self.step / spe, self.running)
+        self.save()
+
+    def train(self) -> TrainResult:
+        """Train until ``epochs`` are done or the time budget runs out."""
+        t_loop = time.monotonic()
+        self.model.train()
+        while self.step < self.total_steps and not self.stopped_early:
+            self.epoch()
+        elapsed = time.monotonic() - t_loop
+        if self.logger is not None:
+            self.logger.close()
+        self.model.eval()
+        return TrainResult(
+            model=self.model,
+            checkpoint=self.latest,
+            best_checkpoint=self.best_stem if (self.out_dir / f"{self.kind}_best.json").exists() else None,
+            metrics=self.last_metrics,
+            history=self.history,
+            steps=self.step,
+            epochs_completed=self.step / self.steps_per_epoch,
+            wall_time_s=self.wall(),
+            samples_per_s=self.run_steps * self.cfg.batch_size * self.d.world / max(elapsed, 1e-9),
+            stopped_early=self.stopped_early,
+        )
