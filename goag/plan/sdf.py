@@ -189,6 +189,9 @@ def empty_grid(low: np.ndarray, high: np.ndarray, config: SdfGridConfig) -> SdfG
 
 
 def _build_sdf_grid(mesh: trimesh.Trimesh, config: SdfGridConfig) -> SdfGrid:
+    # Our own builder rather than a library's: point-cloud-utils' exact signed distance gave the same
+    # signs (holed scans included) but was several times slower per core on the demo set, and
+    # pysdf, mesh-to-sdf and trimesh were ruled out; see docs/results/sdf_libraries.md.
     grid = empty_grid(mesh.bounds[0], mesh.bounds[1], config)
     low, spacing, shape = grid.origin, grid.spacing, grid.values.shape
     nodes = grid.node_positions()
