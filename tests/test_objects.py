@@ -508,7 +508,7 @@ def test_demo_set_has_at_least_twelve_objects() -> None:
 
 @pytest.mark.parametrize("path", demo_paths(), ids=lambda path: path.stem)
 def test_every_demo_object_loads(path: Path) -> None:
-    # The default cache (objects/cache/, git-ignored) makes reruns fast.
+    # The default SDF cache (in the cache folder, goag.paths) makes reruns fast.
     obj = quiet_load(path, num_points=1024)
     assert obj.mesh is not None and obj.mesh.is_watertight
     assert len(obj.mesh.faces) <= 5000

@@ -37,6 +37,7 @@ from goag.hand.taxonomy import TAXONOMY_FILE, Region, Taxonomy, TaxonomyError
 from goag.hand.workspace import Workspace
 from goag.learn.data import SampleGenerator
 from goag.plan.objects import (
+    DEMO_OBJECTS,
     MESH_EXTENSIONS,
     GraspObject,
     ObjectLoadError,
@@ -45,9 +46,6 @@ from goag.plan.objects import (
     resolve_object,
 )
 from goag.plan.palm_poses import sample_palm_poses
-
-DEMO_OBJECTS = Path(__file__).resolve().parent.parent / "objects" / "demo.txt"
-"""The shipped demo object set (one mesh path per line)."""
 
 BACKUP_SUFFIX = ".bak"
 """Saving a taxonomy first keeps the previous file as ``taxonomy.json.bak``."""

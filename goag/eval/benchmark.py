@@ -48,10 +48,11 @@ import tyro
 from tqdm.auto import tqdm
 
 from ..errors import GoagError
-from ..hand.gripper import GRIPPERS_ROOT, available_grippers
+from ..hand.gripper import available_grippers
 from ..models.checkpoint import default_weights
+from ..paths import OBJECTS_ROOT
 from ..plan.grasps import Grasps
-from ..plan.objects import SUPPORTED_EXTENSIONS, GraspObject, load_object
+from ..plan.objects import DEMO_OBJECTS, SUPPORTED_EXTENSIONS, GraspObject, load_object
 from ..plan.planner import GraspPlanner, PlannerConfig, planner_changes
 from .datasets import DatasetObject, find_objects, resolve_set_list
 from .environment import hardware
@@ -78,8 +79,9 @@ __all__ = [
     "run_benchmark_command",
 ]
 
-REPO_ROOT = GRIPPERS_ROOT.parent
-DEFAULT_OBJECTS = REPO_ROOT / "objects" / "demo.txt"
+USER_PATH_BASE = OBJECTS_ROOT.parent
+"""Relative object paths that do not exist as given are looked up from here (a checkout's root by
+default, so ``objects/multidex_test.txt`` works from any folder)."""
 
 VariantName = Literal["goag", "no-fc", "random"]
 
@@ -91,7 +93,7 @@ class BenchmarkCommand:
 
     grippers: tuple[str, ...] = ("allegro", "barrett", "shadow")
     """Registered grippers; those without trained weights are skipped with a message."""
-    objects: Path = DEFAULT_OBJECTS
+    objects: Path = DEMO_OBJECTS
     """A folder of meshes (YCB or ContactDB layout, see goag/eval/datasets.py), a set list (paths, or
     ``<dataset>/<name>`` lines such as ``objects/multidex_test.txt``), or one mesh file."""
     grasps: int = 100
@@ -148,10 +150,10 @@ PlannerFactory = Callable[[str], GraspPlanner]
 
 
 def _user_path(path: Path) -> Path:
-    """The path as given, or relative to the repository root when it does not exist as given."""
+    """The path as given, or relative to :data:`USER_PATH_BASE` when it does not exist as given."""
     path = Path(path).expanduser()
-    if not path.exists() and not path.is_absolute() and (REPO_ROOT / path).exists():
-        return REPO_ROOT / path
+    if not path.exists() and not path.is_absolute() and (USER_PATH_BASE / path).exists():
+        return USER_PATH_BASE / path
     return path
 
 

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from ..paths import SOURCE_ROOT
 from .environment import git_state
 from .metrics import Diversity
 from .results import (
@@ -39,9 +40,6 @@ __all__ = [
     "results_json",
     "write_reports",
 ]
-
-SOURCE_ROOT = Path(__file__).resolve().parents[2]
-"""The folder holding the ``goag`` package: its git revision is recorded with every report."""
 
 
 def _pct(x: float) -> str:

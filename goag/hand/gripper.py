@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import os
 import tomllib
 import warnings
 import xml.etree.ElementTree as ElementTree
@@ -30,13 +29,7 @@ import yourdfpy
 from torch import Tensor
 
 from ..errors import GripperError
-
-GRIPPERS_ROOT = Path(
-    os.environ.get("GOAG_GRIPPERS_ROOT") or Path(__file__).resolve().parents[2] / "grippers"
-).resolve()
-"""Folder of the registered grippers (``<root>/<name>/gripper.toml``): ``$GOAG_GRIPPERS_ROOT`` when
-set, else the ``grippers/`` folder beside the package (the shipped hands). ``goag gripper add``
-writes there and says so."""
+from ..paths import GRIPPERS_ROOT as GRIPPERS_ROOT
 
 CONFIG_FILE = "gripper.toml"
 

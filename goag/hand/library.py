@@ -36,6 +36,7 @@ from tqdm.auto import tqdm
 
 from ..errors import GoagError
 from ..files import atomic_write
+from ..paths import CACHE_DIR
 from ..plan.objects import GraspObject
 from .gripper import Gripper
 from .workspace import collision_free_batches
@@ -147,9 +148,10 @@ class ConfigurationLibrary:
         cache_dir: Path | None = None,
         progress: bool = True,
     ) -> ConfigurationLibrary:
-        """The library from ``cache_dir`` (default ``grippers/<name>/cache/``), built and cached
-        there first when missing; a cache that cannot be written only costs the rebuild."""
-        folder = gripper.folder / "cache" if cache_dir is None else cache_dir
+        """The library from ``cache_dir`` (default ``library/<name>/`` in goag's cache folder,
+        :mod:`goag.paths`), built and cached there first when missing; a cache that cannot be
+        written only costs the rebuild."""
+        folder = CACHE_DIR / "library" / gripper.name if cache_dir is None else cache_dir
         path = folder / f"library_{cls.cache_key(gripper, basis, cfg)}.npz"
         device = basis.device
         if path.is_file():

@@ -37,6 +37,7 @@ from scipy.sparse.csgraph import breadth_first_order, connected_components, mini
 from scipy.spatial import KDTree
 
 from ..errors import GoagError
+from ..paths import OBJECTS_ROOT
 from .sdf import DEFAULT_SDF_CACHE_DIR, SdfGrid, SdfGridConfig, empty_grid, mesh_sdf_grid, sample_surface
 
 MESH_EXTENSIONS: tuple[str, ...] = (".obj", ".stl", ".ply", ".off", ".glb")
@@ -50,7 +51,7 @@ MILLIMETRE_SUSPECT_EXTENT_M = 1.0
 """A largest extent above this [m] is taken as a sign that the file is in millimetres."""
 SURFEL_RADIUS_FACTOR = 2.0
 """Surfel radius of the point-cloud SDF, in median nearest-neighbour spacings (fewer gaps than 1.0)."""
-DEMO_OBJECTS: Path = Path(__file__).resolve().parents[2] / "objects" / "demo.txt"
+DEMO_OBJECTS: Path = OBJECTS_ROOT / "demo.txt"
 """The shipped demo object set (an object-set file, see `load_object_set`); each is named by its stem."""
 
 

@@ -28,6 +28,7 @@ from scipy import ndimage
 from scipy.spatial import KDTree
 
 from ..files import atomic_write
+from ..paths import CACHE_DIR
 
 __all__ = [
     "DEFAULT_SDF_CACHE_DIR",
@@ -38,8 +39,8 @@ __all__ = [
     "sample_surface",
 ]
 
-DEFAULT_SDF_CACHE_DIR: Path = Path(__file__).resolve().parents[2] / "objects" / "cache"
-"""Where mesh SDF grids are cached: the repository's ``objects/cache/``."""
+DEFAULT_SDF_CACHE_DIR: Path = CACHE_DIR / "sdf"
+"""Where mesh SDF grids are cached: ``sdf/`` in goag's cache folder (:mod:`goag.paths`)."""
 
 _SDF_CACHE_VERSION = b"goag-sdf-grid-v1"
 _CANDIDATE_TRIANGLES = 4

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import hashlib
 import importlib.metadata
-import os
 import subprocess
 import sys
 import tempfile
@@ -21,9 +20,7 @@ import numpy as np
 import trimesh
 
 from ...files import atomic_write
-
-CACHE_ENV = "GOAG_OBJECT_CACHE"
-"""Environment variable naming the decomposition cache folder (default: ``objects/cache/``)."""
+from ...paths import CACHE_DIR
 
 _CACHE_FORMAT = "goag-decomposition-v1"
 
@@ -64,11 +61,8 @@ class ConvexDecomposition:
 
 
 def default_cache_dir() -> Path:
-    """``$GOAG_OBJECT_CACHE`` if set, else ``objects/cache/`` at the repository root."""
-    env = os.environ.get(CACHE_ENV)
-    if env:
-        return Path(env)
-    return Path(__file__).resolve().parents[3] / "objects" / "cache"
+    """``decompositions/`` in goag's cache folder (:mod:`goag.paths`)."""
+    return CACHE_DIR / "decompositions"
 
 
 def mesh_hash(mesh: trimesh.Trimesh) -> str:
