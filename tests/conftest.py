@@ -8,6 +8,8 @@ from pathlib import Path
 import pytest
 
 from goag.hand.gripper import Gripper, available_grippers
+from goag.hand.taxonomy import Taxonomy
+from goag.hand.topology import default_taxonomy
 
 
 def _finger(prefix: str, origin: str, mimic: str = "") -> str:
@@ -131,6 +133,12 @@ def wristed_hand(tmp_path: Path) -> Gripper:
     path.parent.mkdir(parents=True)
     path.write_text(WRISTED_URDF)
     return Gripper.from_urdf(path, palm_link="palm", handprint_threshold=-1.0)
+
+
+@pytest.fixture
+def tiny_taxonomy(tiny_hand: Gripper) -> Taxonomy:
+    """The default taxonomy of the tiny hand."""
+    return default_taxonomy(tiny_hand)
 
 
 SHIPPED = ("allegro", "barrett", "shadow")
