@@ -287,20 +287,16 @@ def _value_and_gradient(problem: _Problem, q: torch.Tensor) -> tuple[Energies, t
     return energies, gradient
 
 
-@pytest.mark.parametrize("where", ["surface", "collision", "handprint"])
+@pytest.mark.parametrize("where", ["surface", "handprint"])
 def test_problem_energies_equal_the_reference_energies(tiny_hand, sphere, where):
     q, targets, links, valid = _problem_inputs(tiny_hand)
     tip = tiny_hand.link_poses(q)[:, tiny_hand.link_index("finger1_distal"), :3, 3].detach()
     T = translation(0.0, batch=3)
     T[:, :3, 3] = -tip  # the ball around finger1's distal phalanx
-    template = {"surface": tiny_hand.surface, "collision": tiny_hand.collision_surface}.get(
-        where, tiny_hand.handprint
-    )
+    template = tiny_hand.surface if where == "surface" else tiny_hand.handprint
     hand = tiny_hand.handprint_at(q)[0]
     dist = contact_distance_energy(targets, links, valid, hand, tiny_hand.handprint.link_index)
-    points = {"surface": tiny_hand.surface_at(q)[0], "collision": tiny_hand.collision_surface_at(q)[0]}.get(
-        where, hand
-    )
+    points = tiny_hand.surface_at(q)[0] if where == "surface" else hand
     pen = penetration_energy(sphere, T, points)
     spen = self_penetration_energy(
         tiny_hand.link_poses(q), link_box_centres(tiny_hand), tiny_hand.collision_pairs, 0.025
@@ -319,9 +315,9 @@ def test_problem_penetration_with_a_margin_equals_the_reference(tiny_hand, spher
     tip = tiny_hand.link_poses(q)[:, tiny_hand.link_index("finger1_distal"), :3, 3].detach()
     T = translation(0.0, batch=3)
     T[:, :3, 3] = -tip + torch.tensor([0.0, 0.0, SPHERE_RADIUS + 0.004])  # ball just below the tip
-    cfg = _one_term("pen", penetration_points="collision", penetration_samples=None, penetration_margin=0.01)
+    cfg = _one_term("pen", penetration_points="surface", penetration_samples=None, penetration_margin=0.01)
     fast, gradient = _value_and_gradient(_Problem(tiny_hand, sphere, T, targets, links, valid, cfg), q)
-    want = penetration_energy(sphere, T, tiny_hand.collision_surface_at(q)[0], margin=0.01)
+    want = penetration_energy(sphere, T, tiny_hand.surface_at(q)[0], margin=0.01)
     assert want.min() > 0
     torch.testing.assert_close(fast.pen, want.detach(), rtol=1e-5, atol=1e-7)
     (grad_ref,) = torch.autograd.grad(want.sum(), q)
@@ -340,14 +336,13 @@ def test_penetration_margin_keeps_a_clearance(tiny_hand, sphere):
     for margin in (0.0, 0.004):
         cfg = OptimizeConfig(
             iterations=200,
-            penetration_points="collision",
             penetration_samples=None,
             penetration_margin=margin,
         )
         result = optimize_grasps(
             tiny_hand, sphere, T, centre[None, None], link, torch.ones(1, 1, dtype=torch.bool), cfg
         )
-        x = tiny_hand.collision_surface_at(result.q)[0] @ T[0, :3, :3].T + T[0, :3, 3]
+        x = tiny_hand.surface_at(result.q)[0] @ T[0, :3, :3].T + T[0, :3, 3]
         closest.append(sphere.signed_distance(x).min().item())
         assert result.q[0, 0] > 0.05  # the finger did close
     assert abs(closest[0]) < 0.001 and closest[1] > 0.003

@@ -132,7 +132,7 @@ class BenchmarkCommand:
     planner: tuple[str, ...] = ()
     """Planner settings changed for every variant, as ``field=value`` of ``PlannerConfig`` or
     ``optimizer.field=value`` of its ``OptimizeConfig`` (values as Python literals, e.g.
-    ``optimizer.penetration_margin=0.001 optimizer.penetration_points='collision'``); recorded in
+    ``optimizer.penetration_margin=0.001 closing=None``); recorded in
     the reports."""
     device: str = "auto"
     """Planner device: ``cpu``, ``cuda`` or ``auto``."""

@@ -583,9 +583,9 @@ class Gripper:
     def collision_surface(self) -> Handprint:
         """Penetration test points: area samples plus points along the links' sharp edges and
         corners, where a box or a mesh hull cuts deepest into an object and area samples are
-        sparsest. Built on first use (only ``OptimizeConfig(penetration_points="collision")`` needs
-        it), from its own generator, so the surface and handprint samples stay those the workspace
-        and the trained models were built on; not part of the geometry hash."""
+        sparsest; `goag.plan.closing` tests touch on them. Built on first use, from its own
+        generator, so the surface and handprint samples stay those the workspace and the trained
+        models were built on; not part of the geometry hash."""
         meshes = [self.link_meshes[n] for n in self.link_names]
         area = _sample_surface(meshes, COLLISION_AREA_POINTS, np.random.default_rng(self.config.seed + 1))
         edge = _sample_sharp_edges(meshes, COLLISION_EDGE_SPACING, COLLISION_EDGE_POINTS)

@@ -87,10 +87,8 @@ def close_hand(
 
     def distance(values: Tensor) -> Tensor:
         """(B, N) signed distance of the collision points at ``values``."""
-        poses = gripper.link_poses(values)
-        rot = poses[:, template.link_index, :3, :3]
-        pts = (rot @ template.points[None, :, :, None]).squeeze(-1) + poses[:, template.link_index, :3, 3]
-        return obj.signed_distance(pts @ R.transpose(1, 2) + t[:, None])
+        points = gripper.collision_surface_at(values)[0]
+        return obj.signed_distance(points @ R.transpose(1, 2) + t[:, None])
 
     def touching(values: Tensor, self_base: Tensor | None) -> Tensor:
         """(B, L) bool: links within ``cfg.touch`` of the object or newly in self-contact."""

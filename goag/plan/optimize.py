@@ -141,21 +141,11 @@ class OptimizeConfig:
     """λ_j, weight of the joint-limit violation E_j."""
     optimizer: Literal["adam", "sgd"] = "adam"
     """``adam`` (the release's choice) or plain ``sgd``."""
-    penetration_points: Literal["surface", "collision", "handprint"] = "surface"
+    penetration_points: Literal["surface", "handprint"] = "surface"
     """Hand points of E_pen. ``surface`` (default): area samples over the whole link surfaces
     (`Gripper.surface`), because the backs and sides of the fingers (and the palm's edges) can sink
     into the object too, and the handprint, which only covers the grasping side, cannot see that.
-    ``collision``: those plus points along the links' sharp edges and corners
-    (`Gripper.collision_surface`); area samples alone (one every ~1 cm on a phalanx) miss the
-    corners of box-shaped links, which then start 1-3 mm inside the object in MuJoCo while the
-    planner measures ~0.1 mm, and that overlap throws the object out while settling (60 % of the
-    Allegro demo grasps, 26 % with ``collision`` and a 1 mm ``penetration_margin``). It is not the
-    default because the success rate did not follow: on the 14 demo objects × 10 grasps (`goag
-    benchmark --grasps 10 --variants goag`, same seeds) strict success Allegro / Barrett / Shadow
-    went from 12.9 / 7.9 / 1.4 % to 10.0 / 2.1 / 0.7 % with ``collision`` and a 1 mm margin
-    (``--planner optimizer.penetration_points=collision optimizer.penetration_margin=0.001``):
-    fingers that stop exactly at, or short of, the surface do not squeeze. ``handprint``: the
-    handprint H(Q), as the paper writes E_pen."""
+    ``handprint``: the handprint H(Q), as the paper writes E_pen."""
     penetration_margin: float = 0.0
     """Clearance δ [m] kept from the object: E_pen sums max(0, δ − Φ) instead of max(0, −Φ). 0 is
     the paper's energy, whose optimum puts the fingers exactly on the surface; a small δ keeps them
@@ -164,8 +154,7 @@ class OptimizeConfig:
     penetration_samples: int | None = 1024
     """Evenly spread subset of those points used for E_pen during the optimisation (rescaled by
     N / n to estimate the sum over all N); ``None`` uses all. The final ``max_penetration`` always
-    checks all the points (of the collision surface with ``penetration_points="collision"``, else
-    of the surface samples)."""
+    checks all the surface samples."""
     self_penetration_margin: float | None = None
     """ε of E_spen [m]; ``None`` takes the gripper's ``self_penetration_margin`` (the release's
     per-hand values; the paper states 0.025 m)."""
@@ -190,9 +179,9 @@ class OptimizeConfig:
             problems.append(f"weights must be >= 0, got {weights}")
         if self.optimizer not in ("adam", "sgd"):
             problems.append(f"optimizer must be 'adam' or 'sgd', got {self.optimizer!r}")
-        if self.penetration_points not in ("surface", "collision", "handprint"):
+        if self.penetration_points not in ("surface", "handprint"):
             problems.append(
-                f"penetration_points must be 'surface', 'collision' or 'handprint', got {self.penetration_points!r}"
+                f"penetration_points must be 'surface' or 'handprint', got {self.penetration_points!r}"
             )
         if self.penetration_samples is not None and self.penetration_samples < 1:
             problems.append(f"penetration_samples must be >= 1 or None, got {self.penetration_samples}")
@@ -216,7 +205,7 @@ class OptimizationResult:
     """Energies of the returned iterate, as optimised (E_pen on the ``penetration_samples``)."""
     max_penetration: Float[Tensor, " B"]
     """Deepest penetration of the hand into the object, max_h max(0, −Φ(h)) [m], over the surface
-    samples (the collision surface with ``penetration_points="collision"``)."""
+    samples."""
     contact_distance: Float[Tensor, " B"]
     """Mean distance from each valid target to the nearest handprint point of its link [m]; NaN
     where a grasp has no such target."""
@@ -380,11 +369,9 @@ class _Problem:
             else cfg.self_penetration_margin
         )
         self.targets = _LinkFrameTargets(targets, target_links, target_valid, gripper.handprint, L)
-        templates = {"surface": gripper.surface, "collision": gripper.collision_surface}
-        template = templates.get(cfg.penetration_points, gripper.handprint)
+        template = gripper.surface if cfg.penetration_points == "surface" else gripper.handprint
         self.penetration = _PosedTemplate(template, L, cfg.penetration_samples)
-        measured = gripper.collision_surface if cfg.penetration_points == "collision" else gripper.surface
-        self.surface = _PosedTemplate(measured, L, None)
+        self.surface = _PosedTemplate(gripper.surface, L, None)
         self.inside = _InsideCandidates(obj, dev, cfg.penetration_margin)
 
     def _weighted(self, dist: Tensor, pen: Tensor, spen: Tensor, joints: Tensor) -> Energies:

@@ -8,7 +8,7 @@
 * palm poses ``T_object_palm`` (B, 4, 4): sampled on the object's dilated convex hull
   (:meth:`~GraspPlanner.sample_poses`), or imposed;
 * :meth:`~GraspPlanner.encode`: the object's aligned distance field F_O on the basis points W seen
-  from each palm pose, object normals negated (see :mod:`goag.fields`);
+  from each palm pose, object normals negated (see :mod:`goag.hand.fields`);
 
 then, in :meth:`~GraspPlanner.propose`,
 
@@ -25,10 +25,12 @@ then, in :meth:`~GraspPlanner.propose`,
 
 and, in :meth:`~GraspPlanner.realise`,
 
-5. optimiser, :meth:`~GraspPlanner.optimize`: batched joint optimisation of all grasps at once.
+5. optimiser, :meth:`~GraspPlanner.optimize`: batched joint optimisation of all grasps at once;
+6. closing, :func:`goag.plan.closing.close_hand`: every closing joint advances until its links
+   touch (``PlannerConfig.closing``).
 
 Distance field speed-up: ``field_method="grid"`` (default) precomputes the object's field once in
-its own frame and reads it at the basis points for any pose (:mod:`goag.object_field`);
+its own frame and reads it at the basis points for any pose (:mod:`goag.plan.object_field`);
 ``"exact"`` computes the minimum over every object point for every pose (M × P per pose).
 """
 
