@@ -69,8 +69,7 @@ class WorkbenchConfig:
 
 def _give_memory_back() -> None:
     """Collect a closed tab's objects and hand the freed heap back to the system: glibc keeps
-    freed pages otherwise (measured with four tabs on five objects: 687 MiB after they closed,
-    425 MiB after the trim, 408 MiB before the first tab)."""
+    freed pages otherwise (docs/results/journal.md, "workbench memory")."""
     gc.collect()
     try:
         ctypes.CDLL(None).malloc_trim(0)

@@ -7,7 +7,7 @@ joints held at the planned Q*, and ``goag-mj-close``, the hand closing on the ob
 planned once and the same grasps are tested under every protocol. Reported per protocol and variant:
 
 - success rate, **strict** (a grasp whose initial hand–object penetration exceeds the protocol's
-  ``strict_penetration`` fails; the headline figure, see DESIGN.md "Physics success test") and plain,
+  ``strict_penetration`` fails; the headline figure, see goag/eval/sim/protocol.py) and plain,
   per gripper (pooled over its objects) and their mean over the grippers;
 - seconds per grasp per gripper: planning wall time of all its objects / grasps planned (after one
   untimed warm-up call per gripper; building an object's distance field is part of the time);

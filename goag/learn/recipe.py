@@ -44,8 +44,8 @@ class TrainingRecipe:
     """Where training runs (logs, resumable states) go (``<runs_dir>/<gripper>``)."""
     cvae: CVAEConfig = field(default_factory=lambda: CVAEConfig(free_bits=0.5))
     """CVAE sizes and loss weights (``num_basis`` is set from the workspace). Free bits 0.5: with
-    the paper's plain KL term the posterior collapses within these few epochs (measured: KL 0.015
-    nats, held-out IoU 0.008; with free bits after 1000 steps KL 49 nats, IoU 0.099)."""
+    the paper's plain KL term the posterior collapses within these few epochs
+    (docs/results/journal.md, "free bits")."""
     links_mapper: LinksMapperConfig = field(
         default_factory=lambda: LinksMapperConfig(point_features=1, num_points=128)
     )

@@ -1,8 +1,9 @@
 """The physics success test's protocol: every constant that decides whether a grasp holds.
 
-``goag-mj-v1`` is a MuJoCo port of the authors' Isaac Gym test (paper, "Evaluation Metrics";
-DESIGN.md, "Physics success test"). Its numbers are ours, not the paper's: name the protocol and
-print :meth:`PhysicsProtocol.describe` next to every success rate.
+``goag-mj-v1`` is a MuJoCo port of the authors' Isaac Gym test (paper, "Evaluation Metrics").
+Its numbers are ours, not the paper's: name the protocol and print :meth:`PhysicsProtocol.describe`
+next to every success rate. How the constants were chosen, and what each variant changes, is
+measured in docs/results/protocols.md.
 """
 
 from __future__ import annotations
@@ -121,11 +122,10 @@ class PhysicsProtocol:
     # Solver -------------------------------------------------------------------------------
     timestep: float = 0.002
     """Integration step [s]. The verdicts depend on how stiff the contacts are, and MuJoCo's
-    stiffest contact time constant is 2 timesteps: at 4 ms contacts stay soft and squeezing
-    grasps pass more often (the object sinks into the fingers instead of being pushed out); at
-    2 ms with ``contact_solref`` 4 ms the verdicts match a 1 ms run with 2.5 ms contacts on
-    94 % of a mixed benchmark set (72 grasps, 3 hands), against 76 % at 4 ms. (The Isaac Gym
-    original steps PhysX at 10 ms with 2 substeps.)"""
+    stiffest contact time constant is 2 timesteps: with longer steps contacts stay soft and
+    squeezing grasps pass more often (the object sinks into the fingers instead of being pushed
+    out). 2 ms with ``contact_solref`` 4 ms agrees with finer steps (docs/results/protocols.md).
+    (The Isaac Gym original steps PhysX at 10 ms with 2 substeps.)"""
     integrator: str = "implicitfast"
     """MuJoCo integrator; implicit in joint damping, so the stiff, damped servos stay stable."""
     solver: str = "Newton"
@@ -255,20 +255,15 @@ GOAG_MJ_V1 = PhysicsProtocol()
 GOAG_MJ_V1_REST = PhysicsProtocol(name="goag-mj-v1-rest", quiescent_speed=1e-4)
 """``goag-mj-v1`` with the at-rest shortcut (``quiescent_speed`` 0.1 mm/s for 0.1 s): same scene,
 forces and threshold; a phase stops once nothing moves. Not quite the same test: a scene can rest
-for a moment and then slip. Replaying the 4200 grasps of the session-2 Table II
-(``benchmarks/resimulate.py``): strict success 16.6 / 8.4 / 2.1 % against 16.5 / 7.8 / 2.1 % under
-``goag-mj-v1`` (Allegro / Barrett / Shadow); a grasp that holds costs 1.3-1.9 times less
-(``benchmarks/bench_sim_planned.py``). At 1 mm/s it is 2.5-5 times faster but biased (Allegro
-19.1 %). Use it for quick comparisons and report numbers under its name."""
+for a moment and then slip (its agreement with ``goag-mj-v1`` and its speed are in
+docs/results/protocols.md). Use it for quick comparisons and report numbers under its name."""
 
 GOAG_MJ_V1_NOSELF = PhysicsProtocol(name="goag-mj-v1-noself", hand_self_collision=False)
 """``goag-mj-v1`` without hand–hand collisions. The planner keeps links apart only through its
 coarse self-penetration energy (link box centres), so a planned hand can overlap itself by a
 fraction of a millimetre in MuJoCo's geometry (the Allegro palm and thumb, typically), which
-can kick a finger into the object at t = 0. It is not what fails most grasps: replaying the
-4200 grasps of the session-2 Table II (``benchmarks/resimulate.py``) gives 14.3 / 8.0 / 2.1 %
-strict success against 16.5 / 7.8 / 2.1 % under ``goag-mj-v1``, and 23 of 187 replayed verdicts
-change (``benchmarks/bench_sim_planned.py``)."""
+can kick a finger into the object at t = 0. It is not what fails most grasps
+(docs/results/protocols.md)."""
 
 GOAG_MJ_CLOSE = PhysicsProtocol(name="goag-mj-close", close_outer=0.25, close_inner=0.15)
 """``goag-mj-v1``'s scene, forces and threshold with the hand closing on the object as grasps are
