@@ -173,11 +173,13 @@ class PlanningPanel(ViewBase):
         self._place_palm()
         rate = result.steps / result.seconds if result.seconds > 0 else float("nan")
         kept = "the start" if result.best_step == 0 else f"step {result.best_step}"
+        closed = "; then the hand closed onto the object" if self.session.planner.cfg.closing else ""
         self.optimise_md.content = (
             f"**Final grasp** after {result.steps} steps ({result.seconds:.1f} s, {rate:.0f} steps/s, "
-            f"{self.live_frames} shown live); lowest energy at {kept}\n\n"
+            f"{self.live_frames} shown live); lowest energy at {kept}{closed}\n\n"
             f"{energy_table(result)}\n\n"
-            f"penetration {1000 * result.penetration:.1f} mm · contact distance {1000 * result.contact_distance:.1f} mm"
+            f"penetration {1000 * result.penetration:.1f} mm (final grasp) · contact distance "
+            f"{1000 * result.contact_distance:.1f} mm (optimiser's Q*)"
         )
         self._sync_buttons()
         depth = self.session.palm_penetration()
