@@ -55,6 +55,7 @@ from torch import Tensor
 
 from ..errors import GoagError
 from ..hand.gripper import Gripper, Handprint
+from ..settings import check_choices
 from .objects import GraspObject
 
 __all__ = [
@@ -169,6 +170,7 @@ class OptimizeConfig:
     """Keep the energies of every iterate in ``OptimizationResult.history``."""
 
     def __post_init__(self) -> None:
+        check_choices(self)
         problems = []
         if not self.lr > 0:
             problems.append(f"lr must be > 0, got {self.lr}")
@@ -177,12 +179,6 @@ class OptimizeConfig:
         weights = (self.weight_dist, self.weight_pen, self.weight_spen, self.weight_joints)
         if any(not w >= 0 for w in weights):
             problems.append(f"weights must be >= 0, got {weights}")
-        if self.optimizer not in ("adam", "sgd"):
-            problems.append(f"optimizer must be 'adam' or 'sgd', got {self.optimizer!r}")
-        if self.penetration_points not in ("surface", "handprint"):
-            problems.append(
-                f"penetration_points must be 'surface' or 'handprint', got {self.penetration_points!r}"
-            )
         if self.penetration_samples is not None and self.penetration_samples < 1:
             problems.append(f"penetration_samples must be >= 1 or None, got {self.penetration_samples}")
         if not self.penetration_margin >= 0:
