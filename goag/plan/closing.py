@@ -85,29 +85,34 @@ def close_hand(
     pairs = gripper.collision_pairs
     R, t = T_object_palm[:, :3, :3], T_object_palm[:, :3, 3]
 
-    def distance(values: Tensor) -> Tensor:
-        """(B, N) signed distance of the collision points at ``values``."""
+    def distance(values: Tensor, rows: Tensor) -> Tensor:
+        """(b, N) signed distance of the collision points at ``values`` (b, D) of grasps ``rows``."""
         points = gripper.collision_surface_at(values)[0]
-        return obj.signed_distance(points @ R.transpose(1, 2) + t[:, None])
+        return obj.signed_distance(points @ R[rows].transpose(1, 2) + t[rows, None])
 
-    def touching(values: Tensor, self_base: Tensor | None) -> Tensor:
-        """(B, L) bool: links within ``cfg.touch`` of the object or newly in self-contact."""
-        phi = distance(values)
-        closest = phi.new_full((B, len(gripper.link_names)), torch.inf)
-        near = closest.scatter_reduce_(1, template.link_index.expand(B, -1), phi, "amin") < cfg.touch
+    def touching(values: Tensor, rows: Tensor, self_base: Tensor | None) -> Tensor:
+        """(B, L) bool: links of grasps ``rows`` at ``values`` (one row each) within ``cfg.touch``
+        of the object or newly in self-contact; the other grasps' rows are False. Only the grasps
+        still closing are tested: each grasp's test depends on its own values alone."""
+        phi = distance(values, rows)
+        closest = phi.new_full((len(rows), len(gripper.link_names)), torch.inf)
+        near = closest.scatter_reduce_(1, template.link_index.expand(len(rows), -1), phi, "amin") < cfg.touch
         if self_base is not None:
-            grown = gripper.pair_penetration(values, pairs) > self_base + cfg.self_contact
+            grown = gripper.pair_penetration(values, pairs) > self_base[rows] + cfg.self_contact
             b, p = grown.nonzero(as_tuple=True)
             pair = torch.tensor(pairs, dtype=torch.long, device=q.device)[p]
             near[b, pair[:, 0]] = True
             near[b, pair[:, 1]] = True
-        return near
+        out = torch.zeros(B, len(gripper.link_names), dtype=torch.bool, device=q.device)
+        out[rows] = near
+        return out
 
     self_base = gripper.pair_penetration(q, pairs).clamp(min=0.0) if pairs else None
     span = gripper.upper - gripper.lower
     active = (sign != 0).expand(B, D).clone()
     # Links already touching at Q* hold their joints from the start.
-    active &= ~((touching(q, self_base).float() @ moves.float().T) > 0)
+    every = torch.arange(B, device=q.device)
+    active &= ~((touching(q, every, self_base).float() @ moves.float().T) > 0)
     for fraction, steps in (
         (1.0 / cfg.coarse_steps, cfg.coarse_steps),
         (0.125 / cfg.coarse_steps, cfg.fine_steps),
@@ -117,11 +122,12 @@ def close_hand(
             if not active.any():
                 break
             trial = gripper.clamp_q(q + active * sign * fraction * span)
-            blocked = (touching(trial, self_base).float() @ moves.float().T) > 0
+            rows = active.any(dim=1).nonzero().squeeze(1)
+            blocked = (touching(trial[rows], rows, self_base).float() @ moves.float().T) > 0
             advance = active & ~blocked
             q = torch.where(advance, trial, q)
             at_limit = advance & ((trial == gripper.upper) | (trial == gripper.lower))
             stopped_by_touch |= active & blocked
             active &= ~blocked & ~at_limit
         active = stopped_by_touch
-    return ClosedHand(q, torch.relu(-distance(q)).amax(dim=1))
+    return ClosedHand(q, torch.relu(-distance(q, every)).amax(dim=1))
