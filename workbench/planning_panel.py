@@ -173,7 +173,9 @@ class PlanningPanel(ViewBase):
         self._place_palm()
         rate = result.steps / result.seconds if result.seconds > 0 else float("nan")
         kept = "the start" if result.best_step == 0 else f"step {result.best_step}"
-        closed = "; then the hand closed onto the object" if self.session.planner.cfg.closing else ""
+        planner = self.session.planner
+        closing = planner is not None and planner.cfg.closing is not None
+        closed = "; then the hand closed onto the object" if closing else ""
         self.optimise_md.content = (
             f"**Final grasp** after {result.steps} steps ({result.seconds:.1f} s, {rate:.0f} steps/s, "
             f"{self.live_frames} shown live); lowest energy at {kept}{closed}\n\n"
