@@ -53,8 +53,8 @@ def test_each_digit_stops_at_first_touch(tiny_hand):
     for finger in ("finger1", "finger2"):
         links = [tiny_hand.link_index(f"{finger}_{p}") for p in ("proximal", "distal", "tip")]
         assert distances[links].min() < cfg.touch + 0.004, finger
-    assert distances[distal].min() > -0.001
-    assert float(closed.max_penetration[0]) < 0.001
+    assert distances[distal].min() > cfg.touch - 0.0005
+    assert float(closed.max_penetration[0]) < max(-cfg.touch, 0.0) + 0.0005
     # The thumb, on the side of the palm, never meets the ball and closes to its limits.
     thumb = [tiny_hand.joint_names.index(n) for n in ("thumb_j1", "thumb_j2")]
     assert torch.allclose(q[0, thumb], tiny_hand.upper[thumb])

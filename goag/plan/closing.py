@@ -34,9 +34,10 @@ __all__ = ["ClosedHand", "ClosingConfig", "close_hand"]
 class ClosingConfig:
     """Settings of `close_hand`."""
 
-    touch: float = 0.001
+    touch: float = -0.001
     """A link touches the object when a collision point is closer than this to its surface [m];
-    negative: when it is this deep inside (a squeeze that a position-held hand keeps)."""
+    negative (the default): when it is this deep inside, so that a hand held at the planned joints
+    presses on the object (measured in docs/results/closing.md)."""
     coarse_steps: int = 40
     """Increments of the coarse pass: each moves a joint by this fraction of its range."""
     fine_steps: int = 8
