@@ -81,9 +81,10 @@ def close_hand(
     sign = torch.tensor(
         [gripper.closing_directions[name] for name in gripper.joint_names], dtype=q.dtype, device=q.device
     )
-    moves = gripper.joint_link_moves  # (D, L) bool
+    moved_by = gripper.joint_link_moves.float().T  # (L, D): which joints move each link
     template = gripper.collision_surface
     pairs = gripper.collision_pairs
+    pair_links = torch.tensor(pairs, dtype=torch.long, device=q.device).reshape(-1, 2)
     R, t = T_object_palm[:, :3, :3], T_object_palm[:, :3, 3]
 
     def distance(values: Tensor, rows: Tensor) -> Tensor:
@@ -101,7 +102,7 @@ def close_hand(
         if self_base is not None:
             grown = gripper.pair_penetration(values, pairs) > self_base[rows] + cfg.self_contact
             b, p = grown.nonzero(as_tuple=True)
-            pair = torch.tensor(pairs, dtype=torch.long, device=q.device)[p]
+            pair = pair_links[p]
             near[b, pair[:, 0]] = True
             near[b, pair[:, 1]] = True
         out = torch.zeros(B, len(gripper.link_names), dtype=torch.bool, device=q.device)
@@ -113,7 +114,7 @@ def close_hand(
     active = (sign != 0).expand(B, D).clone()
     # Links already touching at Q* hold their joints from the start.
     every = torch.arange(B, device=q.device)
-    active &= ~((touching(q, every, self_base).float() @ moves.float().T) > 0)
+    active &= ~((touching(q, every, self_base).float() @ moved_by) > 0)
     for fraction, steps in (
         (1.0 / cfg.coarse_steps, cfg.coarse_steps),
         (0.125 / cfg.coarse_steps, cfg.fine_steps),
@@ -124,7 +125,7 @@ def close_hand(
                 break
             trial = gripper.clamp_q(q + active * sign * fraction * span)
             rows = active.any(dim=1).nonzero().squeeze(1)
-            blocked = (touching(trial[rows], rows, self_base).float() @ moves.float().T) > 0
+            blocked = (touching(trial[rows], rows, self_base).float() @ moved_by) > 0
             advance = active & ~blocked
             q = torch.where(advance, trial, q)
             at_limit = advance & ((trial == gripper.upper) | (trial == gripper.lower))
