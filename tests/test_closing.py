@@ -101,3 +101,22 @@ def test_planner_setting_turns_closing_off_and_tunes_it():
     assert PlannerConfig().closing == ClosingConfig()
     assert planner_changes(["closing=None"], PlannerConfig()).closing is None
     assert planner_changes(["closing.touch=0.002"], PlannerConfig()).closing == ClosingConfig(touch=0.002)
+
+
+def test_a_link_inside_the_object_backs_out_before_closing(tiny_hand):
+    obj = _sphere(*BALL)
+    cfg = ClosingConfig()
+    closed = close_hand(tiny_hand, obj, EYE, tiny_hand.open_q[None], cfg).q
+    # Push finger1 0.2 rad past its touching pose, into the ball (within the release_steps fine
+    # increments of 1/320 of its 1.5 rad range).
+    f1 = [tiny_hand.joint_names.index(n) for n in ("finger1_j1", "finger1_j2")]
+    deep = closed.clone()
+    deep[0, f1] += 0.2
+    finger1 = [tiny_hand.link_index(f"finger1_{p}") for p in ("proximal", "distal", "tip")]
+    assert _link_distances(tiny_hand, obj, deep)[finger1].min() < -0.003
+    again = close_hand(tiny_hand, obj, EYE, deep, cfg)
+    # Backed out, then pressed onto the surface again like a finger that closed from outside.
+    assert _link_distances(tiny_hand, obj, again.q)[finger1].min() > cfg.touch - 0.0005
+    assert float(again.max_penetration[0]) < max(-cfg.touch, 0.0) + 0.0005
+    kept = close_hand(tiny_hand, obj, EYE, deep, ClosingConfig(release_steps=0))
+    assert float(kept.max_penetration[0]) > 0.003

@@ -9,6 +9,11 @@ distal joints go on wrapping. Spread joints (direction 0) keep their value. A co
 ``1 / coarse_steps`` of each joint's range per increment, a fine pass then advances the stopped
 joints in eighths of that, so each link stops within a fine increment of first touch.
 
+Before closing, links that Q* leaves inside the object back out: the joints that move them open in
+fine increments until they are out. The optimiser trades reaching contacts that lie inside the
+object against entering it, and its penetration term sees only area samples, so a box-shaped
+phalanx can end millimetres deep; closing then presses it back onto the surface like the others.
+
 Touch is tested on the links' collision points (`Gripper.collision_surface`: area samples plus
 edges and corners), so box-shaped links do not enter the object between samples; self-contact on
 the gripper's self-collision pairs (`Gripper.pair_penetration`), counting only what the closing adds.
@@ -42,6 +47,9 @@ class ClosingConfig:
     """Increments of the coarse pass: each moves a joint by this fraction of its range."""
     fine_steps: int = 8
     """Increments of the fine pass, each an eighth of a coarse one, from where the joints stopped."""
+    release_steps: int = 48
+    """Fine increments a joint may open before closing while a link it moves is inside the object
+    (0: links inside stay where Q* left them)."""
     self_contact: float = 0.001
     """Self-penetration a closing increment may add to a pair of links before both stop [m]."""
 
@@ -50,10 +58,10 @@ class ClosingConfig:
             raise GoagError(f"ClosingConfig: touch must be in [-0.005, 0.01] m, got {self.touch}")
         if not self.self_contact >= 0:
             raise GoagError(f"ClosingConfig: self_contact must be >= 0 [m], got {self.self_contact}")
-        if self.coarse_steps < 1 or self.fine_steps < 0:
+        if self.coarse_steps < 1 or self.fine_steps < 0 or self.release_steps < 0:
             raise GoagError(
-                f"ClosingConfig: coarse_steps must be >= 1 and fine_steps >= 0, got "
-                f"{self.coarse_steps}, {self.fine_steps}"
+                f"ClosingConfig: coarse_steps must be >= 1, fine_steps and release_steps >= 0, got "
+                f"{self.coarse_steps}, {self.fine_steps}, {self.release_steps}"
             )
 
 
@@ -92,13 +100,17 @@ def close_hand(
         points = gripper.collision_surface_at(values)[0]
         return obj.signed_distance(points @ R[rows].transpose(1, 2) + t[rows, None])
 
+    def closest(values: Tensor, rows: Tensor) -> Tensor:
+        """(b, L) signed distance of each link's closest collision point, grasps ``rows``."""
+        phi = distance(values, rows)
+        out = phi.new_full((len(rows), len(gripper.link_names)), torch.inf)
+        return out.scatter_reduce_(1, template.link_index.expand(len(rows), -1), phi, "amin")
+
     def touching(values: Tensor, rows: Tensor, self_base: Tensor | None) -> Tensor:
         """(B, L) bool: links of grasps ``rows`` at ``values`` (one row each) within ``cfg.touch``
         of the object or newly in self-contact; the other grasps' rows are False. Only the grasps
         still closing are tested: each grasp's test depends on its own values alone."""
-        phi = distance(values, rows)
-        closest = phi.new_full((len(rows), len(gripper.link_names)), torch.inf)
-        near = closest.scatter_reduce_(1, template.link_index.expand(len(rows), -1), phi, "amin") < cfg.touch
+        near = closest(values, rows) < cfg.touch
         if self_base is not None:
             grown = gripper.pair_penetration(values, pairs) > self_base[rows] + cfg.self_contact
             b, p = grown.nonzero(as_tuple=True)
@@ -109,16 +121,22 @@ def close_hand(
         out[rows] = near
         return out
 
-    self_base = gripper.pair_penetration(q, pairs).clamp(min=0.0) if pairs else None
     span = gripper.upper - gripper.lower
+    fine = 0.125 / cfg.coarse_steps
+    every = torch.arange(B, device=q.device)
+    rows = every
+    for _ in range(cfg.release_steps):
+        opening = (sign != 0) & ((closest(q[rows], rows) < 0.0).float() @ moved_by > 0)
+        inside = opening.any(dim=1)
+        if not inside.any():
+            break
+        rows, opening = rows[inside], opening[inside]
+        q[rows] = gripper.clamp_q(q[rows] - opening * sign * fine * span)
+    self_base = gripper.pair_penetration(q, pairs).clamp(min=0.0) if pairs else None
     active = (sign != 0).expand(B, D).clone()
     # Links already touching at Q* hold their joints from the start.
-    every = torch.arange(B, device=q.device)
     active &= ~((touching(q, every, self_base).float() @ moved_by) > 0)
-    for fraction, steps in (
-        (1.0 / cfg.coarse_steps, cfg.coarse_steps),
-        (0.125 / cfg.coarse_steps, cfg.fine_steps),
-    ):
+    for fraction, steps in ((1.0 / cfg.coarse_steps, cfg.coarse_steps), (fine, cfg.fine_steps)):
         stopped_by_touch = torch.zeros_like(active)
         for _ in range(steps):
             if not active.any():
