@@ -1,0 +1,92 @@
+"""Does force closure predict physics success? Strict success of a benchmark run's grasps split by
+the planner's force-closure check (on the predicted contacts) and by force closure of the realised
+contacts (the links touching the object at the planned joints).
+
+    python benchmarks/force_closure_vs_success.py runs/benchmark [--touch 0.002]
+
+Realised contacts: every link with a collision point (`Gripper.collision_surface`) closer than
+``--touch`` to the object at the planned q gives one contact, the barycentre of those points
+projected on the surface with its outward normal, tested as the planner tests its predicted ones
+(`goag.plan.force_closure`, the planner's friction model). Needs the run's saved grasps
+(``<run>/grasps/<gripper>/<variant>/<object>.npz``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import csv
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from goag.hand.gripper import Gripper
+from goag.plan.force_closure import FrictionConfig, force_closure_batch, link_barycentres_batch
+from goag.plan.objects import load_object, resolve_object
+
+
+def realised_force_closure(
+    gripper: Gripper, obj, T_object_palm: np.ndarray, q: np.ndarray, touch: float
+) -> np.ndarray:
+    """(B,) bool: force closure of the links touching the object at ``q`` (B, D)."""
+    T = torch.as_tensor(T_object_palm, dtype=torch.float32)
+    with torch.no_grad():
+        points = gripper.collision_surface_at(torch.as_tensor(q, dtype=torch.float32))[0]
+        points = points @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]
+        near = obj.signed_distance(points) < touch
+    owner = gripper.collision_surface.link_index.expand_as(near)
+    labels = torch.where(near, owner, torch.full_like(owner, -1)).numpy()
+    bary = link_barycentres_batch(points.numpy(), labels, obj.points, obj.normals, obj.surface_tree)
+    tested = [b for b in range(len(q)) if len(bary[b][2]) >= 2]
+    results = force_closure_batch(
+        [bary[b][:2] for b in tested], [obj.points.mean(0)] * len(tested), FrictionConfig()
+    )
+    passed = np.zeros(len(q), dtype=bool)
+    for b, result in zip(tested, results, strict=True):
+        passed[b] = result.passed
+    return passed
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("run", type=Path)
+    parser.add_argument("--touch", type=float, default=0.002, help="contact distance [m]")
+    args = parser.parse_args()
+    rows = list(csv.DictReader((args.run / "grasps.csv").open()))
+    success = {
+        (r["protocol"], r["variant"], r["object"], int(r["grasp"])): int(r["strict_success"]) for r in rows
+    }
+    predicted = {(r["variant"], r["object"], int(r["grasp"])): r["force_closure"] == "1" for r in rows}
+    split: dict[tuple, list[int]] = collections.defaultdict(lambda: [0, 0])
+    grippers: dict[str, Gripper] = {}
+    for path in sorted((args.run / "grasps").glob("*/*/*.npz")):
+        gripper_name, variant, obj_name = path.parts[-3], path.parts[-2], path.stem
+        gripper = grippers.setdefault(gripper_name, Gripper.from_name(gripper_name))
+        saved = np.load(path)
+        realised = realised_force_closure(
+            gripper, load_object(resolve_object(obj_name)), saved["T_object_palm"], saved["q"], args.touch
+        )
+        for protocol in sorted({k[0] for k in success}):
+            for b, real in enumerate(realised):
+                s = success[(protocol, variant, obj_name, b)]
+                for check, passed in (("predicted", predicted[(variant, obj_name, b)]), ("realised", real)):
+                    entry = split[(gripper_name, protocol, variant, check, bool(passed))]
+                    entry[0] += 1
+                    entry[1] += s
+    print(
+        f"{args.run}: strict success % (grasps) by force closure of the predicted and the realised contacts"
+    )
+    print(f"{'gripper':<9}{'protocol':<15}{'variant':<8}{'check':<11}{'passed':>16}{'failed':>16}")
+    for key in sorted({k[:4] for k in split}):
+        cells = []
+        for passed in (True, False):
+            n, s = split.get((*key, passed), [0, 0])
+            cells.append(f"{100 * s / n:.1f} ({n})" if n else "-")
+        print(f"{key[0]:<9}{key[1]:<15}{key[2]:<8}{key[3]:<11}{cells[0]:>16}{cells[1]:>16}")
+
+
+if __name__ == "__main__":
+    main()
