@@ -32,12 +32,15 @@ class TrainingRecipe:
 
     gripper: str = "allegro"
     """Registered gripper name (``grippers/<name>/``) or a gripper folder."""
-    train_configs: int = 300
-    """Joint configurations in the training data (× grasp types × sets per type samples)."""
+    train_configs: int = 1500
+    """Joint configurations in the training data (× grasp types × sets per type samples). More
+    configurations with fewer contact sets each, at the same number of samples, transfer better to
+    objects (docs/results/prior_factors.md, "More hand shapes, fewer contact sets")."""
     val_configs: int = 12
     """Held-out configurations (another seed) for validation."""
-    data: DataConfig = field(default_factory=DataConfig)
-    """How samples are generated."""
+    data: DataConfig = field(default_factory=lambda: DataConfig(sets_per_type=10))
+    """How samples are generated (10 contact sets per configuration and type: 1500 × 6 × 10 =
+    90 000 samples, as many as the previous 300 configurations × 50 sets)."""
     data_dir: Path = Path("data")
     """Where the data caches go (``<data_dir>/<gripper>/{train,val}``)."""
     runs_dir: Path = Path("runs")
