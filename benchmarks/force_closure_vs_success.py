@@ -4,10 +4,10 @@ contacts (the links touching the object at the planned joints).
 
     python benchmarks/force_closure_vs_success.py runs/benchmark [--touch 0.002]
 
-Realised contacts: every link with a collision point (`Gripper.collision_surface`) closer than
-``--touch`` to the object at the planned q gives one contact, the barycentre of those points
-projected on the surface with its outward normal, tested as the planner tests its predicted ones
-(`goag.plan.force_closure`, the planner's friction model). Needs the run's saved grasps
+Realised contacts: the collision points (`Gripper.collision_surface`) closer than ``--touch`` to
+the object at the planned q, labelled with their links, go through the planner's own check
+(`GraspPlanner.check_force_closure`: one barycentre per link with enough points, projected on the
+surface, the planner's friction model). Needs the run's saved grasps
 (``<run>/grasps/<gripper>/<variant>/<object>.npz``).
 """
 
@@ -21,31 +21,26 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from goag.hand.gripper import Gripper
-from goag.plan.force_closure import FrictionConfig, force_closure_batch, link_barycentres_batch
-from goag.plan.objects import load_object, resolve_object
+from goag.plan.objects import GraspObject, load_object, resolve_object
+from goag.plan.planner import ContactSelection, GraspPlanner, ObjectEncoding, PreparedObject
 
 
 def realised_force_closure(
-    gripper: Gripper, obj, T_object_palm: np.ndarray, q: np.ndarray, touch: float
+    planner: GraspPlanner, obj: GraspObject, T_object_palm: np.ndarray, q: np.ndarray, touch: float
 ) -> np.ndarray:
-    """(B,) bool: force closure of the links touching the object at ``q`` (B, D)."""
+    """(B,) bool: the planner's force-closure check on the links touching the object at ``q`` (B, D):
+    their collision points within ``touch`` of the surface stand in for the selected contacts."""
+    gripper = planner.gripper
     T = torch.as_tensor(T_object_palm, dtype=torch.float32)
     with torch.no_grad():
         points = gripper.collision_surface_at(torch.as_tensor(q, dtype=torch.float32))[0]
-        points = points @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]
-        near = obj.signed_distance(points) < touch
-    owner = gripper.collision_surface.link_index.expand_as(near)
-    labels = torch.where(near, owner, torch.full_like(owner, -1)).numpy()
-    bary = link_barycentres_batch(points.numpy(), labels, obj.points, obj.normals, obj.surface_tree)
-    tested = [b for b in range(len(q)) if len(bary[b][2]) >= 2]
-    results = force_closure_batch(
-        [bary[b][:2] for b in tested], [obj.points.mean(0)] * len(tested), FrictionConfig()
-    )
-    passed = np.zeros(len(q), dtype=bool)
-    for b, result in zip(tested, results, strict=True):
-        passed[b] = result.passed
-    return passed
+        near = obj.signed_distance(points @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]) < touch
+    links = gripper.collision_surface.link_index.expand_as(near)
+    # Collision points, not basis points: no index into W (the check reads points and validity).
+    selection = ContactSelection(points, torch.full_like(links, -1), near, near.float())
+    encoding = ObjectEncoding(torch.empty(len(q), 0), T)
+    check = planner.check_force_closure(PreparedObject(obj, None), encoding, selection, links)
+    return check.passed.cpu().numpy()
 
 
 def main() -> None:
@@ -61,13 +56,18 @@ def main() -> None:
     }
     predicted = {(r["variant"], r["object"], int(r["grasp"])): r["force_closure"] == "1" for r in rows}
     split: dict[tuple, list[int]] = collections.defaultdict(lambda: [0, 0])
-    grippers: dict[str, Gripper] = {}
+    planners: dict[str, GraspPlanner] = {}
     for path in sorted((args.run / "grasps").glob("*/*/*.npz")):
         gripper_name, variant, obj_name = path.parts[-3], path.parts[-2], path.stem
-        gripper = grippers.setdefault(gripper_name, Gripper.from_name(gripper_name))
+        if gripper_name not in planners:
+            planners[gripper_name] = GraspPlanner.from_pretrained(gripper_name, device="cpu")
         saved = np.load(path)
         realised = realised_force_closure(
-            gripper, load_object(resolve_object(obj_name)), saved["T_object_palm"], saved["q"], args.touch
+            planners[gripper_name],
+            load_object(resolve_object(obj_name)),
+            saved["T_object_palm"],
+            saved["q"],
+            args.touch,
         )
         for protocol in sorted({k[0] for k in success}):
             for b, real in enumerate(realised):

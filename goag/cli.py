@@ -6,12 +6,13 @@ Commands: ``gripper list|check|add``, ``data``, ``train``, ``plan``, ``benchmark
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import tyro
 
 from .errors import GoagError
+from .learn.data import DataConfig
 from .learn.recipe import TrainingRecipe
 
 
@@ -53,8 +54,11 @@ class DataCommand:
     """Registered gripper name."""
     out: Path = Path("data/allegro/train")
     """Output folder."""
-    num_configs: int = 300
-    """Joint configurations (each gives grasp types × sets-per-type samples)."""
+    num_configs: int = TrainingRecipe.train_configs
+    """Joint configurations (each gives grasp types × sets-per-type samples); default: what
+    ``goag train`` uses."""
+    data: DataConfig = field(default_factory=lambda: TrainingRecipe().data)
+    """How samples are generated; default: what ``goag train`` uses."""
     seed: int = 0
     """Seed (use another one for validation data)."""
 
@@ -64,11 +68,11 @@ def data(cmd: DataCommand) -> None:
     from .hand.gripper import Gripper
     from .hand.taxonomy import Taxonomy
     from .hand.workspace import Workspace
-    from .learn.data import DataConfig, SampleGenerator, build_cache
+    from .learn.data import SampleGenerator, build_cache
 
     g = Gripper.from_name(cmd.gripper)
     ws = Workspace.for_gripper(g)
-    gen = SampleGenerator(g, Taxonomy.for_gripper(g), ws.points, DataConfig())
+    gen = SampleGenerator(g, Taxonomy.for_gripper(g), ws.points, cmd.data)
     build_cache(gen, cmd.out, cmd.num_configs, seed=cmd.seed, meta={"workspace_hash": ws.hash})
     print(f"wrote {cmd.num_configs * gen.samples_per_config} samples to {cmd.out}")
 

@@ -17,10 +17,10 @@ TRAINED = [
 
 
 SPARSE_ABOVE_TAU = {
-    "shadow": "the shipped Shadow CVAE (per-type training field) rarely lifts a basis point above tau on "
-    "unseen primitives (median 0-3 of 8192 per pose; the previous whole-hand checkpoint did, on "
-    "fields far outside its training range, benchmarks/field_shift.py); the planner then keeps the "
-    "top k (docs/results/prior_factors.md)",
+    "shadow": "the shipped Shadow CVAE (per-type training field) lifts few basis points above tau on "
+    "unseen primitives, most poses fewer than 5 of 8192 (the previous whole-hand checkpoint lifted "
+    "many, on fields far outside its training range, benchmarks/field_shift.py); the planner then "
+    "keeps the top k (docs/results/prior_factors.md)",
 }
 """Grippers whose shipped decoder is known to fail the count below, and why."""
 
