@@ -10,13 +10,7 @@ import torch
 import trimesh
 
 from goag.plan.objects import GraspObject
-from goag.plan.palm_poses import (
-    PalmPoseError,
-    back_off,
-    palm_pose_from,
-    sample_palm_poses,
-    validate_palm_poses,
-)
+from goag.plan.palm_poses import PalmPoseError, palm_pose_from, sample_palm_poses, validate_palm_poses
 from goag.plan.sdf import SdfGridConfig
 
 HALF = np.array([0.03, 0.02, 0.04])
@@ -172,26 +166,3 @@ def test_flat_objects_get_poses_on_both_sides() -> None:
     assert_rigid(poses)
     facing_z = poses[:, 2, 2].numpy()
     assert np.all(np.abs(np.abs(facing_z) - 1) < 1e-5) and (facing_z > 0).any() and (facing_z < 0).any()
-
-
-def test_back_off_moves_only_the_poses_whose_hand_starts_inside(box):
-    """A point standing 6 mm in front of the palm, off its axis (a thumb base), is inside the box
-    for a palm on a face; backing off moves such poses straight back until it is out."""
-    poses = sample_palm_poses(box, 200, palm_normal=PALM_NORMAL, seed=3)
-    hand = torch.tensor([[0.0, 0.0, 0.0], [0.012, 0.004, 0.006], [-0.01, 0.0, -0.02]])
-    moved = back_off(box, poses, hand, palm_normal=PALM_NORMAL, tolerance=5e-4)
-    world = lambda T: hand @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]  # noqa: E731
-    before = box.signed_distance(world(poses)).amin(1)
-    after = box.signed_distance(world(moved)).amin(1)
-    assert (before < -5e-4).sum() > 50, "the test should start many poses inside"
-    assert (after >= -5e-4).all(), f"still inside: {after.min():.4f} m"
-    torch.testing.assert_close(moved[:, :3, :3], poses[:, :3, :3])
-    shift = moved[:, :3, 3] - poses[:, :3, 3]
-    approach = poses[:, :3, :3] @ torch.tensor(PALM_NORMAL, dtype=torch.float32)
-    # Straight back along the approach, and only where the hand started inside.
-    along = (shift * approach).sum(1)
-    torch.testing.assert_close(shift, along[:, None] * approach, atol=1e-6, rtol=0)
-    assert (along <= 0).all()
-    assert torch.equal(shift.norm(dim=1) > 0, before < -5e-4)
-    # No further back than needed: the deepest point ends on the surface (within the coarse grid's error).
-    assert (after[before < -5e-4] < 1.5e-3).all(), f"backed off too far: {after[before < -5e-4].max():.4f} m"

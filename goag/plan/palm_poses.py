@@ -93,45 +93,6 @@ def sample_palm_poses(
     ).to(torch.float32)
 
 
-def back_off(
-    obj: GraspObject,
-    T_object_palm: torch.Tensor,
-    hand_points: torch.Tensor,
-    *,
-    palm_normal: np.ndarray | torch.Tensor,
-    tolerance: float = 5e-4,
-    iterations: int = 8,
-) -> torch.Tensor:
-    """The poses (B, 4, 4) moved back against their approach until no hand point is inside ``obj``.
-
-    A pose sampled on the hull puts the palm centre on it, but parts of the hand stand in front of
-    the palm even when it is open (a thumb base, the Barrett hand's distal links), and on a flat or
-    concave face they start inside the object, where no joint can move them out. Each pose whose
-    points lie deeper than ``tolerance`` [m] moves back along ``-R @ palm_normal`` by its deepest
-    point's depth, up to ``iterations`` times (a face oblique to the approach needs more than one
-    step); the other poses are returned unchanged.
-
-    Args:
-        obj: the object, in its own frame.
-        T_object_palm: (B, 4, 4) palm poses.
-        hand_points: (N, 3) points of the hand in the palm frame (e.g. the open hand's collision
-            points) [m].
-        palm_normal: (3,) palm-facing direction in the palm frame.
-    """
-    T = T_object_palm.clone()
-    points = hand_points.to(T)
-    normal = torch.as_tensor(np.asarray(palm_normal, dtype=np.float64), dtype=T.dtype, device=T.device)
-    normal = normal / torch.linalg.vector_norm(normal)
-    for _ in range(iterations):
-        R, t = T[:, :3, :3], T[:, :3, 3]
-        depth = torch.relu(-obj.signed_distance(points @ R.transpose(1, 2) + t[:, None])).amax(dim=1)
-        inside = depth > tolerance
-        if not inside.any():
-            break
-        T[inside, :3, 3] -= (depth[inside] + 0.5 * tolerance)[:, None] * (R[inside] @ normal)
-    return T
-
-
 def palm_pose_from(
     position: np.ndarray | torch.Tensor,
     approach: np.ndarray | torch.Tensor,

@@ -66,7 +66,7 @@ from .grasps import Grasps
 from .object_field import ObjectField, ObjectFieldConfig
 from .objects import GraspObject, load_object, resolve_object
 from .optimize import OptimizationResult, OptimizeConfig, optimize_grasps
-from .palm_poses import DEFAULT_HULL_DILATION, back_off, sample_palm_poses, validate_palm_poses
+from .palm_poses import DEFAULT_HULL_DILATION, sample_palm_poses, validate_palm_poses
 
 
 @dataclass(frozen=True)
@@ -280,16 +280,17 @@ class GraspPlanner:
         return PreparedObject(obj, lookup)
 
     def sample_poses(self, obj: GraspObject, n: int, seed: int = 0) -> Tensor:
-        """(n, 4, 4) palm poses on the dilated hull (T_object_palm): the palm centre on the hull,
-        backed off along the palm normal where the open hand would start inside the object
-        (`goag.plan.palm_poses.back_off`)."""
-        palm_normal = np.asarray(self.gripper.config.palm_normal)
-        T = sample_palm_poses(obj, n, palm_normal=palm_normal, dilation=self.cfg.hull_dilation, seed=seed)
+        """(n, 4, 4) palm poses on the dilated hull, the palm centre on the hull (T_object_palm)."""
+        T = sample_palm_poses(
+            obj,
+            n,
+            palm_normal=np.asarray(self.gripper.config.palm_normal),
+            dilation=self.cfg.hull_dilation,
+            seed=seed,
+        )
         offset = torch.eye(4)
         offset[:3, 3] = -torch.tensor(self.gripper.config.palm_center)
-        T = (T @ offset).to(self.device)
-        open_hand = self.gripper.collision_surface_at(self.gripper.open_q[None])[0][0]
-        return back_off(obj, T, open_hand, palm_normal=palm_normal)
+        return (T @ offset).to(self.device)
 
     def encode(self, prepared: PreparedObject, T_object_palm: Tensor | np.ndarray) -> ObjectEncoding:
         """F_O (B, M) of the object seen from each palm pose (normals negated)."""
