@@ -21,6 +21,9 @@ SPARSE_ABOVE_TAU = {
     "unseen primitives, most poses fewer than 5 of 8192 (the previous whole-hand checkpoint lifted "
     "many, on fields far outside its training range, benchmarks/field_shift.py); the planner then "
     "keeps the top k (docs/results/prior_factors.md)",
+    "barrett": "the shipped Barrett CVAE (1500 configurations x 10 contact sets) lifts no basis point "
+    "above tau on the unseen sphere (the cylinder and box pass); the planner then keeps the top k, "
+    "and on the demo objects it plans as the previous checkpoint did (docs/results/prior_factors.md)",
 }
 """Grippers whose shipped decoder is known to fail the count below, and why."""
 

@@ -64,8 +64,9 @@ class TrainingRecipe:
     training data)."""
     links_mapper_batch_size: int = 32
     """Batch size of the links mapper (about 5 ms of CPU per sample and step)."""
-    links_mapper_minutes: float = 12.0
-    """Safety cap on the links mapper's training time [min]."""
+    links_mapper_minutes: float = 25.0
+    """Safety cap on the links mapper's training time [min]. Set well above what the steps take on
+    a 2-core CPU (about 8-12 min), so that the step count, not the machine, decides the result."""
     batch_size: int = 128
     """Batch size of the CVAE."""
     seed: int = 0
