@@ -54,9 +54,9 @@ class DataCommand:
     """Registered gripper name."""
     out: Path = Path("data/allegro/train")
     """Output folder."""
-    num_configs: int = TrainingRecipe.train_configs
+    num_configs: int | None = None
     """Joint configurations (each gives grasp types × sets-per-type samples); default: what
-    ``goag train`` uses."""
+    ``goag train`` uses (the gripper's ``train_configs``)."""
     data: DataConfig = field(default_factory=lambda: TrainingRecipe().data)
     """How samples are generated; default: what ``goag train`` uses."""
     seed: int = 0
@@ -69,12 +69,14 @@ def data(cmd: DataCommand) -> None:
     from .hand.taxonomy import Taxonomy
     from .hand.workspace import Workspace
     from .learn.data import SampleGenerator, build_cache
+    from .learn.recipe import train_configs
 
     g = Gripper.from_name(cmd.gripper)
     ws = Workspace.for_gripper(g)
     gen = SampleGenerator(g, Taxonomy.for_gripper(g), ws.points, cmd.data)
-    build_cache(gen, cmd.out, cmd.num_configs, seed=cmd.seed, meta={"workspace_hash": ws.hash})
-    print(f"wrote {cmd.num_configs * gen.samples_per_config} samples to {cmd.out}")
+    configs = train_configs(cmd.num_configs, g)
+    build_cache(gen, cmd.out, configs, seed=cmd.seed, meta={"workspace_hash": ws.hash})
+    print(f"wrote {configs * gen.samples_per_config} samples to {cmd.out}")
 
 
 def _train(recipe: TrainingRecipe) -> None:

@@ -336,6 +336,20 @@ def test_error_unknown_config_key(tiny_hand_folder: Path) -> None:
         GripperConfig.from_toml(toml)
 
 
+def test_training_configurations_default_per_gripper(tiny_hand_folder: Path) -> None:
+    from goag.learn.recipe import train_configs
+
+    toml = tiny_hand_folder / "gripper.toml"
+    assert train_configs(None, Gripper.load(tiny_hand_folder)) == 1500
+    toml.write_text(toml.read_text() + "train_configs = 40\n")
+    g = Gripper.load(tiny_hand_folder)
+    assert train_configs(None, g) == 40 and train_configs(7, g) == 7
+    assert train_configs(None, Gripper.from_name("shadow")) == 3000  # what its shipped CVAE was trained on
+    toml.write_text(toml.read_text().replace("train_configs = 40", "train_configs = 2.5"))
+    with pytest.raises(GripperError, match=r"train_configs must be a whole number >= 1, got 2\.5"):
+        GripperConfig.from_toml(toml)
+
+
 # Vendor-style URDF ----------------------------------------------------------------------------
 
 

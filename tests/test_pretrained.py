@@ -18,7 +18,7 @@ TRAINED = [
 
 SPARSE_ABOVE_TAU = {
     "shadow": "the shipped Shadow CVAE (per-type training field) lifts few basis points above tau on "
-    "unseen primitives, most poses fewer than 5 of 8192 (the previous whole-hand checkpoint lifted "
+    "the unseen cylinder and box, most poses fewer than 5 of 8192 (the previous whole-hand checkpoint lifted "
     "many, on fields far outside its training range, benchmarks/field_shift.py); the planner then "
     "keeps the top k (docs/results/prior_factors.md)",
     "barrett": "the shipped Barrett CVAE (1500 configurations x 10 contact sets) lifts no basis point "

@@ -90,6 +90,10 @@ class GripperConfig:
     """Random configurations whose handprints are pooled to build the workspace."""
     seed: int = 0
     """Seed of every random sampling tied to the gripper (handprint, workspace)."""
+    train_configs: int = 1500
+    """Joint configurations in ``goag train``'s training data for this hand (its default; each gives
+    grasp types × contact sets samples). A hand with many joints may need more hand shapes for its
+    prior to transfer to objects (docs/results/prior_factors.md)."""
 
     @staticmethod
     def from_toml(path: Path) -> GripperConfig:
@@ -105,6 +109,9 @@ class GripperConfig:
         for key in ("urdf", "palm_link", "palm_normal"):
             if key not in raw:
                 problems.append(f"missing required key '{key}'")
+        configs = raw.get("train_configs", 1)
+        if isinstance(configs, bool) or not isinstance(configs, int) or configs < 1:
+            problems.append(f"train_configs must be a whole number >= 1, got {configs!r}")
         raw.setdefault("name", path.parent.name)
         normal = raw.get("palm_normal")
         if normal is not None:

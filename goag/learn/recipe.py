@@ -32,15 +32,16 @@ class TrainingRecipe:
 
     gripper: str = "allegro"
     """Registered gripper name (``grippers/<name>/``) or a gripper folder."""
-    train_configs: int = 1500
-    """Joint configurations in the training data (× grasp types × sets per type samples). More
-    configurations with fewer contact sets each, at the same number of samples, transfer better to
-    objects (docs/results/prior_factors.md, "More hand shapes, fewer contact sets")."""
+    train_configs: int | None = None
+    """Joint configurations in the training data (× grasp types × sets per type samples); None: the
+    gripper's ``train_configs`` (gripper.toml; 1500 unless it says otherwise, 3000 for the Shadow
+    hand). More configurations with fewer contact sets each transfer better to objects
+    (docs/results/prior_factors.md, "More hand shapes, fewer contact sets")."""
     val_configs: int = 12
     """Held-out configurations (another seed) for validation."""
     data: DataConfig = field(default_factory=lambda: DataConfig(sets_per_type=10))
     """How samples are generated (10 contact sets per configuration and type: 1500 × 6 × 10 =
-    90 000 samples, as many as the previous 300 configurations × 50 sets)."""
+    90 000 samples)."""
     data_dir: Path = Path("data")
     """Where the data caches go (``<data_dir>/<gripper>/{train,val}``)."""
     runs_dir: Path = Path("runs")
@@ -82,10 +83,15 @@ class TrainingRecipe:
     """Show progress bars."""
 
 
-def _data_recipe(recipe: TrainingRecipe) -> dict:
+def train_configs(recipe_value: int | None, gripper: Gripper) -> int:
+    """The number of training configurations: the one asked for, else the gripper's own default."""
+    return gripper.config.train_configs if recipe_value is None else recipe_value
+
+
+def _data_recipe(recipe: TrainingRecipe, configs: int) -> dict:
     """How the training data was made, for the model card (``samples_per_config`` set once known)."""
     return {
-        "train_configs": recipe.train_configs,
+        "train_configs": configs,
         "val_configs": recipe.val_configs,
         "samples_per_config": None,
         "data_config": json.loads(json.dumps(dataclasses.asdict(recipe.data), default=str)),
@@ -104,14 +110,15 @@ def train_gripper(recipe: TrainingRecipe) -> dict[str, Path]:
     taxonomy = Taxonomy.for_gripper(gripper)
     generator = SampleGenerator(gripper, taxonomy, workspace.points, recipe.data)
     data_root = recipe.data_dir / gripper.name
-    meta = {**basis_meta(gripper, workspace), "data_recipe": _data_recipe(recipe)}
+    configs = train_configs(recipe.train_configs, gripper)
+    meta = {**basis_meta(gripper, workspace), "data_recipe": _data_recipe(recipe, configs)}
     meta["data_recipe"]["samples_per_config"] = generator.samples_per_config
     cache_meta = {"workspace_hash": workspace.hash}
     t0 = time.time()
     train_dir = build_cache(
         generator,
         data_root / "train",
-        recipe.train_configs,
+        configs,
         seed=recipe.seed,
         meta=cache_meta,
         progress=recipe.progress,
@@ -127,7 +134,7 @@ def train_gripper(recipe: TrainingRecipe) -> dict[str, Path]:
     data_s = time.time() - t0
     train_data, val_data = CachedDataset(train_dir), CachedDataset(val_dir)
     say(
-        f"[goag train] data: {len(train_data)} training samples ({recipe.train_configs} configurations), "
+        f"[goag train] data: {len(train_data)} training samples ({configs} configurations), "
         f"{len(val_data)} validation samples, {data_s:.0f} s"
     )
     meta["data_recipe"]["train_samples"] = len(train_data)
