@@ -67,7 +67,7 @@ class TrainingRecipe:
     """Batch size of the links mapper (about 5 ms of CPU per sample and step)."""
     links_mapper_minutes: float = 25.0
     """Safety cap on the links mapper's training time [min]. Set well above what the steps take on
-    a 2-core CPU (about 8-12 min), so that the step count, not the machine, decides the result."""
+    a 2-core CPU (about 5 min), so that the step count, not the machine, decides the result."""
     batch_size: int = 128
     """Batch size of the CVAE."""
     seed: int = 0
