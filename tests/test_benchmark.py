@@ -434,6 +434,8 @@ def test_benchmark_end_to_end(
     assert report["hardware"]["planner_devices"] == {"allegro": "cpu"}
     assert report["config"]["planner"] == ["optimizer.iterations=20"]
     assert report["config"]["protocols"] == ["goag-mj-v1", "goag-mj-close"]
+    # The report names the weights its numbers belong to.
+    assert report["config"]["weights"]["allegro"]["folder"].endswith("weights")
 
     md = (out / "results.md").read_text()
     ours = md[: md.index("## Paper (Isaac Gym, MultiDex)")]
@@ -442,6 +444,7 @@ def test_benchmark_end_to_end(
     assert v1_at < md.index("### Per object: `goag-mj-v1`") < close_at
     assert close_at < md.index("### Per object: `goag-mj-close`") < md.index("## Paper (Isaac Gym, MultiDex)")
     assert "paired" not in md
+    assert "- weights, allegro: `" in md
     assert (out / "success.png").read_bytes()[:4] == b"\x89PNG"
     assert (out / "grasps" / "allegro" / "no-fc" / "sphere.npz").is_file()
 

@@ -490,7 +490,10 @@ def run_benchmark(
         objects=[p.entry for p in prepared],
         skipped_grippers=skipped,
         failed_objects=failed,
-        config=_config_dict(cmd),
+        config={
+            **_config_dict(cmd),
+            "weights": {name: _weights_used(planner) for name, planner in planners.items()},
+        },
     )
     devices: dict[str, str] = {}
     for gripper_name, base in planners.items():
@@ -559,6 +562,18 @@ def _protocols(names: Sequence[str]) -> list[PhysicsProtocol]:
 
 def _file_name(label: str) -> str:
     return "".join(c if c.isalnum() or c in "-_." else "_" for c in label)
+
+
+def _weights_used(planner: GraspPlanner) -> dict[str, Any]:
+    """Where a planner's checkpoints came from (its gripper folder, each card's creation time and
+    revision), so that a report names the weights its numbers belong to."""
+    return {
+        "folder": str(planner.gripper.folder / "weights"),
+        **{
+            kind: {key: card.get(key) for key in ("created", "git_revision")}
+            for kind, card in planner.cards.items()
+        },
+    }
 
 
 def _config_dict(cmd: BenchmarkCommand) -> dict[str, Any]:

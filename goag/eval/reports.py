@@ -449,6 +449,20 @@ def _plot(results: BenchmarkResults, path: Path) -> None:
     plt.close(fig)
 
 
+def _weights_lines(weights: dict[str, Any]) -> list[str]:
+    """One line per gripper: the weights folder and each checkpoint's creation time and revision."""
+
+    def card(kind: str, info: dict[str, Any]) -> str:
+        entry = info.get(kind) or {}
+        revision = str(entry.get("git_revision") or "unknown")[:12]
+        return f"{kind.replace('_', ' ')} {entry.get('created') or 'unknown'} (revision {revision})"
+
+    return [
+        f"- weights, {name}: `{info.get('folder')}`: {card('cvae', info)}, {card('links_mapper', info)}"
+        for name, info in weights.items()
+    ]
+
+
 def _markdown(results: BenchmarkResults, report: dict[str, Any]) -> str:
     hw = report["hardware"]
     git = report["git"]
@@ -463,6 +477,7 @@ def _markdown(results: BenchmarkResults, report: dict[str, Any]) -> str:
         f"- hardware: {hw.get('cpu')}, {hw.get('usable_cores')} usable cores, torch {hw.get('torch')} "
         f"({hw.get('torch_threads')} threads), CUDA: {hw.get('cuda') or 'none'}, planner devices "
         f"{hw.get('planner_devices')}, MuJoCo {hw.get('mujoco')}",
+        *_weights_lines(cfg.get("weights") or {}),
         f"- objects ({len(results.objects)}, from `{cfg.get('objects')}`): {objects}",
         f"- {cfg.get('grasps')} grasps per gripper × object × variant, batches of {cfg.get('batch_size') or 'all'}, "
         f"seed {cfg.get('seed')}; planned once, the same grasps simulated under each protocol; total "
