@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
-import torch
 
 from goag.eval.sim import GOAG_MJ_CLOSE, GOAG_MJ_V1, simulate_many
 from goag.plan.objects import demo_objects, load_object
@@ -31,7 +30,6 @@ def main() -> None:
     parser.add_argument("--draws", type=int, default=4, help="planner runs (seeds) per pose")
     parser.add_argument("--objects", nargs="*", default=None, help="demo object names (default: all)")
     args = parser.parse_args()
-    torch.set_num_threads(1)
     base = GraspPlanner.from_pretrained(args.gripper, device="cpu")
     sources = {
         s: base.with_config(planner_changes([f"contact_source={s}"], base.cfg)) for s in ("cvae", "random")
@@ -42,8 +40,8 @@ def main() -> None:
     for name in names:
         obj = load_object(demo[name])
         poses = base.sample_poses(obj, args.poses, seed=0)
+        prepared = base.prepare(obj)  # the sources differ in contact source only, so they share it
         for source, planner in sources.items():
-            prepared = planner.prepare(obj)
             grasps = [planner.plan(prepared, palm_poses=poses, seed=1000 + d) for d in range(args.draws)]
             T = np.concatenate([g.T_object_palm for g in grasps])
             q = np.concatenate([g.q for g in grasps])

@@ -49,7 +49,7 @@ from tqdm.auto import tqdm
 
 from ..errors import GoagError
 from ..hand.gripper import available_grippers
-from ..models.checkpoint import default_weights
+from ..models.checkpoint import WEIGHTS_DIR, default_weights
 from ..paths import OBJECTS_ROOT
 from ..plan.grasps import Grasps
 from ..plan.objects import DEMO_OBJECTS, SUPPORTED_EXTENSIONS, GraspObject, load_object
@@ -565,10 +565,11 @@ def _file_name(label: str) -> str:
 
 
 def _weights_used(planner: GraspPlanner) -> dict[str, Any]:
-    """Where a planner's checkpoints came from (its gripper folder, each card's creation time and
-    revision), so that a report names the weights its numbers belong to."""
+    """Where a planner's checkpoints came from (its gripper's weights folder, from which
+    `_pretrained_factory` loads them, and each card's creation time and revision), so that a
+    report names the weights its numbers belong to."""
     return {
-        "folder": str(planner.gripper.folder / "weights"),
+        "folder": str(planner.gripper.folder / WEIGHTS_DIR),
         **{
             kind: {key: card.get(key) for key in ("created", "git_revision")}
             for kind, card in planner.cards.items()
