@@ -9,6 +9,7 @@ from pathlib import Path
 
 from goag.eval.benchmark import PROTOCOLS
 from goag.eval.sim import GOAG_MJ_V1, PhysicsProtocol
+from goag.plan.planner import GraspPlanner, planner_changes
 
 
 def benchmark_output(out: Path, inside: str) -> Path:
@@ -81,3 +82,13 @@ def mesh_file(folder: Path, name: str) -> Path:
         if (folder / f"{name}{suffix}").is_file():
             return folder / f"{name}{suffix}"
     raise SystemExit(f"error: no mesh named {name} in {folder}; pass --objects-dir")
+
+
+def planners_by_source(gripper: str) -> tuple[GraspPlanner, dict[str, GraspPlanner]]:
+    """The shipped planner of ``gripper`` on the CPU, and one copy of it per contact source (the
+    learned prior ``cvae`` and ``random`` contacts), alike otherwise."""
+    base = GraspPlanner.from_pretrained(gripper, device="cpu")
+    sources = {
+        s: base.with_config(planner_changes([f"contact_source={s}"], base.cfg)) for s in ("cvae", "random")
+    }
+    return base, sources

@@ -17,10 +17,10 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
+from _shared import planners_by_source
 
 from goag.eval.sim import GOAG_MJ_CLOSE, GOAG_MJ_V1, simulate_many
 from goag.plan.objects import demo_objects, load_object
-from goag.plan.planner import GraspPlanner, planner_changes
 
 
 def main() -> None:
@@ -30,10 +30,7 @@ def main() -> None:
     parser.add_argument("--draws", type=int, default=4, help="planner runs (seeds) per pose")
     parser.add_argument("--objects", nargs="*", default=None, help="demo object names (default: all)")
     args = parser.parse_args()
-    base = GraspPlanner.from_pretrained(args.gripper, device="cpu")
-    sources = {
-        s: base.with_config(planner_changes([f"contact_source={s}"], base.cfg)) for s in ("cvae", "random")
-    }
+    base, sources = planners_by_source(args.gripper)
     demo = demo_objects()
     names = args.objects or list(demo)
     held: dict[tuple[str, str], list[np.ndarray]] = {}
