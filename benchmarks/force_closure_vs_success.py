@@ -25,20 +25,34 @@ from goag.plan.objects import GraspObject, load_object, resolve_object
 from goag.plan.planner import ContactSelection, GraspPlanner, ObjectEncoding, PreparedObject
 
 
-def realised_force_closure(
+def touching_points(
     planner: GraspPlanner, obj: GraspObject, T_object_palm: np.ndarray, q: np.ndarray, touch: float
-) -> np.ndarray:
-    """(B,) bool: the planner's force-closure check on the links touching the object at ``q`` (B, D):
-    their collision points within ``touch`` of the surface stand in for the selected contacts."""
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The hand's collision points at ``q`` (B, D), palm frame (B, N, 3), which of them lie within
+    ``touch`` of the object (B, N), and their links (B, N)."""
     gripper = planner.gripper
     T = torch.as_tensor(T_object_palm, dtype=torch.float32)
     with torch.no_grad():
         points = gripper.collision_surface_at(torch.as_tensor(q, dtype=torch.float32))[0]
         near = obj.signed_distance(points @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]) < touch
-    links = gripper.collision_surface.link_index.expand_as(near)
+    return points, near, gripper.collision_surface.link_index.expand_as(near)
+
+
+def realised_force_closure(
+    planner: GraspPlanner,
+    obj: GraspObject,
+    T_object_palm: np.ndarray,
+    touching: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
+) -> np.ndarray:
+    """(B,) bool: the planner's force-closure check on the links touching the object
+    (:func:`touching_points`): their collision points near the surface stand in for the selected
+    contacts."""
+    points, near, links = touching
     # Collision points, not basis points: no index into W (the check reads points and validity).
     selection = ContactSelection(points, torch.full_like(links, -1), near, near.float())
-    encoding = ObjectEncoding(torch.empty(len(q), 0), T)
+    encoding = ObjectEncoding(
+        torch.empty(len(points), 0), torch.as_tensor(T_object_palm, dtype=torch.float32)
+    )
     check = planner.check_force_closure(PreparedObject(obj, None), encoding, selection, links)
     return check.passed.cpu().numpy()
 
@@ -62,13 +76,9 @@ def main() -> None:
         if gripper_name not in planners:
             planners[gripper_name] = GraspPlanner.from_pretrained(gripper_name, device="cpu")
         saved = np.load(path)
-        realised = realised_force_closure(
-            planners[gripper_name],
-            load_object(resolve_object(obj_name)),
-            saved["T_object_palm"],
-            saved["q"],
-            args.touch,
-        )
+        planner, obj = planners[gripper_name], load_object(resolve_object(obj_name))
+        touching = touching_points(planner, obj, saved["T_object_palm"], saved["q"], args.touch)
+        realised = realised_force_closure(planner, obj, saved["T_object_palm"], touching)
         for protocol in sorted({k[0] for k in success}):
             for b, real in enumerate(realised):
                 s = success[(protocol, variant, obj_name, b)]

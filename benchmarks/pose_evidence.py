@@ -13,8 +13,7 @@ with each contact source and simulates it under both protocols. Scores:
   above τ in the surface gate, ``mean_c`` the mean ĉ on the gate;
 * geometry (no learning; what a random-contact planner could use too): ``near_10mm`` the basis
   points within 10 mm of the object, ``gate_field`` the mean F_O on the gate (negated, so that
-  higher is closer).
-
+  higher is closer);
 * the planned grasp itself (each source's own, after optimisation and closing; a planner could
   rank its output by them whatever its contacts): ``touch_links`` the links with at least 3
   collision points within 2 mm of the object, ``real_fc`` force closure of those links
@@ -34,7 +33,7 @@ import argparse
 import numpy as np
 import torch
 from _shared import planners_by_source
-from force_closure_vs_success import realised_force_closure
+from force_closure_vs_success import realised_force_closure, touching_points
 from scipy.spatial import cKDTree
 
 from goag.eval.sim import GOAG_MJ_CLOSE, GOAG_MJ_V1, simulate_many
@@ -88,17 +87,12 @@ def geometry_scores(planner: GraspPlanner, obj, enc) -> dict[str, np.ndarray]:
 
 def plan_scores(planner: GraspPlanner, obj, grasps) -> dict[str, np.ndarray]:
     """Scores of the planned grasps themselves (any contact source has them)."""
-    gripper = planner.gripper
-    T = torch.as_tensor(grasps.T_object_palm, dtype=torch.float32)
-    with torch.no_grad():
-        points = gripper.collision_surface_at(torch.as_tensor(grasps.q, dtype=torch.float32))[0]
-        near = obj.signed_distance(points @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]) < 0.002
-    link = gripper.collision_surface.link_index.expand_as(near)
-    num_links = len(gripper.link_names)
-    per_link = torch.zeros(len(near), num_links).scatter_add_(1, link, near.float())
+    touching = touching_points(planner, obj, grasps.T_object_palm, grasps.q, 0.002)
+    _, near, link = touching
+    per_link = torch.zeros(len(near), len(planner.gripper.link_names)).scatter_add_(1, link, near.float())
     return {
         "touch_links": (per_link >= 3).sum(1).float().numpy(),
-        "real_fc": realised_force_closure(planner, obj, grasps.T_object_palm, grasps.q, 0.002).astype(float),
+        "real_fc": realised_force_closure(planner, obj, grasps.T_object_palm, touching).astype(float),
         "shallow": -grasps.max_penetration,
         "close_to_c": -np.nan_to_num(grasps.contact_distance, nan=1.0),
     }
