@@ -4,7 +4,8 @@
     python benchmarks/bench_plan.py --sizes 100 --planner optimizer.iterations=75 max_tries=10
 
 Times are wall-clock on this machine, generation only (pose sampling, encoding, contact
-prediction with force-closure resampling, joint optimisation); the object's field grid is built
+prediction with force-closure resampling, joint optimisation, closing the hand, which also has a
+column of its own); the object's field grid is built
 once per object and reported separately, as the workbench and benchmarks reuse it. Each size is
 run ``--repeats`` times (same seed, same grasps); the best run is shown with the median beside it,
 and the share of CPU time the hypervisor took from this machine during the runs ("steal", from
@@ -52,7 +53,9 @@ def main() -> None:
     )
     print(f"object preparation (once per object): {time.perf_counter() - start:.2f} s")
     planner.plan(prepared, num_grasps=2, seed=123)  # warm-up
-    header = f"{'grasps':>7} {'best s':>8} {'median':>8} {'s/grasp':>8}  stages of the best run (s)"
+    header = (
+        f"{'grasps':>7} {'best s':>8} {'median':>8} {'s/grasp':>8} {'closing':>8}  stages of the best run (s)"
+    )
     print(header)
     steal_start = _cpu_steal()
     for n in args.sizes:
@@ -60,7 +63,8 @@ def main() -> None:
         t = min(runs, key=lambda r: r["total"])
         median = statistics.median(r["total"] for r in runs)
         stages = ", ".join(f"{k} {v:.3f}" for k, v in t.items() if k != "total")
-        print(f"{n:>7} {t['total']:>8.3f} {median:>8.3f} {t['total'] / n:>8.4f}  {stages}")
+        closing = t.get("closing", 0.0)
+        print(f"{n:>7} {t['total']:>8.3f} {median:>8.3f} {t['total'] / n:>8.4f} {closing:>8.3f}  {stages}")
     steal_end = _cpu_steal()
     if steal_start is not None and steal_end is not None:
         busy = steal_end[1] - steal_start[1]

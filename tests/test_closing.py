@@ -11,7 +11,7 @@ import trimesh
 
 from goag.errors import GoagError
 from goag.hand.gripper import Gripper
-from goag.plan.closing import ClosingConfig, close_hand
+from goag.plan.closing import ClosingConfig, close_hand, link_distances
 from goag.plan.objects import GraspObject
 from goag.plan.planner import PlannerConfig, planner_changes
 
@@ -23,7 +23,8 @@ def _sphere(centre: tuple[float, float, float], radius: float) -> GraspObject:
 
 
 def _link_distances(gripper: Gripper, obj: GraspObject, q: torch.Tensor) -> np.ndarray:
-    """(L,) closest signed distance of each link's collision points to the object at q (one grasp)."""
+    """(L,) closest signed distance of each link's collision points to the object at q (one grasp),
+    from every point: the naive reference of `link_distances`."""
     template = gripper.collision_surface
     poses = gripper.link_poses(q)[0]
     pts = (poses[template.link_index, :3, :3] @ template.points[:, :, None]).squeeze(-1)
@@ -73,9 +74,10 @@ def test_touching_links_keep_their_joints_and_spread_joints_stay(tiny_hand_folde
     obj = _sphere(*BALL)
     first = close_hand(hand, obj, EYE, hand.open_q[None]).q
     again = close_hand(hand, obj, EYE, first).q
-    # From a closed hand nothing moves by more than one fine increment: each link already touches.
-    step = float((hand.upper - hand.lower).max()) * 0.125 / ClosingConfig().coarse_steps
-    assert torch.allclose(again, first, atol=step + 1e-6)
+    # From a closed hand nothing moves by more than the last step of the first closing: each link
+    # already touches (within the tolerance).
+    step = float((hand.upper - hand.lower).max()) / 320
+    assert torch.allclose(again, first, atol=2 * step + 1e-6)
     assert float(first[0, hand.joint_names.index("thumb_j1")]) == 0.0
 
 
@@ -89,8 +91,10 @@ def test_a_batch_closes_like_single_grasps(tiny_hand):
 
 
 def test_bad_settings_and_shapes_are_refused(tiny_hand):
-    with pytest.raises(GoagError, match="coarse_steps"):
-        ClosingConfig(coarse_steps=0)
+    with pytest.raises(GoagError, match="max_steps"):
+        ClosingConfig(max_steps=0)
+    with pytest.raises(GoagError, match="tolerance"):
+        ClosingConfig(tolerance=0.0)
     with pytest.raises(GoagError, match="touch"):
         ClosingConfig(touch=-0.01)
     with pytest.raises(GoagError, match="T_object_palm"):
@@ -107,8 +111,7 @@ def test_a_link_inside_the_object_backs_out_before_closing(tiny_hand):
     obj = _sphere(*BALL)
     cfg = ClosingConfig()
     closed = close_hand(tiny_hand, obj, EYE, tiny_hand.open_q[None], cfg).q
-    # Push finger1 0.2 rad past its touching pose, into the ball (within the release_steps fine
-    # increments of 1/320 of its 1.5 rad range).
+    # Push finger1 0.2 rad past its touching pose, into the ball.
     f1 = [tiny_hand.joint_names.index(n) for n in ("finger1_j1", "finger1_j2")]
     deep = closed.clone()
     deep[0, f1] += 0.2
@@ -120,3 +123,28 @@ def test_a_link_inside_the_object_backs_out_before_closing(tiny_hand):
     assert float(again.max_penetration[0]) < max(-cfg.touch, 0.0) + 0.0005
     kept = close_hand(tiny_hand, obj, EYE, deep, ClosingConfig(release_steps=0))
     assert float(kept.max_penetration[0]) > 0.003
+
+
+def test_link_distances_match_every_point(tiny_hand):
+    obj = _sphere(*BALL)
+    q = tiny_hand.sample_q(6, torch.Generator().manual_seed(3))
+    fast = link_distances(tiny_hand, obj, EYE.expand(6, 4, 4), q).numpy()
+    for b in range(6):
+        np.testing.assert_allclose(fast[b], _link_distances(tiny_hand, obj, q[b : b + 1]), atol=1e-6)
+
+
+def test_closing_takes_a_handful_of_evaluations(tiny_hand):
+    closed = close_hand(tiny_hand, _sphere(*BALL), EYE, tiny_hand.open_q[None])
+    assert int(closed.evaluations[0]) <= 20
+
+
+def test_fingers_do_not_pass_through_a_thin_wall(tiny_hand):
+    # A 6 mm plate across the fingers' path, in front of the palm: closing stops on it.
+    wall = trimesh.creation.box(extents=(0.006, 0.2, 0.2))
+    wall.apply_translation((0.03, 0.0, 0.1))
+    obj = GraspObject.from_mesh(wall, name="wall")
+    q = close_hand(tiny_hand, obj, EYE, tiny_hand.open_q[None]).q
+    tips = [tiny_hand.link_index(f"{f}_tip") for f in ("finger1", "finger2")]
+    poses = tiny_hand.link_poses(q)[0]
+    assert (poses[tips, 0, 3] < 0.03).all(), "the fingertips stay on the palm side of the plate"
+    assert float(link_distances(tiny_hand, obj, EYE, q).min()) > ClosingConfig().touch - 1e-4

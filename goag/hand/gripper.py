@@ -26,10 +26,13 @@ import pytorch_kinematics as pk
 import torch
 import trimesh
 import yourdfpy
+from jaxtyping import Float
+from scipy.spatial import QhullError
 from torch import Tensor
 
 from ..errors import GripperError
 from ..paths import GRIPPERS_ROOT as GRIPPERS_ROOT
+from .motion_bounds import ChainJoint, PointClusters, cluster_points, joint_reach
 
 CONFIG_FILE = "gripper.toml"
 
@@ -598,6 +601,52 @@ class Gripper:
         edge = _sample_sharp_edges(meshes, COLLISION_EDGE_SPACING, COLLISION_EDGE_POINTS)
         return self._template(*(np.concatenate(x) for x in zip(area, edge, strict=True)))
 
+    @cached_property
+    def collision_clusters(self) -> PointClusters:
+        """`collision_surface` in clusters of at most 32 points with bounding spheres
+        (`goag.hand.motion_bounds`), so that a distance test can settle a far cluster at once."""
+        return cluster_points(self.collision_surface.points, self.collision_surface.link_index)
+
+    @cached_property
+    def link_bounds(self) -> tuple[Tensor, Tensor, Tensor]:
+        """Per link, in its own frame: the centre (L, 3) [m] and radius (L,) [m] of a sphere
+        around its geometry, and the least width of its convex hull (L,) [m], over the hull's
+        face normals: what one link must travel to pass through another."""
+        centres, radii, widths = [], [], []
+        for name in self.link_names:
+            mesh = self.link_meshes[name]
+            vertices = np.asarray(mesh.vertices)
+            centre = 0.5 * (vertices.max(axis=0) + vertices.min(axis=0))
+            centres.append(centre)
+            radii.append(float(np.linalg.norm(vertices - centre, axis=1).max()) * (1 + 1e-5) + 1e-7)
+            try:
+                hull = mesh.convex_hull
+                extent = np.asarray(hull.vertices) @ np.asarray(hull.face_normals).T
+                widths.append(float((extent.max(axis=0) - extent.min(axis=0)).min()))
+            except (ValueError, IndexError, QhullError):  # a flat link: no hull, no width
+                widths.append(0.0)
+        as_tensor = lambda a: torch.tensor(np.asarray(a), dtype=torch.float32, device=self.device)  # noqa: E731
+        return as_tensor(centres), as_tensor(radii), as_tensor(widths)
+
+    @cached_property
+    def joint_reach(self) -> Tensor:
+        """(D, L) most a point of each link (its geometry and collision points) moves per unit of
+        each optimised joint [m/rad or m/m], over every configuration (`goag.hand.motion_bounds`)."""
+        points = self.collision_surface.points.cpu().double().numpy()
+        owner = self.collision_surface.link_index.cpu().numpy()
+        radius = []
+        for i, name in enumerate(self.link_names):
+            vertices = np.asarray(self.link_meshes[name].vertices)
+            radius.append(float(np.linalg.norm(np.concatenate([vertices, points[owner == i]]), axis=1).max()))
+        joints = []
+        for j in self.urdf.robot.joints:
+            travel = 0.0
+            if j.type == "prismatic" and j.limit is not None:
+                travel = max(abs(float(j.limit.lower or 0.0)), abs(float(j.limit.upper or 0.0)))
+            offset = 0.0 if j.origin is None else float(np.linalg.norm(np.asarray(j.origin)[:3, 3]))
+            joints.append(ChainJoint(j.name, j.parent, j.child, j.type, offset, travel))
+        return joint_reach(joints, self.link_names, radius, self.movable_joint_names, self._expand)
+
     def _template(self, points: np.ndarray, normals: np.ndarray, owner: np.ndarray) -> Handprint:
         order = np.argsort(owner, kind="stable")
         return Handprint(
@@ -866,27 +915,47 @@ class Gripper:
     def pair_penetration(self, q: Tensor, pairs: Sequence[tuple[int, int]]) -> Tensor:
         """Deepest penetration [m] of one link's surface samples into the other's convex hull,
         both ways, for each link pair: (B, D) → (B, len(pairs)); ≤ 0 means apart."""
-        samples, planes = self._collision_geometry
         poses = self.link_poses(q)
-        pair = torch.tensor(pairs, dtype=torch.long, device=self.device)
-        src = torch.cat([pair[:, 0], pair[:, 1]])
-        dst = torch.cat([pair[:, 1], pair[:, 0]])
-        R, t = poses[..., :3, :3], poses[..., :3, 3]
-        world = samples[None] @ R.transpose(-1, -2) + t[:, :, None]  # (B, L, S, 3)
-        B, S, F = q.shape[0], samples.shape[1], planes.shape[1]
-        per_pair = max(1, (1 << 22) // (S * F))  # bounded memory: ~4 M plane tests per chunk
-        rows = []
-        for b in torch.split(torch.arange(B, device=self.device), max(1, per_pair // len(src) + 1)):
-            out = []
-            for chunk in torch.split(torch.arange(len(src), device=self.device), per_pair):
-                s, d = src[chunk], dst[chunk]
-                local = (world[b][:, s] - t[b][:, d, None]) @ R[b][:, d]  # (b, P, S, 3)
-                pl = planes[d]  # (P, F, 4)
-                signed = torch.einsum("bpsi,pfi->bpsf", local, pl[..., :3]) - pl[None, :, None, :, 3]
-                out.append((-signed.max(dim=3).values).max(dim=2).values)
-            rows.append(torch.cat(out, dim=1))
-        depth = torch.cat(rows, dim=0)
-        return torch.maximum(depth[:, : len(pairs)], depth[:, len(pairs) :])
+        pair = torch.tensor(pairs, dtype=torch.long, device=self.device).reshape(-1, 2)
+        B, P = poses.shape[0], len(pair)
+        a, b = pair[:, 0].repeat(B), pair[:, 1].repeat(B)
+        rows = torch.arange(B, device=self.device).repeat_interleave(P)
+        return self.pair_penetration_at(poses[rows, a], poses[rows, b], a, b).reshape(B, P)
+
+    def pair_penetration_at(
+        self,
+        pose_a: Float[Tensor, "n 4 4"],
+        pose_b: Float[Tensor, "n 4 4"],
+        link_a: Tensor,
+        link_b: Tensor,
+    ) -> Tensor:
+        """`pair_penetration` of n link pairs given their poses: links ``link_a`` (n,) and
+        ``link_b`` (n,) at ``pose_a`` and ``pose_b`` (n, 4, 4), in any common frame → (n,) [m].
+
+        The depth of a point in a hull is ``−max_f (n_f·x − d_f)``: exact inside, and below the
+        point's distance outside; it changes by at most the relative displacement of the pair.
+        """
+        samples, planes = self._collision_geometry
+        S, F = samples.shape[1], planes.shape[1]
+        chunk = max(1, (1 << 22) // (S * F))  # bounded memory: ~4 M plane tests per chunk
+        out = []
+        for rows in torch.split(torch.arange(len(link_a), device=self.device), chunk):
+            depth = []
+            for src, dst, T_src, T_dst in (
+                (link_a[rows], link_b[rows], pose_a[rows], pose_b[rows]),
+                (link_b[rows], link_a[rows], pose_b[rows], pose_a[rows]),
+            ):
+                # Source samples into the destination link's frame: R_dstᵀ (R_src s + t_src − t_dst).
+                R = T_dst[:, :3, :3].transpose(1, 2) @ T_src[:, :3, :3]
+                t = ((T_src[:, :3, 3] - T_dst[:, :3, 3])[:, None] @ T_dst[:, :3, :3]).squeeze(1)
+                local = samples[src] @ R.transpose(1, 2) + t[:, None]  # (n, S, 3)
+                pl = planes[dst]  # (n, F, 4)
+                signed = local @ pl[..., :3].transpose(1, 2) - pl[:, None, :, 3]  # (n, S, F)
+                depth.append((-signed.max(dim=2).values).max(dim=1).values)
+            out.append(torch.maximum(*depth))
+        if not out:
+            return pose_a.new_zeros(0)
+        return torch.cat(out)
 
     def self_collision(self, q: Tensor, tolerance: float = 1e-3) -> Tensor:
         """(B, D) → (B,) bool: some pair of non-adjacent links interpenetrates by more than

@@ -2,21 +2,36 @@
 
 The optimiser moves only the links that carry predicted contacts; a finger without one stays at the
 open pose, and a finger whose contacts lie a little off the surface stops short of it. Closing moves
-every closing joint (`Gripper.closing_directions`) from Q* towards its closing limit in small
-increments, the way a hand controller closes until contact: a joint stops as soon as a link it moves
-touches the object or another link, so a proximal joint stops at its phalanx's contact while the
-distal joints go on wrapping. Spread joints (direction 0) keep their value. A coarse pass moves one
-``1 / coarse_steps`` of each joint's range per increment, a fine pass then advances the stopped
-joints in eighths of that, so each link stops within a fine increment of first touch.
+every closing joint (`Gripper.closing_directions`) from Q* towards its closing limit, the way a hand
+controller closes until contact: a joint stops as soon as a link it moves touches the object or
+another link, so a proximal joint stops at its phalanx's contact while the distal joints go on
+wrapping. Spread joints (direction 0) keep their value.
 
-Before closing, links that Q* leaves inside the object back out: the joints that move them open in
-fine increments until they are out. The optimiser trades reaching contacts that lie inside the
-object against entering it, and its penetration term sees only area samples, so a box-shaped
-phalanx can end millimetres deep; closing then presses it back onto the surface like the others.
+Before closing, links that Q* leaves inside the object back out: the joints that move them open
+until they are out. The optimiser trades reaching contacts that lie inside the object against
+entering it, and its penetration term sees only area samples, so a box-shaped phalanx can end
+millimetres deep; closing then presses it back onto the surface like the others.
+
+**Conservative advancement.** Each step moves every active joint by the largest amount that cannot
+carry a link through its clearance: with ``c_l`` the room link ``l`` has left (its closest collision
+point's signed distance minus ``touch``, and half the room left to each link it may collide with)
+and ``reach[d, l]`` the most a point of ``l`` moves per unit of joint ``d``
+(`Gripper.joint_reach`), joint ``d`` advances by
+
+    Δq_d = span_d · min_{l moved by d} c_l / Σ_{d' active, moving l} span_d' · reach[d', l],
+
+so that no link moves by more than its room, whatever the joints do together. The step shrinks
+as the gap does, and a link is touching once its room is below ``tolerance``; its joints then stop.
+Backing out uses the same rule with the depth a link is inside as its room, opening. Distances are
+read on clusters of collision points (`Gripper.collision_clusters`): a cluster whose bounding sphere
+is far from the object is settled by one lookup at its centre; only clusters near the object, and
+link pairs whose bounding spheres nearly meet, are tested point by point. Forward kinematics runs
+once per step, for the grasps still closing, and serves both tests.
 
 Touch is tested on the links' collision points (`Gripper.collision_surface`: area samples plus
 edges and corners), so box-shaped links do not enter the object between samples; self-contact on
-the gripper's self-collision pairs (`Gripper.pair_penetration`), counting only what the closing adds.
+the gripper's self-collision pairs (`Gripper.pair_penetration_at`), counting only what the closing
+adds.
 """
 
 from __future__ import annotations
@@ -32,7 +47,19 @@ from ..errors import GoagError
 from ..hand.gripper import Gripper
 from .objects import GraspObject
 
-__all__ = ["ClosedHand", "ClosingConfig", "close_hand"]
+__all__ = ["ClosedHand", "ClosingConfig", "close_hand", "link_distances"]
+
+_EXACT_WITHIN = 0.01
+"""A cluster whose bounding sphere is within this of the object [m] is tested point by point; one
+further out is bounded by its sphere, which costs a step at most twice its radius of room."""
+_WALL = 0.005
+"""No closing step may carry a link more than this past its room [m], so that no link passes
+through a wall or another link this thick between two tests."""
+_MAX_STEP = 1.0 / 8
+"""First step of a closing joint, as a fraction of its range."""
+_MIN_STEP = 1.0 / 320
+"""A joint whose step has halved below this fraction of its range stops: its link is within about
+a step of touching."""
 
 
 @dataclass(frozen=True)
@@ -43,25 +70,30 @@ class ClosingConfig:
     """A link touches the object when a collision point is closer than this to its surface [m];
     negative (the default): when it is this deep inside, so that a hand held at the planned joints
     presses on the object (measured in docs/results/closing.md)."""
-    coarse_steps: int = 40
-    """Increments of the coarse pass: each moves a joint by this fraction of its range."""
-    fine_steps: int = 8
-    """Increments of the fine pass, each an eighth of a coarse one, from where the joints stopped."""
-    release_steps: int = 48
-    """Fine increments a joint may open before closing while a link it moves is inside the object
-    (0: links inside stay where Q* left them)."""
+    tolerance: float = 0.0005
+    """A link whose room left is below this has arrived [m]: its closest point ends between
+    ``touch`` and ``touch + tolerance`` (or as close to another link); a step that takes it past
+    ``touch`` goes back."""
+    max_steps: int = 40
+    """Most conservative-advancement steps of the closing; a joint still short of contact after
+    them stays where it got to, on the safe side."""
+    release_steps: int = 16
+    """Most steps to back links out of the object before closing (0: links inside stay where Q*
+    left them)."""
     self_contact: float = 0.001
-    """Self-penetration a closing increment may add to a pair of links before both stop [m]."""
+    """Self-penetration the closing may add to a pair of links before both stop [m]."""
 
     def __post_init__(self) -> None:
         if not -0.005 <= self.touch <= 0.01:
             raise GoagError(f"ClosingConfig: touch must be in [-0.005, 0.01] m, got {self.touch}")
         if not self.self_contact >= 0:
             raise GoagError(f"ClosingConfig: self_contact must be >= 0 [m], got {self.self_contact}")
-        if self.coarse_steps < 1 or self.fine_steps < 0 or self.release_steps < 0:
+        if not 0 < self.tolerance <= 0.005:
+            raise GoagError(f"ClosingConfig: tolerance must be in (0, 0.005] m, got {self.tolerance}")
+        if self.max_steps < 1 or self.release_steps < 0:
             raise GoagError(
-                f"ClosingConfig: coarse_steps must be >= 1, fine_steps and release_steps >= 0, got "
-                f"{self.coarse_steps}, {self.fine_steps}, {self.release_steps}"
+                f"ClosingConfig: max_steps must be >= 1 and release_steps >= 0, got "
+                f"{self.max_steps}, {self.release_steps}"
             )
 
 
@@ -70,6 +102,101 @@ class ClosedHand(NamedTuple):
     """(B, D) joint values after closing."""
     max_penetration: Tensor
     """(B,) deepest penetration of a collision point into the object at ``q`` [m]."""
+    evaluations: Tensor
+    """(B,) distance evaluations each grasp took (backing out and closing)."""
+
+
+class _Evaluator:
+    """Per-link distances to the object and room to the other links, for a batch of grasps."""
+
+    def __init__(self, gripper: Gripper, obj: GraspObject, T_object_palm: Tensor):
+        self.gripper, self.obj = gripper, obj
+        self.R, self.t = T_object_palm[:, :3, :3], T_object_palm[:, :3, 3]
+        self.clusters = gripper.collision_clusters
+        self.L = len(gripper.link_names)
+        pairs = torch.tensor(gripper.collision_pairs, dtype=torch.long, device=T_object_palm.device)
+        self.pairs = pairs.reshape(-1, 2)
+        self.sphere_centre, self.sphere_radius, self.width = gripper.link_bounds
+
+    def _to_object(self, rows: Tensor, x: Tensor) -> Tensor:
+        """Palm-frame points x (n, ..., 3) of grasps ``rows`` (n,) → object frame."""
+        R, t = self.R[rows], self.t[rows]
+        shape = x.shape
+        return (x.reshape(len(rows), -1, 3) @ R.transpose(1, 2) + t[:, None]).reshape(shape)
+
+    def link_distance(self, poses: Tensor, rows: Tensor, links: Tensor | None, exact_within: float) -> Tensor:
+        """(b, L) lower bound on each link's closest signed distance to the object [m], exact where
+        it is below ``exact_within``; ``poses`` (b, L, 4, 4) of grasps ``rows`` (b,); only links
+        where ``links`` (b, L) is True are measured (the others are +inf)."""
+        c = self.clusters
+        b = len(rows)
+        out = poses.new_full((b, self.L), torch.inf)
+        wanted = torch.ones(b, len(c.link), dtype=torch.bool, device=poses.device)
+        if links is not None:
+            wanted = links[:, c.link]
+        g, k = wanted.nonzero(as_tuple=True)
+        if len(g) == 0:
+            return out
+        T = poses[g, c.link[k]]  # (n, 4, 4)
+        centre = (T[:, :3, :3] @ c.centre[k, :, None]).squeeze(-1) + T[:, :3, 3]
+        centre = (self.R[rows[g]] @ centre[:, :, None]).squeeze(-1) + self.t[rows[g]]
+        bound = self.obj.signed_distance(centre) - c.radius[k]
+        near = (bound < exact_within).nonzero().squeeze(1)
+        if len(near):
+            Tn = T[near]
+            points = c.points[k[near]] @ Tn[:, :3, :3].transpose(1, 2) + Tn[:, None, :3, 3]
+            points = points @ self.R[rows[g[near]]].transpose(1, 2) + self.t[rows[g[near]], None]
+            bound = bound.clone()
+            bound[near] = self.obj.signed_distance(points).amin(dim=1)
+        flat = out.reshape(-1)
+        flat.scatter_reduce_(0, g * self.L + c.link[k], bound, "amin")
+        return out
+
+    def pair_depth(self, poses: Tensor, pairs_wanted: Tensor, margin: float) -> tuple[Tensor, Tensor]:
+        """Self-collision depth [m] of the link pairs where ``pairs_wanted`` (b, P) is True: an
+        bound ``−separation`` of their bounding spheres where they are more than ``margin`` apart
+        (the pair stays apart while its links approach each other by less than that), the exact
+        `Gripper.pair_penetration_at` elsewhere, −inf for the pairs not wanted. Returns the (b, P)
+        depths and whether each was measured exactly (b, P)."""
+        b, P = pairs_wanted.shape
+        depth = poses.new_full((b, P), -torch.inf)
+        exact = torch.zeros(b, P, dtype=torch.bool, device=poses.device)
+        g, p = pairs_wanted.nonzero(as_tuple=True)
+        if len(g) == 0:
+            return depth, exact
+        la, lb = self.pairs[p, 0], self.pairs[p, 1]
+        Ta, Tb = poses[g, la], poses[g, lb]
+        ca = (Ta[:, :3, :3] @ self.sphere_centre[la, :, None]).squeeze(-1) + Ta[:, :3, 3]
+        cb = (Tb[:, :3, :3] @ self.sphere_centre[lb, :, None]).squeeze(-1) + Tb[:, :3, 3]
+        separation = (ca - cb).norm(dim=1) - self.sphere_radius[la] - self.sphere_radius[lb]
+        value = -separation
+        close = (separation < margin).nonzero().squeeze(1)
+        if len(close):
+            value = value.clone()
+            value[close] = self.gripper.pair_penetration_at(Ta[close], Tb[close], la[close], lb[close])
+            exact[g[close], p[close]] = True
+        depth[g, p] = value
+        return depth, exact
+
+
+@torch.no_grad()
+def link_distances(
+    gripper: Gripper,
+    obj: GraspObject,
+    T_object_palm: Float[Tensor, "B 4 4"],
+    q: Float[Tensor, "B D"],
+) -> Tensor:
+    """(B, L) signed distance [m] of each link's closest collision point to the object (> 0
+    outside, < 0 inside), as the closing measures it."""
+    q = gripper.check_q(q)
+    if T_object_palm.shape != (q.shape[0], 4, 4):
+        raise GoagError(
+            f"link_distances: T_object_palm must be ({q.shape[0]}, 4, 4), got {tuple(T_object_palm.shape)}"
+        )
+    every = torch.arange(q.shape[0], device=q.device)
+    return _Evaluator(gripper, obj, T_object_palm).link_distance(
+        gripper.link_poses(q), every, None, torch.inf
+    )
 
 
 @torch.no_grad()
@@ -81,73 +208,213 @@ def close_hand(
     cfg: ClosingConfig = ClosingConfig(),
 ) -> ClosedHand:
     """Every closing joint advanced from ``q`` (B, D) until a link it moves touches the object or
-    another link (or the joint reaches its closing limit)."""
+    another link (or the joint reaches its closing limit), after backing out the links that ``q``
+    leaves inside the object."""
     q = gripper.check_q(q).clone()
     B, D = q.shape
     if T_object_palm.shape != (B, 4, 4):
         raise GoagError(f"close_hand: T_object_palm must be ({B}, 4, 4), got {tuple(T_object_palm.shape)}")
+    device = q.device
     sign = torch.tensor(
-        [gripper.closing_directions[name] for name in gripper.joint_names], dtype=q.dtype, device=q.device
+        [gripper.closing_directions[name] for name in gripper.joint_names], dtype=q.dtype, device=device
     )
-    moved_by = gripper.joint_link_moves.float().T  # (L, D): which joints move each link
-    template = gripper.collision_surface
-    pairs = gripper.collision_pairs
-    pair_links = torch.tensor(pairs, dtype=torch.long, device=q.device).reshape(-1, 2)
-    R, t = T_object_palm[:, :3, :3], T_object_palm[:, :3, 3]
-
-    def distance(values: Tensor, rows: Tensor) -> Tensor:
-        """(b, N) signed distance of the collision points at ``values`` (b, D) of grasps ``rows``."""
-        points = gripper.collision_surface_at(values)[0]
-        return obj.signed_distance(points @ R[rows].transpose(1, 2) + t[rows, None])
-
-    def closest(values: Tensor, rows: Tensor) -> Tensor:
-        """(b, L) signed distance of each link's closest collision point, grasps ``rows``."""
-        phi = distance(values, rows)
-        out = phi.new_full((len(rows), len(gripper.link_names)), torch.inf)
-        return out.scatter_reduce_(1, template.link_index.expand(len(rows), -1), phi, "amin")
-
-    def touching(values: Tensor, rows: Tensor, self_base: Tensor | None) -> Tensor:
-        """(B, L) bool: links of grasps ``rows`` at ``values`` (one row each) within ``cfg.touch``
-        of the object or newly in self-contact; the other grasps' rows are False. Only the grasps
-        still closing are tested: each grasp's test depends on its own values alone."""
-        near = closest(values, rows) < cfg.touch
-        if self_base is not None:
-            grown = gripper.pair_penetration(values, pairs) > self_base[rows] + cfg.self_contact
-            b, p = grown.nonzero(as_tuple=True)
-            pair = pair_links[p]
-            near[b, pair[:, 0]] = True
-            near[b, pair[:, 1]] = True
-        out = torch.zeros(B, len(gripper.link_names), dtype=torch.bool, device=q.device)
-        out[rows] = near
-        return out
-
+    closing = sign != 0
+    moves = gripper.joint_link_moves  # (D, L) bool
+    moves_f = moves.float()
     span = gripper.upper - gripper.lower
-    fine = 0.125 / cfg.coarse_steps
-    every = torch.arange(B, device=q.device)
+    # Displacement bound per unit of the normalised step α (Δq_d = α_d · span_d): (D, L) [m].
+    speed = span[:, None] * gripper.joint_reach * moves
+    evaluator = _Evaluator(gripper, obj, T_object_palm)
+    evaluations = torch.zeros(B, dtype=torch.long, device=device)
+    every = torch.arange(B, device=device)
+
+    def joints_of(links: Tensor) -> Tensor:
+        """(b, L) links → (b, D) joints that move any of them."""
+        return (links.float() @ moves_f.T) > 0
+
+    # Backing out: the joints that move a link inside the object (and are not fully open yet)
+    # open by at least the least that could bring it out (its depth over the bound on its speed),
+    # and by a step that doubles while it stays inside; going too far is harmless, as the closing
+    # comes next.
+    movable = (closing.float() @ moves_f) > 0  # (L,) links some closing joint moves
     rows = every
+    opening_step = torch.full((B, D), _MIN_STEP, device=device)
     for _ in range(cfg.release_steps):
-        opening = (sign != 0) & ((closest(q[rows], rows) < 0.0).float() @ moved_by > 0)
-        inside = opening.any(dim=1)
-        if not inside.any():
+        distance = evaluator.link_distance(
+            gripper.link_poses(q[rows]), rows, movable.expand(len(rows), -1), _EXACT_WITHIN
+        )
+        evaluations[rows] += 1
+        inside = (distance < 0.0) & movable
+        shut = torch.where(sign > 0, q[rows] <= gripper.lower, q[rows] >= gripper.upper)
+        opening = closing & joints_of(inside) & ~shut
+        going = opening.any(dim=1)
+        if not going.any():
             break
-        rows, opening = rows[inside], opening[inside]
-        q[rows] = gripper.clamp_q(q[rows] - opening * sign * fine * span)
-    self_base = gripper.pair_penetration(q, pairs).clamp(min=0.0) if pairs else None
-    active = (sign != 0).expand(B, D).clone()
-    # Links already touching at Q* hold their joints from the start.
-    active &= ~((touching(q, every, self_base).float() @ moved_by) > 0)
-    for fraction, steps in ((1.0 / cfg.coarse_steps, cfg.coarse_steps), (fine, cfg.fine_steps)):
-        stopped_by_touch = torch.zeros_like(active)
-        for _ in range(steps):
-            if not active.any():
-                break
-            trial = gripper.clamp_q(q + active * sign * fraction * span)
-            rows = active.any(dim=1).nonzero().squeeze(1)
-            blocked = (touching(trial[rows], rows, self_base).float() @ moved_by) > 0
-            advance = active & ~blocked
-            q = torch.where(advance, trial, q)
-            at_limit = advance & ((trial == gripper.upper) | (trial == gripper.lower))
-            stopped_by_touch |= active & blocked
-            active &= ~blocked & ~at_limit
-        active = stopped_by_touch
-    return ClosedHand(q, torch.relu(-distance(q, every)).amax(dim=1))
+        rows, opening, inside, distance = rows[going], opening[going], inside[going], distance[going]
+        pace = (opening.float() @ speed).clamp(min=1e-12)  # (b, L)
+        need = torch.where(inside, -distance / pace, 0.0)
+        alpha = torch.maximum((need[:, None, :] * moves).amax(dim=2), opening_step[rows])
+        q[rows] = gripper.clamp_q(q[rows] - opening * sign * alpha * span)
+        opening_step[rows] = torch.where(opening, 2 * opening_step[rows], opening_step[rows])
+
+    # Closing, by steps that are verified: each grasp's active joints try a step; a joint whose
+    # links end deeper than ``touch`` (or too deep in another link) goes back and shortens its
+    # step, the others go ahead. A step is never below what conservative advancement proves
+    # safe, nor above what could carry a link through a wall of ``_WALL`` behind its room; a step
+    # that moves two links relative to each other by enough to pass one through the other goes
+    # back and halves.
+    pairs = evaluator.pairs
+    has_pairs = len(pairs) > 0
+    poses = gripper.link_poses(q)
+    if has_pairs:
+        all_pairs = torch.ones(B, len(pairs), dtype=torch.bool, device=device)
+        allowance = evaluator.pair_depth(poses, all_pairs, 0.0)[0].clamp(min=0.0) + cfg.self_contact
+    at_limit = torch.where(sign > 0, q >= gripper.upper, q <= gripper.lower)
+    active = closing.expand(B, D) & ~at_limit
+    step = torch.full((B, D), _MAX_STEP, device=device)
+    moving = (active.float() @ moves_f) > 0
+    room, object_room, pair_depth = _room(
+        evaluator, poses, every, moving, allowance if has_pairs else None, cfg
+    )
+    evaluations += 1
+    arrived = moving & (room < cfg.tolerance)
+    active &= ~joints_of(arrived)
+    rows = every
+    for _ in range(cfg.max_steps):
+        rows = rows[active[rows].any(dim=1)]
+        if len(rows) == 0:
+            break
+        act = active[rows]
+        moving = (act.float() @ moves_f) > 0
+        pace = (act.float() @ speed).clamp(min=1e-12)
+        free = room[rows].clamp(min=0.0)
+        safe = torch.where(moves, (free / pace)[:, None, :], torch.inf).amin(dim=2)
+        wall = (object_room[rows].clamp(min=0.0) + _WALL) / pace
+        wall = torch.where(moves, wall[:, None, :], torch.inf).amin(dim=2)
+        alpha = torch.minimum(torch.maximum(step[rows], safe), wall)
+        alpha = torch.where(act, alpha, 0.0)
+        trial = gripper.clamp_q(q[rows] + sign * alpha * span)
+        poses_now = gripper.link_poses(q[rows])
+        poses = gripper.link_poses(trial)
+        new_room, new_object_room, new_pair_depth = _room(
+            evaluator, poses, rows, moving, allowance[rows] if has_pairs else None, cfg
+        )
+        jumped = torch.zeros_like(act)
+        if has_pairs:
+            jumps = _pair_jumps(evaluator, poses_now, poses, moving, pair_depth[rows], new_pair_depth)
+            jumped = joints_of(jumps)
+        evaluations[rows] += 1
+        jumped &= act & (alpha > safe)
+        blocked = jumped | (act & (alpha > safe) & joints_of(moving & (new_room < 0.0)))
+        go = act & ~blocked
+        # The next step from the secant of each link's room: where the room shrank, the fraction
+        # of this step that brings it to half the tolerance, counted from where the joints now are
+        # (the trial for joints that went ahead, the start for those that went back).
+        before = room[rows]
+        shrink = before - new_room
+        approaching = moving & (shrink > 1e-6)
+        aim = 0.5 * cfg.tolerance
+        rate = shrink.clamp(min=1e-6)
+        ahead = torch.where(approaching, (new_room - aim).clamp(min=0.0) / rate, torch.inf)
+        back = torch.where(approaching, (before - aim).clamp(min=0.0) / rate, torch.inf)
+        ahead = torch.where(moves, ahead[:, None, :], torch.inf).amin(dim=2)
+        back = torch.where(moves, back[:, None, :], torch.inf).amin(dim=2)
+        step[rows] = torch.where(
+            blocked,
+            alpha * torch.where(jumped, 0.5, back.clamp(0.05, 0.9)),
+            torch.clamp(alpha * ahead.clamp(max=2.0), max=_MAX_STEP),
+        )
+        # Links whose joints all went ahead take the room measured there; links a blocked joint
+        # moves keep what they had (their other joints go ahead too, and the next step verifies).
+        kept = joints_of_links_moved_by(blocked, moves_f)
+        room[rows] = torch.where(kept, torch.minimum(before, new_room), new_room)
+        object_room[rows] = torch.where(
+            kept, torch.minimum(object_room[rows], new_object_room), new_object_room
+        )
+        if has_pairs:
+            pair_kept = kept[:, pairs[:, 0]] | kept[:, pairs[:, 1]]
+            pair_depth[rows] = torch.where(
+                pair_kept, torch.maximum(pair_depth[rows], new_pair_depth), new_pair_depth
+            )
+        q[rows] = torch.where(go, trial, q[rows])
+        reached = go & torch.where(sign > 0, trial >= gripper.upper, trial <= gripper.lower)
+        arrived = moving & ~kept & (room[rows] < cfg.tolerance)
+        done = reached | joints_of(arrived) | (blocked & (step[rows] < _MIN_STEP))
+        active[rows] = act & ~done
+
+    depth = evaluator.link_distance(gripper.link_poses(q), every, None, 0.0)
+    return ClosedHand(q, torch.relu(-depth).amax(dim=1), evaluations)
+
+
+def joints_of_links_moved_by(joints: Tensor, moves_f: Tensor) -> Tensor:
+    """(b, D) joints → (b, L) the links any of them moves."""
+    return (joints.float() @ moves_f) > 0
+
+
+def _room(
+    evaluator: _Evaluator,
+    poses: Tensor,
+    rows: Tensor,
+    moving: Tensor,
+    allowance: Tensor | None,
+    cfg: ClosingConfig,
+) -> tuple[Tensor, Tensor, Tensor]:
+    """(b, L) room each moving link has left [m]: the least of its closest distance to the object
+    minus ``touch`` and half the self-penetration each of its pairs may still add; (b, L) the room
+    to the object alone; and (b, P) the self-collision depth of each pair (`_Evaluator.pair_depth`;
+    (b, 0) without pairs)."""
+    object_room = evaluator.link_distance(poses, rows, moving, _EXACT_WITHIN) - cfg.touch
+    room = object_room.clone()
+    pairs = evaluator.pairs
+    depth = poses.new_zeros(len(rows), 0)
+    if allowance is not None:
+        wanted = moving[:, pairs[:, 0]] | moving[:, pairs[:, 1]]
+        depth, _ = evaluator.pair_depth(poses, wanted, _EXACT_WITHIN)
+        half = (allowance - depth) / 2
+        for column in (0, 1):
+            room.scatter_reduce_(1, pairs[:, column].expand(len(rows), -1), half, "amin")
+    return room, object_room, depth
+
+
+def _pair_jumps(
+    evaluator: _Evaluator,
+    before: Tensor,
+    after: Tensor,
+    moving: Tensor,
+    depth_before: Tensor,
+    depth_after: Tensor,
+) -> Tensor:
+    """(b, L) links of pairs that may have passed through each other between link poses
+    ``before`` and ``after`` (b, L, 4, 4), unseen by the tests at both ends: the pair moved
+    relative to each other by more than the gaps at both ends (``−depth``, (b, P) each) and the
+    width of the link passed through (`Gripper.link_bounds`). The relative move bounds every point
+    of one link's bounding sphere in the other link's frame: the move of its centre plus its radius
+    times the angle of the relative rotation."""
+    pairs = evaluator.pairs
+    wanted = moving[:, pairs[:, 0]] | moving[:, pairs[:, 1]]
+    g, p = wanted.nonzero(as_tuple=True)
+    out = torch.zeros_like(moving)
+    if len(g) == 0:
+        return out
+    la, lb = pairs[p, 0], pairs[p, 1]
+    c, r = evaluator.sphere_centre, evaluator.sphere_radius
+
+    def sphere_move(first: Tensor, second: Tensor) -> Tensor:
+        """The most any point of ``second``'s sphere moves in ``first``'s frame."""
+        moved = []
+        for poses in (before, after):
+            T1, T2 = poses[g, first], poses[g, second]
+            centre = (T2[:, :3, :3] @ c[second, :, None]).squeeze(-1) + T2[:, :3, 3]
+            local = (T1[:, :3, :3].transpose(1, 2) @ (centre - T1[:, :3, 3])[:, :, None]).squeeze(-1)
+            moved.append((local, T1[:, :3, :3].transpose(1, 2) @ T2[:, :3, :3]))
+        (x0, R0), (x1, R1) = moved
+        trace = (R0.transpose(1, 2) @ R1).diagonal(dim1=1, dim2=2).sum(dim=1)
+        return (x1 - x0).norm(dim=1) + r[second] * torch.arccos(((trace - 1) / 2).clamp(-1.0, 1.0))
+
+    gaps = (-depth_before[g, p]).clamp(min=0.0) + (-depth_after[g, p]).clamp(min=0.0)
+    width = evaluator.width
+    jump = (sphere_move(la, lb) > gaps + width[la]) | (sphere_move(lb, la) > gaps + width[lb])
+    jg, jp = g[jump], p[jump]
+    out[jg, pairs[jp, 0]] = True
+    out[jg, pairs[jp, 1]] = True
+    return out

@@ -525,15 +525,24 @@ class GraspPlanner:
         enc: ObjectEncoding,
         proposal: Proposal,
         callback: Callable[[int, Tensor, object], None] | None = None,
+        timings: dict[str, float] | None = None,
     ) -> Realisation:
         """The stages after the proposal, for all its grasps at once: the optimiser (``callback``
         sees its iterates), then closing the hand (``PlannerConfig.closing``). :meth:`plan` and the
-        workbench both run them through here."""
+        workbench both run them through here; ``timings``, when given, receives the seconds of
+        ``optimize`` and ``closing``."""
+        start = time.perf_counter()
         result = self.optimize(prepared, enc, proposal.selection, proposal.links, callback)
+        optimised = time.perf_counter()
         if self.cfg.closing is None:
-            return Realisation(result, result.q, result.max_penetration)
-        q, depth = close_hand(self.gripper, prepared.obj, result.T_object_palm, result.q, self.cfg.closing)
-        return Realisation(result, q, depth)
+            realised = Realisation(result, result.q, result.max_penetration)
+        else:
+            closed = close_hand(self.gripper, prepared.obj, result.T_object_palm, result.q, self.cfg.closing)
+            realised = Realisation(result, closed.q, closed.max_penetration)
+        if timings is not None:
+            timings["optimize"] = optimised - start
+            timings["closing"] = time.perf_counter() - optimised
+        return realised
 
     # All stages ----------------------------------------------------------------------------------
 
@@ -566,9 +575,8 @@ class GraspPlanner:
         enc = self.encode(prepared, T)
         timings["encode"], t = time.perf_counter() - t, time.perf_counter()
         proposal = self.propose(prepared, enc, generator)
-        timings["contacts_and_force_closure"], t = time.perf_counter() - t, time.perf_counter()
-        realised = self.realise(prepared, enc, proposal, callback)
-        timings["optimize"] = time.perf_counter() - t
+        timings["contacts_and_force_closure"] = time.perf_counter() - t
+        realised = self.realise(prepared, enc, proposal, callback, timings)
         timings["total"] = time.perf_counter() - t_all
         return self.grasps(prepared.obj.name, proposal, realised, timings)
 
