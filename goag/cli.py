@@ -14,6 +14,7 @@ import tyro
 from .errors import GoagError
 from .learn.data import DataConfig
 from .learn.recipe import TrainingRecipe
+from .settings import check_device
 
 
 def gripper_list() -> None:
@@ -115,13 +116,18 @@ def main(argv: list[str] | None = None) -> None:
 def _plan(args: list[str]) -> None:
     from .plan.planner import PlanCommand, run_plan_command
 
-    run_plan_command(tyro.cli(PlanCommand, args=args, prog="goag plan"))
+    # One flag per boolean: `--no-force-closure` alone, not also `--no-no-force-closure`.
+    cmd = tyro.cli(PlanCommand, args=args, prog="goag plan", config=(tyro.conf.FlagCreatePairsOff,))
+    check_device(cmd.device, "--device")
+    run_plan_command(cmd)
 
 
 def _benchmark(args: list[str]) -> None:
     from .eval.benchmark import BenchmarkCommand, run_benchmark_command
 
-    run_benchmark_command(tyro.cli(BenchmarkCommand, args=args, prog="goag benchmark"))
+    cmd = tyro.cli(BenchmarkCommand, args=args, prog="goag benchmark")
+    check_device(cmd.device, "--device")
+    run_benchmark_command(cmd)
 
 
 if __name__ == "__main__":

@@ -5,8 +5,10 @@
   ``__post_init__``, so that a value built in Python is checked as one given on the command line.
 - :func:`convert_field`: a value given as text (``--planner field=value``) checked against, and
   converted to, the annotated type of a field (``1`` for a ``float`` field becomes ``1.0``).
+- :func:`check_device`: a device setting (``auto``, ``cpu``, ``cuda``, ``cuda:N``) resolved to a
+  torch device that this machine has.
 
-Both raise :class:`~goag.errors.GoagError` with a message that names the field, what it expects
+All raise :class:`~goag.errors.GoagError` with a message that names the field, what it expects
 and what it got.
 """
 
@@ -14,12 +16,16 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import re
 import types
 import typing
 from pathlib import Path
-from typing import Any, Literal, Union
+from typing import TYPE_CHECKING, Any, Literal, Union
 
 from .errors import GoagError
+
+if TYPE_CHECKING:
+    import torch
 
 
 class _Mismatch(Exception):
@@ -145,3 +151,45 @@ def convert_field(cls: type, name: str, value: Any) -> Any:
     except _Mismatch:
         got = f"{value!r} ({type(value).__name__})"
         raise GoagError(f"{cls.__name__}.{name} must be {describe_type(annotation)}; got {got}") from None
+
+
+DEVICE_CHOICES = "auto, cpu, cuda, cuda:N"
+"""The device settings :func:`check_device` takes."""
+
+_CUDA_INDEX = re.compile(r"^cuda(?::(\d+))?$")
+
+
+def check_device(name: str, what: str = "device") -> torch.device:
+    """The torch device named by a device setting: ``auto`` (the current CUDA device when one is
+    visible, else the CPU), ``cpu``, ``cuda`` (the current CUDA device) or ``cuda:N``.
+
+    Raises :class:`GoagError` (its message starting with ``what``, e.g. ``--device``) for any other
+    name, listing the choices, and for a CUDA device this machine does not have, saying why (a
+    torch built without CUDA, no visible device, or fewer devices than N + 1)."""
+    import torch
+
+    text = str(name).strip()
+    if text == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if text == "cpu":
+        return torch.device("cpu")
+    match = _CUDA_INDEX.match(text)
+    if match is None:
+        raise GoagError(f"{what} {name!r}: not a device; expected one of {DEVICE_CHOICES}")
+    if not torch.cuda.is_available():
+        why = (
+            f"this torch ({torch.__version__}) is built without CUDA"
+            if torch.version.cuda is None
+            else "no CUDA device is visible (check CUDA_VISIBLE_DEVICES and the driver)"
+        )
+        raise GoagError(f"{what} {text}: CUDA is not available: {why}; use cpu or auto")
+    index = match.group(1)
+    if index is None:
+        return torch.device("cuda", torch.cuda.current_device())
+    count = torch.cuda.device_count()
+    if int(index) >= count:
+        raise GoagError(
+            f"{what} {text}: this machine has {count} CUDA device{'s' if count != 1 else ''} "
+            f"(cuda:0 to cuda:{count - 1})"
+        )
+    return torch.device("cuda", int(index))

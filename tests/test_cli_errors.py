@@ -58,6 +58,18 @@ def _cases(tmp: Path) -> dict[str, tuple[list[str], list[str]]]:
             [*_plan(tmp)[:-2], "--out", str(missing_dir)],
             [f"--out {missing_dir}", f"the folder {missing_dir.parent} does not exist"],
         ),
+        "device_choice": (
+            _plan(tmp, "--device", "gpu"),
+            ["--device 'gpu'", "expected one of auto, cpu, cuda, cuda:N"],
+        ),
+        "device_cuda_without_cuda": (
+            _plan(tmp, "--device", "cuda"),
+            ["--device cuda: CUDA is not available"],
+        ),
+        "gripper_check_unknown": (
+            [*GOAG, "gripper", "check", "nosuch"],
+            ["unknown gripper 'nosuch'", "available: allegro, barrett", "or give a .urdf file"],
+        ),
         "workbench_missing_file": (
             [*LAUNCHER, "--object", "/no/such/file.obj"],
             ["/no/such/file.obj: no such file (it does not exist)", "expected an existing mesh"],
@@ -75,7 +87,8 @@ def _write_inputs(tmp: Path) -> None:
 
 
 def _run(command: list[str]) -> subprocess.CompletedProcess[str]:
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    # No case needs a GPU; hiding it makes `--device cuda` fail as on a CPU-only torch.
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "CUDA_VISIBLE_DEVICES": ""}
     try:
         return subprocess.run(command, capture_output=True, text=True, cwd=REPO, env=env, timeout=TIMEOUT_S)
     except subprocess.TimeoutExpired as timeout:  # only this case fails
@@ -117,3 +130,11 @@ def test_gripper_list_reports_the_shipped_weights(capsys: pytest.CaptureFixture[
     rows = {line.split()[0]: line for line in capsys.readouterr().out.splitlines()[1:] if line.strip()}
     for name in ("allegro", "barrett", "shadow"):
         assert rows[name].endswith("cvae, links_mapper"), rows[name]  # grippers/<name>/weights/
+
+
+def test_plan_help_names_each_flag_once(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as done:
+        main(["plan", "--help"])
+    assert done.value.code == 0
+    text = capsys.readouterr().out
+    assert "--no-force-closure" in text and "--no-no-" not in text

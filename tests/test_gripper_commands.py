@@ -11,7 +11,7 @@ import pytest
 import trimesh
 
 from goag.errors import GripperError
-from goag.hand.commands import add_gripper, check_gripper, guess_palm_normal, list_grippers
+from goag.hand.commands import add_gripper, check_gripper, clearance_text, guess_palm_normal, list_grippers
 from goag.hand.gripper import Gripper
 from goag.hand.taxonomy import Taxonomy
 
@@ -105,8 +105,21 @@ def test_check_malformed_urdf(write_urdf) -> None:
 
 
 def test_check_unknown_gripper() -> None:
-    text, code = check_gripper("no_such_hand")
-    assert code == 1 and "unknown gripper 'no_such_hand' (available: allegro" in text
+    with pytest.raises(GripperError, match=r"unknown gripper 'no_such_hand' \(available: allegro"):
+        check_gripper("no_such_hand")
+
+
+@pytest.mark.parametrize(
+    ("clearance", "link", "text"),
+    [
+        (0.0012, "thumb", "the open hand (thumb) reaches 1.2 mm in front of palm_center"),
+        (-0.0002, "palm", "the open hand (palm) stays 0.2 mm behind palm_center"),
+        (-0.00001, "palm", "the open hand (palm) reaches palm_center"),
+        (0.0, "", "nothing of the open hand lies within"),
+    ],
+)
+def test_palm_clearance_reads_in_words(clearance: float, link: str, text: str) -> None:
+    assert clearance_text(clearance, link).startswith(text)
 
 
 def test_check_reports_taxonomy_problems(tiny_hand_folder: Path) -> None:

@@ -272,7 +272,7 @@ def _describe(gripper: Gripper, bare: bool) -> tuple[list[str], list[str], list[
         if bool(gripper.self_collision(gripper.open_q[None])[0]):
             warnings.append("the open pose self-collides")
     clearance, link = gripper.palm_clearance()
-    lines.append(f"palm clearance: the open hand reaches {1000 * clearance:.1f} mm in front of palm_center")
+    lines.append(f"palm clearance: {clearance_text(clearance, link)}")
     if clearance > 0.002:
         warnings.append(
             f"at the open pose {link} reaches {1000 * clearance:.1f} mm in front of palm_center "
@@ -308,10 +308,23 @@ def _describe(gripper: Gripper, bare: bool) -> tuple[list[str], list[str], list[
     return lines, problems, warnings
 
 
+def clearance_text(clearance: float, link: str) -> str:
+    """How far the open hand reaches past ``palm_center`` (:meth:`Gripper.palm_clearance`), in
+    words: a positive clearance [m] reaches in front of it, a negative one stays behind it."""
+    if not link:
+        return f"nothing of the open hand lies within {1000 * PALM_CLEARANCE_RADIUS:.0f} mm of the palm axis"
+    mm = 1000 * abs(clearance)
+    if f"{mm:.1f}" == "0.0":
+        return f"the open hand ({link}) reaches palm_center"
+    where = "reaches {} mm in front of" if clearance > 0 else "stays {} mm behind"
+    return f"the open hand ({link}) {where.format(f'{mm:.1f}')} palm_center"
+
+
 def check_gripper(name_or_urdf: str | Path, root: Path = GRIPPERS_ROOT) -> tuple[str, int]:
     """Describe a registered gripper (name or folder) or a bare URDF file, or list every problem
     that stops it from loading. Returns the text and the exit code: 0 usable (warnings allowed),
-    1 problems found."""
+    1 problems found. A name that is neither a registered gripper, a gripper folder nor a file
+    raises :class:`GripperError` (listing the registered ones)."""
     target = Path(name_or_urdf)
     bare = target.suffix.lower() == ".urdf" or target.is_file()
     problems: list[str] = []
@@ -332,7 +345,7 @@ def check_gripper(name_or_urdf: str | Path, root: Path = GRIPPERS_ROOT) -> tuple
         folder = target if (target / CONFIG_FILE).is_file() else root / str(name_or_urdf)
         if not (folder / CONFIG_FILE).is_file():
             known = ", ".join(available_grippers(root)) or "none"
-            return f"unknown gripper '{name_or_urdf}' (available: {known}; or give a .urdf file)", 1
+            raise GripperError(f"unknown gripper '{name_or_urdf}' (available: {known}; or give a .urdf file)")
         head = f"gripper '{folder.name}' ({folder.resolve()})"
         try:
             config = GripperConfig.from_toml(folder / CONFIG_FILE)

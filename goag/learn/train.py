@@ -53,6 +53,7 @@ from ..models.checkpoint import (
 )
 from ..models.cvae import CVAE, CVAEConfig, contact_iou, cvae_loss, sample_diversity
 from ..models.links_mapper import LinksMapper, LinksMapperConfig, links_mapper_loss, select_contact_points
+from ..settings import check_device
 
 
 @dataclass(frozen=True)
@@ -427,12 +428,9 @@ class _Dist:
 def _setup(train_cfg: TrainConfig) -> tuple[_Dist, torch.device]:
     world = int(os.environ.get("WORLD_SIZE", "1"))
     local_rank = int(os.environ.get("LOCAL_RANK", "0"))
-    name = train_cfg.device
-    if name == "auto":
-        name = "cuda" if torch.cuda.is_available() else "cpu"
-    device = torch.device(name)
-    if device.type == "cuda" and device.index is None:
-        device = torch.device("cuda", local_rank if world > 1 else torch.cuda.current_device())
+    device = check_device(train_cfg.device, "TrainConfig.device")
+    if device.type == "cuda" and world > 1 and ":" not in train_cfg.device:
+        device = torch.device("cuda", local_rank)
     if device.type == "cuda":
         torch.cuda.set_device(device)
     state = _Dist(local_rank=local_rank)
