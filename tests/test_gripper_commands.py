@@ -9,11 +9,29 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import trimesh
+from conftest import TINY_HAND_URDF
 
 from goag.errors import GripperError
-from goag.hand.commands import add_gripper, check_gripper, clearance_text, guess_palm_normal, list_grippers
-from goag.hand.gripper import Gripper
+from goag.hand.commands import (
+    add_gripper,
+    check_gripper,
+    clearance_text,
+    guess_palm_normal,
+    list_grippers,
+    unknown_tags_text,
+)
+from goag.hand.gripper import Gripper, default_palm_link
 from goag.hand.taxonomy import Taxonomy
+
+VENDOR_URDF = TINY_HAND_URDF.replace(
+    '<robot name="tiny_hand">',
+    '<robot name="vendor_hand">\n  <link name="base"/>\n  <link name="flange"/>\n'
+    '  <joint name="base_flange" type="fixed"><parent link="base"/><child link="flange"/></joint>\n'
+    '  <joint name="flange_palm" type="fixed"><parent link="flange"/><child link="palm"/>'
+    '<origin xyz="0 0 0.01"/></joint>',
+).replace('<axis xyz="0 1 0"/>', '<axis xyz="0 1 0"/><joint_properties damping="0.1" friction="0"/>')
+"""The tiny hand as vendors ship hands: its palm below empty ``base`` and ``flange`` frames, and a
+``<joint_properties>`` tag (unknown to URDF) in each of its 6 revolute joints."""
 
 
 def _vendor_package(root: Path) -> Path:
@@ -221,3 +239,41 @@ def test_add_builds_the_workspace_when_available(tiny_hand_urdf: Path, tmp_path:
     monkeypatch.setattr(goag.hand.workspace.Workspace, "for_gripper", staticmethod(fake_for_gripper))
     text = add_gripper(tiny_hand_urdf, "tiny", root=tmp_path, build_workspace=True)
     assert calls == ["tiny"] and "workspace: 64 basis points built" in text
+
+
+def test_the_palm_link_defaults_to_the_first_link_with_geometry_below_empty_frames(
+    write_urdf, tiny_hand_urdf: Path
+) -> None:
+    assert default_palm_link(tiny_hand_urdf) == "palm"  # the root link carries geometry
+    assert default_palm_link(write_urdf(VENDOR_URDF, "vendor.urdf")) == "palm"
+    # An empty root with a light side branch (a camera frame with a mesh) and the hand below.
+    side = VENDOR_URDF.replace(
+        '<link name="flange"/>',
+        '<link name="flange"/><link name="camera"><visual><geometry><sphere radius="0.01"/></geometry>'
+        '</visual></link><joint name="base_camera" type="fixed"><parent link="base"/><child link="camera"/></joint>',
+    )
+    assert default_palm_link(write_urdf(side, "side.urdf")) == "palm"
+
+
+def test_add_vendor_hand_under_an_empty_root_frame(
+    write_urdf, tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    urdf = write_urdf(VENDOR_URDF, "vendor/hand.urdf")
+    text = add_gripper(urdf, "vendor", root=tmp_path / "registry", build_workspace=False)
+    config = tomllib.loads((tmp_path / "registry" / "vendor" / "gripper.toml").read_text())
+    assert config["palm_link"] == "palm" and config["palm_normal"] == [1.0, 0.0, 0.0]
+    assert "nearest the root link 'base'" in text
+    # The parser's complaints are counted in one line, not printed once per joint and load.
+    assert text.count("ignored 6 unknown URDF tags: joint_properties") == 1
+    assert "Unknown tag" not in capfd.readouterr().err
+    checked, code = check_gripper(tmp_path / "registry" / "vendor")
+    assert code == 0, checked
+    assert "ignored 6 unknown URDF tags: joint_properties" in checked
+    clearance = checked.split("palm clearance: ")[1].splitlines()[0]
+    assert clearance.startswith("the open hand (palm) ") and "-" not in clearance, clearance
+
+
+def test_unknown_tags_text() -> None:
+    assert unknown_tags_text({}) == ""
+    assert unknown_tags_text({"b": 1}) == "ignored 1 unknown URDF tag: b"
+    assert unknown_tags_text({"b": 2, "@a": 1}) == "ignored 3 unknown URDF tags: @a, b"

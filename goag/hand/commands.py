@@ -227,6 +227,8 @@ def _describe(gripper: Gripper, bare: bool) -> tuple[list[str], list[str], list[
     cfg = gripper.config
     joints = {j.name: j for j in gripper.urdf.robot.joints}
     lines.append(f"URDF {gripper.urdf_path}")
+    if gripper.unknown_urdf_tags:
+        lines.append(unknown_tags_text(gripper.unknown_urdf_tags))
     try:
         guess = guess_palm_normal(gripper)
         guess_text = (
@@ -485,8 +487,16 @@ def _copy_urdf_with_meshes(urdf: Path, dest: Path) -> tuple[list[str], dict[str,
     return list(dict.fromkeys(copied)), rewritten
 
 
+def unknown_tags_text(counts: dict[str, int]) -> str:
+    """One line for the URDF tags the parser ignored (``Gripper.unknown_urdf_tags``); empty when none."""
+    if not counts:
+        return ""
+    total = sum(counts.values())
+    return f"ignored {total} unknown URDF tag{'s' if total != 1 else ''}: {', '.join(sorted(counts))}"
+
+
 def _config_skeleton(
-    name: str, urdf: Path, palm_link: str, root_link: str, guess: PalmGuess, source: Path
+    name: str, urdf: Path, palm_link: str, palm_note: str, guess: PalmGuess, source: Path
 ) -> str:
     defaults = []
     skip = {"name", "urdf", "palm_link", "palm_normal", "handprint_threshold", "palm_center", "closing"}
@@ -499,7 +509,6 @@ def _config_skeleton(
         text = f'"{value}"' if isinstance(value, str) else (str(value).replace("'", '"'))
         defaults.append(f"# {f.name} = {text}")
     measured = _fmt(guess.measured) if np.any(guess.measured) else "nothing moved"
-    palm_note = "the URDF's root link" if palm_link == root_link else "given to `goag gripper add`"
     normal = ", ".join(f"{v:.1f}" for v in guess.normal)
     return f"""# Gripper '{name}', added by `goag gripper add` from {source}.
 # Check the values marked CHECK, then run `goag gripper check {name}`.
@@ -543,7 +552,8 @@ def add_gripper(
     """Create ``root/<name>/`` from a URDF and return a report of what was made and what to check.
 
     The folder gets the URDF with its meshes (see :func:`_copy_urdf_with_meshes`), a commented
-    ``gripper.toml`` with the palm link (default: the root link) and the palm normal guessed by
+    ``gripper.toml`` with the palm link (default:
+    :func:`goag.hand.gripper.default_palm_link`) and the palm normal guessed by
     :func:`guess_palm_normal`, ``taxonomy.json`` from :func:`goag.hand.topology.default_taxonomy`,
     and, with ``build_workspace`` and when :mod:`goag.hand.workspace` is importable, the workspace.
     It is built in a hidden temporary folder and renamed into place, so a failure leaves nothing
@@ -563,12 +573,18 @@ def add_gripper(
     probe = _probe(urdf, palm_link)
     guess = guess_palm_normal(probe)
     palm = probe.palm_link
+    if palm_link is not None:
+        palm_note = "given to `goag gripper add`"
+    elif palm == probe.root_link:
+        palm_note = "the URDF's root link"
+    else:
+        palm_note = f"the link with geometry nearest the root link '{probe.root_link}', which has none"
     dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=dest.parent, prefix=f".{name}.tmp-"))
     try:
         copied, rewritten = _copy_urdf_with_meshes(urdf, tmp)
         (tmp / CONFIG_FILE).write_text(
-            _config_skeleton(name, urdf, palm, probe.root_link, guess, urdf), encoding="utf-8"
+            _config_skeleton(name, urdf, palm, palm_note, guess, urdf), encoding="utf-8"
         )
         gripper = Gripper.load(tmp)
         center = gripper.derived_palm_center()
@@ -589,12 +605,14 @@ def add_gripper(
         raise
     lines = [f"added gripper '{name}' in {dest}"]
     lines.append(f"  {urdf.name} (from {urdf})")
+    if probe.unknown_urdf_tags:
+        lines.append(f"  {unknown_tags_text(probe.unknown_urdf_tags)}")
     for path in copied:
         lines.append(f"  {path}")
     for old, new in rewritten.items():
         lines.append(f"  mesh reference '{old}' rewritten to '{new}'")
     lines.append(
-        f"  {CONFIG_FILE}: palm_link '{palm}', palm_normal {_fmt(guess.normal)} "
+        f"  {CONFIG_FILE}: palm_link '{palm}' ({palm_note}), palm_normal {_fmt(guess.normal)} "
         f"(measured closing direction {_fmt(guess.measured)})"
     )
     fingers = {n: list(r.links) for n, r in taxonomy.grasp_types["f23"].regions.items()}
@@ -609,7 +627,7 @@ def add_gripper(
     lines += [
         "check and edit:",
         f"  1. palm_normal in {CONFIG_FILE}: the palm must face it (the guess assumes fingers that curl",
-        "     towards the palm side); and palm_link if the palm is not the root link",
+        f"     towards the palm side); and palm_link ('{palm}') if that is not the palm",
         "  2. handprint_threshold: the handprint should cover the pads and inner sides of the fingers",
         "     (look at it in the workbench); ignored_links for a forearm or a mounting flange;",
         "     locked_joints for a wrist; couplings for joints one actuator drives",

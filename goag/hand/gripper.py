@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import hashlib
 import math
+import re
+import threading
 import tomllib
 import warnings
 import xml.etree.ElementTree as ElementTree
@@ -23,6 +25,8 @@ from typing import NamedTuple
 
 import numpy as np
 import pytorch_kinematics as pk
+import pytorch_kinematics.urdf_parser_py.xml_reflection as _xml_reflection
+import pytorch_kinematics.urdf_parser_py.xml_reflection.core as _xml_core
 import torch
 import trimesh
 import yourdfpy
@@ -301,6 +305,61 @@ def _check_tree(robot: yourdfpy.Robot, where: Path) -> str:
     return roots[0]
 
 
+def default_palm_link(urdf: Path | str) -> str:
+    """The palm link of a URDF given without one: its root link when that carries geometry; below
+    an empty root frame (a vendor's ``base`` or ``world``), the first link with geometry on the way
+    down the branch that holds the most links with geometry, which is the link the fingers attach
+    to."""
+    path = Path(urdf)
+    robot = _parse_urdf(path).robot
+    root = _check_tree(robot, path)
+    has_geometry = {link.name: bool(link.visuals or link.collisions) for link in robot.links}
+    children: dict[str, list[str]] = {}
+    for joint in robot.joints:
+        children.setdefault(joint.parent, []).append(joint.child)
+
+    def weight(link: str) -> int:
+        return int(has_geometry[link]) + sum(weight(child) for child in children.get(link, []))
+
+    link = root
+    while not has_geometry[link] and children.get(link):
+        link = max(children[link], key=weight)
+    return link if has_geometry[link] else root
+
+
+_PARSER_MESSAGES = threading.Lock()
+"""Held while pytorch_kinematics' URDF parser reports to :func:`_build_chain` instead of stderr."""
+
+_UNKNOWN = re.compile(r'^Unknown (tag|attribute) "([^"]+)"')
+
+
+def _build_chain(path: Path) -> tuple[pk.Chain, dict[str, int]]:
+    """The kinematic chain of a URDF and how often each tag it does not know occurs.
+
+    pytorch_kinematics' parser writes one stderr line per unknown element (vendor extensions such
+    as ``<joint_properties>``, once per joint) and per unknown attribute; they are counted here
+    instead, by tag (an attribute as ``@name``), for a one-line summary. Its other messages still
+    go to stderr."""
+    counts: dict[str, int] = {}
+
+    def count(message: str) -> None:
+        match = _UNKNOWN.match(message)
+        if match is None:
+            saved[1](message)
+            return
+        key = ("@" if match[1] == "attribute" else "") + match[2]
+        counts[key] = counts.get(key, 0) + 1
+
+    with _PARSER_MESSAGES:
+        saved = (_xml_reflection.on_error, _xml_core.on_error)
+        _xml_reflection.on_error = _xml_core.on_error = count
+        try:
+            chain = pk.build_chain_from_urdf(path.read_bytes())
+        finally:
+            _xml_reflection.on_error, _xml_core.on_error = saved
+    return chain, counts
+
+
 def _sample_surface(
     meshes: Sequence[trimesh.Trimesh], count: int, rng: np.random.Generator
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -403,12 +462,12 @@ class Gripper:
         palm_normal: Sequence[float] = (0.0, 0.0, 1.0),
         **config: object,
     ) -> Gripper:
-        """Load a bare URDF without a gripper folder (palm link defaults to the root link)."""
+        """Load a bare URDF without a gripper folder (palm link: :func:`default_palm_link`)."""
         urdf = Path(urdf).resolve()
         if not urdf.is_file():
             raise GripperError(f"URDF file {urdf} not found")
         if palm_link is None:
-            palm_link = _check_tree(_parse_urdf(urdf).robot, urdf)
+            palm_link = default_palm_link(urdf)
         cfg = GripperConfig(
             name=str(config.pop("name", urdf.stem)),
             urdf=urdf.name,
@@ -438,7 +497,10 @@ class Gripper:
         if unsupported:
             raise GripperError(f"{self.urdf_path}: floating/planar joints are not supported: {unsupported}")
 
-        chain = pk.build_chain_from_urdf(self.urdf_path.read_bytes())
+        chain, unknown = _build_chain(self.urdf_path)
+        self.unknown_urdf_tags: dict[str, int] = unknown
+        """How often each URDF tag the parser does not know occurs (ignored, e.g. a vendor's
+        ``joint_properties``); ``@name`` for an unknown attribute."""
         self._chain = chain.to(dtype=torch.float32, device=self.device)
         self.movable_joint_names: list[str] = list(chain.get_joint_parameter_names())
         joints = {j.name: j for j in robot.joints}
