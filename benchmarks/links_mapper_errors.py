@@ -3,8 +3,9 @@ that fall on a link adjacent to the right one (sharing a joint with it), and the
 
     python benchmarks/links_mapper_errors.py --gripper allegro [--weights PATH_STEM]
 
-Reads the validation cache ``data/<gripper>/val`` that ``goag train`` builds (configurations of
-another seed than the training data) and selects the inputs as validation during training does.
+Reads the validation cache ``data/val`` that ``goag train`` builds in the gripper's work folder
+(:func:`goag.learn.recipe.work_dir`; configurations of another seed than the training data) and
+selects the inputs as validation during training does.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from torch.utils.data import DataLoader
 from goag.hand.gripper import Gripper
 from goag.hand.workspace import Workspace
 from goag.learn.data import CachedDataset
+from goag.learn.recipe import work_dir
 from goag.learn.train import _links_mapper_forward
 from goag.models.checkpoint import basis_meta, default_weights, load_links_mapper
 
@@ -43,7 +45,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--gripper", default="allegro")
     parser.add_argument("--weights", type=Path, default=None, help="links-mapper stem (default: shipped)")
-    parser.add_argument("--data-dir", type=Path, default=Path("data"))
+    parser.add_argument(
+        "--work-dir", type=Path, default=None, help="goag train's --work-dir, if one was given"
+    )
     parser.add_argument("--batches", type=int, default=30, help="validation batches of 64 samples")
     args = parser.parse_args()
     gripper = Gripper.from_name(args.gripper)
@@ -51,7 +55,7 @@ def main() -> None:
     stem = args.weights or default_weights(gripper.name)["links_mapper"]
     model, _ = load_links_mapper(stem, basis_meta(gripper, workspace))
     model.eval()
-    val_dir = args.data_dir / gripper.name / "val"
+    val_dir = work_dir(gripper, args.work_dir) / "data" / "val"
     if not val_dir.is_dir():
         raise SystemExit(
             f"error: no validation cache {val_dir}; `goag train --gripper {gripper.name}` builds it"

@@ -53,8 +53,10 @@ class DataCommand:
 
     gripper: str = "allegro"
     """Registered gripper name."""
-    out: Path = Path("data/allegro/train")
-    """Output folder."""
+    out: Path | None = None
+    """Output folder; default: the training data of ``goag train`` (``data/train`` in the
+    gripper's work folder under the cache root), replaced when made from other inputs. A folder
+    given here that holds data from other inputs is refused."""
     num_configs: int | None = None
     """Joint configurations (each gives grasp types × sets-per-type samples); default: what
     ``goag train`` uses (the gripper's ``train_configs``)."""
@@ -70,14 +72,16 @@ def data(cmd: DataCommand) -> None:
     from .hand.taxonomy import Taxonomy
     from .hand.workspace import Workspace
     from .learn.data import SampleGenerator, build_cache
-    from .learn.recipe import train_configs
+    from .learn.recipe import train_configs, work_dir
 
     g = Gripper.from_name(cmd.gripper)
     ws = Workspace.for_gripper(g)
     gen = SampleGenerator(g, Taxonomy.for_gripper(g), ws.points, cmd.data)
     configs = train_configs(cmd.num_configs, g)
-    build_cache(gen, cmd.out, configs, seed=cmd.seed, meta={"workspace_hash": ws.hash})
-    print(f"wrote {configs * gen.samples_per_config} samples to {cmd.out}")
+    out = cmd.out if cmd.out is not None else work_dir(g) / "data" / "train"
+    meta = {"workspace_hash": ws.hash}
+    build_cache(gen, out, configs, seed=cmd.seed, meta=meta, replace_stale=cmd.out is None)
+    print(f"wrote {configs * gen.samples_per_config} samples to {out}")
 
 
 def _train(recipe: TrainingRecipe) -> None:

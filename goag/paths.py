@@ -7,8 +7,9 @@ Each root is read from the environment once, when goag is imported:
 - ``GOAG_OBJECTS_ROOT``: folder of the demo objects and object-set files (``demo.txt``); default
   the ``objects/`` folder beside the package.
 - ``GOAG_CACHE_DIR``: folder of every cache goag writes (SDF grids, convex decompositions,
-  configuration libraries), one sub-folder per kind; default ``$XDG_CACHE_HOME/goag``, else
-  ``~/.cache/goag``. Nothing is cached into the source tree.
+  configuration libraries, the training data and runs of ``goag train``), one sub-folder per
+  kind; default ``$XDG_CACHE_HOME/goag``, else ``~/.cache/goag``. Nothing is cached into the
+  source tree or the current folder.
 
 With a non-editable install (the package in site-packages, no ``grippers/`` or ``objects/``
 beside it) set the first two to a checkout's folders or your own.
@@ -16,6 +17,7 @@ beside it) set the first two to a checkout's folders or your own.
 
 from __future__ import annotations
 
+import hashlib
 import os
 from pathlib import Path
 
@@ -27,6 +29,7 @@ __all__ = [
     "cache_dir",
     "grippers_root",
     "objects_root",
+    "training_dir",
 ]
 
 SOURCE_ROOT: Path = Path(__file__).resolve().parents[1]
@@ -60,3 +63,12 @@ OBJECTS_ROOT: Path = objects_root()
 """Folder of the demo objects, as found at import (see :func:`objects_root`)."""
 CACHE_DIR: Path = cache_dir()
 """Folder of goag's caches, as found at import (see :func:`cache_dir`)."""
+
+
+def training_dir(gripper_folder: Path | str) -> Path:
+    """Where ``goag train`` keeps the data and the runs of one gripper folder:
+    ``<cache>/train/<name>-<hash of the folder's absolute path>``, so that two folders of the
+    same name (under two ``GOAG_GRIPPERS_ROOT``) never share them."""
+    folder = Path(gripper_folder).expanduser().resolve()
+    key = hashlib.sha256(str(folder).encode()).hexdigest()[:8]
+    return CACHE_DIR / "train" / f"{folder.name}-{key}"

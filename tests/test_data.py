@@ -103,8 +103,26 @@ def test_cache_round_trip_and_resume(generator, tmp_path):
 
 def test_cache_refuses_other_settings(generator, tmp_path):
     build_cache(generator, tmp_path / "c", 2, seed=1, progress=False)
-    with pytest.raises(ValueError, match="other settings"):
+    with pytest.raises(ValueError, match=r"other inputs \(the recipe \(seed\) changed\)"):
         build_cache(generator, tmp_path / "c", 2, seed=2, progress=False)
+
+
+def test_a_region_edit_makes_the_cached_data_stale(generator, tmp_path):
+    lines: list[str] = []
+    out = build_cache(generator, tmp_path / "e", 2, seed=1, progress=False, say=lines.append)
+    before = np.load(out / "shard_00000.npz")["contact"].copy()
+    build_cache(generator, out, 2, seed=1, progress=False, say=lines.append, replace_stale=True)
+    assert lines == [f"data {out}: reusing its 2 configurations (made from the same inputs)"]
+    taxonomy = generator.taxonomy.without_region("f34", "index")
+    edited = SampleGenerator(generator.gripper, taxonomy, generator.basis, SMALL)
+    assert edited.type_names == generator.type_names, "the same type names: only the regions differ"
+    assert edited.taxonomy_hash != generator.taxonomy_hash
+    with pytest.raises(ValueError, match=r"other inputs \(the taxonomy changed\)"):
+        build_cache(edited, out, 2, seed=1, progress=False)
+    build_cache(edited, out, 2, seed=1, progress=False, say=lines.append, replace_stale=True)
+    assert lines[1] == f"data {out}: the taxonomy changed since it was made; generating it afresh"
+    assert not np.array_equal(np.load(out / "shard_00000.npz")["contact"], before)
+    assert CachedDataset(out).manifest["taxonomy_hash"] == edited.taxonomy_hash
 
 
 def test_on_the_fly_dataset_yields_contract_items(generator):

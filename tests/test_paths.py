@@ -67,3 +67,12 @@ def test_every_module_uses_the_roots_and_caches_go_to_the_cache_folder(tmp_path:
     assert found["sdf"] == str(cache / "sdf")
     assert found["decompositions"] == str(cache / "decompositions")
     assert len(list((cache / "sdf").glob("sdf_*.npz"))) == 1, "the default SDF cache is the cache folder"
+
+
+def test_two_gripper_folders_of_one_name_train_in_two_folders_under_the_cache(tmp_path: Path) -> None:
+    a, b = tmp_path / "root_a" / "hand", tmp_path / "root_b" / "hand"
+    assert paths.training_dir(a) != paths.training_dir(b)
+    for folder in (a, b):
+        work = paths.training_dir(folder)
+        assert work.parent == paths.CACHE_DIR / "train" and work.name.startswith("hand-")
+    assert paths.training_dir(a) == paths.training_dir(tmp_path / "root_b" / ".." / "root_a" / "hand")

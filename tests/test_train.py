@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import os
 import subprocess
@@ -10,11 +11,17 @@ import sys
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from torch.utils.data import Dataset, IterableDataset
 
 from goag.errors import GoagError
+from goag.hand.gripper import Gripper
+from goag.hand.taxonomy import Taxonomy
+from goag.hand.topology import default_taxonomy
+from goag.learn.data import DataConfig
+from goag.learn.recipe import TrainingRecipe, train_gripper
 from goag.learn.train import TrainConfig, train_cvae, train_links_mapper
 from goag.models import CVAEConfig, LinksMapperConfig
 
@@ -230,3 +237,91 @@ def test_links_mapper_runs_longer_than_one_pass_take_several_epochs(steps, sampl
     epochs, per_epoch = epochs_for_steps(steps, samples, batch)
     assert (epochs, per_epoch) == expected
     assert per_epoch <= max(samples // batch, 1) and steps <= epochs * per_epoch < steps + epochs
+
+
+# ---------------------------------------------------------------- goag train (the recipe)
+
+
+def _tiny_recipe(folder: Path) -> TrainingRecipe:
+    """`goag train` on the tiny hand in seconds: 2 + 1 configurations × 6 types × 2 contact sets."""
+    return TrainingRecipe(
+        gripper=str(folder),
+        train_configs=2,
+        val_configs=1,
+        data=DataConfig(sets_per_type=2, seeds_per_region=1),
+        cvae=CVAEConfig(latent_dim=4, hidden_dim=16, free_bits=0.5),
+        links_mapper=dataclasses.replace(TINY_MAPPER, point_features=1),
+        cvae_epochs=1,
+        batch_size=8,
+        links_mapper_steps=2,
+        links_mapper_batch_size=4,
+        progress=False,
+    )
+
+
+def test_retraining_follows_a_taxonomy_edit_and_resumes_otherwise(
+    tiny_hand_folder: Path,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from goag import paths
+
+    with open(tiny_hand_folder / "gripper.toml", "a") as f:
+        f.write("workspace_points = 128\nworkspace_configs = 20\n")
+    gripper = Gripper.load(tiny_hand_folder)
+    default_taxonomy(gripper).save(tiny_hand_folder / "taxonomy.json")
+    monkeypatch.setattr(paths, "CACHE_DIR", tmp_path / "cache")
+    here = tmp_path / "cwd"
+    here.mkdir()
+    monkeypatch.chdir(here)
+    recipe = _tiny_recipe(tiny_hand_folder)
+    work = paths.training_dir(tiny_hand_folder)
+    weights = tiny_hand_folder / "weights"
+
+    def train() -> tuple[list[str], bytes, bytes, np.ndarray]:
+        capsys.readouterr()
+        train_gripper(recipe)
+        lines = capsys.readouterr().out.splitlines()
+        contact = np.load(work / "data" / "train" / "shard_00000.npz")["contact"]
+        cvae, lm = ((weights / f"{k}.safetensors").read_bytes() for k in ("cvae", "links_mapper"))
+        return lines, cvae, lm, contact
+
+    _, cvae, lm, contact = train()
+    assert work.parent == tmp_path / "cache" / "train" and work.name.startswith("tiny_hand-")
+    assert not list(here.iterdir()), "nothing is written into the current folder"
+    # The same inputs: the data is reused, both finished runs are resumed, the weights stay.
+    lines, cvae_again, lm_again, contact_again = train()
+    assert sum("reusing its" in line for line in lines) == 2, lines
+    assert any(
+        f"resuming cvae from {work / 'runs' / 'cvae'}" in line and "at step 3 of 3" in line for line in lines
+    )
+    assert any("resuming links_mapper" in line for line in lines), lines
+    assert (cvae_again, lm_again) == (cvae, lm) and np.array_equal(contact_again, contact)
+    # One region fewer in one grasp type: new data, new models, each said in one line.
+    taxonomy = Taxonomy.for_gripper(gripper).without_region("f34", "index")
+    taxonomy.save(tiny_hand_folder / "taxonomy.json")
+    lines, cvae_new, lm_new, contact_new = train()
+    said = [line for line in lines if "changed since" in line]
+    assert said == [
+        f"[goag train] data {work / 'data' / 'train'}: the taxonomy changed since it was made; generating it afresh",
+        f"[goag train] data {work / 'data' / 'val'}: the taxonomy changed since it was made; generating it afresh",
+        f"[goag train] CVAE: the taxonomy changed since the run in {work / 'runs' / 'cvae'}; training afresh",
+        f"[goag train] links mapper: the taxonomy changed since the run in {work / 'runs' / 'links_mapper'}; "
+        "training afresh",
+    ], lines
+    assert not any("resuming" in line for line in lines)
+    assert not np.array_equal(contact_new, contact)
+    assert cvae_new != cvae and lm_new != lm
+    manifest = json.loads((work / "data" / "train" / "manifest.json").read_text())
+    card = json.loads((weights / "cvae.json").read_text())
+    assert card["data"]["recipe"]["taxonomy_hash"] == manifest["taxonomy_hash"]
+    # A recipe change alone keeps the data and retrains the network it concerns.
+    recipe = dataclasses.replace(recipe, cvae_lr=1e-3)
+    lines, *_ = train()
+    assert sum("reusing its" in line for line in lines) == 2
+    assert [line for line in lines if "changed since" in line] == [
+        f"[goag train] CVAE: the training settings (lr) changed since the run in {work / 'runs' / 'cvae'}; "
+        "training afresh"
+    ]
+    assert any("resuming links_mapper" in line for line in lines)

@@ -27,9 +27,10 @@ Link labels (links-mapper targets): each basis point whose contact value exceeds
 from __future__ import annotations
 
 import copy
+import hashlib
 import json
 import multiprocessing
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -40,6 +41,7 @@ from torch import Tensor
 from torch.utils.data import Dataset, IterableDataset
 from tqdm.auto import tqdm
 
+from ..errors import GoagError
 from ..files import atomic_write
 from ..hand.fields import FieldConfig, contact_from_distance, finish_distance, pair_cost_matrix
 from ..hand.gripper import Gripper
@@ -107,6 +109,17 @@ class SampleGenerator:
     @property
     def samples_per_config(self) -> int:
         return len(self.type_names) * self.cfg.sets_per_type
+
+    @property
+    def taxonomy_hash(self) -> str:
+        """Hash of the part of the taxonomy that shapes the samples: the grasp types used, in
+        order, and the handprint points each of their regions selects, in order."""
+        h = hashlib.sha256(b"goag-taxonomy-regions-1")
+        for name, ids in zip(self.type_names, self.type_regions, strict=True):
+            h.update(f"type {name} {len(ids)}".encode())
+            for r in ids:
+                h.update(self.region_masks[r].cpu().numpy().tobytes())
+        return h.hexdigest()[:16]
 
     def sample_configurations(self, n: int, generator: torch.Generator) -> Tensor:
         """(n, D) valid configurations: uniform within limits, self-colliding ones rejected."""
@@ -250,6 +263,52 @@ def _shuffled(batches: list[dict[str, Tensor]], rng: torch.Generator) -> Iterato
 CACHE_FORMAT = "goag-data/2"
 """Version 2: one field per configuration and grasp type (version 1 had one per configuration)."""
 
+_INPUT_NAMES = {
+    "format": "the data format",
+    "gripper": "the gripper's name",
+    "gripper_hash": "the gripper (its URDF, meshes or config)",
+    "grasp_types": "the taxonomy",
+    "taxonomy_hash": "the taxonomy",
+    "workspace_hash": "the workspace",
+}
+"""What a manifest entry stands for, in a message; every other entry is part of the recipe."""
+
+
+def cache_manifest(
+    generator: SampleGenerator,
+    num_configs: int,
+    seed: int = 0,
+    configs_per_shard: int = 50,
+    meta: dict | None = None,
+) -> dict:
+    """The manifest :func:`build_cache` writes: everything that shapes the data, so that data
+    made from other inputs is never taken for it (the gripper's geometry hash, the taxonomy's
+    regions, the data recipe and what ``meta`` adds, e.g. the workspace hash)."""
+    return {
+        "format": CACHE_FORMAT,
+        "gripper": generator.gripper.name,
+        "gripper_hash": generator.gripper.geometry_hash,
+        "num_configs": num_configs,
+        "configs_per_shard": configs_per_shard,
+        "samples_per_config": generator.samples_per_config,
+        "seed": seed,
+        "grasp_types": generator.type_names,
+        "taxonomy_hash": generator.taxonomy_hash,
+        "data_config": _jsonable(asdict(generator.cfg)),
+        **(meta or {}),
+    }
+
+
+def changed_inputs(old: dict, new: dict) -> str:
+    """Which inputs differ between two manifests, in words (``the taxonomy and the recipe
+    (seed)``); empty when none does."""
+    keys = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
+    named = list(dict.fromkeys(_INPUT_NAMES[k] for k in keys if k in _INPUT_NAMES))
+    recipe = [k for k in keys if k not in _INPUT_NAMES]
+    if recipe:
+        named.append(f"the recipe ({', '.join(recipe)})")
+    return " and ".join(named)
+
 
 def build_cache(
     generator: SampleGenerator,
@@ -260,6 +319,8 @@ def build_cache(
     progress: bool = True,
     meta: dict | None = None,
     workers: int = 1,
+    replace_stale: bool = False,
+    say: Callable[[str], object] = print,
 ) -> Path:
     """Write ``num_configs`` configurations' samples as shards under ``out_dir`` (resumable).
 
@@ -267,36 +328,38 @@ def build_cache(
     a resumed run produces the same files as an uninterrupted one. Contact values are stored as
     uint8 (1/255 steps), fields as float16 once per configuration and grasp type, labels as int16. ``workers`` > 1
     writes shards in parallel processes (the same files as one process).
+
+    Data already in ``out_dir`` is reused (and completed) when its manifest
+    (:func:`cache_manifest`) matches. Data made from other inputs is refused (:class:`GoagError`), or, with
+    ``replace_stale``, deleted and made afresh; ``say`` gets one line saying which of these
+    happened and, for stale data, which inputs changed.
     """
-    out_dir.mkdir(parents=True, exist_ok=True)
-    num_shards = -(-num_configs // configs_per_shard)
-    manifest = {
-        "format": CACHE_FORMAT,
-        "gripper": generator.gripper.name,
-        "gripper_hash": generator.gripper.geometry_hash,
-        "num_configs": num_configs,
-        "configs_per_shard": configs_per_shard,
-        "samples_per_config": generator.samples_per_config,
-        "seed": seed,
-        "grasp_types": generator.type_names,
-        "data_config": _jsonable(asdict(generator.cfg)),
-        **(meta or {}),
-    }
+    manifest = cache_manifest(generator, num_configs, seed, configs_per_shard, meta)
     manifest_path = out_dir / "manifest.json"
     if manifest_path.is_file():
-        old = json.loads(manifest_path.read_text())
-        different = {k for k in manifest if old.get(k) != manifest[k] and k != "shards"}
-        if different:
-            raise ValueError(
-                f"{out_dir} holds data made with other settings ({', '.join(sorted(different))}); "
+        changed = changed_inputs(json.loads(manifest_path.read_text()), manifest)
+        if changed and not replace_stale:
+            raise GoagError(
+                f"{out_dir} holds data made from other inputs ({changed} changed); "
                 "use another folder or delete it"
             )
+        if changed:
+            say(f"data {out_dir}: {changed} changed since it was made; generating it afresh")
+            for old in [manifest_path, *out_dir.glob("shard_*.npz")]:
+                old.unlink()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    num_shards = -(-num_configs // configs_per_shard)
     atomic_write(manifest_path, lambda f: f.write(json.dumps(manifest, indent=2)), binary=False)
     todo = []
     for shard in range(num_shards):
         count = min(configs_per_shard, num_configs - shard * configs_per_shard)
         if not (out_dir / f"shard_{shard:05d}.npz").is_file():
             todo.append((shard, count))
+    if not todo:
+        configs = f"{num_configs} configuration{'s' if num_configs != 1 else ''}"
+        say(f"data {out_dir}: reusing its {configs} (made from the same inputs)")
+    elif len(todo) < num_shards:
+        say(f"data {out_dir}: resuming, {len(todo)} of {num_shards} shards to make")
     bar = tqdm(total=num_configs, desc=f"data {generator.gripper.name}", unit="config", disable=not progress)
     bar.update(num_configs - sum(c for _, c in todo))
     if workers <= 1 or len(todo) <= 1:

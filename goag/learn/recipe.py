@@ -4,6 +4,16 @@
 validation data caches) and trains the CVAE and the links mapper with defaults sized for a laptop
 CPU, then writes the weights and their model cards into ``grippers/<name>/weights/``. Validation
 uses joint configurations drawn from another seed, so they are never seen in training.
+
+The data and the runs live in the gripper's work folder (:func:`work_dir`, under the cache root):
+
+    <work>/data/{train,val}/       data caches (goag.learn.data.build_cache)
+    <work>/runs/{cvae,links_mapper}/   resumable runs (goag.learn.train), each with inputs.json
+
+Both are keyed by everything that shapes them: a data cache by its manifest (the gripper's
+geometry hash, the taxonomy's regions, the workspace and the data recipe), a run by that data and
+its model and training settings. Data or a run made from the same inputs is reused or resumed;
+one made from other inputs is deleted and made afresh. Each case is said in one line.
 """
 
 from __future__ import annotations
@@ -16,14 +26,16 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..files import atomic_write
 from ..hand.gripper import Gripper
 from ..hand.taxonomy import Taxonomy
 from ..hand.workspace import Workspace
 from ..models.checkpoint import WEIGHTS_DIR, basis_meta
 from ..models.cvae import CVAEConfig
 from ..models.links_mapper import LinksMapperConfig
-from .data import CachedDataset, DataConfig, SampleGenerator, build_cache
-from .train import TrainConfig, train_cvae, train_links_mapper
+from ..paths import training_dir
+from .data import CachedDataset, DataConfig, SampleGenerator, build_cache, changed_inputs
+from .train import TrainConfig, TrainResult, resume_setup, train_cvae, train_links_mapper
 
 
 @dataclass(frozen=True)
@@ -42,10 +54,9 @@ class TrainingRecipe:
     data: DataConfig = field(default_factory=lambda: DataConfig(sets_per_type=10))
     """How samples are generated (10 contact sets per configuration and type: 1500 × 6 × 10 =
     90 000 samples)."""
-    data_dir: Path = Path("data")
-    """Where the data caches go (``<data_dir>/<gripper>/{train,val}``)."""
-    runs_dir: Path = Path("runs")
-    """Where training runs (logs, resumable states) go (``<runs_dir>/<gripper>``)."""
+    work_dir: Path | None = None
+    """Where the data caches (``data/{train,val}``) and the training runs (``runs/{cvae,links_mapper}``)
+    go; None: the gripper's folder under the cache root (:func:`goag.paths.training_dir`)."""
     cvae: CVAEConfig = field(default_factory=lambda: CVAEConfig(free_bits=0.5))
     """CVAE sizes and loss weights (``num_basis`` is set from the workspace). Free bits 0.5: with
     the paper's plain KL term the posterior collapses within these few epochs
@@ -80,7 +91,14 @@ class TrainingRecipe:
     """Keep an existing links mapper and train only the CVAE (the links mapper reads contact fields
     only, so a change to the conditioning field does not call for a new one)."""
     progress: bool = True
-    """Show progress bars."""
+    """Show progress bars and a summary per stage (what is reused, resumed or made afresh is
+    always said)."""
+
+
+def work_dir(gripper: Gripper, work: Path | None = None) -> Path:
+    """The folder of ``gripper``'s training data and runs: ``work``, else
+    :func:`goag.paths.training_dir` of the gripper's folder."""
+    return Path(work) if work is not None else training_dir(gripper.folder)
 
 
 def train_configs(recipe_value: int | None, gripper: Gripper) -> int:
@@ -99,37 +117,79 @@ def _data_recipe(recipe: TrainingRecipe, configs: int) -> dict:
     }
 
 
+def _note(line: str) -> None:
+    print(f"[goag train] {line}")
+
+
+def _as_json(value: dict) -> dict:
+    """``value`` as it reads back from JSON (tuples as lists, paths as text)."""
+    return json.loads(json.dumps(value, default=str))
+
+
+def _changed_run_inputs(old: dict, new: dict, label: str) -> str:
+    """Which inputs of a run differ, in words."""
+    parts = []
+    for split in ("train", "val"):
+        changed = changed_inputs(old.get("data", {}).get(split, {}), new["data"][split])
+        if changed and changed not in parts:
+            parts.append(changed)
+    if old.get("model_config") != new["model_config"]:
+        parts.append(f"the {label} settings")
+    old_train, new_train = old.get("train_config", {}), new["train_config"]
+    keys = sorted(k for k in set(old_train) | set(new_train) if old_train.get(k) != new_train.get(k))
+    if keys:
+        parts.append(f"the training settings ({', '.join(keys)})")
+    return " and ".join(parts) or "the record"
+
+
+def _start_run(run_dir: Path, inputs: dict, label: str) -> None:
+    """Make ``run_dir`` a run of ``inputs``: a run of other inputs (or of unrecorded ones) is
+    deleted, saying which changed, so that training starts afresh; a run of the same inputs is
+    left for the trainer to resume."""
+    record = run_dir / "inputs.json"
+    if record.is_file():
+        old = json.loads(record.read_text())
+        if old == inputs:
+            return
+        _note(
+            f"{label}: {_changed_run_inputs(old, inputs, label)} changed since the run in {run_dir}; training afresh"
+        )
+        shutil.rmtree(run_dir)
+    elif run_dir.exists():
+        _note(f"{label}: {run_dir} has no record of its inputs; training afresh")
+        shutil.rmtree(run_dir)
+    run_dir.mkdir(parents=True)
+    atomic_write(record, lambda f: f.write(json.dumps(inputs, indent=2)), binary=False)
+
+
+def _steps_text(result: TrainResult) -> str:
+    if not result.resumed_step:
+        return f"{result.steps} steps"
+    return f"{result.steps} steps (resumed at step {result.resumed_step})"
+
+
 def train_gripper(recipe: TrainingRecipe) -> dict[str, Path]:
     """Build what is missing and train both networks; returns the installed checkpoint stems."""
     start = time.time()
     gripper = Gripper.from_name(recipe.gripper)
     say = print if recipe.progress else (lambda *a, **k: None)
     say(f"[goag train] {gripper}")
+    work = work_dir(gripper, recipe.work_dir)
+    say(f"[goag train] data and runs in {work}")
     workspace = Workspace.for_gripper(gripper, progress=recipe.progress)
     say(f"[goag train] workspace: {workspace.num_points} basis points (hash {workspace.hash})")
     taxonomy = Taxonomy.for_gripper(gripper)
     generator = SampleGenerator(gripper, taxonomy, workspace.points, recipe.data)
-    data_root = recipe.data_dir / gripper.name
     configs = train_configs(recipe.train_configs, gripper)
     meta = {**basis_meta(gripper, workspace), "data_recipe": _data_recipe(recipe, configs)}
     meta["data_recipe"]["samples_per_config"] = generator.samples_per_config
+    meta["data_recipe"]["taxonomy_hash"] = generator.taxonomy_hash
     cache_meta = {"workspace_hash": workspace.hash}
     t0 = time.time()
-    train_dir = build_cache(
-        generator,
-        data_root / "train",
-        configs,
-        seed=recipe.seed,
-        meta=cache_meta,
-        progress=recipe.progress,
-    )
+    common = {"meta": cache_meta, "progress": recipe.progress, "replace_stale": True, "say": _note}
+    train_dir = build_cache(generator, work / "data" / "train", configs, seed=recipe.seed, **common)
     val_dir = build_cache(
-        generator,
-        data_root / "val",
-        recipe.val_configs,
-        seed=recipe.seed + 7919,
-        meta=cache_meta,
-        progress=recipe.progress,
+        generator, work / "data" / "val", recipe.val_configs, seed=recipe.seed + 7919, **common
     )
     data_s = time.time() - t0
     train_data, val_data = CachedDataset(train_dir), CachedDataset(val_dir)
@@ -139,7 +199,7 @@ def train_gripper(recipe: TrainingRecipe) -> dict[str, Path]:
     )
     meta["data_recipe"]["train_samples"] = len(train_data)
     meta["data_recipe"]["val_samples"] = len(val_data)
-    run_dir = recipe.runs_dir / gripper.name
+    data_inputs = {"train": train_data.manifest, "val": val_data.manifest}
     out: dict[str, Path] = {}
     weights = gripper.folder / WEIGHTS_DIR
     steps_per_epoch = max(1, len(train_data) // recipe.batch_size)
@@ -150,19 +210,21 @@ def train_gripper(recipe: TrainingRecipe) -> dict[str, Path]:
             batch_size=recipe.batch_size,
             lr=recipe.cvae_lr,
             seed=recipe.seed,
-            out_dir=run_dir,
+            out_dir=work / "runs" / "cvae",
             max_minutes=recipe.cvae_minutes,
             val_every=max(50, steps_per_epoch // 4),
             checkpoint_every=max(50, steps_per_epoch // 4),
             val_batches=10,
             progress=recipe.progress,
         )
+        cvae_inputs = _as_json({"data": data_inputs, **resume_setup(cvae_cfg, train_cfg)})
+        _start_run(train_cfg.out_dir, cvae_inputs, "CVAE")
         result = train_cvae(
             cvae_cfg, train_cfg, train_data.only("field", "contact"), val_data.only("field", "contact"), meta
         )
         out["cvae"] = _install(result.checkpoint, weights, "cvae", recipe.install)
         say(
-            f"[goag train] CVAE: {result.steps} steps, {result.wall_time_s / 60:.1f} min, metrics {result.metrics}"
+            f"[goag train] CVAE: {_steps_text(result)}, {result.wall_time_s / 60:.1f} min, metrics {result.metrics}"
         )
     if recipe.skip_links_mapper:
         say(f"[goag train] done in {(time.time() - start) / 60:.1f} min; links mapper kept")
@@ -175,13 +237,15 @@ def train_gripper(recipe: TrainingRecipe) -> dict[str, Path]:
         steps_per_epoch=lm_steps,
         batch_size=recipe.links_mapper_batch_size,
         seed=recipe.seed,
-        out_dir=run_dir,
+        out_dir=work / "runs" / "links_mapper",
         max_minutes=recipe.links_mapper_minutes,
         val_every=500,
         checkpoint_every=500,
         val_batches=40,
         progress=recipe.progress,
     )
+    lm_inputs = _as_json({"data": data_inputs, **resume_setup(recipe.links_mapper, lm_cfg)})
+    _start_run(lm_cfg.out_dir, lm_inputs, "links mapper")
     result = train_links_mapper(
         recipe.links_mapper,
         lm_cfg,
@@ -191,7 +255,7 @@ def train_gripper(recipe: TrainingRecipe) -> dict[str, Path]:
         workspace.points,
     )
     out["links_mapper"] = _install(result.checkpoint, weights, "links_mapper", recipe.install)
-    say(f"[goag train] links mapper: {result.steps} steps, metrics {result.metrics}")
+    say(f"[goag train] links mapper: {_steps_text(result)}, metrics {result.metrics}")
     say(f"[goag train] done in {(time.time() - start) / 60:.1f} min; weights in {weights}")
     return out
 

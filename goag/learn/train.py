@@ -128,6 +128,8 @@ class TrainResult:
     """Training throughput of this run (all processes)."""
     stopped_early: bool = False
     """True when ``max_minutes`` ran out."""
+    resumed_step: int = 0
+    """The step the run resumed from (``out_dir/<kind>_state.pt``); 0 when it started afresh."""
 
 
 # ---------------------------------------------------------------- metrics on held-out data
@@ -566,6 +568,18 @@ def _train_loader(
     )
 
 
+_RESUME_FIELDS = ("epochs", "batch_size", "lr", "weight_decay", "lr_schedule", "seed", "steps_per_epoch")
+
+
+def resume_setup(model_cfg: Any, train_cfg: TrainConfig) -> dict[str, dict[str, Any]]:
+    """What a resumed run must share with the saved one: the model config and the training
+    settings that shape the weights (the time budget, validation and logging may change)."""
+    return {
+        "model_config": config_to_dict(model_cfg),
+        "train_config": {k: v for k, v in config_to_dict(train_cfg).items() if k in _RESUME_FIELDS},
+    }
+
+
 def _fit(
     task: _Task,
     model_cfg: Any,
@@ -617,6 +631,7 @@ class _Run:
         self.steps_per_epoch = _steps_per_epoch(cfg, train_data, d.world)
         self.total_steps = cfg.epochs * self.steps_per_epoch
         self.step, self.best, self.prior_wall = 0, math.inf, 0.0
+        self.resumed_step = 0
         self.setup = self._setup_text()
         if cfg.resume and self.state_path.exists():
             self._resume()
@@ -647,15 +662,7 @@ class _Run:
         self.running = math.nan
 
     def _setup_text(self) -> str:
-        """What a resumed run must share with the saved one (the time budget and logging may change)."""
-        shared = ("epochs", "batch_size", "lr", "weight_decay", "lr_schedule", "seed", "steps_per_epoch")
-        return json.dumps(
-            {
-                "model_config": config_to_dict(self.model_cfg),
-                "train_config": {k: v for k, v in config_to_dict(self.cfg).items() if k in shared},
-            },
-            sort_keys=True,
-        )
+        return json.dumps(resume_setup(self.model_cfg, self.cfg), sort_keys=True)
 
     def _resume(self) -> None:
         state = torch.load(self.state_path, map_location="cpu", weights_only=True)
@@ -678,12 +685,15 @@ class _Run:
         self.model.load_state_dict(state["model"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.step, self.best = int(state["step"]), float(state["best"])
+        self.resumed_step = self.step
         self.prior_wall = float(state["wall_time_s"])
         _set_rng_state(state["rng"])
         if self.d.rank > 0:
             _seed_all(self.cfg.seed + 1000 * self.d.rank + self.step)
         if self.d.main:
-            tqdm.write(f"resuming {self.kind} from {self.state_path} at step {self.step}")
+            tqdm.write(
+                f"resuming {self.kind} from {self.state_path} at step {self.step} of {self.total_steps}"
+            )
 
     def _start_log(self) -> _Logger:
         """Write the resolved configs next to the outputs and open the metrics log (rank 0)."""
@@ -857,4 +867,5 @@ class _Run:
             wall_time_s=self.wall(),
             samples_per_s=self.run_steps * self.cfg.batch_size * self.d.world / max(elapsed, 1e-9),
             stopped_early=self.stopped_early,
+            resumed_step=self.resumed_step,
         )
