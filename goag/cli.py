@@ -14,6 +14,7 @@ import tyro
 from .errors import GoagError
 from .learn.data import DataConfig
 from .learn.recipe import TrainingRecipe
+from .settings import check_device
 
 
 def gripper_list() -> None:
@@ -52,8 +53,10 @@ class DataCommand:
 
     gripper: str = "allegro"
     """Registered gripper name."""
-    out: Path = Path("data/allegro/train")
-    """Output folder."""
+    out: Path | None = None
+    """Output folder; default: the training data of ``goag train`` (``data/train`` in the
+    gripper's work folder under the cache root), replaced when made from other inputs. A folder
+    given here that holds data from other inputs is refused."""
     num_configs: int | None = None
     """Joint configurations (each gives grasp types × sets-per-type samples); default: what
     ``goag train`` uses (the gripper's ``train_configs``)."""
@@ -69,14 +72,16 @@ def data(cmd: DataCommand) -> None:
     from .hand.taxonomy import Taxonomy
     from .hand.workspace import Workspace
     from .learn.data import SampleGenerator, build_cache
-    from .learn.recipe import train_configs
+    from .learn.recipe import train_configs, work_dir
 
     g = Gripper.from_name(cmd.gripper)
     ws = Workspace.for_gripper(g)
     gen = SampleGenerator(g, Taxonomy.for_gripper(g), ws.points, cmd.data)
     configs = train_configs(cmd.num_configs, g)
-    build_cache(gen, cmd.out, configs, seed=cmd.seed, meta={"workspace_hash": ws.hash})
-    print(f"wrote {configs * gen.samples_per_config} samples to {cmd.out}")
+    out = cmd.out if cmd.out is not None else work_dir(g) / "data" / "train"
+    meta = {"workspace_hash": ws.hash}
+    build_cache(gen, out, configs, seed=cmd.seed, meta=meta, replace_stale=cmd.out is None)
+    print(f"wrote {configs * gen.samples_per_config} samples to {out}")
 
 
 def _train(recipe: TrainingRecipe) -> None:
@@ -115,13 +120,18 @@ def main(argv: list[str] | None = None) -> None:
 def _plan(args: list[str]) -> None:
     from .plan.planner import PlanCommand, run_plan_command
 
-    run_plan_command(tyro.cli(PlanCommand, args=args, prog="goag plan"))
+    # One flag per boolean: `--no-force-closure` alone, not also `--no-no-force-closure`.
+    cmd = tyro.cli(PlanCommand, args=args, prog="goag plan", config=(tyro.conf.FlagCreatePairsOff,))
+    check_device(cmd.device, "--device")
+    run_plan_command(cmd)
 
 
 def _benchmark(args: list[str]) -> None:
     from .eval.benchmark import BenchmarkCommand, run_benchmark_command
 
-    run_benchmark_command(tyro.cli(BenchmarkCommand, args=args, prog="goag benchmark"))
+    cmd = tyro.cli(BenchmarkCommand, args=args, prog="goag benchmark")
+    check_device(cmd.device, "--device")
+    run_benchmark_command(cmd)
 
 
 if __name__ == "__main__":

@@ -227,6 +227,8 @@ def _describe(gripper: Gripper, bare: bool) -> tuple[list[str], list[str], list[
     cfg = gripper.config
     joints = {j.name: j for j in gripper.urdf.robot.joints}
     lines.append(f"URDF {gripper.urdf_path}")
+    if gripper.unknown_urdf_tags:
+        lines.append(unknown_tags_text(gripper.unknown_urdf_tags))
     try:
         guess = guess_palm_normal(gripper)
         guess_text = (
@@ -272,7 +274,7 @@ def _describe(gripper: Gripper, bare: bool) -> tuple[list[str], list[str], list[
         if bool(gripper.self_collision(gripper.open_q[None])[0]):
             warnings.append("the open pose self-collides")
     clearance, link = gripper.palm_clearance()
-    lines.append(f"palm clearance: the open hand reaches {1000 * clearance:.1f} mm in front of palm_center")
+    lines.append(f"palm clearance: {clearance_text(clearance, link)}")
     if clearance > 0.002:
         warnings.append(
             f"at the open pose {link} reaches {1000 * clearance:.1f} mm in front of palm_center "
@@ -308,10 +310,23 @@ def _describe(gripper: Gripper, bare: bool) -> tuple[list[str], list[str], list[
     return lines, problems, warnings
 
 
+def clearance_text(clearance: float, link: str) -> str:
+    """How far the open hand reaches past ``palm_center`` (:meth:`Gripper.palm_clearance`), in
+    words: a positive clearance [m] reaches in front of it, a negative one stays behind it."""
+    if not link:
+        return f"nothing of the open hand lies within {1000 * PALM_CLEARANCE_RADIUS:.0f} mm of the palm axis"
+    mm = 1000 * abs(clearance)
+    if f"{mm:.1f}" == "0.0":
+        return f"the open hand ({link}) reaches palm_center"
+    where = "reaches {} mm in front of" if clearance > 0 else "stays {} mm behind"
+    return f"the open hand ({link}) {where.format(f'{mm:.1f}')} palm_center"
+
+
 def check_gripper(name_or_urdf: str | Path, root: Path = GRIPPERS_ROOT) -> tuple[str, int]:
     """Describe a registered gripper (name or folder) or a bare URDF file, or list every problem
     that stops it from loading. Returns the text and the exit code: 0 usable (warnings allowed),
-    1 problems found."""
+    1 problems found. A name that is neither a registered gripper, a gripper folder nor a file
+    raises :class:`GripperError` (listing the registered ones)."""
     target = Path(name_or_urdf)
     bare = target.suffix.lower() == ".urdf" or target.is_file()
     problems: list[str] = []
@@ -332,7 +347,7 @@ def check_gripper(name_or_urdf: str | Path, root: Path = GRIPPERS_ROOT) -> tuple
         folder = target if (target / CONFIG_FILE).is_file() else root / str(name_or_urdf)
         if not (folder / CONFIG_FILE).is_file():
             known = ", ".join(available_grippers(root)) or "none"
-            return f"unknown gripper '{name_or_urdf}' (available: {known}; or give a .urdf file)", 1
+            raise GripperError(f"unknown gripper '{name_or_urdf}' (available: {known}; or give a .urdf file)")
         head = f"gripper '{folder.name}' ({folder.resolve()})"
         try:
             config = GripperConfig.from_toml(folder / CONFIG_FILE)
@@ -472,8 +487,16 @@ def _copy_urdf_with_meshes(urdf: Path, dest: Path) -> tuple[list[str], dict[str,
     return list(dict.fromkeys(copied)), rewritten
 
 
+def unknown_tags_text(counts: dict[str, int]) -> str:
+    """One line for the URDF tags the parser ignored (``Gripper.unknown_urdf_tags``); empty when none."""
+    if not counts:
+        return ""
+    total = sum(counts.values())
+    return f"ignored {total} unknown URDF tag{'s' if total != 1 else ''}: {', '.join(sorted(counts))}"
+
+
 def _config_skeleton(
-    name: str, urdf: Path, palm_link: str, root_link: str, guess: PalmGuess, source: Path
+    name: str, urdf: Path, palm_link: str, palm_note: str, guess: PalmGuess, source: Path
 ) -> str:
     defaults = []
     skip = {"name", "urdf", "palm_link", "palm_normal", "handprint_threshold", "palm_center", "closing"}
@@ -486,7 +509,6 @@ def _config_skeleton(
         text = f'"{value}"' if isinstance(value, str) else (str(value).replace("'", '"'))
         defaults.append(f"# {f.name} = {text}")
     measured = _fmt(guess.measured) if np.any(guess.measured) else "nothing moved"
-    palm_note = "the URDF's root link" if palm_link == root_link else "given to `goag gripper add`"
     normal = ", ".join(f"{v:.1f}" for v in guess.normal)
     return f"""# Gripper '{name}', added by `goag gripper add` from {source}.
 # Check the values marked CHECK, then run `goag gripper check {name}`.
@@ -530,7 +552,8 @@ def add_gripper(
     """Create ``root/<name>/`` from a URDF and return a report of what was made and what to check.
 
     The folder gets the URDF with its meshes (see :func:`_copy_urdf_with_meshes`), a commented
-    ``gripper.toml`` with the palm link (default: the root link) and the palm normal guessed by
+    ``gripper.toml`` with the palm link (default:
+    :func:`goag.hand.gripper.default_palm_link`) and the palm normal guessed by
     :func:`guess_palm_normal`, ``taxonomy.json`` from :func:`goag.hand.topology.default_taxonomy`,
     and, with ``build_workspace`` and when :mod:`goag.hand.workspace` is importable, the workspace.
     It is built in a hidden temporary folder and renamed into place, so a failure leaves nothing
@@ -550,12 +573,18 @@ def add_gripper(
     probe = _probe(urdf, palm_link)
     guess = guess_palm_normal(probe)
     palm = probe.palm_link
+    if palm_link is not None:
+        palm_note = "given to `goag gripper add`"
+    elif palm == probe.root_link:
+        palm_note = "the URDF's root link"
+    else:
+        palm_note = f"the link with geometry nearest the root link '{probe.root_link}', which has none"
     dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=dest.parent, prefix=f".{name}.tmp-"))
     try:
         copied, rewritten = _copy_urdf_with_meshes(urdf, tmp)
         (tmp / CONFIG_FILE).write_text(
-            _config_skeleton(name, urdf, palm, probe.root_link, guess, urdf), encoding="utf-8"
+            _config_skeleton(name, urdf, palm, palm_note, guess, urdf), encoding="utf-8"
         )
         gripper = Gripper.load(tmp)
         center = gripper.derived_palm_center()
@@ -576,12 +605,14 @@ def add_gripper(
         raise
     lines = [f"added gripper '{name}' in {dest}"]
     lines.append(f"  {urdf.name} (from {urdf})")
+    if probe.unknown_urdf_tags:
+        lines.append(f"  {unknown_tags_text(probe.unknown_urdf_tags)}")
     for path in copied:
         lines.append(f"  {path}")
     for old, new in rewritten.items():
         lines.append(f"  mesh reference '{old}' rewritten to '{new}'")
     lines.append(
-        f"  {CONFIG_FILE}: palm_link '{palm}', palm_normal {_fmt(guess.normal)} "
+        f"  {CONFIG_FILE}: palm_link '{palm}' ({palm_note}), palm_normal {_fmt(guess.normal)} "
         f"(measured closing direction {_fmt(guess.measured)})"
     )
     fingers = {n: list(r.links) for n, r in taxonomy.grasp_types["f23"].regions.items()}
@@ -596,7 +627,7 @@ def add_gripper(
     lines += [
         "check and edit:",
         f"  1. palm_normal in {CONFIG_FILE}: the palm must face it (the guess assumes fingers that curl",
-        "     towards the palm side); and palm_link if the palm is not the root link",
+        f"     towards the palm side); and palm_link ('{palm}') if that is not the palm",
         "  2. handprint_threshold: the handprint should cover the pads and inner sides of the fingers",
         "     (look at it in the workbench); ignored_links for a forearm or a mounting flange;",
         "     locked_joints for a wrist; couplings for joints one actuator drives",
