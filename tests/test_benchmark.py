@@ -479,17 +479,3 @@ def test_paired_table_in_every_report(tmp_path: Path, capsys: pytest.CaptureFixt
     assert "### GOAG against random contacts, paired: `goag-mj-v1`" in md
     assert "| allegro | 2 | " in md and "McNemar" in md
     assert format_paired_table(results, "goag-mj-v1") in capsys.readouterr().out
-
-
-def test_a_hand_that_cannot_close_fails_before_planning(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    import goag.eval.benchmark as benchmark
-
-    real = benchmark.hand_spec
-    monkeypatch.setattr(benchmark, "hand_spec", lambda gripper: replace(real(gripper), closing={}))
-    monkeypatch.setattr(GraspPlanner, "plan", lambda *a, **k: pytest.fail("planned"))
-    cmd = replace(BenchmarkCommand(), grippers=("allegro",), objects=OBJECTS / "sphere.obj", out=tmp_path)
-    with pytest.raises(GoagError, match="'allegro' has no closing directions.*goag-mj-close"):
-        run_benchmark_command(cmd, planner_factory=_untrained_factory)
-    assert not any(tmp_path.iterdir())

@@ -13,7 +13,6 @@ import pytest
 import trimesh
 import yourdfpy
 
-from goag.errors import GripperError
 from goag.eval.sim import (
     GOAG_MJ_CLOSE,
     GOAG_MJ_V1,
@@ -22,6 +21,7 @@ from goag.eval.sim import (
     HandSpec,
     PhysicsProtocol,
     build_mjcf,
+    closing_signs,
     convex_decomposition,
     hand_spec,
     object_spec,
@@ -475,31 +475,98 @@ def test_simulate_many_from_an_unguarded_script_says_what_to_fix(tmp_path, cache
 # goag-mj-close: boxes between the straight fingers' proximal links (inner faces at x ±34 mm, box z
 # 20-50 mm). The planner stops a finger on the surface to within a millimetre: 0.5 mm off each side
 # stands for that (at exactly zero distance MuJoCo's soft contacts already press a little); the
-# other box is 2 cm short of each finger.
-CLOSE_DIRECTIONS = {"a1": 1, "a2": 1, "b2": 1}
+# other box is 2 cm short of each finger. In PINCH_URDF b1 mimics a1, which turns both fingers: the
+# closing rule holds such a joint, so these tests use the pinch with four independent joints.
+SPLIT_PINCH_URDF = PINCH_URDF.replace('<mimic joint="a1" multiplier="1.0" offset="0.0"/>', "")
 
 
 @pytest.fixture(scope="module")
-def pinch_closing(pinch) -> HandSpec:
-    return dataclasses.replace(pinch, closing=CLOSE_DIRECTIONS)
+def pinch_closing() -> HandSpec:
+    return hand_spec(UrdfHand(SPLIT_PINCH_URDF, "palm"))
 
 
-def _box(half_width: float) -> trimesh.Trimesh:
+def _box(half_width: float, x: float = 0.0) -> trimesh.Trimesh:
     box = trimesh.creation.box(extents=(2 * half_width, 0.02, 0.03))
-    box.apply_translation((0.0, 0.0, 0.035))
+    box.apply_translation((x, 0.0, 0.035))
     return box
 
 
-STRAIGHT_Q = [0.0, 0.0, 0.0]
+STRAIGHT_Q = [0.0, 0.0, 0.0, 0.0]  # a1, a2, b1, b2
 
 
 def test_closing_protocol_opens_then_aims_past_the_plan(pinch_closing, cache):
     sim = GraspSimulator(pinch_closing, _box(0.034), GOAG_MJ_CLOSE, cache_dir=cache)
-    targets = sim.close_start([0.2, 0.4, 0.4])
-    # outer = Q* + 0.25 (lower - Q*), inner = Q* + 0.15 (upper - Q*) for joints closing upwards.
+    targets = sim.close_start(np.eye(4), [0.2, 0.4, 0.2, 0.4])
+    # Every link moves towards the box by going up: outer = Q* + 0.25 (lower - Q*), inner = Q* +
+    # 0.15 (upper - Q*).
+    assert set(targets) == {"a1", "a2", "b1", "b2"}
     assert targets["a1"] == pytest.approx((0.2 + 0.25 * (-0.5 - 0.2), 0.2 + 0.15 * (1.6 - 0.2)))
     assert targets["b2"] == pytest.approx((0.4 + 0.25 * (-0.5 - 0.4), 0.4 + 0.15 * (1.6 - 0.4)))
-    assert "b1" not in targets  # a follower follows its leader
+
+
+def test_closing_signs_follow_the_object(pinch_closing, cache):
+    """The sign is chosen per grasp: with the box outside finger a, finger a closes outwards onto it."""
+    sim = GraspSimulator(pinch_closing, _box(0.01, x=0.07), GOAG_MJ_CLOSE, cache_dir=cache)
+    q = [0.2, 0.4, 0.2, 0.4]
+    targets = sim.close_start(np.eye(4), q)
+    assert targets["a1"][1] < 0.2 < targets["a1"][0]  # towards the lower limit, opened upwards
+    assert targets["a2"][1] < 0.4 and targets["b1"][1] > 0.2
+    # The same box seen from a palm turned half a turn about z lies outside finger b instead.
+    turned = np.diag([-1.0, -1.0, 1.0, 1.0])
+    flipped = sim.close_start(turned, q)
+    assert flipped["b1"][1] < 0.2 and flipped["a1"][1] > 0.2
+
+
+def test_a_revolute_joint_turning_two_fingers_is_held(pinch, cache):
+    """a1 turns both fingers (b1 mimics it), like the Barrett's spread: it stays at Q*."""
+    sim = GraspSimulator(pinch, _box(0.034), GOAG_MJ_CLOSE, cache_dir=cache)
+    assert set(sim.close_start(np.eye(4), [0.2, 0.4, 0.4])) == {"a2", "b2"}
+
+
+def test_a_twist_joint_is_held_and_a_slide_closes_its_jaws():
+    """A link along its joint's axis only spins (held); two mimicking jaws that slide towards the
+    object close together."""
+    urdf = """<?xml version="1.0"?>
+<robot name="jaws">
+  <link name="palm"><collision><geometry><box size="0.1 0.02 0.01"/></geometry></collision></link>
+  <link name="roll"><collision><origin xyz="0 0 0.01"/><geometry><box size="0.01 0.01 0.02"/></geometry></collision></link>
+  <link name="left"><collision><origin xyz="0 0 0.02"/><geometry><box size="0.01 0.02 0.04"/></geometry></collision></link>
+  <link name="right"><collision><origin xyz="0 0 0.02"/><geometry><box size="0.01 0.02 0.04"/></geometry></collision></link>
+  <joint name="twist" type="revolute"><parent link="palm"/><child link="roll"/><origin xyz="0 0.03 0"/>
+    <axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+  <joint name="l" type="prismatic"><parent link="palm"/><child link="left"/><origin xyz="0.04 0 0"/>
+    <axis xyz="-1 0 0"/><limit lower="0" upper="0.03" effort="1" velocity="1"/></joint>
+  <joint name="r" type="prismatic"><parent link="palm"/><child link="right"/><origin xyz="-0.04 0 0"/>
+    <axis xyz="1 0 0"/><limit lower="0" upper="0.03" effort="1" velocity="1"/><mimic joint="l"/></joint>
+</robot>"""
+    spec = hand_spec(UrdfHand(urdf, "palm"))
+    values = spec.full_values({"twist": 0.2, "l": 0.01})
+    assert closing_signs(spec, values, np.array([0.0, 0.0, 0.04])) == {"twist": 0, "l": 1}
+    # With the object beyond the left jaw the two jaws would go different ways: held.
+    assert closing_signs(spec, values, np.array([0.08, 0.0, 0.04]))["l"] == 0
+
+
+@pytest.mark.parametrize(
+    ("name", "held", "closing"),
+    [
+        ("allegro", {"joint_0.0", "joint_4.0", "joint_8.0", "joint_13.0"}, {"joint_12.0"}),
+        ("barrett", {"bh_j11_joint"}, {"bh_j12_joint", "bh_j22_joint", "bh_j32_joint"}),
+        ("shadow", set(), {"FFJ4", "MFJ4", "RFJ4", "LFJ4", "LFJ5", "THJ5"}),
+    ],
+)
+def test_closing_rule_holds_the_joints_dro_grasp_holds(name, held, closing):
+    """On the shipped hands the derived rule holds what DRO-Grasp's controller lists per hand (the
+    Allegro's first joints and joint_13.0, the Barrett's spread; the Shadow's wrist is locked) and
+    closes the rest, the Shadow's spreads included, with the object in front of the palm."""
+    from goag import Gripper
+
+    gripper = Gripper.from_name(name)
+    spec = hand_spec(gripper)
+    q = gripper.lower + 0.3 * (gripper.upper - gripper.lower)
+    centre = np.asarray(gripper.config.palm_center) + 0.06 * gripper.palm_normal
+    signs = closing_signs(spec, spec.full_values(q.numpy()), centre)
+    assert {j for j, s in signs.items() if s == 0} == held
+    assert closing <= {j for j, s in signs.items() if s != 0}
 
 
 def test_fingers_stopping_on_the_surface_hold_only_when_the_hand_closes(pinch_closing, cache):
@@ -520,22 +587,9 @@ def test_fingers_short_of_the_object_fail_both_protocols(pinch_closing, cache):
         assert not result.success, protocol.name
 
 
-def test_a_wrong_closing_direction_fails(pinch, cache):
-    opening = dataclasses.replace(pinch, closing={k: -v for k, v in CLOSE_DIRECTIONS.items()})
-    result = GraspSimulator(opening, _box(0.0335), GOAG_MJ_CLOSE, cache_dir=cache).simulate(
-        np.eye(4), STRAIGHT_Q
-    )
-    assert not result.success
-
-
-def test_closing_needs_closing_directions(pinch, cache):
-    with pytest.raises(GripperError, match="closing directions"):
-        GraspSimulator(pinch, _box(0.034), GOAG_MJ_CLOSE, cache_dir=cache)
-
-
 def test_strict_closing_judges_the_planned_penetration(pinch_closing, sphere, cache):
     result = GraspSimulator(pinch_closing, sphere, GOAG_MJ_CLOSE, cache_dir=cache).simulate(
-        _sphere_pose(), DEEP_Q
+        _sphere_pose(), [0.14, 1.3, 0.14, 1.3]
     )
     assert result.initial_penetration > GOAG_MJ_CLOSE.strict_penetration
     assert not result.strict_success

@@ -465,14 +465,6 @@ def run_benchmark(
             tqdm.write(f"skipping gripper {gripper_name}: {error}")
             continue
         hands[gripper_name] = hand_spec(planner.gripper)
-        closing = [p.name for p in protocols if p.closes]
-        if closing and not hands[gripper_name].closing:
-            # Checked before any planning: the simulator would refuse only after it.
-            raise GoagError(
-                f"gripper '{gripper_name}' has no closing directions, which protocol(s) "
-                f"{', '.join(closing)} need (gripper.toml [closing], see Gripper.closing_directions); "
-                f"choose other protocols with --protocol, e.g. --protocol {GOAG_MJ_V1.name}"
-            )
     if not planners:
         raise GoagError(
             "no gripper could be benchmarked: " + "; ".join(f"{g}: {w}" for g, w in skipped.items())

@@ -1,5 +1,6 @@
 """The MuJoCo physics success test (protocol ``goag-mj-v1``) and its building blocks."""
 
+from .controller import closing_signs as closing_signs
 from .decomposition import ConvexDecomposition as ConvexDecomposition
 from .decomposition import convex_decomposition as convex_decomposition
 from .mjcf import GripperLike as GripperLike

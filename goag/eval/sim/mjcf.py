@@ -42,7 +42,6 @@ class GripperLike(Protocol):
     """What the MJCF builder reads from a gripper (``goag.Gripper`` offers all of it).
 
     Optional extras, read when present: ``name``, ``palm_link`` (else ``config.palm_link``),
-    ``closing_directions`` (joint → +1 / −1 / 0, for protocols that close the hand),
     ``link_meshes`` (geometry per link in the link frame: links missing there get no collision
     geometry, and a link whose URDF mesh file cannot be read falls back to the convex hull of
     its entry), ``urdf_path`` (to resolve mesh files), ``config.geometry`` ("collision" or
@@ -139,9 +138,6 @@ class HandSpec:
     locked_joints: Mapping[str, float]
     excluded_pairs: tuple[tuple[str, str], ...] = ()
     notes: tuple[str, ...] = field(default=())
-    closing: Mapping[str, int] = field(default_factory=dict)
-    """Independent joint → the sign of the motion that closes it on an object (+1 or −1), 0 for a
-    spread or wrist joint that a closing controller holds still (``Gripper.closing_directions``)."""
 
     @property
     def joints(self) -> dict[str, JointSpec]:
@@ -482,7 +478,6 @@ def hand_spec(gripper: GripperLike, palm_link: str | None = None) -> HandSpec:
     if open_q is not None:
         references.append(spec.full_values(_as_numpy(open_q).reshape(-1)))
     touching = _reference_contacts(spec, references)
-    closing = getattr(gripper, "closing_directions", None) or {}
     return HandSpec(
         name,
         palm_link,
@@ -492,7 +487,6 @@ def hand_spec(gripper: GripperLike, palm_link: str | None = None) -> HandSpec:
         locked,
         tuple(sorted(parent_pairs | touching)),
         tuple(notes),
-        {str(k): int(v) for k, v in closing.items()},
     )
 
 

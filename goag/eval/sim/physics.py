@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 import trimesh
 
-from ...errors import GripperError
+from .controller import closing_signs
 from .decomposition import mesh_hash
 from .mjcf import (
     OBJECT_BODY,
@@ -127,11 +127,6 @@ class GraspSimulator:
     ):
         self.protocol = protocol
         self.hand = hand if isinstance(hand, HandSpec) else hand_spec(hand)
-        if protocol.closes and not self.hand.closing:
-            raise GripperError(
-                f"{self.hand.name}: protocol {protocol.name} closes the hand, but the gripper has no "
-                "closing directions (Gripper.closing_directions, gripper.toml [closing])"
-            )
         if isinstance(obj, trimesh.Trimesh):
             obj = object_spec(obj, protocol, cache_dir=cache_dir)
         self.object = obj
@@ -205,31 +200,37 @@ class GraspSimulator:
         mujoco.mj_forward(m, d)
 
     def close_start(
-        self, q: np.ndarray | Sequence[float] | Mapping[str, float]
+        self, T_object_palm: Any, q: np.ndarray | Sequence[float] | Mapping[str, float]
     ) -> dict[str, tuple[float, float]]:
-        """Start and servo target of each closing joint under the protocol's closing controller:
-        joint → (outer, inner) (see ``PhysicsProtocol.close_outer``). Joints without limits or with
-        closing direction 0 are left out (they stay at Q*)."""
-        return self._close_targets(self.hand.full_values(q))
+        """Start and servo target of each closing joint of the grasp under the protocol's closing
+        controller: joint → (outer, inner) (see ``PhysicsProtocol.close_outer``); the signs are
+        :func:`~goag.eval.sim.controller.closing_signs` towards the object's centre of mass. Joints
+        without limits or that the rule holds are left out (they stay at Q*)."""
+        if self.object is None:
+            raise ValueError("this simulator holds no object")
+        return self._close_targets(_as_pose(T_object_palm), self.hand.full_values(q))
 
-    def _close_targets(self, values: Mapping[str, float]) -> dict[str, tuple[float, float]]:
+    def _close_targets(self, T: np.ndarray, values: Mapping[str, float]) -> dict[str, tuple[float, float]]:
         p = self.protocol
+        assert self.object is not None
+        T_palm_object = np.linalg.inv(T)
+        centre = T_palm_object[:3, :3] @ self._com_local + T_palm_object[:3, 3]
         out: dict[str, tuple[float, float]] = {}
-        for name, joint in self.hand.joints.items():
-            sign = self.hand.closing.get(name, 0)
-            if joint.leader is not None or joint.limits is None or sign == 0:
+        for name, sign in closing_signs(self.hand, values, centre).items():
+            limits = self.hand.joints[name].limits
+            if sign == 0 or limits is None:
                 continue
-            lo, hi = joint.limits
+            lo, hi = limits
             v = min(max(values[name], lo), hi)
             closed, opened = (hi, lo) if sign > 0 else (lo, hi)
             out[name] = (v + p.close_outer * (opened - v), v + p.close_inner * (closed - v))
         return out
 
-    def _start_closing(self, q: np.ndarray | Sequence[float] | Mapping[str, float]) -> None:
+    def _start_closing(self, T: np.ndarray, q: np.ndarray | Sequence[float] | Mapping[str, float]) -> None:
         """Open the closing joints to their outer values and aim their servos at the inner ones."""
         m, d = self.model, self.data
         values = self.hand.full_values(q)
-        targets = self._close_targets(values)
+        targets = self._close_targets(T, values)
         start = {n: values[n] for n in self.hand.joint_names}
         start.update({n: outer for n, (outer, _) in targets.items() if n in start})
         opened = self.hand.full_values(start)
@@ -324,7 +325,7 @@ class GraspSimulator:
         dist = self.hand_object_contacts()
         penetration = float(max(0.0, -dist.min())) if len(dist) else 0.0
         if p.closes:
-            self._start_closing(q)
+            self._start_closing(_as_pose(T_object_palm), q)
         com0, _ = self._object_pose()
 
         stable = self._run_phase(p.settle_steps, 0, None)

@@ -156,13 +156,15 @@ class PhysicsProtocol:
 
     # Grasp execution ------------------------------------------------------------------------
     close_outer: float = 0.0
-    """Closing controller, 0 (off) in ``goag-mj-v1``. When > 0, every joint that closes a finger
-    (``HandSpec.closing`` ±1) starts at ``outer = Q* + close_outer · (opening limit − Q*)``, the hand
-    opened a little, and its servo aims at ``inner = Q* + close_inner · (closing limit − Q*)``, past
-    the planned pose, so the finger presses on whatever it meets first. Spread joints (closing 0),
-    continuous joints and coupled followers stay at Q* (followers follow their leader). The settling
-    phase is then the grasp phase: the hand closes while the object is free. This is how DRO-Grasp's
-    evaluation executes a grasp (0.25 and 0.15)."""
+    """Closing controller, 0 (off) in ``goag-mj-v1``. When > 0, every joint that moves its finger
+    towards the object (per grasp, :func:`goag.eval.sim.controller.closing_signs`) starts at
+    ``outer = Q* + close_outer · (opening limit − Q*)``, the hand opened a little, and its servo aims at
+    ``inner = Q* + close_inner · (closing limit − Q*)``, past the planned pose, so the finger presses on
+    whatever it meets first; the closing limit is the one on the object's side. Joints that the rule
+    holds (twists, revolute joints that turn several fingers at once), continuous joints and coupled
+    followers stay at Q* (followers follow their leader). The settling phase is then the grasp phase:
+    the hand closes while the object is free. This is how DRO-Grasp's evaluation executes a grasp
+    (0.25 and 0.15)."""
     close_inner: float = 0.0
     """How far past Q* the closing servo aims, as a share of the way to the closing limit."""
 
@@ -239,9 +241,11 @@ class PhysicsProtocol:
                 else ""
             )
             + (
-                f" Grasp execution: closing joints start at Q* + {self.close_outer:g} (opening limit − Q*) "
-                f"and are servoed to Q* + {self.close_inner:g} (closing limit − Q*) during the "
-                f"{self.settle_time:g} s grasp phase; spread joints stay at Q*."
+                f" Grasp execution: each joint that moves its finger towards the object's centre (per "
+                f"grasp, from the kinematics) starts at Q* + {self.close_outer:g} (opening limit − Q*) and "
+                f"is servoed to Q* + {self.close_inner:g} (closing limit − Q*) during the "
+                f"{self.settle_time:g} s grasp phase; twists and joints that turn several fingers at "
+                "once stay at Q*."
                 if self.closes
                 else ""
             )
@@ -267,10 +271,13 @@ can kick a finger into the object at t = 0. It is not what fails most grasps
 
 GOAG_MJ_CLOSE = PhysicsProtocol(name="goag-mj-close", close_outer=0.25, close_inner=0.15)
 """``goag-mj-v1``'s scene, forces and threshold with the hand closing on the object as grasps are
-executed (DRO-Grasp's evaluation controller): closing joints start 25 % of the way from Q* to their
-opening limit and are servoed 15 % of the way from Q* to their closing limit during the 2 s grasp
-phase; the settled pose is taken at its end, then the six pushes. The strict rate still judges the
-planned penetration at Q*, not at the opened start."""
+executed (DRO-Grasp's evaluation controller, ``utils/controller.py``): per grasp, each joint whose
+link the rule of :func:`goag.eval.sim.controller.closing_signs` moves towards the object's centre
+starts 25 % of the way from Q* to its opening limit and is servoed 15 % of the way from Q* to its
+closing limit during the 2 s grasp phase; the settled pose is taken at its end, then the six
+pushes. The strict rate still judges the planned penetration at Q*, not at the opened start. Before
+session 15 the signs were one fixed sign per joint from ``gripper.toml``'s ``[closing]`` and every
+spread joint was held (docs/results/protocols_session15.md)."""
 
 PROTOCOLS: dict[str, PhysicsProtocol] = {
     p.name: p for p in (GOAG_MJ_V1, GOAG_MJ_CLOSE, GOAG_MJ_V1_REST, GOAG_MJ_V1_NOSELF)
