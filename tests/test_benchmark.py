@@ -8,6 +8,7 @@ import json
 import math
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import pytest
 import torch
@@ -27,7 +28,7 @@ from goag.eval.reports import (
     results_json,
 )
 from goag.eval.results import BenchmarkResults, CellResult, GraspRecord, wilson_interval
-from goag.eval.sim import GOAG_MJ_CLOSE, GOAG_MJ_V1
+from goag.eval.sim import GOAG_MJ_CLOSE, GOAG_MJ_REAL, GOAG_MJ_V1
 from goag.hand.gripper import GRIPPERS_ROOT, Gripper
 from goag.hand.workspace import Workspace
 from goag.models.cvae import CVAE, CVAEConfig
@@ -37,6 +38,8 @@ from goag.plan.optimize import OptimizeConfig
 from goag.plan.planner import GraspPlanner, PlannerConfig, PreparedObject
 
 OBJECTS = GRIPPERS_ROOT.parent / "objects"
+PROTOCOL_NAMES = (GOAG_MJ_V1.name, GOAG_MJ_CLOSE.name, GOAG_MJ_REAL.name)
+"""The benchmark's default protocols, in order."""
 
 
 def _cell(
@@ -175,7 +178,7 @@ def test_cli_parses_the_documented_flags() -> None:
     )
     assert cmd.grippers == ("allegro", "shadow") and cmd.variants == ("goag", "random")
     assert (cmd.grasps, cmd.workers) == (3, 1)
-    assert cmd.protocols == ("goag-mj-v1", "goag-mj-close")  # the default: both
+    assert cmd.protocols == ("goag-mj-v1", "goag-mj-close", "goag-mj-real")  # the default: all three
     assert cmd.objects == OBJECTS / "demo.txt"
     one = tyro.cli(BenchmarkCommand, args=["--protocol", "goag-mj-v1-rest"])
     two = tyro.cli(BenchmarkCommand, args=["--protocol", "goag-mj-close", "goag-mj-v1"])
@@ -205,7 +208,9 @@ def _record(protocol: str, variant: str, obj: str, i: int, strict: bool) -> Gras
         strict_success=strict,
         initial_penetration=0.0,
         max_displacement=nan,
+        max_rotation=nan,
         settle_displacement=nan,
+        settle_rotation=nan,
         displacement=(),
         stable=True,
         sim_contacts=0,
@@ -288,6 +293,13 @@ def test_resolve_objects_accepts_folder_list_and_file(tmp_path: Path) -> None:
         resolve_objects(tmp_path / "nothing")
 
 
+def _one_sphere(out: Path, **changes: Any) -> BenchmarkCommand:
+    """A run of 2 Allegro grasps of the sphere, in this process, with ``changes``."""
+    torch.set_num_threads(1)
+    base = dict(grippers=("allegro",), objects=OBJECTS / "sphere.obj", grasps=2, batch_size=None)
+    return replace(BenchmarkCommand(), **{**base, "workers": 1, "out": out, "progress": False, **changes})
+
+
 def _untrained_factory(name: str) -> GraspPlanner:
     if name != "allegro":
         raise GoagError(f"no trained weights for gripper '{name}'")
@@ -332,7 +344,7 @@ def test_planner_changes_set_nested_fields_and_name_mistakes() -> None:
 def test_benchmark_end_to_end(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """One run, two protocols (the default): planned once, one block per protocol in every report."""
+    """One run, three protocols (the default): planned once, one block per protocol in every report."""
     torch.set_num_threads(1)
     broken = tmp_path / "broken.obj"
     broken.write_text("this is not a mesh\n")
@@ -361,17 +373,18 @@ def test_benchmark_end_to_end(
         progress=False,
         planner=("optimizer.iterations=20",),
     )
-    assert cmd.protocols == ("goag-mj-v1", "goag-mj-close")
+    assert cmd.protocols == PROTOCOL_NAMES
     results = run_benchmark_command(
         cmd, planner_factory=_untrained_factory, argv=["goag", "benchmark", "(test)"]
     )
     # Planned once: one warm-up call, then 2 batches (2 + 1 grasps) per variant, whatever the protocols.
     assert len(calls) == 1 + 2 * 2 and sorted(n for _, n, _ in calls[1:]) == [1, 1, 2, 2]
-    assert [p.name for p in results.protocols] == ["goag-mj-v1", "goag-mj-close"]
+    assert tuple(p.name for p in results.protocols) == PROTOCOL_NAMES
     printed = capsys.readouterr().out
-    assert "goag-mj-v1 (MuJoCo)" in printed and "goag-mj-close (MuJoCo)" in printed
+    assert all(f"{p} (MuJoCo)" in printed for p in PROTOCOL_NAMES)
     assert printed.index("== goag-mj-v1 ==") < printed.index("== goag-mj-close ==")
-    assert printed.count("ours, MuJoCo protocol") == 2 and "GOAG w/o FC" in printed
+    assert printed.index("== goag-mj-close ==") < printed.index("== goag-mj-real ==")
+    assert printed.count("ours, MuJoCo protocol") == 3 and "GOAG w/o FC" in printed
     assert "planner changes: optimizer.iterations=20" in printed
     assert "skipped gripper barrett" in printed and "skipped object broken" in printed
     assert "McNemar" not in printed  # no paired table without the goag variant
@@ -379,14 +392,15 @@ def test_benchmark_end_to_end(
 
     with open(out / "grasps.csv") as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == 2 * 2 * 3  # protocols x variants x grasps
+    assert len(rows) == 3 * 2 * 3  # protocols x variants x grasps
     assert list(rows[0])[: len(GRASP_COLUMNS)] == list(GRASP_COLUMNS) and GRASP_COLUMNS[0] == "protocol"
     assert list(rows[0])[len(GRASP_COLUMNS) :] == [
         f"displacement_{d}_m" for d in ("+x", "+y", "+z", "-x", "-y", "-z")
     ]
-    assert [r["protocol"] for r in rows] == ["goag-mj-v1"] * 6 + ["goag-mj-close"] * 6
+    assert [r["protocol"] for r in rows] == [p for p in PROTOCOL_NAMES for _ in range(6)]
+    assert all(float(r["max_rotation_rad"]) >= 0 and r["error"] == "" for r in rows)
     assert {r["object"] for r in rows} == {"sphere"} and {r["variant"] for r in rows} == {"no-fc", "random"}
-    for protocol in ("goag-mj-v1", "goag-mj-close"):
+    for protocol in PROTOCOL_NAMES:
         mine = [r for r in rows if r["protocol"] == protocol]
         assert sorted((r["variant"], int(r["grasp"])) for r in mine) == [
             (v, i) for v in ("no-fc", "random") for i in range(3)
@@ -398,27 +412,28 @@ def test_benchmark_end_to_end(
             for r in rows
             if r["protocol"] == p
         ]
-        for p in ("goag-mj-v1", "goag-mj-close")
+        for p in PROTOCOL_NAMES
     }
-    assert by_protocol["goag-mj-v1"] == by_protocol["goag-mj-close"]
+    assert by_protocol["goag-mj-v1"] == by_protocol["goag-mj-close"] == by_protocol["goag-mj-real"]
     with open(out / "objects.csv") as f:
         cells = list(csv.DictReader(f))
     assert list(cells[0]) == list(OBJECT_COLUMNS) and OBJECT_COLUMNS[0] == "protocol"
     assert [(c["protocol"], c["variant"]) for c in cells] == [
-        (p, v) for p in ("goag-mj-v1", "goag-mj-close") for v in ("no-fc", "random")
+        (p, v) for p in PROTOCOL_NAMES for v in ("no-fc", "random")
     ]
+    assert {c["sim_errors"] for c in cells} == {"0"}
     assert cells[0]["plan_wall_s"] == cells[2]["plan_wall_s"]  # one planning, reported in both blocks
 
     report = json.loads((out / "results.json").read_text())
     assert report["schema"] == "goag-benchmark/2"
-    assert list(report["protocols"]) == ["goag-mj-v1", "goag-mj-close"]
+    assert tuple(report["protocols"]) == PROTOCOL_NAMES
     assert report["variants"] == ["no-fc", "random"] and report["grippers"] == ["allegro"]
     for name, block in report["protocols"].items():
         assert block["name"] == name and block["description"].startswith(f"{name} (MuJoCo)")
         assert block["constants"]["name"] == name and block["paired_goag_vs_random"] is None
         allegro = block["variants"]["no-fc"]["grippers"]["allegro"]
         assert 0.0 <= allegro["strict_success_rate"] <= allegro["success_rate"] <= 1.0
-        assert allegro["num_grasps"] == 3 and allegro["seconds_per_grasp"] > 0
+        assert allegro["num_grasps"] == 3 and allegro["seconds_per_grasp"] > 0 and allegro["num_errors"] == 0
         lo, hi = allegro["strict_success_ci95"]
         assert lo <= allegro["strict_success_rate"] <= hi
         overall = block["variants"]["no-fc"]["overall"]["strict_success_rate"]
@@ -427,22 +442,30 @@ def test_benchmark_end_to_end(
             r["strict_success"] == "1" for r in rows if r["protocol"] == name and r["variant"] == "no-fc"
         ]
         assert allegro["strict_success_rate"] == pytest.approx(sum(strict) / 3)
-    v1, close = (report["protocols"][p]["constants"] for p in ("goag-mj-v1", "goag-mj-close"))
+    v1, close, real = (report["protocols"][p]["constants"] for p in PROTOCOL_NAMES)
     assert v1["strict_penetration"] == 0.005 and (v1["close_outer"], close["close_outer"]) == (0.0, 0.25)
+    assert (v1["max_rotation"], real["friction"], real["max_rotation"]) == (
+        None,
+        0.6,
+        pytest.approx(0.2618, abs=1e-4),
+    )
     assert "barrett" in report["skipped_grippers"] and "broken" in report["failed_objects"]
     assert report["command"] == ["goag", "benchmark", "(test)"] and "revision" in report["git"]
     assert report["hardware"]["planner_devices"] == {"allegro": "cpu"}
     assert report["config"]["planner"] == ["optimizer.iterations=20"]
-    assert report["config"]["protocols"] == ["goag-mj-v1", "goag-mj-close"]
+    assert tuple(report["config"]["protocols"]) == PROTOCOL_NAMES
     # The report names the weights its numbers belong to.
     assert report["config"]["weights"]["allegro"]["folder"].endswith("weights")
 
     md = (out / "results.md").read_text()
     ours = md[: md.index("## Paper (Isaac Gym, MultiDex)")]
-    assert "protocols `goag-mj-v1`, `goag-mj-close`" in md and ours.count("| GOAG w/o FC |") == 2
+    assert (
+        "protocols `goag-mj-v1`, `goag-mj-close`, `goag-mj-real`" in md and ours.count("| GOAG w/o FC |") == 3
+    )
     v1_at, close_at = md.index("## Results: `goag-mj-v1`"), md.index("## Results: `goag-mj-close`")
     assert v1_at < md.index("### Per object: `goag-mj-v1`") < close_at
-    assert close_at < md.index("### Per object: `goag-mj-close`") < md.index("## Paper (Isaac Gym, MultiDex)")
+    assert close_at < md.index("### Per object: `goag-mj-close`") < md.index("## Results: `goag-mj-real`")
+    assert md.index("### Per object: `goag-mj-real`") < md.index("## Paper (Isaac Gym, MultiDex)")
     assert "paired" not in md
     assert "- weights, allegro: `" in md
     assert (out / "success.png").read_bytes()[:4] == b"\x89PNG"
@@ -452,19 +475,8 @@ def test_benchmark_end_to_end(
 def test_paired_table_in_every_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """goag and random both run: the paired table is printed and in results.md and results.json,
     its counts those of grasps.csv."""
-    torch.set_num_threads(1)
-    cmd = replace(
-        BenchmarkCommand(),
-        grippers=("allegro",),
-        objects=OBJECTS / "sphere.obj",
-        grasps=2,
-        batch_size=None,
-        variants=("goag", "random"),
-        protocols=("goag-mj-v1",),
-        workers=1,
-        out=tmp_path,
-        progress=False,
-        planner=("max_tries=1",),
+    cmd = _one_sphere(
+        tmp_path, variants=("goag", "random"), protocols=("goag-mj-v1",), planner=("max_tries=1",)
     )
     results = run_benchmark_command(cmd, planner_factory=_untrained_factory, argv=["goag", "benchmark"])
     with open(tmp_path / "grasps.csv") as f:
@@ -479,3 +491,31 @@ def test_paired_table_in_every_report(tmp_path: Path, capsys: pytest.CaptureFixt
     assert "### GOAG against random contacts, paired: `goag-mj-v1`" in md
     assert "| allegro | 2 | " in md and "McNemar" in md
     assert format_paired_table(results, "goag-mj-v1") in capsys.readouterr().out
+
+
+def test_simulator_errors_are_counted_not_raised(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A MuJoCo FatalError in every grasp's run: the benchmark ends normally, every grasp fails with
+    its error in grasps.csv, and the tables and JSON count them."""
+    from goag.eval.sim import physics
+
+    def step(m, d, nstep=1):  # type: ignore[no-untyped-def]
+        raise physics.mujoco.FatalError("mj_makeFrame: xaxis of contact frame undefined")
+
+    monkeypatch.setattr(physics.mujoco, "mj_step", step)
+    cmd = _one_sphere(tmp_path, variants=("no-fc",), protocols=("goag-mj-close",))
+    results = run_benchmark_command(cmd, planner_factory=_untrained_factory, argv=["goag", "benchmark"])
+    printed = capsys.readouterr().out
+    assert "Traceback" not in printed
+    assert "simulator errors (counted as failures): GOAG w/o FC allegro 2" in printed
+    assert results.summary("goag-mj-close", "no-fc", "allegro").num_errors == 2
+    with open(tmp_path / "grasps.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["error"] for r in rows] == ["FatalError: mj_makeFrame: xaxis of contact frame undefined"] * 2
+    assert all(r["success"] == "0" and r["stable"] == "0" for r in rows)
+    with open(tmp_path / "objects.csv") as f:
+        assert [c["sim_errors"] for c in csv.DictReader(f)] == ["2"]
+    block = json.loads((tmp_path / "results.json").read_text())["protocols"]["goag-mj-close"]
+    assert block["variants"]["no-fc"]["grippers"]["allegro"]["num_errors"] == 2
+    assert "| sphere | 0.0 (0.0) |" in (tmp_path / "results.md").read_text()

@@ -15,8 +15,10 @@ import yourdfpy
 
 from goag.eval.sim import (
     GOAG_MJ_CLOSE,
+    GOAG_MJ_REAL,
     GOAG_MJ_V1,
     GOAG_MJ_V1_REST,
+    PROTOCOLS,
     GraspSimulator,
     HandSpec,
     PhysicsProtocol,
@@ -113,7 +115,7 @@ def _same(a, b) -> bool:
     del fa["wall_time"], fb["wall_time"]
     for key, x in fa.items():
         y = fb[key]
-        if isinstance(x, str | bool):
+        if x is None or isinstance(x, str | bool):
             if x != y:
                 return False
         elif not np.array_equal(np.asarray(x, dtype=float), np.asarray(y, dtype=float), equal_nan=True):
@@ -593,3 +595,65 @@ def test_strict_closing_judges_the_planned_penetration(pinch_closing, sphere, ca
     )
     assert result.initial_penetration > GOAG_MJ_CLOSE.strict_penetration
     assert not result.strict_success
+
+
+# goag-mj-real and the rotation ------------------------------------------------------------
+
+
+def test_real_protocol_is_the_closing_one_at_low_friction_with_a_rotation_limit():
+    assert (GOAG_MJ_REAL.friction, GOAG_MJ_REAL.max_rotation) == (0.6, pytest.approx(math.radians(15)))
+    assert (GOAG_MJ_REAL.close_outer, GOAG_MJ_REAL.close_inner) == (0.25, 0.15)
+    assert math.isinf(GOAG_MJ_V1.max_rotation) and math.isinf(GOAG_MJ_CLOSE.max_rotation)
+    unchanged = {"name", "friction", "torsional_friction", "max_rotation"}
+    for f in dataclasses.fields(PhysicsProtocol):
+        if f.name not in unchanged:
+            assert getattr(GOAG_MJ_REAL, f.name) == getattr(GOAG_MJ_CLOSE, f.name), f.name
+    text = GOAG_MJ_REAL.describe()
+    assert "friction 0.6" in text and "rotation from the settled orientation ≤ 15°" in text
+    assert "rotation" not in GOAG_MJ_V1.describe().split("Success:")[1].split(";")[0]
+    assert PROTOCOLS["goag-mj-real"] is GOAG_MJ_REAL
+
+
+def test_rotation_is_recorded_and_a_rotation_limit_can_fail_a_grasp(sim, pinch, sphere, cache):
+    r = sim.simulate(_sphere_pose(), CLOSED_Q, early_stop=False)
+    assert 0.0 < r.max_rotation == max(r.rotation) and math.isfinite(r.settle_rotation)
+    assert r.max_rotation < math.radians(15)
+    stiff = GOAG_MJ_V1.replace(name="no-turning", max_rotation=r.max_rotation / 2)
+    turned = GraspSimulator(pinch, sphere, stiff, cache_dir=cache).simulate(_sphere_pose(), CLOSED_Q)
+    assert r.success and not turned.success and turned.max_displacement < GOAG_MJ_V1.max_displacement
+
+
+# Simulator errors -------------------------------------------------------------------------
+
+
+def test_a_mujoco_fatal_error_fails_that_grasp_only(sim, monkeypatch):
+    """MuJoCo's FatalError inside one grasp (here raised by a patched step for the grasp whose
+    palm sits 0.5 m out) is that grasp's error; the grasps around it are unaffected."""
+    from goag.eval.sim import physics
+
+    real_step = mujoco.mj_step
+
+    def step(m, d, nstep=1):
+        if d.mocap_pos[0, 0] > 0.4:
+            raise mujoco.FatalError("mj_makeFrame: xaxis of contact frame undefined")
+        real_step(m, d, nstep)
+
+    before = sim.simulate(_sphere_pose(), CLOSED_Q)
+    monkeypatch.setattr(physics.mujoco, "mj_step", step)
+    far = np.eye(4)
+    far[0, 3] = 0.5
+    results = sim.simulate_batch(np.stack([_sphere_pose(), far, _sphere_pose()]), np.array([CLOSED_Q] * 3))
+    assert results[1].error == "FatalError: mj_makeFrame: xaxis of contact frame undefined"
+    assert not results[1].success and not results[1].strict_success and not results[1].stable
+    assert all(_same(before, r) and r.error is None for r in (results[0], results[2]))
+    many = simulate_many(sim.hand, sim.object, [(far, CLOSED_Q)], workers=1, progress=False)
+    assert many[0].error is not None and "FatalError" in many[0].error
+
+
+def test_a_diverging_scene_is_an_error_not_a_verdict(pinch, sphere, cache):
+    broken = GraspSimulator(pinch, sphere, cache_dir=cache)
+    broken.model.body_inertia[broken._obj_body] = math.nan
+    r = broken.simulate(_sphere_pose(), CLOSED_Q)
+    assert not r.success and not r.stable
+    assert r.error is not None and r.error.startswith("diverged at t = "), r.error
+    assert r.to_dict()["error"] == r.error

@@ -3,8 +3,10 @@
 For every gripper × object × variant the planner produces ``grasps`` grasps (timed: generation only,
 the physics test excluded, as the paper's "Efficiency" metric), then every grasp goes through the
 MuJoCo physics test (:mod:`goag.eval.sim`) under each protocol of ``--protocol`` (default ``goag-mj-v1``,
-joints held at the planned Q*, and ``goag-mj-close``, the hand closing on the object): the grasps are
-planned once and the same grasps are tested under every protocol. Reported per protocol and variant:
+joints held at the planned Q*; ``goag-mj-close``, the hand closing on the object as DRO-Grasp's
+controller does; ``goag-mj-real``, the same closing at friction 0.6 with a 15° rotation limit): the
+grasps are planned once and the same grasps are tested under every protocol. Reported per protocol
+and variant:
 
 - success rate, **strict** (a grasp whose initial hand–object penetration exceeds the protocol's
   ``strict_penetration`` fails; the headline figure, see goag/eval/sim/protocol.py) and plain,
@@ -13,7 +15,9 @@ planned once and the same grasps are tested under every protocol. Reported per p
   untimed warm-up call per gripper; building an object's distance field is part of the time);
 - diversity T (m), R (rad), Q (rad) (:func:`goag.eval.metrics.diversity`) over the grasps that pass the
   strict test, computed per object (poses of different objects are in different frames) and
-  averaged over objects, then over grippers.
+  averaged over objects, then over grippers;
+- simulator errors: grasps whose simulation ended in a MuJoCo error (:attr:`PhysicsResult.error`),
+  counted as failures and counted apart (``grasps.csv`` column ``error``).
 
 Variants (:data:`VARIANTS`): ``goag`` (the method), ``no-fc`` (the paper's "w/o FC" ablation) and
 ``random`` (ĉ replaced by random values near the object, the rest of the pipeline unchanged, so the
@@ -61,6 +65,7 @@ from .reports import format_object_table, format_paired_table, format_table_ii, 
 from .results import VARIANTS, BenchmarkResults, CellResult, GraspRecord
 from .sim import (
     GOAG_MJ_CLOSE,
+    GOAG_MJ_REAL,
     GOAG_MJ_V1,
     PROTOCOLS,
     PhysicsProtocol,
@@ -113,6 +118,7 @@ class BenchmarkCommand:
     protocols: Annotated[tuple[str, ...], tyro.conf.arg(name="protocol")] = (
         GOAG_MJ_V1.name,
         GOAG_MJ_CLOSE.name,
+        GOAG_MJ_REAL.name,
     )
     """Physics protocols (names in goag.eval.benchmark.PROTOCOLS): the grasps are planned once and the
     same grasps are tested under each; every report has one block per protocol."""
@@ -357,7 +363,9 @@ def _record(
         strict_success=bool(r.strict_success),
         initial_penetration=float(r.initial_penetration),
         max_displacement=float(r.max_displacement),
+        max_rotation=float(r.max_rotation),
         settle_displacement=float(r.settle_displacement),
+        settle_rotation=float(r.settle_rotation),
         displacement=tuple(float(d) for d in r.displacement),
         stable=bool(r.stable),
         sim_contacts=int(r.contacts),
@@ -367,6 +375,7 @@ def _record(
         contact_distance=float(grasps.contact_distance[i]),
         energy_total=float(grasps.energies["total"][i]) if "total" in grasps.energies else math.nan,
         sim_wall_s=float(r.wall_time),
+        error=r.error or "",
     )
 
 
@@ -404,6 +413,7 @@ def _cell(
         force_closure_rate=float(grasps.force_closure.mean())
         if grasps.force_closure_checked and n
         else math.nan,
+        num_errors=sum(r.error is not None for r in results),
     )
 
 

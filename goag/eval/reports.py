@@ -100,6 +100,12 @@ def format_table_ii(results: BenchmarkResults, protocol: str, markdown: bool = F
             + [_num(x.seconds_per_grasp, 3) for x in s]
             + [_num(d.T_m, 4), _num(d.R_rad, 3), _num(d.Q_rad, 4)]
         )
+    errors = {
+        (VARIANTS[v].label, x): n
+        for v in results.variants
+        for x in g
+        if (n := results.summary(protocol, v, x).num_errors)
+    }
     note = (
         f"ours, MuJoCo protocol {protocol}; success % = strict (plain), strict: initial "
         f"penetration ≤ {results.protocol(protocol).strict_penetration * 1000:g} mm; s/grasp: generation only, "
@@ -107,6 +113,12 @@ def format_table_ii(results: BenchmarkResults, protocol: str, markdown: bool = F
         + (
             f"; planner changes: {' '.join(results.config['planner'])}"
             if results.config.get("planner")
+            else ""
+        )
+        + (
+            "; simulator errors (counted as failures): "
+            + ", ".join(f"{label} {x} {n}" for (label, x), n in errors.items())
+            if errors
             else ""
         )
     )
@@ -119,9 +131,12 @@ def format_table_ii(results: BenchmarkResults, protocol: str, markdown: bool = F
 
 def format_object_table(results: BenchmarkResults, protocol: str, markdown: bool = False) -> str:
     """One row per gripper × object under ``protocol``; per variant ``strict (plain)`` success %,
-    s/grasp and the mean initial penetration of its grasps."""
+    s/grasp, the mean initial penetration of its grasps and the grasps whose simulation ended in a
+    simulator error."""
     header = (
-        ["gripper", "object"] + [f"{VARIANTS[v].label} %" for v in results.variants] + ["s/grasp", "pen0 mm"]
+        ["gripper", "object"]
+        + [f"{VARIANTS[v].label} %" for v in results.variants]
+        + ["s/grasp", "pen0 mm", "sim errors"]
     )
     by_key = {(c.gripper, c.variant, c.object): c for c in results.cells if c.protocol == protocol}
     rows = []
@@ -135,12 +150,13 @@ def format_object_table(results: BenchmarkResults, protocol: str, markdown: bool
                 + [
                     "/".join(_num(c.seconds_per_grasp, 3) for c in cells if c),
                     "/".join(_num(1000 * c.mean_initial_penetration, 1) for c in cells if c),
+                    "/".join(str(c.num_errors) for c in cells if c),
                 ]
             )
     text = _render(header, rows, markdown)
     note = (
-        f"protocol {protocol}; s/grasp and pen0 (mean initial penetration) per variant, in the column "
-        "order above"
+        f"protocol {protocol}; s/grasp, pen0 (mean initial penetration) and sim errors (grasps whose "
+        "simulation ended in a simulator error, counted as failures) per variant, in the column order above"
     )
     return text + ("\n\n" if markdown else "\n") + note
 
@@ -220,6 +236,7 @@ def _protocol_json(results: BenchmarkResults, protocol: PhysicsProtocol) -> dict
                 "success_ci95": wilson_interval(s.success_rate, s.num_grasps),
                 "seconds_per_grasp": s.seconds_per_grasp,
                 "num_grasps": s.num_grasps,
+                "num_errors": s.num_errors,
                 "num_objects": s.num_objects,
                 "diversity": s.diversity,
                 "diversity_plain": s.diversity_plain,
@@ -267,6 +284,7 @@ def results_json(results: BenchmarkResults, argv: Sequence[str] | None = None) -
                 "overall": "mean over the benchmarked grippers (the paper's Avg.)",
                 "ci95": "Wilson score interval of the rate over the gripper's grasps (grasps treated as independent)",
                 "seconds_per_grasp": "planning wall time / grasps, physics excluded",
+                "num_errors": "grasps whose simulation ended in a simulator error (MuJoCo FatalError, divergence); counted as failures",
                 "diversity": "std of T [m], R (rotation vector) [rad], Q [rad] over strict successes, per object, averaged",
                 f"paired_{a}_vs_{b}": f"per gripper, {a} against {b} on the same grasps (paired by object and index): strict successes only one of them had, exact two-sided McNemar p; null unless both ran",
             },
@@ -304,7 +322,9 @@ GRASP_COLUMNS = (
     "strict_success",
     "initial_penetration_m",
     "max_displacement_m",
+    "max_rotation_rad",
     "settle_displacement_m",
+    "settle_rotation_rad",
     "stable",
     "sim_contacts",
     "force_closure",
@@ -313,8 +333,10 @@ GRASP_COLUMNS = (
     "contact_distance_m",
     "energy_total",
     "sim_wall_s",
+    "error",
 )
-"""Columns of ``grasps.csv`` (then one ``displacement_<dir>_m`` column per force direction)."""
+"""Columns of ``grasps.csv`` (then one ``displacement_<dir>_m`` column per force direction).
+``error`` is the simulator error that ended the grasp's run, empty when none."""
 
 OBJECT_COLUMNS = (
     "protocol",
@@ -335,6 +357,7 @@ OBJECT_COLUMNS = (
     "diversity_plain_Q_rad",
     "mean_initial_penetration_m",
     "force_closure_rate",
+    "sim_errors",
 )
 """Columns of ``objects.csv``."""
 
@@ -368,7 +391,9 @@ def _write_csvs(results: BenchmarkResults, out: Path) -> None:
                     int(r.strict_success),
                     r.initial_penetration,
                     r.max_displacement,
+                    r.max_rotation,
                     r.settle_displacement,
+                    r.settle_rotation,
                     int(r.stable),
                     r.sim_contacts,
                     int(r.force_closure),
@@ -377,6 +402,7 @@ def _write_csvs(results: BenchmarkResults, out: Path) -> None:
                     r.contact_distance,
                     r.energy_total,
                     r.sim_wall_s,
+                    r.error,
                     *(by_label.get(d, "") for d in dirs),
                 ]
             )
@@ -400,6 +426,7 @@ def _write_csvs(results: BenchmarkResults, out: Path) -> None:
                     *c.diversity_plain,
                     c.mean_initial_penetration,
                     c.force_closure_rate,
+                    c.num_errors,
                 ]
             )
 

@@ -114,8 +114,12 @@ class GraspRecord:
     """[m], from the physics test at t = 0."""
     max_displacement: float
     """[m] over the force phases (a lower bound after an early stop)."""
+    max_rotation: float
+    """[rad] from the settled orientation over the force phases (a lower bound after an early stop)."""
     settle_displacement: float
     """[m]."""
+    settle_rotation: float
+    """[rad] turned while settling."""
     displacement: tuple[float, ...]
     """[m] per force direction (NaN after an early stop)."""
     stable: bool
@@ -128,6 +132,8 @@ class GraspRecord:
     """Mean contact-to-link distance after the optimisation [m]."""
     energy_total: float
     sim_wall_s: float
+    error: str = ""
+    """The simulator error that ended the grasp's run ("" when none); such a grasp fails."""
 
 
 @dataclass(frozen=True)
@@ -152,6 +158,8 @@ class CellResult:
     """[m]."""
     force_closure_rate: float
     """Share of grasps whose accepted contacts passed force closure (NaN when not checked)."""
+    num_errors: int = 0
+    """Grasps whose simulation ended in a simulator error (failures, counted in the rates)."""
 
     @property
     def seconds_per_grasp(self) -> float:
@@ -170,6 +178,8 @@ class GripperSummary:
     diversity: Diversity
     """Mean over objects of the per-object diversity of the strict successes."""
     diversity_plain: Diversity
+    num_errors: int = 0
+    """Grasps whose simulation ended in a simulator error."""
 
 
 class PairedComparison(NamedTuple):
@@ -238,6 +248,7 @@ class BenchmarkResults:
             num_objects=len(cells),
             diversity=_mean_diversity([c.diversity for c in cells]),
             diversity_plain=_mean_diversity([c.diversity_plain for c in cells]),
+            num_errors=sum(c.num_errors for c in cells),
         )
 
     def overall(self, protocol: str, variant: str) -> dict[str, Any]:
@@ -247,6 +258,7 @@ class BenchmarkResults:
             "success_rate": _nanmean([x.success_rate for x in s]),
             "strict_success_rate": _nanmean([x.strict_success_rate for x in s]),
             "num_grasps": sum(x.num_grasps for x in s),
+            "num_errors": sum(x.num_errors for x in s),
             "diversity": _mean_diversity([x.diversity for x in s]),
             "diversity_plain": _mean_diversity([x.diversity_plain for x in s]),
         }

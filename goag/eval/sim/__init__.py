@@ -1,4 +1,5 @@
-"""The MuJoCo physics success test (protocol ``goag-mj-v1``) and its building blocks."""
+"""The MuJoCo physics success test (protocols ``goag-mj-v1``, ``goag-mj-close``, ``goag-mj-real``)
+and its building blocks."""
 
 from .controller import closing_signs as closing_signs
 from .decomposition import ConvexDecomposition as ConvexDecomposition
@@ -12,8 +13,10 @@ from .mjcf import object_spec as object_spec
 from .parallel import simulate_many as simulate_many
 from .physics import GraspSimulator as GraspSimulator
 from .physics import PhysicsResult as PhysicsResult
+from .physics import SimulationError as SimulationError
 from .physics import simulate_grasp as simulate_grasp
 from .protocol import GOAG_MJ_CLOSE as GOAG_MJ_CLOSE
+from .protocol import GOAG_MJ_REAL as GOAG_MJ_REAL
 from .protocol import GOAG_MJ_V1 as GOAG_MJ_V1
 from .protocol import GOAG_MJ_V1_NOSELF as GOAG_MJ_V1_NOSELF
 from .protocol import GOAG_MJ_V1_REST as GOAG_MJ_V1_REST

@@ -1,9 +1,15 @@
-"""The physics success test (protocol ``goag-mj-v1``) of one grasp in MuJoCo.
+"""The physics success test of one grasp in MuJoCo (protocols ``goag-mj-v1``, ``goag-mj-close``,
+``goag-mj-real``).
 
 :class:`GraspSimulator` compiles the scene once per (gripper, object, protocol) and then runs
 any number of grasps on it: per grasp only the palm's mocap pose, the joint state and the servo
 targets change, so the result of a grasp never depends on the grasps run before it.
 :func:`simulate_grasp` is the one-call form, with a small cache of compiled simulators.
+
+A simulator error inside one grasp (a MuJoCo ``FatalError`` such as ``makeFrameError: xaxis of
+contact frame undefined``, a non-finite state, or one of MuJoCo's warnings that make the rest of the
+run meaningless, :data:`ERROR_WARNINGS`) ends that grasp's run: its result fails and names the
+error in :attr:`PhysicsResult.error`; the next grasp starts from a fresh state.
 """
 
 from __future__ import annotations
@@ -42,6 +48,20 @@ _REST_LEVER = 0.01
 """Lever arm [m] that turns the at-rest speed limit into one for rotations (see
 ``PhysicsProtocol.quiescent_speed``)."""
 
+ERROR_WARNINGS: dict[mujoco.mjtWarning, str] = {
+    mujoco.mjtWarning.mjWARN_BADQACC: "bad acceleration (the solver diverged)",
+    mujoco.mjtWarning.mjWARN_BADQPOS: "bad position (NaN or huge)",
+    mujoco.mjtWarning.mjWARN_BADQVEL: "bad velocity (NaN or huge)",
+    mujoco.mjtWarning.mjWARN_BADCTRL: "bad control (NaN or huge)",
+    mujoco.mjtWarning.mjWARN_CNSTRFULL: "constraint memory full (contacts were dropped)",
+    mujoco.mjtWarning.mjWARN_CONTACTFULL: "contact buffer full (contacts were dropped)",
+}
+"""MuJoCo warnings after which a grasp's run is an error, not a verdict."""
+
+
+class SimulationError(RuntimeError):
+    """A simulator error inside one grasp's run (caught by :meth:`GraspSimulator.simulate`)."""
+
 
 @dataclass(frozen=True)
 class PhysicsResult:
@@ -54,7 +74,8 @@ class PhysicsResult:
     """
 
     success: bool
-    """The displacement stayed ≤ ``max_displacement`` during every force phase."""
+    """The displacement stayed ≤ ``max_displacement`` (and the rotation ≤ ``max_rotation``) during
+    every force phase, and the simulator raised no error."""
     strict_success: bool
     """``success`` and an initial penetration ≤ ``strict_penetration``."""
     displacement: tuple[float, ...]
@@ -63,8 +84,13 @@ class PhysicsResult:
     """Maximum rotation during each force direction [rad]."""
     max_displacement: float
     """Largest displacement sampled over the force phases [m] (a lower bound after an early stop)."""
+    max_rotation: float
+    """Largest rotation from the settled orientation sampled over the force phases [rad] (a lower
+    bound after an early stop), under every protocol."""
     settle_displacement: float
     """How far the centre of mass moved while settling, from the planned pose [m]."""
+    settle_rotation: float
+    """How far the object turned while settling, from the planned pose [rad]."""
     initial_penetration: float
     """Deepest hand–object penetration of the planned grasp (hand at Q*, before a closing
     controller opens it), ≥ 0: MuJoCo's most negative contact distance against the object's convex
@@ -72,7 +98,7 @@ class PhysicsResult:
     contacts: int
     """Hand–object contacts after settling."""
     stable: bool
-    """False when the simulation diverged (NaN or MuJoCo's bad-acceleration warning); such a grasp fails."""
+    """False when the run ended in a simulator error (``error``); such a grasp fails."""
     wall_time: float
     """Wall-clock time of the simulation [s]."""
     simulated_time: float
@@ -80,6 +106,9 @@ class PhysicsResult:
     early stop or the at-rest shortcut."""
     protocol: str
     """Name of the protocol the grasp was tested under."""
+    error: str | None = None
+    """The simulator error that ended the run (``"FatalError: ..."``, ``"diverged at t = ...: ..."``),
+    None when it ran to its verdict. A grasp with an error fails."""
 
     def to_dict(self) -> dict[str, Any]:
         """Plain types (lists, floats, bools) for JSON reports."""
@@ -268,10 +297,11 @@ class GraspSimulator:
         """Every degree of freedom slower than its at-rest limit (see ``quiescent_speed``)."""
         return bool((np.abs(self.data.qvel) < self._rest_speed).all())
 
-    def _run_phase(self, steps: int, min_steps: int, on_sample: Callable[[], bool] | None) -> bool:
+    def _run_phase(self, steps: int, min_steps: int, on_sample: Callable[[], bool] | None) -> None:
         """Step up to ``steps``, sampling every ``check_steps``; ``on_sample`` returns True to stop.
         With the at-rest shortcut the phase also ends once the scene has rested for
-        ``quiescent_checks`` samples after ``min_steps``. Returns False if the simulation diverged."""
+        ``quiescent_checks`` samples after ``min_steps``. Raises :class:`SimulationError` when the
+        state turns non-finite or MuJoCo raises one of :data:`ERROR_WARNINGS`."""
         m, d, p = self.model, self.data, self.protocol
         check, rest_needed = p.check_steps, p.quiescent_checks
         if on_sample is None and not rest_needed:
@@ -282,20 +312,21 @@ class GraspSimulator:
             mujoco.mj_step(m, d, n)
             done += n
             self._steps += n
-            if self._diverged():
-                return False
+            self._check_state()
             if on_sample is not None and on_sample():
-                return True
+                return
             if rest_needed:
                 rested = rested + 1 if self._at_rest() else 0
                 if rested >= rest_needed and done >= min_steps:
-                    return True
-        return True
+                    return
 
-    def _diverged(self) -> bool:
+    def _check_state(self) -> None:
         d = self.data
-        bad = d.warning[int(mujoco.mjtWarning.mjWARN_BADQACC)].number > 0
-        return bool(bad or not np.isfinite(d.qpos).all())
+        problems = [why for w, why in ERROR_WARNINGS.items() if d.warning[int(w)].number > 0]
+        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+            problems.append("non-finite state")
+        if problems:
+            raise SimulationError(f"diverged at t = {d.time:.3f} s: {'; '.join(problems)}")
 
     # The test -----------------------------------------------------------------------------
 
@@ -314,62 +345,107 @@ class GraspSimulator:
                 order, or name → value.
             early_stop: stop at the first sample above the threshold (success is unchanged;
                 later directions report NaN).
+
+        A simulator error during the run (module docstring) is not raised: the result fails,
+        ``stable`` is False and ``error`` names it. Bad inputs (a pose that is not a rotation,
+        NaN joint values) raise ValueError.
         """
         if self.object is None:
             raise ValueError("this simulator holds no object")
-        p = self.protocol
-        m, d = self.model, self.data
+        T = _as_pose(T_object_palm)
         start = time.perf_counter()
         self._steps = 0
-        self.reset(T_object_palm, q)
-        dist = self.hand_object_contacts()
-        penetration = float(max(0.0, -dist.min())) if len(dist) else 0.0
-        if p.closes:
-            self._start_closing(_as_pose(T_object_palm), q)
-        com0, _ = self._object_pose()
+        run = _Run()
+        try:
+            return self._simulate(T, q, early_stop, start, run)
+        except (mujoco.FatalError, SimulationError) as exc:
+            kind = "" if isinstance(exc, SimulationError) else f"{type(exc).__name__}: "
+            return self._failed(run, f"{kind}{exc}", start)
 
-        stable = self._run_phase(p.settle_steps, 0, None)
+    def _simulate(
+        self,
+        T: np.ndarray,
+        q: np.ndarray | Sequence[float] | Mapping[str, float],
+        early_stop: bool,
+        start: float,
+        run: _Run,
+    ) -> PhysicsResult:
+        p = self.protocol
+        m, d = self.model, self.data
+        self.reset(T, q)
+        self._check_state()
+        dist = self.hand_object_contacts()
+        run.penetration = float(max(0.0, -dist.min())) if len(dist) else 0.0
+        if p.closes:
+            self._start_closing(T, q)
+        com0, quat0 = self._object_pose()
+
+        self._run_phase(p.settle_steps, 0, None)
         ref_com, ref_quat = self._object_pose()
-        settle_disp = float(np.linalg.norm(ref_com - com0)) if stable else math.inf
-        contacts = int((self.hand_object_contacts() < 0).sum()) if stable else 0
+        settle_disp = float(np.linalg.norm(ref_com - com0))
+        settle_rot = _quat_angle(quat0, ref_quat)
+        contacts = int((self.hand_object_contacts() < 0).sum())
         if p.reset_between_directions:
             mujoco.mj_getState(m, d, self._state, self._state_spec)
 
         n_dir = len(p.directions)
         disp = [math.nan] * n_dir
         rot = [math.nan] * n_dir
-        worst = 0.0
         force = p.force_per_mass * self.object_mass
         min_force_steps = round(p.quiescent_time / p.timestep)
-        failed = not stable
-        for k, direction in enumerate(p.directions):
-            if failed and early_stop:
-                break
-            if p.reset_between_directions:
-                mujoco.mj_setState(m, d, self._state, self._state_spec)
-            d.xfrc_applied[self._obj_body, :3] = force * np.asarray(direction, dtype=np.float64)
-            phase = _ForcePhase(self, ref_com, ref_quat, stop_on_failure=early_stop)
-            if not self._run_phase(p.force_steps, min_force_steps, phase.sample):
-                stable, failed = False, True
-                phase.displacement = math.inf
-            failed = failed or phase.failed
-            disp[k], rot[k] = phase.displacement, phase.rotation
-            worst = max(worst, phase.displacement)
-        d.xfrc_applied[self._obj_body, :3] = 0.0
-        success = not failed and stable
+        failed = False
+        try:
+            for k, direction in enumerate(p.directions):
+                if failed and early_stop:
+                    break
+                if p.reset_between_directions:
+                    mujoco.mj_setState(m, d, self._state, self._state_spec)
+                d.xfrc_applied[self._obj_body, :3] = force * np.asarray(direction, dtype=np.float64)
+                phase = _ForcePhase(self, ref_com, ref_quat, stop_on_failure=early_stop)
+                self._run_phase(p.force_steps, min_force_steps, phase.sample)
+                failed = failed or phase.failed
+                disp[k], rot[k] = phase.displacement, phase.rotation
+        finally:
+            d.xfrc_applied[self._obj_body, :3] = 0.0
+        success = not failed
         return PhysicsResult(
             success=success,
-            strict_success=success and penetration <= p.strict_penetration,
+            strict_success=success and run.penetration <= p.strict_penetration,
             displacement=tuple(disp),
             rotation=tuple(rot),
-            max_displacement=worst if stable else math.inf,
+            max_displacement=max((x for x in disp if not math.isnan(x)), default=0.0),
+            max_rotation=max((x for x in rot if not math.isnan(x)), default=0.0),
             settle_displacement=settle_disp,
-            initial_penetration=penetration,
+            settle_rotation=settle_rot,
+            initial_penetration=run.penetration,
             contacts=contacts,
-            stable=stable,
+            stable=True,
             wall_time=time.perf_counter() - start,
             simulated_time=self._steps * p.timestep,
             protocol=p.name,
+        )
+
+    def _failed(self, run: _Run, error: str, start: float) -> PhysicsResult:
+        """The result of a run that ended in a simulator error: a failure that names it."""
+        p = self.protocol
+        self.data.xfrc_applied[:] = 0.0
+        nan = (math.nan,) * len(p.directions)
+        return PhysicsResult(
+            success=False,
+            strict_success=False,
+            displacement=nan,
+            rotation=nan,
+            max_displacement=math.inf,
+            max_rotation=math.inf,
+            settle_displacement=math.inf,
+            settle_rotation=math.inf,
+            initial_penetration=run.penetration,
+            contacts=0,
+            stable=False,
+            wall_time=time.perf_counter() - start,
+            simulated_time=self._steps * p.timestep,
+            protocol=p.name,
+            error=error,
         )
 
     def simulate_batch(self, T_object_palm: Any, q: Any, *, early_stop: bool = True) -> list[PhysicsResult]:
@@ -379,6 +455,13 @@ class GraspSimulator:
         if T.ndim != 3 or T.shape[1:] != (4, 4) or Q.ndim != 2 or len(Q) != len(T):
             raise ValueError(f"expected poses (B, 4, 4) and joint values (B, D); got {T.shape} and {Q.shape}")
         return [self.simulate(T[i], Q[i], early_stop=early_stop) for i in range(len(T))]
+
+
+@dataclass
+class _Run:
+    """What a run has measured so far, kept for the result of a run that ends in an error."""
+
+    penetration: float = math.nan
 
 
 class _ForcePhase:
@@ -394,7 +477,8 @@ class _ForcePhase:
         com, quat = self.sim._object_pose()
         self.displacement = max(self.displacement, float(np.linalg.norm(com - self.ref_com)))
         self.rotation = max(self.rotation, _quat_angle(self.ref_quat, quat))
-        self.failed = self.failed or self.displacement > self.sim.protocol.max_displacement
+        p = self.sim.protocol
+        self.failed = self.failed or self.displacement > p.max_displacement or self.rotation > p.max_rotation
         return self.failed and self.stop
 
 

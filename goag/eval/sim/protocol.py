@@ -9,6 +9,7 @@ measured in docs/results/protocols.md.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 AXIS_DIRECTIONS: tuple[tuple[float, float, float], ...] = (
@@ -37,8 +38,10 @@ class PhysicsProtocol:
     ``force_per_mass`` × mass is applied at the object's centre of mass for ``force_time`` in
     each of :data:`AXIS_DIRECTIONS` in turn (world axes = the object frame at the start). The
     grasp succeeds iff the object's centre of mass stays within ``max_displacement`` of its
-    settled position during the whole force phase. It succeeds strictly iff it succeeds and the
-    initial hand–object penetration is at most ``strict_penetration``.
+    settled position during the whole force phase (and, where ``max_rotation`` is finite, the
+    object turns no more than that from its settled orientation), and the simulator raised no error.
+    It succeeds strictly iff it succeeds and the initial hand–object penetration is at most
+    ``strict_penetration``.
 
     Changing a field makes a different protocol: give it a new ``name``.
     """
@@ -82,6 +85,10 @@ class PhysicsProtocol:
     max_displacement: float = 0.02
     """Success threshold on the distance of the object's centre of mass from its settled
     position, checked every ``check_interval`` during the force phase [m]."""
+    max_rotation: float = math.inf
+    """Success threshold on the angle of the object's rotation away from its settled orientation
+    during the force phase [rad]; infinite (no limit) in ``goag-mj-v1`` and ``goag-mj-close``, 15° in
+    ``goag-mj-real``. The rotation is measured and reported under every protocol."""
     strict_penetration: float = 0.005
     """A grasp whose initial hand–object penetration exceeds this fails the strict test [m]."""
     check_interval: float = 0.02
@@ -231,7 +238,13 @@ class PhysicsProtocol:
             f"(torsional {self.torsional_friction:g} m, condim {self.condim}). Settle {self.settle_time:g} s, "
             f"then a force of {self.force_per_mass:g} × mass N for {self.force_time:g} s along {dirs} "
             f"({order}). Success: centre-of-mass displacement from the settled pose ≤ "
-            f"{self.max_displacement * 100:g} cm throughout; strict: also initial penetration ≤ "
+            f"{self.max_displacement * 100:g} cm"
+            + (
+                f" and rotation from the settled orientation ≤ {math.degrees(self.max_rotation):g}°"
+                if math.isfinite(self.max_rotation)
+                else ""
+            )
+            + " throughout, no simulator error; strict: also initial penetration ≤ "
             f"{self.strict_penetration * 1000:g} mm. Timestep {self.timestep * 1000:g} ms, {self.integrator}, "
             f"{self.solver} ({self.cone} cone, impratio {self.impratio:g})."
             + (
@@ -279,7 +292,17 @@ pushes. The strict rate still judges the planned penetration at Q*, not at the o
 session 15 the signs were one fixed sign per joint from ``gripper.toml``'s ``[closing]`` and every
 spread joint was held (docs/results/protocols_session15.md)."""
 
+GOAG_MJ_REAL = GOAG_MJ_CLOSE.replace(
+    name="goag-mj-real", friction=0.6, torsional_friction=0.001, max_rotation=math.radians(15.0)
+)
+"""``goag-mj-close`` at a realistic friction: sliding friction 0.6 (rubber-like pads on a dry
+object, instead of 3) and torsional friction scaled with it (0.001 m: the same ~5 mm contact patch
+as ``goag-mj-v1``'s 0.005 m at friction 3), and success also needs the object to turn no more than
+15° from its settled orientation during the pushes (besides moving ≤ 2 cm). A grasp that holds
+only by friction 3, or lets the object swivel in place, fails here. Not comparable with the
+anchors' numbers (they use friction 3); read it as the harder test beside them."""
+
 PROTOCOLS: dict[str, PhysicsProtocol] = {
-    p.name: p for p in (GOAG_MJ_V1, GOAG_MJ_CLOSE, GOAG_MJ_V1_REST, GOAG_MJ_V1_NOSELF)
+    p.name: p for p in (GOAG_MJ_V1, GOAG_MJ_CLOSE, GOAG_MJ_REAL, GOAG_MJ_V1_REST, GOAG_MJ_V1_NOSELF)
 }
 """Every named protocol, by name."""
