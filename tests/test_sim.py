@@ -13,15 +13,17 @@ import pytest
 import trimesh
 import yourdfpy
 
-from goag.errors import GripperError
 from goag.eval.sim import (
     GOAG_MJ_CLOSE,
+    GOAG_MJ_REAL,
     GOAG_MJ_V1,
     GOAG_MJ_V1_REST,
+    PROTOCOLS,
     GraspSimulator,
     HandSpec,
     PhysicsProtocol,
     build_mjcf,
+    closing_signs,
     convex_decomposition,
     hand_spec,
     object_spec,
@@ -113,7 +115,7 @@ def _same(a, b) -> bool:
     del fa["wall_time"], fb["wall_time"]
     for key, x in fa.items():
         y = fb[key]
-        if isinstance(x, str | bool):
+        if x is None or isinstance(x, str | bool):
             if x != y:
                 return False
         elif not np.array_equal(np.asarray(x, dtype=float), np.asarray(y, dtype=float), equal_nan=True):
@@ -475,31 +477,98 @@ def test_simulate_many_from_an_unguarded_script_says_what_to_fix(tmp_path, cache
 # goag-mj-close: boxes between the straight fingers' proximal links (inner faces at x ±34 mm, box z
 # 20-50 mm). The planner stops a finger on the surface to within a millimetre: 0.5 mm off each side
 # stands for that (at exactly zero distance MuJoCo's soft contacts already press a little); the
-# other box is 2 cm short of each finger.
-CLOSE_DIRECTIONS = {"a1": 1, "a2": 1, "b2": 1}
+# other box is 2 cm short of each finger. In PINCH_URDF b1 mimics a1, which turns both fingers: the
+# closing rule holds such a joint, so these tests use the pinch with four independent joints.
+SPLIT_PINCH_URDF = PINCH_URDF.replace('<mimic joint="a1" multiplier="1.0" offset="0.0"/>', "")
 
 
 @pytest.fixture(scope="module")
-def pinch_closing(pinch) -> HandSpec:
-    return dataclasses.replace(pinch, closing=CLOSE_DIRECTIONS)
+def pinch_closing() -> HandSpec:
+    return hand_spec(UrdfHand(SPLIT_PINCH_URDF, "palm"))
 
 
-def _box(half_width: float) -> trimesh.Trimesh:
+def _box(half_width: float, x: float = 0.0) -> trimesh.Trimesh:
     box = trimesh.creation.box(extents=(2 * half_width, 0.02, 0.03))
-    box.apply_translation((0.0, 0.0, 0.035))
+    box.apply_translation((x, 0.0, 0.035))
     return box
 
 
-STRAIGHT_Q = [0.0, 0.0, 0.0]
+STRAIGHT_Q = [0.0, 0.0, 0.0, 0.0]  # a1, a2, b1, b2
 
 
 def test_closing_protocol_opens_then_aims_past_the_plan(pinch_closing, cache):
     sim = GraspSimulator(pinch_closing, _box(0.034), GOAG_MJ_CLOSE, cache_dir=cache)
-    targets = sim.close_start([0.2, 0.4, 0.4])
-    # outer = Q* + 0.25 (lower - Q*), inner = Q* + 0.15 (upper - Q*) for joints closing upwards.
+    targets = sim.close_start(np.eye(4), [0.2, 0.4, 0.2, 0.4])
+    # Every link moves towards the box by going up: outer = Q* + 0.25 (lower - Q*), inner = Q* +
+    # 0.15 (upper - Q*).
+    assert set(targets) == {"a1", "a2", "b1", "b2"}
     assert targets["a1"] == pytest.approx((0.2 + 0.25 * (-0.5 - 0.2), 0.2 + 0.15 * (1.6 - 0.2)))
     assert targets["b2"] == pytest.approx((0.4 + 0.25 * (-0.5 - 0.4), 0.4 + 0.15 * (1.6 - 0.4)))
-    assert "b1" not in targets  # a follower follows its leader
+
+
+def test_closing_signs_follow_the_object(pinch_closing, cache):
+    """The sign is chosen per grasp: with the box outside finger a, finger a closes outwards onto it."""
+    sim = GraspSimulator(pinch_closing, _box(0.01, x=0.07), GOAG_MJ_CLOSE, cache_dir=cache)
+    q = [0.2, 0.4, 0.2, 0.4]
+    targets = sim.close_start(np.eye(4), q)
+    assert targets["a1"][1] < 0.2 < targets["a1"][0]  # towards the lower limit, opened upwards
+    assert targets["a2"][1] < 0.4 and targets["b1"][1] > 0.2
+    # The same box seen from a palm turned half a turn about z lies outside finger b instead.
+    turned = np.diag([-1.0, -1.0, 1.0, 1.0])
+    flipped = sim.close_start(turned, q)
+    assert flipped["b1"][1] < 0.2 and flipped["a1"][1] > 0.2
+
+
+def test_a_revolute_joint_turning_two_fingers_is_held(pinch, cache):
+    """a1 turns both fingers (b1 mimics it), like the Barrett's spread: it stays at Q*."""
+    sim = GraspSimulator(pinch, _box(0.034), GOAG_MJ_CLOSE, cache_dir=cache)
+    assert set(sim.close_start(np.eye(4), [0.2, 0.4, 0.4])) == {"a2", "b2"}
+
+
+def test_a_twist_joint_is_held_and_a_slide_closes_its_jaws():
+    """A link along its joint's axis only spins (held); two mimicking jaws that slide towards the
+    object close together."""
+    urdf = """<?xml version="1.0"?>
+<robot name="jaws">
+  <link name="palm"><collision><geometry><box size="0.1 0.02 0.01"/></geometry></collision></link>
+  <link name="roll"><collision><origin xyz="0 0 0.01"/><geometry><box size="0.01 0.01 0.02"/></geometry></collision></link>
+  <link name="left"><collision><origin xyz="0 0 0.02"/><geometry><box size="0.01 0.02 0.04"/></geometry></collision></link>
+  <link name="right"><collision><origin xyz="0 0 0.02"/><geometry><box size="0.01 0.02 0.04"/></geometry></collision></link>
+  <joint name="twist" type="revolute"><parent link="palm"/><child link="roll"/><origin xyz="0 0.03 0"/>
+    <axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+  <joint name="l" type="prismatic"><parent link="palm"/><child link="left"/><origin xyz="0.04 0 0"/>
+    <axis xyz="-1 0 0"/><limit lower="0" upper="0.03" effort="1" velocity="1"/></joint>
+  <joint name="r" type="prismatic"><parent link="palm"/><child link="right"/><origin xyz="-0.04 0 0"/>
+    <axis xyz="1 0 0"/><limit lower="0" upper="0.03" effort="1" velocity="1"/><mimic joint="l"/></joint>
+</robot>"""
+    spec = hand_spec(UrdfHand(urdf, "palm"))
+    values = spec.full_values({"twist": 0.2, "l": 0.01})
+    assert closing_signs(spec, values, np.array([0.0, 0.0, 0.04])) == {"twist": 0, "l": 1}
+    # With the object beyond the left jaw the two jaws would go different ways: held.
+    assert closing_signs(spec, values, np.array([0.08, 0.0, 0.04]))["l"] == 0
+
+
+@pytest.mark.parametrize(
+    ("name", "held", "closing"),
+    [
+        ("allegro", {"joint_0.0", "joint_4.0", "joint_8.0", "joint_13.0"}, {"joint_12.0"}),
+        ("barrett", {"bh_j11_joint"}, {"bh_j12_joint", "bh_j22_joint", "bh_j32_joint"}),
+        ("shadow", set(), {"FFJ4", "MFJ4", "RFJ4", "LFJ4", "LFJ5", "THJ5"}),
+    ],
+)
+def test_closing_rule_holds_the_joints_dro_grasp_holds(name, held, closing):
+    """On the shipped hands the derived rule holds what DRO-Grasp's controller lists per hand (the
+    Allegro's first joints and joint_13.0, the Barrett's spread; the Shadow's wrist is locked) and
+    closes the rest, the Shadow's spreads included, with the object in front of the palm."""
+    from goag import Gripper
+
+    gripper = Gripper.from_name(name)
+    spec = hand_spec(gripper)
+    q = gripper.lower + 0.3 * (gripper.upper - gripper.lower)
+    centre = np.asarray(gripper.config.palm_center) + 0.06 * gripper.palm_normal
+    signs = closing_signs(spec, spec.full_values(q.numpy()), centre)
+    assert {j for j, s in signs.items() if s == 0} == held
+    assert closing <= {j for j, s in signs.items() if s != 0}
 
 
 def test_fingers_stopping_on_the_surface_hold_only_when_the_hand_closes(pinch_closing, cache):
@@ -520,22 +589,71 @@ def test_fingers_short_of_the_object_fail_both_protocols(pinch_closing, cache):
         assert not result.success, protocol.name
 
 
-def test_a_wrong_closing_direction_fails(pinch, cache):
-    opening = dataclasses.replace(pinch, closing={k: -v for k, v in CLOSE_DIRECTIONS.items()})
-    result = GraspSimulator(opening, _box(0.0335), GOAG_MJ_CLOSE, cache_dir=cache).simulate(
-        np.eye(4), STRAIGHT_Q
-    )
-    assert not result.success
-
-
-def test_closing_needs_closing_directions(pinch, cache):
-    with pytest.raises(GripperError, match="closing directions"):
-        GraspSimulator(pinch, _box(0.034), GOAG_MJ_CLOSE, cache_dir=cache)
-
-
 def test_strict_closing_judges_the_planned_penetration(pinch_closing, sphere, cache):
     result = GraspSimulator(pinch_closing, sphere, GOAG_MJ_CLOSE, cache_dir=cache).simulate(
-        _sphere_pose(), DEEP_Q
+        _sphere_pose(), [0.14, 1.3, 0.14, 1.3]
     )
     assert result.initial_penetration > GOAG_MJ_CLOSE.strict_penetration
     assert not result.strict_success
+
+
+# goag-mj-real and the rotation ------------------------------------------------------------
+
+
+def test_real_protocol_is_the_closing_one_at_low_friction_with_a_rotation_limit():
+    assert (GOAG_MJ_REAL.friction, GOAG_MJ_REAL.max_rotation) == (0.6, pytest.approx(math.radians(15)))
+    assert (GOAG_MJ_REAL.close_outer, GOAG_MJ_REAL.close_inner) == (0.25, 0.15)
+    assert math.isinf(GOAG_MJ_V1.max_rotation) and math.isinf(GOAG_MJ_CLOSE.max_rotation)
+    unchanged = {"name", "friction", "torsional_friction", "max_rotation"}
+    for f in dataclasses.fields(PhysicsProtocol):
+        if f.name not in unchanged:
+            assert getattr(GOAG_MJ_REAL, f.name) == getattr(GOAG_MJ_CLOSE, f.name), f.name
+    text = GOAG_MJ_REAL.describe()
+    assert "friction 0.6" in text and "rotation from the settled orientation ≤ 15°" in text
+    assert "rotation" not in GOAG_MJ_V1.describe().split("Success:")[1].split(";")[0]
+    assert PROTOCOLS["goag-mj-real"] is GOAG_MJ_REAL
+
+
+def test_rotation_is_recorded_and_a_rotation_limit_can_fail_a_grasp(sim, pinch, sphere, cache):
+    r = sim.simulate(_sphere_pose(), CLOSED_Q, early_stop=False)
+    assert 0.0 < r.max_rotation == max(r.rotation) and math.isfinite(r.settle_rotation)
+    assert r.max_rotation < math.radians(15)
+    stiff = GOAG_MJ_V1.replace(name="no-turning", max_rotation=r.max_rotation / 2)
+    turned = GraspSimulator(pinch, sphere, stiff, cache_dir=cache).simulate(_sphere_pose(), CLOSED_Q)
+    assert r.success and not turned.success and turned.max_displacement < GOAG_MJ_V1.max_displacement
+
+
+# Simulator errors -------------------------------------------------------------------------
+
+
+def test_a_mujoco_fatal_error_fails_that_grasp_only(sim, monkeypatch):
+    """MuJoCo's FatalError inside one grasp (here raised by a patched step for the grasp whose
+    palm sits 0.5 m out) is that grasp's error; the grasps around it are unaffected."""
+    from goag.eval.sim import physics
+
+    real_step = mujoco.mj_step
+
+    def step(m, d, nstep=1):
+        if d.mocap_pos[0, 0] > 0.4:
+            raise mujoco.FatalError("mj_makeFrame: xaxis of contact frame undefined")
+        real_step(m, d, nstep)
+
+    before = sim.simulate(_sphere_pose(), CLOSED_Q)
+    monkeypatch.setattr(physics.mujoco, "mj_step", step)
+    far = np.eye(4)
+    far[0, 3] = 0.5
+    results = sim.simulate_batch(np.stack([_sphere_pose(), far, _sphere_pose()]), np.array([CLOSED_Q] * 3))
+    assert results[1].error == "FatalError: mj_makeFrame: xaxis of contact frame undefined"
+    assert not results[1].success and not results[1].strict_success and not results[1].stable
+    assert all(_same(before, r) and r.error is None for r in (results[0], results[2]))
+    many = simulate_many(sim.hand, sim.object, [(far, CLOSED_Q)], workers=1, progress=False)
+    assert many[0].error is not None and "FatalError" in many[0].error
+
+
+def test_a_diverging_scene_is_an_error_not_a_verdict(pinch, sphere, cache):
+    broken = GraspSimulator(pinch, sphere, cache_dir=cache)
+    broken.model.body_inertia[broken._obj_body] = math.nan
+    r = broken.simulate(_sphere_pose(), CLOSED_Q)
+    assert not r.success and not r.stable
+    assert r.error is not None and r.error.startswith("diverged at t = "), r.error
+    assert r.to_dict()["error"] == r.error

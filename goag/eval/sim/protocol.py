@@ -9,6 +9,7 @@ measured in docs/results/protocols.md.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 AXIS_DIRECTIONS: tuple[tuple[float, float, float], ...] = (
@@ -37,8 +38,10 @@ class PhysicsProtocol:
     ``force_per_mass`` × mass is applied at the object's centre of mass for ``force_time`` in
     each of :data:`AXIS_DIRECTIONS` in turn (world axes = the object frame at the start). The
     grasp succeeds iff the object's centre of mass stays within ``max_displacement`` of its
-    settled position during the whole force phase. It succeeds strictly iff it succeeds and the
-    initial hand–object penetration is at most ``strict_penetration``.
+    settled position during the whole force phase (and, where ``max_rotation`` is finite, the
+    object turns no more than that from its settled orientation), and the simulator raised no error.
+    It succeeds strictly iff it succeeds and the initial hand–object penetration is at most
+    ``strict_penetration``.
 
     Changing a field makes a different protocol: give it a new ``name``.
     """
@@ -82,6 +85,10 @@ class PhysicsProtocol:
     max_displacement: float = 0.02
     """Success threshold on the distance of the object's centre of mass from its settled
     position, checked every ``check_interval`` during the force phase [m]."""
+    max_rotation: float = math.inf
+    """Success threshold on the angle of the object's rotation away from its settled orientation
+    during the force phase [rad]; infinite (no limit) in ``goag-mj-v1`` and ``goag-mj-close``, 15° in
+    ``goag-mj-real``. The rotation is measured and reported under every protocol."""
     strict_penetration: float = 0.005
     """A grasp whose initial hand–object penetration exceeds this fails the strict test [m]."""
     check_interval: float = 0.02
@@ -156,13 +163,15 @@ class PhysicsProtocol:
 
     # Grasp execution ------------------------------------------------------------------------
     close_outer: float = 0.0
-    """Closing controller, 0 (off) in ``goag-mj-v1``. When > 0, every joint that closes a finger
-    (``HandSpec.closing`` ±1) starts at ``outer = Q* + close_outer · (opening limit − Q*)``, the hand
-    opened a little, and its servo aims at ``inner = Q* + close_inner · (closing limit − Q*)``, past
-    the planned pose, so the finger presses on whatever it meets first. Spread joints (closing 0),
-    continuous joints and coupled followers stay at Q* (followers follow their leader). The settling
-    phase is then the grasp phase: the hand closes while the object is free. This is how DRO-Grasp's
-    evaluation executes a grasp (0.25 and 0.15)."""
+    """Closing controller, 0 (off) in ``goag-mj-v1``. When > 0, every joint that moves its finger
+    towards the object (per grasp, :func:`goag.eval.sim.controller.closing_signs`) starts at
+    ``outer = Q* + close_outer · (opening limit − Q*)``, the hand opened a little, and its servo aims at
+    ``inner = Q* + close_inner · (closing limit − Q*)``, past the planned pose, so the finger presses on
+    whatever it meets first; the closing limit is the one on the object's side. Joints that the rule
+    holds (twists, revolute joints that turn several fingers at once), continuous joints and coupled
+    followers stay at Q* (followers follow their leader). The settling phase is then the grasp phase:
+    the hand closes while the object is free. This is how DRO-Grasp's evaluation executes a grasp
+    (0.25 and 0.15)."""
     close_inner: float = 0.0
     """How far past Q* the closing servo aims, as a share of the way to the closing limit."""
 
@@ -229,7 +238,13 @@ class PhysicsProtocol:
             f"(torsional {self.torsional_friction:g} m, condim {self.condim}). Settle {self.settle_time:g} s, "
             f"then a force of {self.force_per_mass:g} × mass N for {self.force_time:g} s along {dirs} "
             f"({order}). Success: centre-of-mass displacement from the settled pose ≤ "
-            f"{self.max_displacement * 100:g} cm throughout; strict: also initial penetration ≤ "
+            f"{self.max_displacement * 100:g} cm"
+            + (
+                f" and rotation from the settled orientation ≤ {math.degrees(self.max_rotation):g}°"
+                if math.isfinite(self.max_rotation)
+                else ""
+            )
+            + " throughout, no simulator error; strict: also initial penetration ≤ "
             f"{self.strict_penetration * 1000:g} mm. Timestep {self.timestep * 1000:g} ms, {self.integrator}, "
             f"{self.solver} ({self.cone} cone, impratio {self.impratio:g})."
             + (
@@ -239,9 +254,11 @@ class PhysicsProtocol:
                 else ""
             )
             + (
-                f" Grasp execution: closing joints start at Q* + {self.close_outer:g} (opening limit − Q*) "
-                f"and are servoed to Q* + {self.close_inner:g} (closing limit − Q*) during the "
-                f"{self.settle_time:g} s grasp phase; spread joints stay at Q*."
+                f" Grasp execution: each joint that moves its finger towards the object's centre (per "
+                f"grasp, from the kinematics) starts at Q* + {self.close_outer:g} (opening limit − Q*) and "
+                f"is servoed to Q* + {self.close_inner:g} (closing limit − Q*) during the "
+                f"{self.settle_time:g} s grasp phase; twists and joints that turn several fingers at "
+                "once stay at Q*."
                 if self.closes
                 else ""
             )
@@ -267,12 +284,25 @@ can kick a finger into the object at t = 0. It is not what fails most grasps
 
 GOAG_MJ_CLOSE = PhysicsProtocol(name="goag-mj-close", close_outer=0.25, close_inner=0.15)
 """``goag-mj-v1``'s scene, forces and threshold with the hand closing on the object as grasps are
-executed (DRO-Grasp's evaluation controller): closing joints start 25 % of the way from Q* to their
-opening limit and are servoed 15 % of the way from Q* to their closing limit during the 2 s grasp
-phase; the settled pose is taken at its end, then the six pushes. The strict rate still judges the
-planned penetration at Q*, not at the opened start."""
+executed (DRO-Grasp's evaluation controller, ``utils/controller.py``): per grasp, each joint whose
+link the rule of :func:`goag.eval.sim.controller.closing_signs` moves towards the object's centre
+starts 25 % of the way from Q* to its opening limit and is servoed 15 % of the way from Q* to its
+closing limit during the 2 s grasp phase; the settled pose is taken at its end, then the six
+pushes. The strict rate still judges the planned penetration at Q*, not at the opened start. Before
+session 15 the signs were one fixed sign per joint from ``gripper.toml``'s ``[closing]`` and every
+spread joint was held (docs/results/protocols_session15.md)."""
+
+GOAG_MJ_REAL = GOAG_MJ_CLOSE.replace(
+    name="goag-mj-real", friction=0.6, torsional_friction=0.001, max_rotation=math.radians(15.0)
+)
+"""``goag-mj-close`` at a realistic friction: sliding friction 0.6 (rubber-like pads on a dry
+object, instead of 3) and torsional friction scaled with it (0.001 m: the same ~5 mm contact patch
+as ``goag-mj-v1``'s 0.005 m at friction 3), and success also needs the object to turn no more than
+15° from its settled orientation during the pushes (besides moving ≤ 2 cm). A grasp that holds
+only by friction 3, or lets the object swivel in place, fails here. Not comparable with the
+anchors' numbers (they use friction 3); read it as the harder test beside them."""
 
 PROTOCOLS: dict[str, PhysicsProtocol] = {
-    p.name: p for p in (GOAG_MJ_V1, GOAG_MJ_CLOSE, GOAG_MJ_V1_REST, GOAG_MJ_V1_NOSELF)
+    p.name: p for p in (GOAG_MJ_V1, GOAG_MJ_CLOSE, GOAG_MJ_REAL, GOAG_MJ_V1_REST, GOAG_MJ_V1_NOSELF)
 }
 """Every named protocol, by name."""
