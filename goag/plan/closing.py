@@ -49,13 +49,17 @@ from .objects import GraspObject
 
 __all__ = ["ClosedHand", "ClosingConfig", "close_hand", "link_distances"]
 
-_EXACT_WITHIN = 0.01
-"""A cluster whose bounding sphere is within this of the object [m] is tested point by point; one
-further out is bounded by its sphere, which costs a step at most twice its radius of room."""
+_EXACT_WITHIN = 0.003
+"""While closing, a cluster whose bounding sphere is within this of the object [m] is tested point
+by point; one further out is bounded by its sphere, which costs a step at most twice its radius
+of room. (Backing out tests only the clusters whose sphere reaches inside.)"""
+_EXACT_PAIRS_WITHIN = 0.01
+"""Link pairs whose bounding spheres are closer than this [m] are tested for self-collision point
+by point; pairs further apart cannot touch within the tolerance."""
 _WALL = 0.005
 """No closing step may carry a link more than this past its room [m], so that no link passes
 through a wall or another link this thick between two tests."""
-_MAX_STEP = 1.0 / 8
+_MAX_STEP = 1.0 / 16
 """First step of a closing joint, as a fraction of its range."""
 _MIN_STEP = 1.0 / 320
 """A joint whose step has halved below this fraction of its range stops: its link is within about
@@ -241,7 +245,7 @@ def close_hand(
     opening_step = torch.full((B, D), _MIN_STEP, device=device)
     for _ in range(cfg.release_steps):
         distance = evaluator.link_distance(
-            gripper.link_poses(q[rows]), rows, movable.expand(len(rows), -1), _EXACT_WITHIN
+            gripper.link_poses(q[rows]), rows, movable.expand(len(rows), -1), 0.0
         )
         evaluations[rows] += 1
         inside = (distance < 0.0) & movable
@@ -265,7 +269,8 @@ def close_hand(
     # back and halves.
     pairs = evaluator.pairs
     has_pairs = len(pairs) > 0
-    poses = gripper.link_poses(q)
+    current = gripper.link_poses(q)  # (B, L, 4, 4) at q, kept up to date
+    poses = current
     if has_pairs:
         all_pairs = torch.ones(B, len(pairs), dtype=torch.bool, device=device)
         allowance = evaluator.pair_depth(poses, all_pairs, 0.0)[0].clamp(min=0.0) + cfg.self_contact
@@ -277,7 +282,7 @@ def close_hand(
         evaluator, poses, every, moving, allowance if has_pairs else None, cfg
     )
     evaluations += 1
-    arrived = moving & (room < cfg.tolerance)
+    arrived = moving & _arrived(room, object_room, cfg)
     active &= ~joints_of(arrived)
     rows = every
     for _ in range(cfg.max_steps):
@@ -294,26 +299,26 @@ def close_hand(
         alpha = torch.minimum(torch.maximum(step[rows], safe), wall)
         alpha = torch.where(act, alpha, 0.0)
         trial = gripper.clamp_q(q[rows] + sign * alpha * span)
-        poses_now = gripper.link_poses(q[rows])
         poses = gripper.link_poses(trial)
         new_room, new_object_room, new_pair_depth = _room(
             evaluator, poses, rows, moving, allowance[rows] if has_pairs else None, cfg
         )
         jumped = torch.zeros_like(act)
         if has_pairs:
-            jumps = _pair_jumps(evaluator, poses_now, poses, moving, pair_depth[rows], new_pair_depth)
+            reach = (alpha * span) @ gripper.joint_reach  # (b, L) most each link can have moved
+            jumps = _pair_jumps(evaluator, current[rows], poses, reach, pair_depth[rows], new_pair_depth)
             jumped = joints_of(jumps)
         evaluations[rows] += 1
         jumped &= act & (alpha > safe)
         blocked = jumped | (act & (alpha > safe) & joints_of(moving & (new_room < 0.0)))
         go = act & ~blocked
         # The next step from the secant of each link's room: where the room shrank, the fraction
-        # of this step that brings it to half the tolerance, counted from where the joints now are
+        # of this step that brings it to a quarter of the tolerance, counted from where the joints are
         # (the trial for joints that went ahead, the start for those that went back).
         before = room[rows]
         shrink = before - new_room
         approaching = moving & (shrink > 1e-6)
-        aim = 0.5 * cfg.tolerance
+        aim = 0.25 * cfg.tolerance
         rate = shrink.clamp(min=1e-6)
         ahead = torch.where(approaching, (new_room - aim).clamp(min=0.0) / rate, torch.inf)
         back = torch.where(approaching, (before - aim).clamp(min=0.0) / rate, torch.inf)
@@ -337,13 +342,24 @@ def close_hand(
                 pair_kept, torch.maximum(pair_depth[rows], new_pair_depth), new_pair_depth
             )
         q[rows] = torch.where(go, trial, q[rows])
+        mixed = (blocked & (alpha > 0)).any(dim=1)
+        current[rows] = poses
+        if mixed.any():
+            current[rows[mixed]] = gripper.link_poses(q[rows[mixed]])
         reached = go & torch.where(sign > 0, trial >= gripper.upper, trial <= gripper.lower)
-        arrived = moving & ~kept & (room[rows] < cfg.tolerance)
+        arrived = moving & ~kept & _arrived(room[rows], object_room[rows], cfg)
         done = reached | joints_of(arrived) | (blocked & (step[rows] < _MIN_STEP))
         active[rows] = act & ~done
 
     depth = evaluator.link_distance(gripper.link_poses(q), every, None, 0.0)
     return ClosedHand(q, torch.relu(-depth).amax(dim=1), evaluations)
+
+
+def _arrived(room: Tensor, object_room: Tensor, cfg: ClosingConfig) -> Tensor:
+    """(b, L) links that touch: within the tolerance of ``touch`` on the object, or with less than
+    half the tolerance of self-penetration left to add to a pair (half of which is each link's
+    room)."""
+    return (object_room < cfg.tolerance) | (room < 0.25 * cfg.tolerance)
 
 
 def joints_of_links_moved_by(joints: Tensor, moves_f: Tensor) -> Tensor:
@@ -369,7 +385,7 @@ def _room(
     depth = poses.new_zeros(len(rows), 0)
     if allowance is not None:
         wanted = moving[:, pairs[:, 0]] | moving[:, pairs[:, 1]]
-        depth, _ = evaluator.pair_depth(poses, wanted, _EXACT_WITHIN)
+        depth, _ = evaluator.pair_depth(poses, wanted, _EXACT_PAIRS_WITHIN)
         half = (allowance - depth) / 2
         for column in (0, 1):
             room.scatter_reduce_(1, pairs[:, column].expand(len(rows), -1), half, "amin")
@@ -380,7 +396,7 @@ def _pair_jumps(
     evaluator: _Evaluator,
     before: Tensor,
     after: Tensor,
-    moving: Tensor,
+    reach: Tensor,
     depth_before: Tensor,
     depth_after: Tensor,
 ) -> Tensor:
@@ -389,11 +405,16 @@ def _pair_jumps(
     relative to each other by more than the gaps at both ends (``−depth``, (b, P) each) and the
     width of the link passed through (`Gripper.link_bounds`). The relative move bounds every point
     of one link's bounding sphere in the other link's frame: the move of its centre plus its radius
-    times the angle of the relative rotation."""
+    times the angle of the relative rotation. Only pairs whose links may have moved further than
+    that together (``reach`` (b, L) [m], a bound on each link's move) are looked at."""
     pairs = evaluator.pairs
-    wanted = moving[:, pairs[:, 0]] | moving[:, pairs[:, 1]]
-    g, p = wanted.nonzero(as_tuple=True)
-    out = torch.zeros_like(moving)
+    width = evaluator.width
+    gaps = (-depth_before).clamp(min=0.0) + (-depth_after).clamp(min=0.0)  # −inf depth: no pair
+    could = reach[:, pairs[:, 0]] + reach[:, pairs[:, 1]] > gaps + torch.minimum(
+        width[pairs[:, 0]], width[pairs[:, 1]]
+    )
+    g, p = could.nonzero(as_tuple=True)
+    out = torch.zeros(reach.shape, dtype=torch.bool, device=reach.device)
     if len(g) == 0:
         return out
     la, lb = pairs[p, 0], pairs[p, 1]
@@ -411,9 +432,8 @@ def _pair_jumps(
         trace = (R0.transpose(1, 2) @ R1).diagonal(dim1=1, dim2=2).sum(dim=1)
         return (x1 - x0).norm(dim=1) + r[second] * torch.arccos(((trace - 1) / 2).clamp(-1.0, 1.0))
 
-    gaps = (-depth_before[g, p]).clamp(min=0.0) + (-depth_after[g, p]).clamp(min=0.0)
-    width = evaluator.width
-    jump = (sphere_move(la, lb) > gaps + width[la]) | (sphere_move(lb, la) > gaps + width[lb])
+    gap = gaps[g, p]
+    jump = (sphere_move(la, lb) > gap + width[la]) | (sphere_move(lb, la) > gap + width[lb])
     jg, jp = g[jump], p[jump]
     out[jg, pairs[jp, 0]] = True
     out[jg, pairs[jp, 1]] = True
