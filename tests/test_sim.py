@@ -330,6 +330,25 @@ def test_full_schedule_runs_eight_seconds(sim):
     assert early.simulated_time < 3.0  # stopped in the first force direction
 
 
+def test_a_recorded_run_has_the_same_verdict_and_replays_it(sim):
+    plain = sim.simulate(_sphere_pose(), CLOSED_Q, early_stop=False)
+    recorded = sim.simulate(_sphere_pose(), CLOSED_Q, early_stop=False, record=True)
+    assert plain.trajectory is None and _same(plain, dataclasses.replace(recorded, trajectory=None))
+    t = recorded.trajectory
+    assert t is not None and t.joint_names == tuple(sim.hand.joints)
+    steps = round(recorded.simulated_time / GOAG_MJ_V1.check_interval)
+    assert len(t.time) == steps + 1 and t.time[0] == 0.0
+    assert t.time[-1] == pytest.approx(recorded.simulated_time)
+    assert t.object_position.shape == (steps + 1, 3) and t.object_wxyz.shape == (steps + 1, 4)
+    assert t.joint_values.shape == (steps + 1, len(t.joint_names))
+    assert (np.diff(t.phase) >= 0).all() and t.phase[0] == -1 and t.phase[-1] == 5
+    pushed = t.phase >= 0
+    assert t.displacement[pushed].max() == pytest.approx(recorded.max_displacement, rel=1e-6)
+    assert "trajectory" not in recorded.to_dict()
+    slipped = sim.simulate(_sphere_pose((0.2, 0.0, 0.0)), CLOSED_Q, record=True).trajectory
+    assert slipped is not None and slipped.displacement[-1] > GOAG_MJ_V1.max_displacement
+
+
 def test_at_rest_shortcut_keeps_the_verdict_and_runs_less(sim, pinch, sphere, cache):
     assert GOAG_MJ_V1.quiescent_checks == 0 and GOAG_MJ_V1_REST.quiescent_checks == 5
     fast = GraspSimulator(pinch, sphere, GOAG_MJ_V1_REST, cache_dir=cache)
@@ -424,6 +443,27 @@ def test_convex_object_is_its_own_part_and_cached(sphere, tmp_path):
     assert (tmp_path / f"{dec.key}.npz").is_file()
     again = convex_decomposition(sphere, cache_dir=tmp_path)
     np.testing.assert_array_equal(again.parts[0][0], dec.parts[0][0])
+
+
+def test_demo_objects_decompositions_are_shipped(tmp_path, monkeypatch):
+    """Issue 28: the first physics test of the mug spent 12.6 s in CoACD, on every machine."""
+    import goag.eval.sim.decomposition as decomposition
+    from goag.paths import OBJECTS_ROOT
+    from goag.plan.objects import load_object, load_object_set
+
+    def no_coacd(*args, **kwargs):
+        raise AssertionError("CoACD ran for a demo object")
+
+    monkeypatch.setattr(decomposition, "_run_coacd", no_coacd)
+    monkeypatch.setattr(decomposition, "_coacd_version", lambda: "another version")
+    p = GOAG_MJ_V1
+    for path in load_object_set(OBJECTS_ROOT / "demo.txt"):
+        mesh = load_object(path).mesh
+        dec = convex_decomposition(
+            mesh, threshold=p.coacd_threshold, max_parts=p.coacd_max_parts, cache_dir=tmp_path
+        )
+        assert dec.method in ("convex", "coacd"), path.name
+    assert len(list(decomposition.SHIPPED_DIR.glob("*.npz"))) == 6
 
 
 def _ring() -> trimesh.Trimesh:

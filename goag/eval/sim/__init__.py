@@ -11,6 +11,7 @@ from .mjcf import object_spec as object_spec
 from .parallel import simulate_many as simulate_many
 from .physics import GraspSimulator as GraspSimulator
 from .physics import PhysicsResult as PhysicsResult
+from .physics import Trajectory as Trajectory
 from .physics import simulate_grasp as simulate_grasp
 from .protocol import GOAG_MJ_CLOSE as GOAG_MJ_CLOSE
 from .protocol import GOAG_MJ_V1 as GOAG_MJ_V1

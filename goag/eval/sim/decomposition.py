@@ -4,6 +4,10 @@ MuJoCo collides meshes through their convex hulls, so a concave object (a mug, a
 several convex parts to be grasped faithfully. CoACD runs in a child process with a time limit;
 when it fails or runs out of time the object falls back to its single convex hull, and the
 result records which method produced it. Convex meshes skip CoACD altogether.
+
+The demo objects' decompositions ship with goag (``objects/decompositions/``, written by
+:func:`ship_decompositions`): they are read before anything is computed, whatever CoACD version is
+installed, so the first physics test of a demo object does not wait for CoACD on any machine.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ import numpy as np
 import trimesh
 
 from ...files import atomic_write
-from ...paths import CACHE_DIR
+from ...paths import CACHE_DIR, OBJECTS_ROOT
 
 _CACHE_FORMAT = "goag-decomposition-v1"
 
@@ -58,6 +62,10 @@ class ConvexDecomposition:
 
     def __len__(self) -> int:
         return len(self.parts)
+
+
+SHIPPED_DIR: Path = OBJECTS_ROOT / "decompositions"
+"""The shipped decompositions of the demo objects (``<mesh hash>-<parameter hash>.npz``)."""
 
 
 def default_cache_dir() -> Path:
@@ -118,17 +126,30 @@ def _run_coacd(
     return parts
 
 
+def _keys(mesh: trimesh.Trimesh, threshold: float, max_parts: int, seed: int) -> tuple[str, str]:
+    """(cache key, shipped key) of a mesh's decomposition: the cache's names the CoACD version
+    too (a new version computes again), the shipped one does not (it is used by every version)."""
+    params = f"{threshold!r}|{max_parts}|{seed}"
+    digest = mesh_hash(mesh)
+
+    def key(text: str) -> str:
+        return f"{digest}-{hashlib.sha256(text.encode()).hexdigest()[:8]}"
+
+    return key(f"{params}|coacd {_coacd_version()}"), key(params)
+
+
 def _save(path: Path, dec: ConvexDecomposition) -> None:
     arrays: dict[str, np.ndarray] = {
         "format": np.array(_CACHE_FORMAT),
         "method": np.array(dec.method),
         "note": np.array(dec.note),
+        "coacd": np.array(_coacd_version()),
         "count": np.array(len(dec.parts), dtype=np.int64),
     }
     for i, (v, f) in enumerate(dec.parts):
         arrays[f"vertices_{i}"] = v
         arrays[f"faces_{i}"] = f
-    atomic_write(path, lambda f: np.savez(f, **arrays))  # type: ignore[arg-type]
+    atomic_write(path, lambda f: np.savez_compressed(f, **arrays))  # type: ignore[arg-type]
 
 
 def _load(path: Path, key: str) -> ConvexDecomposition | None:
@@ -152,6 +173,7 @@ def convex_decomposition(
     seed: int = 0,
     cache_dir: Path | str | None = None,
     use_cache: bool = True,
+    shipped_dir: Path | str | None = SHIPPED_DIR,
 ) -> ConvexDecomposition:
     """Convex parts of ``mesh`` for collision (mesh frame), from the cache when possible.
 
@@ -164,9 +186,14 @@ def convex_decomposition(
         cache_dir: cache folder (default :func:`default_cache_dir`); files are
             ``<mesh hash>-<parameter hash>.npz``, written atomically.
         use_cache: read and write the cache.
+        shipped_dir: folder of shipped decompositions, read first (default :data:`SHIPPED_DIR`,
+            the demo objects'; None: none).
     """
-    params = f"{threshold!r}|{max_parts}|{seed}|coacd {_coacd_version()}"
-    key = f"{mesh_hash(mesh)}-{hashlib.sha256(params.encode()).hexdigest()[:8]}"
+    key, shipped_key = _keys(mesh, threshold, max_parts, seed)
+    if shipped_dir is not None and (Path(shipped_dir) / f"{shipped_key}.npz").is_file():
+        shipped = _load(Path(shipped_dir) / f"{shipped_key}.npz", shipped_key)
+        if shipped is not None:
+            return shipped
     path = Path(cache_dir if cache_dir is not None else default_cache_dir()) / f"{key}.npz"
     if use_cache and path.is_file():
         cached = _load(path, key)
@@ -185,3 +212,36 @@ def convex_decomposition(
     if use_cache:
         _save(path, dec)
     return dec
+
+
+def ship_decompositions(
+    meshes: dict[str, trimesh.Trimesh],
+    folder: Path | str = SHIPPED_DIR,
+    *,
+    threshold: float = 0.05,
+    max_parts: int = 16,
+    timeout: float | None = None,
+    seed: int = 0,
+) -> dict[str, Path]:
+    """Decompose each mesh (name → mesh) and write it to ``folder`` under its shipped key, for
+    :func:`convex_decomposition` to read on every machine; returns name → file written. Meshes
+    whose decomposition fell back to the convex hull are refused (a shipped file must be the
+    real one)."""
+    written: dict[str, Path] = {}
+    for name, mesh in meshes.items():
+        dec = convex_decomposition(
+            mesh,
+            threshold=threshold,
+            max_parts=max_parts,
+            timeout=timeout,
+            seed=seed,
+            use_cache=False,
+            shipped_dir=None,
+        )
+        if dec.method == "convex_hull":
+            raise RuntimeError(f"{name}: CoACD gave no decomposition ({dec.note})")
+        _, shipped_key = _keys(mesh, threshold, max_parts, seed)
+        path = Path(folder) / f"{shipped_key}.npz"
+        _save(path, ConvexDecomposition(dec.parts, dec.method, shipped_key, dec.note))
+        written[name] = path
+    return written

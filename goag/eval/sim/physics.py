@@ -12,7 +12,7 @@ import math
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +41,31 @@ from .protocol import GOAG_MJ_V1, PhysicsProtocol
 _REST_LEVER = 0.01
 """Lever arm [m] that turns the at-rest speed limit into one for rotations (see
 ``PhysicsProtocol.quiescent_speed``)."""
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """The simulated scene sampled every ``protocol.check_interval`` (50 Hz under ``goag-mj-v1``),
+    from the start (t = 0, before the first step) to where the run stopped: enough to replay it.
+
+    The world frame is the object frame at t = 0 (the palm stays welded at the grasp pose)."""
+
+    time: np.ndarray
+    """(T,) simulated time of each sample [s]."""
+    object_position: np.ndarray
+    """(T, 3) position of the object's mesh frame in the world [m]."""
+    object_wxyz: np.ndarray
+    """(T, 4) orientation of the object's mesh frame in the world (quaternion w, x, y, z)."""
+    joint_names: tuple[str, ...]
+    """The simulated hand joints (movable, unlocked; coupled followers included)."""
+    joint_values: np.ndarray
+    """(T, J) value of each simulated joint [rad or m], in ``joint_names`` order."""
+    phase: np.ndarray
+    """(T,) int: -1 while the grasp settles (or closes), k while the k-th force direction of the
+    protocol pushes."""
+    displacement: np.ndarray
+    """(T,) distance of the object's centre of mass from its planned position while settling,
+    from its settled position during the pushes (what the success test thresholds) [m]."""
 
 
 @dataclass(frozen=True)
@@ -80,10 +105,13 @@ class PhysicsResult:
     early stop or the at-rest shortcut."""
     protocol: str
     """Name of the protocol the grasp was tested under."""
+    trajectory: Trajectory | None = field(default=None, compare=False, repr=False)
+    """The run, sampled for a replay (``simulate(..., record=True)``; None otherwise)."""
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain types (lists, floats, bools) for JSON reports."""
-        out = asdict(self)
+        """Plain types (lists, floats, bools) for JSON reports (the trajectory left out)."""
+        out = asdict(replace(self, trajectory=None))
+        out.pop("trajectory")
         out["displacement"] = list(self.displacement)
         out["rotation"] = list(self.rotation)
         return out
@@ -179,6 +207,8 @@ class GraspSimulator:
             dof = int(m.jnt_dofadr[ident(mujoco.mjtObj.mjOBJ_JOINT, OBJECT_JOINT)])
             self._rest_speed[dof : dof + 3] = protocol.quiescent_speed
         self._steps = 0
+        self._frames: list[tuple[float, np.ndarray, np.ndarray, int, float]] | None = None
+        self._frame_phase, self._frame_ref = -1, np.zeros(3)
         self._state_spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self._state = np.zeros(mujoco.mj_stateSize(m, self._state_spec))
 
@@ -273,7 +303,7 @@ class GraspSimulator:
         ``quiescent_checks`` samples after ``min_steps``. Returns False if the simulation diverged."""
         m, d, p = self.model, self.data, self.protocol
         check, rest_needed = p.check_steps, p.quiescent_checks
-        if on_sample is None and not rest_needed:
+        if on_sample is None and not rest_needed and self._frames is None:
             check = max(steps, 1)  # nothing to look at between steps: one call
         done = rested = 0
         while done < steps:
@@ -283,6 +313,7 @@ class GraspSimulator:
             self._steps += n
             if self._diverged():
                 return False
+            self._record()
             if on_sample is not None and on_sample():
                 return True
             if rest_needed:
@@ -290,6 +321,37 @@ class GraspSimulator:
                 if rested >= rest_needed and done >= min_steps:
                     return True
         return True
+
+    def _record(self) -> None:
+        """Keep a sample of the scene for the trajectory, when recording."""
+        if self._frames is None:
+            return
+        com, _ = self._object_pose()
+        qpos = self.data.qpos
+        self._frames.append(
+            (
+                self._steps * self.protocol.timestep,
+                np.array(qpos[self._obj_qadr : self._obj_qadr + 7]),
+                np.array([qpos[adr] for adr in self._qadr.values()]),
+                self._frame_phase,
+                float(np.linalg.norm(com - self._frame_ref)),
+            )
+        )
+
+    def _trajectory(self) -> Trajectory | None:
+        frames, self._frames = self._frames, None
+        if frames is None:
+            return None
+        pose = np.stack([f[1] for f in frames])
+        return Trajectory(
+            time=np.array([f[0] for f in frames]),
+            object_position=pose[:, :3],
+            object_wxyz=pose[:, 3:],
+            joint_names=tuple(self._qadr),
+            joint_values=np.stack([f[2] for f in frames]),
+            phase=np.array([f[3] for f in frames], dtype=np.int64),
+            displacement=np.array([f[4] for f in frames]),
+        )
 
     def _diverged(self) -> bool:
         d = self.data
@@ -304,6 +366,7 @@ class GraspSimulator:
         q: np.ndarray | Sequence[float] | Mapping[str, float],
         *,
         early_stop: bool = True,
+        record: bool = False,
     ) -> PhysicsResult:
         """Run the protocol on one grasp.
 
@@ -313,6 +376,8 @@ class GraspSimulator:
                 order, or name → value.
             early_stop: stop at the first sample above the threshold (success is unchanged;
                 later directions report NaN).
+            record: keep the run as a :class:`Trajectory` (``result.trajectory``), sampled every
+                ``protocol.check_interval``; the verdict is the same either way.
         """
         if self.object is None:
             raise ValueError("this simulator holds no object")
@@ -326,9 +391,13 @@ class GraspSimulator:
         if p.closes:
             self._start_closing(q)
         com0, _ = self._object_pose()
+        self._frames = [] if record else None
+        self._frame_phase, self._frame_ref = -1, com0
+        self._record()
 
         stable = self._run_phase(p.settle_steps, 0, None)
         ref_com, ref_quat = self._object_pose()
+        self._frame_ref = ref_com
         settle_disp = float(np.linalg.norm(ref_com - com0)) if stable else math.inf
         contacts = int((self.hand_object_contacts() < 0).sum()) if stable else 0
         if p.reset_between_directions:
@@ -347,6 +416,7 @@ class GraspSimulator:
             if p.reset_between_directions:
                 mujoco.mj_setState(m, d, self._state, self._state_spec)
             d.xfrc_applied[self._obj_body, :3] = force * np.asarray(direction, dtype=np.float64)
+            self._frame_phase = k
             phase = _ForcePhase(self, ref_com, ref_quat, stop_on_failure=early_stop)
             if not self._run_phase(p.force_steps, min_force_steps, phase.sample):
                 stable, failed = False, True
@@ -369,6 +439,7 @@ class GraspSimulator:
             wall_time=time.perf_counter() - start,
             simulated_time=self._steps * p.timestep,
             protocol=p.name,
+            trajectory=self._trajectory(),
         )
 
     def simulate_batch(self, T_object_palm: Any, q: Any, *, early_stop: bool = True) -> list[PhysicsResult]:
@@ -409,6 +480,7 @@ def simulate_grasp(
     protocol: PhysicsProtocol = GOAG_MJ_V1,
     *,
     early_stop: bool = True,
+    record: bool = False,
     cache_dir: Path | str | None = None,
 ) -> PhysicsResult:
     """Test one grasp: palm pose ``T_object_palm`` (4, 4) in the object frame, joint values ``q``.
@@ -427,4 +499,4 @@ def simulate_grasp(
     else:
         sim = entry[1]
         _SIMULATORS.move_to_end(key)
-    return sim.simulate(T_object_palm, q, early_stop=early_stop)
+    return sim.simulate(T_object_palm, q, early_stop=early_stop, record=record)
