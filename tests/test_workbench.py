@@ -439,6 +439,112 @@ def test_worker_runs_in_order_coalesces_and_reports() -> None:
     assert worker.submit(lambda: None).cancelled()
 
 
+def test_every_job_shows_working_until_it_ends() -> None:
+    """Issue 28: 34 actions finished without the busy line ever showing "working" (quick jobs,
+    and the coalescing ones behind a drag, never reported any)."""
+    import time
+
+    shown: list[tuple[str | None, float]] = []
+    worker = SessionWorker(
+        "test", on_activity=lambda label: shown.append((label, time.monotonic())), min_shown=0.2
+    )
+    worker.submit_latest("pose", lambda: None, label="pose")
+    assert worker.wait_idle(timeout=10)
+    deadline = time.monotonic() + 5
+    while len(shown) < 2 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    (label, start), (end_label, end) = shown
+    assert label == "pose" and end_label is None and end - start >= 0.2
+    shown.clear()
+    gate = threading.Event()
+    worker.submit(gate.wait, label="first")
+    worker.submit(lambda: None, label="second", busy=False)
+    gate.set()
+    assert worker.wait_idle(timeout=10)
+    deadline = time.monotonic() + 5
+    while (not shown or shown[-1][0] is not None) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert [label for label, _ in shown] == ["first", "second", None]  # "ready" only at the end
+    worker.close()
+
+
+def test_link_palette_reads_on_white_and_keeps_the_highlights_apart() -> None:
+    """Issue 28: pastel legend entries were barely readable on white; the selection's amber was
+    close to the contact field's orange."""
+    palette = colors.link_colors(16)
+    assert len({tuple(c) for c in palette}) == 16
+    assert min(colors.contrast_on_white(c) for c in palette) >= 3.0
+    field = colors.field_colors(np.linspace(0.0, 1.0, 101)).astype(int)
+    used = np.concatenate(
+        [palette.astype(int), field, [colors.ADMISSIBLE, colors.NON_CONTACT, colors.EXAMPLE]]
+    )
+    for highlight in (colors.REGION, colors.SELECTED):
+        assert np.abs(used - np.array(highlight)).sum(axis=1).min() >= 90, highlight
+
+
+def test_framing_fits_the_points_left_of_the_panel() -> None:
+    import viser.transforms as vtf
+
+    from workbench.framing import Viewport, fit_view
+    from workbench.picking import CameraView, project_to_screen
+
+    rng = np.random.default_rng(0)
+    points = rng.normal(size=(500, 3)) * [0.05, 0.02, 0.08] + [0.1, -0.2, 0.3]
+    viewport = Viewport(1120, 720, np.radians(45.0))
+    for direction in ([1.0, 0.0, 0.3], [-0.3, 0.8, -0.2], [0.0, -1.0, 0.0]):
+        pose = fit_view(points, np.array(direction), viewport)
+        forward = pose.look_at - pose.position
+        forward /= np.linalg.norm(forward)
+        np.testing.assert_allclose(forward, -np.array(direction) / np.linalg.norm(direction), atol=1e-9)
+        # viser's camera orientation for this position and look-at, +z up.
+        z = forward
+        x = np.cross(z, [0.0, 0.0, 1.0])
+        x /= np.linalg.norm(x)
+        R = np.stack([x, np.cross(z, x), z], axis=1)
+        camera = CameraView(vtf.SO3.from_matrix(R).wxyz, pose.position, viewport.fov, 1120 / 720)
+        uv, depth = project_to_screen(points, camera)
+        px = uv * [1120, 720]
+        assert (depth > 0).all()
+        free = 1120 - viewport.panel - viewport.margin
+        assert px[:, 0].min() >= viewport.margin - 1 and px[:, 0].max() <= free + 1
+        assert px[:, 1].min() >= viewport.margin - 1 and px[:, 1].max() <= 720 - viewport.margin + 1
+        # The nearest such camera: the points touch the free region's sides on one axis.
+        touches_x = px[:, 0].min() < viewport.margin + 1 and px[:, 0].max() > free - 1
+        touches_y = px[:, 1].min() < viewport.margin + 1 and px[:, 1].max() > 720 - viewport.margin - 1
+        assert touches_x or touches_y
+
+
+def test_the_view_direction_avoids_an_object_in_front_of_the_hand() -> None:
+    from workbench.framing import grasp_view_direction
+
+    # A hand plate facing +x, and a ball in front of it that hides it from straight ahead.
+    yz = np.stack(np.meshgrid(np.linspace(-0.04, 0.04, 9), np.linspace(-0.04, 0.04, 9)), -1).reshape(-1, 2)
+    hand = np.column_stack([np.zeros(len(yz)), yz])
+    normals = np.tile([1.0, 0.0, 0.0], (len(hand), 1))
+    ball = trimesh.creation.icosphere(radius=0.05).vertices + [0.06, 0.0, 0.0]
+    v = grasp_view_direction(np.array([1.0, 0.0, 0.0]), hand, normals, ball)
+    assert v @ [1.0, 0.0, 0.0] > 0.2, "not from the grasping side"
+    assert v[2] > -0.1, "from below"
+    from workbench.framing import _visible_share
+
+    straight = _visible_share(np.array([1.0, 0.0, 0.0]), hand, normals, ball, 0.004)
+    assert _visible_share(v, hand, normals, ball, 0.004) > straight + 0.2
+
+
+def test_contacts_slide_in_front_of_the_scene() -> None:
+    from workbench.framing import in_front
+
+    camera = np.array([0.5, 0.0, 0.0])
+    points = np.array([[0.0, 0.01, 0.0], [-0.05, 0.0, 0.02]])
+    moved, factor = in_front(points, camera, np.zeros(3), 0.1)
+    assert (np.linalg.norm(moved - camera, axis=1) <= 0.4 + 1e-9).all() and 0 < factor < 1
+    # Same line of sight: the same place on the screen.
+    rays, moved_rays = points - camera, moved - camera
+    np.testing.assert_allclose(
+        rays / np.linalg.norm(rays, axis=1)[:, None], moved_rays / np.linalg.norm(moved_rays, axis=1)[:, None]
+    )
+
+
 def test_taxonomy_colours() -> None:
     mask = np.array([True, True, False, False])
     rgb = colors.taxonomy_colors(
@@ -524,9 +630,9 @@ def test_tabs_on_different_objects_keep_their_own_object_state(
     b.close()  # the tab's upload is its own: its state goes with it
     assert all(entry.obj is not upload for entry in resources.object_states())
     a.close()
-    c.close()
-    kept = resources.object_states()
-    assert len(kept) == 1 and kept[0].obj.name == OBJECT and not len(kept[0].users)
+    assert [entry.obj.name for entry in resources.object_states()] == [OBJECT]  # c shows it
+    c.close()  # a closed tab gives back what no other tab uses, demo objects' states too
+    assert resources.object_states() == []
 
 
 def test_tabs_preparing_one_object_at_once_build_it_once(
@@ -616,6 +722,13 @@ def test_optimise_reports_every_step_and_exports(planner_session: Session, tmp_p
     phases: list[str] = []
     physics = s.simulate(on_phase=phases.append)
     assert physics.result.protocol == "goag-mj-v1" and s.optimisation.physics is physics
+    # The run is kept for the replay: the hand's joint values at each sample, in goag's order.
+    trajectory = physics.trajectory
+    assert trajectory.time[-1] == pytest.approx(physics.result.simulated_time)
+    q0 = s.replay_q(0)
+    assert q0.shape == result.q.shape
+    np.testing.assert_allclose(q0, np.clip(result.q, *s.limits), atol=1e-6)
+    assert (physics.slip_index is None) == physics.result.success
     assert phases == ["decomposing", "simulating"]
     assert physics.seconds >= physics.preparation_seconds + physics.result.wall_time
     assert physics.decomposition.method == "convex"  # the cube: no CoACD

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import shutil
 import socket
+import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -90,13 +91,55 @@ class App:
 
     def pixel(self, world: np.ndarray) -> np.ndarray:
         """Page pixel coordinates of world points (N, 3) in this view's camera."""
+        return self.project(world)[0]
+
+    def project(self, world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Page pixel coordinates (N, 2) and depths (N,) [m] of world points (N, 3) in this view's
+        camera (the canvas fills the page; the camera reports its drawing buffer's size, which
+        viser scales down while frames are slow)."""
         from workbench.picking import CameraView, project_to_screen
 
         cam = self.view.client.camera
-        uv, _ = project_to_screen(
+        uv, depth = project_to_screen(
             np.atleast_2d(world), CameraView(np.array(cam.wxyz), np.array(cam.position), cam.fov, cam.aspect)
         )
-        return uv * [cam.image_width, cam.image_height]
+        return uv * [VIEWPORT["width"], VIEWPORT["height"]], depth
+
+    def panel_left(self) -> float:
+        """Page x of the control panel's left edge."""
+        box = self.page.locator("[role=tablist]").first.bounding_box()
+        assert box is not None
+        return float(box["x"])
+
+    def framed(self, name: str) -> np.ndarray:
+        """Wait until the browser shows the camera the workbench framed, check that the hand, the
+        object (outside the Taxonomy view) and the contacts lie in front of the camera, inside the
+        canvas and left of the panel, and return the screenshot ``name``."""
+        view = self.view
+        self.idle()
+
+        def arrived() -> bool:
+            pose, cam = view.framed_pose, view.client.camera
+            return pose is not None and bool(
+                np.allclose(cam.position, pose.position, atol=1e-4)
+                and np.allclose(cam.look_at, pose.look_at, atol=1e-4)
+            )
+
+        wait_until(arrived, what=f"the framed camera after {name}")
+        s = view.session
+        parts = {"hand": s.hand_surface_in_world(view._shown_q())}
+        if not view._taxonomy_view:
+            parts["object"] = s.obj.points
+        if view._contacts_world is not None:
+            parts["contacts"] = view._contacts_world
+        right = self.panel_left()
+        for what, points in parts.items():
+            px, depth = self.project(points)
+            assert (depth > 0).all(), f"{name}: part of the {what} is behind the camera"
+            lo, hi = px.min(axis=0), px.max(axis=0)
+            inside = lo[0] >= 0 and hi[0] <= right and lo[1] >= 0 and hi[1] <= VIEWPORT["height"]
+            assert inside, f"{name}: the {what} spans x {lo[0]:.0f}..{hi[0]:.0f}, y {lo[1]:.0f}..{hi[1]:.0f}"
+        return self.screenshot(name)
 
     def screenshot(self, name: str) -> np.ndarray:
         """Save ``tests/artifacts/<name>.png`` and return the canvas part as an RGB array."""
@@ -176,6 +219,50 @@ def test_page_shows_the_hand_and_the_object(app: App) -> None:
     assert "no trained weights" not in app.page.content()
 
 
+def test_each_action_frames_the_hand_and_the_object(app: App) -> None:
+    """Issue 28: after switching to the banana it hid behind the palm, after "Sample palm pose" the
+    fingertips ran under the panel, and "Face the palm" put the mug between camera and hand."""
+    view = app.view
+    app.framed("framed_01_start")
+    app.tab("Object")
+    app.choose("Object", "banana")
+    app.page.get_by_text("object banana loaded", exact=False).wait_for()
+    app.framed("framed_02_banana")
+    for k in range(2):
+        seed = view.session.pose_seed
+        app.button("Sample palm pose")
+        app.page.get_by_text(f"palm pose {seed + 1} sampled", exact=False).wait_for()
+        app.framed(f"framed_03_sampled_pose_{k}")
+    app.tab("Predict")
+    before = view.session.prediction.digest
+    app.button("Resample z")
+    wait_until(lambda: view.session.prediction.digest != before, what="a new prediction")
+    app.framed("framed_04_resampled")
+    app.tab("Taxonomy")
+    app.button("Face the palm")
+    app.page.get_by_text("camera on the grasping side", exact=False).wait_for()
+    assert view._taxonomy_view and not view.object_handle.visible, "the object hides the palm"
+    np.testing.assert_allclose(
+        [h.position for h in view._link_handles], view.session.link_poses(view.session.open_q)[:, :3, 3]
+    )
+    assert view.field_pc is None or not view.field_pc.visible
+    app.framed("framed_05_face_the_palm")
+    app.tab("Object")
+    app.choose("Object", "mug")
+    app.page.get_by_text("object mug loaded", exact=False).wait_for()
+    assert not view._taxonomy_view and view.object_handle.visible
+    app.framed("framed_06_mug_again")
+    # "Frame the view" off: the camera stays where the user left it.
+    view.auto_frame.value = False
+    pose = view.framed_pose
+    seed = view.session.pose_seed
+    app.button("Sample palm pose")
+    app.page.get_by_text(f"palm pose {seed + 1} sampled", exact=False).wait_for()
+    app.idle()
+    assert view.framed_pose is pose
+    view.auto_frame.value = True
+
+
 def test_resample_z_changes_the_prediction(app: App) -> None:
     app.tab("Predict")
     before = app.view.session.prediction.digest
@@ -241,6 +328,97 @@ def test_optimise_closes_the_hand_and_shows_the_final_grasp(app: App) -> None:
     with app.page.expect_download() as download:
         app.button("Export grasp")
     assert download.value.suggested_filename.startswith("allegro_mug_grasp.")
+
+
+def test_the_physics_test_replays_in_the_scene(app: App) -> None:
+    """Issue 28: physics was a verdict, not a view; the first test of an object spent 12.6 s in
+    CoACD; goag-mj-close reported "0 contacts … simulation 0.0 s"."""
+    from goag.eval.sim.decomposition import SHIPPED_DIR
+
+    view = app.view
+    app.tab("Optimise")
+    assert view.session.optimisation is not None
+    app.framed("replay_00_final_grasp")
+    palm = view._link_handles[view.session.gripper.link_index(view.session.gripper.palm_link)]
+    assert palm.opacity is not None and palm.opacity < 0.5, "the palm box hides the fingers"
+    app.button("Physics test")
+    app.page.get_by_text("Physics (goag-mj-v1)", exact=False).wait_for()
+    app.idle()
+    run = view.session.optimisation.physics
+    assert (SHIPPED_DIR / f"{run.decomposition.key}.npz").is_file(), "the mug's shipped decomposition"
+    (ARTIFACTS / "workbench_physics.json").write_text(
+        json.dumps({"first_physics_test_s": run.seconds, "collision_shape_s": run.preparation_seconds})
+    )
+    r = run.result
+    app.page.get_by_text(f"{r.simulated_time:.2f} s of 8 s", exact=False).first.wait_for()
+    app.page.get_by_text("hand into the collision shape at t = 0", exact=False).first.wait_for()
+    app.page.get_by_text("hand into the object mesh", exact=False).first.wait_for()
+    readouts = view.optimise_md.content + view.physics_result_md.content
+    assert "initial penetration" not in readouts and "penetration 0" not in readouts
+    trajectory = run.trajectory
+    assert trajectory.time[-1] == pytest.approx(r.simulated_time)
+    if run.slip_index is not None:
+        app.page.get_by_text("slips at t = ", exact=False).first.wait_for()
+    else:
+        app.page.get_by_text("held through every push", exact=False).first.wait_for()
+    before = app.screenshot("replay_01_before")
+    view.replay_speed.value = "0.25×"  # slow enough for two screenshots of software WebGL
+    app.button("Play")
+    end = float(trajectory.time[-1])
+    wait_until(lambda: view.replay_slider.value >= min(0.5, end / 4), what="the replay to advance")
+    first = app.screenshot("replay_02_playing")
+    shown = float(view.replay_slider.value)
+    assert view.replaying and shown < end, "the replay ran to its end before the first look"
+    wait_until(
+        lambda: not (view._replay_thread and view._replay_thread.is_alive()), what="the end", timeout=60
+    )
+    assert view.replay_slider.value == pytest.approx(end)
+    last = app.screenshot("replay_03_end")
+    assert np.abs(first.astype(int) - before.astype(int)).sum(-1).mean() > 0.5, "the replay shows nothing"
+    assert np.abs(last.astype(int) - first.astype(int)).sum(-1).mean() > 0.5, "the replay did not move"
+    app.page.get_by_text(f"t = {end:.2f} s", exact=False).first.wait_for()
+    if run.slip_index is not None:
+        app.page.get_by_text("slipped at t = ", exact=False).first.wait_for()
+    app.button("Back to the grasp")
+    wait_until(lambda: not view.replaying, what="the grasp again")
+    np.testing.assert_allclose(view.object_handle.position, 0.0)
+    np.testing.assert_allclose(
+        [h.position for h in view._link_handles], view.session.link_poses()[:, :3, 3], atol=1e-6
+    )
+
+    # Every protocol reports its contacts and its simulated time.
+    app.choose("Physics protocol", "goag-mj-close")
+    app.button("Physics test")
+    app.page.get_by_text("Physics (goag-mj-close)", exact=False).wait_for()
+    app.idle()
+    r = view.session.optimisation.physics.result
+    assert r.protocol == "goag-mj-close" and r.simulated_time > 0
+    app.page.get_by_text(f"{r.simulated_time:.2f} s of 8 s", exact=False).first.wait_for()
+    app.page.get_by_text("contacts once the hand has closed", exact=False).first.wait_for()
+    app.choose("Physics protocol", "goag-mj-v1")
+
+
+def test_a_new_object_clears_the_grasp_readouts(app: App) -> None:
+    """Issue 28: after switching objects, the Optimise tab still showed the previous energy plot."""
+    view = app.view
+    assert view.session.optimisation is not None
+    assert all(len(plot.data[0]) > 2 for plot in view.energy_plots)
+    app.page.get_by_text("Final grasp", exact=True).wait_for()
+    app.tab("Object")
+    app.choose("Object", "box")
+    app.page.get_by_text("object box loaded", exact=False).wait_for()
+    app.idle()
+    assert all(len(plot.data[0]) <= 1 for plot in view.energy_plots)
+    assert view.energy_md.content == view.optimise_md.content == view.physics_result_md.content == ""
+    assert not view.replay_folder.visible
+    app.tab("Optimise")
+    content = app.page.content()
+    assert "Final grasp" not in content and "Physics (" not in content and "step 40:" not in content
+    app.screenshot("workbench_optimise_after_object_switch")
+    app.tab("Object")
+    app.choose("Object", "mug")
+    app.page.get_by_text("object mug loaded", exact=False).wait_for()
+    app.idle()
 
 
 def test_sample_pose_and_open_hand_update_the_status(app: App) -> None:
@@ -321,10 +499,7 @@ def test_taxonomy_edit_is_saved_to_disk_and_reloads(app: App) -> None:
     # Look at the grasping side (earlier tests dragged the palm around), and wait until the
     # browser reports that camera back: the rectangle is projected with it on both sides.
     app.button("Face the palm")
-    target = np.median(view.session.handprint_in_world()[0], axis=0)
-    wait_until(
-        lambda: np.allclose(view.client.camera.look_at, target, atol=1e-3), what="the camera on the palm"
-    )
+    app.framed("workbench_taxonomy_face_the_palm")
     app.choose("Pick points", "rectangle")
     # The status line is sent after the pick callback is registered: once the page shows it,
     # the browser knows that a drag selects instead of orbiting.
@@ -334,7 +509,7 @@ def test_taxonomy_edit_is_saved_to_disk_and_reloads(app: App) -> None:
         # Centre the box on a handprint point that faces the camera (only those are picked), the
         # one drawn nearest the middle of the handprint: the middle itself can fall in a gap
         # between the fingers of the optimised hand.
-        points, normals = view.session.handprint_in_world()
+        points, normals = view.session.handprint_in_world(view._shown_q())
         pixels = app.pixel(points)
         facing = np.einsum("ij,ij->i", normals, np.asarray(view.client.camera.position) - points) > 0
         assert facing.any(), "no handprint point faces the camera"
@@ -499,3 +674,65 @@ def test_two_tabs_do_not_share_state(app: App) -> None:
     assert second.session._object_state is None
     assert all(second.session not in entry.users for entry in resources.object_states())
     assert first.session in first.session._object_state.users
+
+
+def _rss_mib() -> float:
+    """This process's resident memory [MiB] (the workbench runs in it), after a collection."""
+    import gc
+
+    gc.collect()
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    pytest.skip("no /proc/self/status")
+
+
+def test_closed_tabs_give_their_memory_back(app: App) -> None:
+    """Issue 28: the server kept 310-340 MiB after all tabs closed (452 MiB before any tab).
+
+    The one-tab level is taken once this tab has done what the others will, on the same objects:
+    the process's first optimisation and physics test import and set up what every later one
+    reuses, and a demo object, loaded once, stays for every tab with what was computed on it (a
+    cache of at most the 14 of them). What a tab holds of its own (its session, the prepared
+    objects and physics scenes no other tab uses, its GUI) is what must go."""
+
+    def work(view, name: str) -> None:
+        view.submit(lambda: view._load_object(name), f"loading {name}")
+        view.submit(view._resample_z, "Resample z")
+        view.submit(view._optimise, "Optimise")
+        view.submit(view._simulate, "Physics test")
+        assert view.worker.wait_idle(180)
+        assert view.session.optimisation is not None and view.session.optimisation.physics is not None
+
+    first = app.view
+    objects = ("banana", "torus", "bottle")
+    for name in (*objects, "mug"):
+        work(first, name)
+    time.sleep(1.0)
+    one_tab = _rss_mib()
+    pages = []
+    try:
+        for k, name in enumerate(objects):
+            page = app.context.new_page()
+            page.set_default_timeout(120_000)
+            page.goto(app.workbench.url)
+            pages.append(page)
+            wait_until(
+                lambda k=k: len(app.workbench.views) == 2 + k, timeout=120, what="the new tab's session"
+            )
+            view = app.workbench.views[max(app.workbench.views)]
+            assert view.worker.wait_idle(120)
+            work(view, name)
+        busy = _rss_mib()
+    finally:
+        for page in pages:
+            page.close()
+    wait_until(lambda: len(app.workbench.views) == 1, what="the closed tabs' sessions to end")
+    wait_until(
+        lambda: not any(t.name == "goag-release" for t in threading.enumerate()), what="the memory given back"
+    )
+    after = _rss_mib()
+    (ARTIFACTS / "workbench_memory.json").write_text(
+        json.dumps({"one_tab_mib": one_tab, "four_tabs_mib": busy, "after_close_mib": after}, indent=2)
+    )
+    assert after - one_tab <= 50, f"one tab {one_tab:.0f} MiB, four {busy:.0f}, closed {after:.0f}"

@@ -116,7 +116,15 @@ class Workbench:
             view = self.views.pop(client.client_id, None)
         if view is not None:
             view.close()
-            _give_memory_back()
+            # Give the memory back once the tab's last job has ended and let go of it.
+            threading.Thread(
+                target=self._release, args=(view.worker,), name="goag-release", daemon=True
+            ).start()
+
+    @staticmethod
+    def _release(worker: SessionWorker) -> None:
+        worker.join(timeout=300.0)
+        _give_memory_back()
 
     def stop(self) -> None:
         """Stop every session's worker and the server."""
@@ -137,7 +145,9 @@ class ClientView(PlanningPanel, ObjectPanel, TaxonomyPanel, GripperPanel, SceneV
         self.config = config
         self.gui = client.gui
         self.scene = client.scene
-        self.worker = SessionWorker(f"goag-session-{client.client_id}", self._on_busy, self._on_error)
+        self.worker = SessionWorker(
+            f"goag-session-{client.client_id}", self._on_busy, self._on_error, self._on_activity
+        )
         self.session = Session(
             resources,
             config.gripper,
@@ -166,10 +176,15 @@ class ClientView(PlanningPanel, ObjectPanel, TaxonomyPanel, GripperPanel, SceneV
             self._build_gui()
             self._build_scene()
         self._frame_camera()
-        self.submit(self._predict_live, "first prediction (building the object's field)")
+        self.submit(self._first_prediction, "first prediction (building the object's field)")
+
+    def _first_prediction(self) -> None:
+        self._predict_live()
+        self._frame_camera()
 
     def close(self) -> None:
         self._closed = True
+        self._stop_replay()
         self.worker.close()
         self.session.close()
 
@@ -178,6 +193,7 @@ class ClientView(PlanningPanel, ObjectPanel, TaxonomyPanel, GripperPanel, SceneV
         gui.add_markdown("**goag workbench**: dexterous grasps learnt from the gripper alone")
         self.status_md = gui.add_markdown("Ready.")
         self.busy_md = gui.add_markdown("*ready*")
+        self.auto_frame = gui.add_checkbox("Frame the view", True)
         tabs = gui.add_tab_group()
         with tabs.add_tab("Gripper", icon=viser.Icon.HAND_STOP):
             self._build_gripper_tab()
@@ -192,6 +208,11 @@ class ClientView(PlanningPanel, ObjectPanel, TaxonomyPanel, GripperPanel, SceneV
         with tabs.add_tab("Optimise", icon=viser.Icon.ADJUSTMENTS):
             self._build_optimise_tab()
         self._sync_buttons()
+
+        @self.auto_frame.on_update
+        def _(event: viser.GuiEvent) -> None:
+            if event.client is not None and self.auto_frame.value:
+                self.worker.submit_latest("frame", self._frame_camera, label="framing the view")
 
 
 def run(config: WorkbenchConfig) -> Workbench:

@@ -11,43 +11,58 @@ ADMISSIBLE = (25, 25, 25)
 """Handprint points inside an admissible region of the shown grasp type (paper figure: black)."""
 NON_CONTACT = (70, 130, 230)
 """Handprint points outside every region of the shown grasp type (paper figure: blue)."""
-REGION = (40, 150, 70)
-"""Handprint points of the region being edited (a dark green inside the black)."""
+REGION = (230, 0, 160)
+"""Handprint points of the region being edited: magenta, a colour no link, class or field value
+uses."""
+REGION_NAME = "magenta"
+"""What the panel calls :data:`REGION`."""
 EXAMPLE = (225, 30, 30)
 """Example contact points sampled inside the regions (red)."""
-SELECTED = (255, 190, 0)
-"""Handprint points picked for an edit (amber)."""
+SELECTED = (120, 220, 0)
+"""Handprint points picked for an edit: lime, far from every other class and from the contact
+field's colour map."""
+SELECTED_NAME = "lime"
+"""What the panel calls :data:`SELECTED`."""
 BASIS = (150, 150, 150)
-"""Workspace basis points."""
+"""Workspace basis points (and contacts on no link)."""
 OBJECT = (205, 190, 160)
 """The object mesh."""
+FORCE = (200, 0, 0)
+"""The push on the object in the physics replay."""
 
-# Tableau-like qualitative palette; links beyond its length wrap around.
+# A qualitative palette whose every colour has a contrast ratio of at least 3.3 : 1 on white
+# (WCAG's 3 : 1 for graphics), so that legend swatches and markers read on the white panel and
+# background; no grey (no link), magenta (the region) or lime (the selection). Links beyond its
+# length wrap around.
 _PALETTE = np.array(
     [
         (31, 119, 180),
-        (255, 127, 14),
-        (44, 160, 44),
         (214, 39, 40),
+        (35, 140, 35),
         (148, 103, 189),
+        (204, 85, 0),
+        (0, 128, 128),
         (140, 86, 75),
-        (227, 119, 194),
-        (127, 127, 127),
-        (188, 189, 34),
-        (23, 190, 207),
-        (174, 199, 232),
-        (255, 187, 120),
-        (152, 223, 138),
-        (255, 152, 150),
-        (197, 176, 213),
-        (196, 156, 148),
-        (247, 182, 210),
-        (219, 219, 141),
-        (158, 218, 229),
-        (57, 59, 121),
+        (70, 70, 190),
+        (128, 128, 0),
+        (170, 60, 60),
+        (0, 150, 170),
+        (100, 60, 140),
+        (160, 110, 30),
+        (60, 90, 120),
+        (30, 160, 110),
+        (80, 120, 40),
     ],
     dtype=np.uint8,
 )
+
+
+def contrast_on_white(rgb: np.ndarray | tuple[int, int, int]) -> float:
+    """WCAG contrast ratio of a uint8 RGB colour against white (1 to 21)."""
+    c = np.asarray(rgb, dtype=np.float64) / 255.0
+    c = np.where(c <= 0.03928, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+    return 1.05 / (float(c @ [0.2126, 0.7152, 0.0722]) + 0.05)
+
 
 # Anchors of a perceptually ordered map (dark purple → orange → pale yellow, like "inferno").
 _FIELD_ANCHORS = np.array(
@@ -88,8 +103,8 @@ def taxonomy_colors(
     """(N, 3) uint8 colours of the handprint in the taxonomy view.
 
     ``type_mask`` (N,) bool: admissible points of the grasp type (black, the rest blue);
-    ``region_mask`` (N,) bool: the region being edited (dark green); ``examples`` (K,) indices of
-    sampled example contacts (red); ``selected`` (N,) bool: points picked for an edit (amber).
+    ``region_mask`` (N,) bool: the region being edited (magenta); ``examples`` (K,) indices of
+    sampled example contacts (red); ``selected`` (N,) bool: points picked for an edit (lime).
     Later classes paint over earlier ones.
     """
     type_mask = np.asarray(type_mask, dtype=bool)

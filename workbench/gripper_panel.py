@@ -56,21 +56,25 @@ class GripperPanel(ViewBase):
 
     def _set_gripper(self, name: str) -> None:
         self.status(f"loading gripper {name}…")
+        self._stop_replay()
         try:
             self.session.set_gripper(name)
         except Exception:
             self.gripper_dd.value = self.session.gripper_name
             raise
+        self._clear_results()
         with self.client.atomic():
             self._build_joint_sliders()
             self._draw_all()
         self._predict_live()
+        self._frame_camera()
         self.status(
             f"gripper **{name}**: {len(self.session.joint_names)} joints, "
             f"{len(self.session.gripper.link_names)} links"
         )
 
     def _open_hand(self) -> None:
+        self._stop_replay()
         self.session.open_hand()
         self._after_q()
         self.status("hand opened (the gripper's open joint values)")
@@ -82,6 +86,7 @@ class GripperPanel(ViewBase):
 
     def _apply_sliders(self) -> None:
         self._leave_taxonomy_view()
+        self._stop_replay()
         self.session.set_q(np.array([s.value for s in self._joint_sliders]))
         self._pose_links()
         self._draw_handprint()

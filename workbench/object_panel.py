@@ -101,22 +101,26 @@ class ObjectPanel(ViewBase):
         self.status(f"uploaded object **{self.session.object_label}** loaded; the hand is open{extra}")
 
     def _after_object(self) -> None:
+        self._clear_results()
         with self.client.atomic():
             self._show_object_choice()
             self._draw_object()
             self._place_palm()
             self._show_object_info()
-            self.optimise_md.content = ""
         self._after_q()
         self._frame_camera()
         if self.session.has_planner:
             self.status("first prediction for this object (building its field)…")
         self._predict_live()
+        self._frame_camera()
 
     def _sample_pose(self) -> None:
+        self._stop_replay()
         self.session.sample_palm_pose()
+        self._clear_results()
         self._place_palm()
         self._predict_live()
+        self._frame_camera()
         depth = self.session.palm_penetration()
         self.status(
             f"palm pose {self.session.pose_seed} sampled on the dilated hull of **{self.session.object_label}**"
@@ -126,9 +130,13 @@ class ObjectPanel(ViewBase):
 
     def _back_palm_out(self) -> None:
         depth = self.session.palm_penetration()
+        self._stop_replay()
         moved = self.session.back_palm_out()
+        if moved > 0:
+            self._clear_results()
         self._place_palm()
         self._predict_live()
+        self._frame_camera()
         if moved > 0:
             self.status(
                 f"palm backed out {1000 * moved:.1f} mm along its normal (it was {1000 * depth:.1f} mm "

@@ -1,27 +1,78 @@
 """The Predict and Optimise tabs: the predicted contacts, the optimisation with its live energy
-plot, force closure, the physics test and export."""
+plots, force closure, the physics test with its replay, and export."""
 
 from __future__ import annotations
 
 import threading
 import time
+from typing import Any
 
 import numpy as np
 import viser
 import viser.uplot
 
+from goag.eval.sim.protocol import AXIS_DIRECTIONS, DIRECTION_LABELS
+
 from . import colors
-from .state import DEFAULT_PROTOCOL, ENERGY_TERMS, WEIGHTED_TERMS, Optimisation, Session
+from .state import DEFAULT_PROTOCOL, ENERGY_TERMS, WEIGHTED_TERMS, Optimisation, PhysicsRun, Session
 from .view_base import ViewBase, _palm_warning
 
-_ENERGY_COLOURS = ("#222222", "#d62728", "#1f77b4", "#ff7f0e", "#2ca02c")
-_PLOT_LABELS = ("E", "λd·dist", "λp·pen", "λs·spen", "λj·joints")
+_ENERGY_COLOURS = ("#222222", "#d62728", "#1f77b4", "#cc5500", "#238c23")
+_PLOT_LABELS = ("E", "λd·E_dist", "λp·E_pen", "λs·E_spen", "λj·E_j")
+
+REPLAY_RATE = 25.0
+"""Redraws per second of a playing replay."""
+REPLAY_SPEEDS = ("1×", "0.5×", "0.25×")
+"""Replay speeds (simulated seconds per second): real time, and slower to watch a slip."""
 _TERM_NAMES = {
     "dist": "E_dist, contact distance [m²]",
     "pen": "E_pen, penetration [m]",
     "spen": "E_spen, self-penetration [m²]",
     "joints": "E_j, joint limits",
 }
+
+
+def _direction_label(direction: tuple[float, float, float]) -> str:
+    return (
+        DIRECTION_LABELS[AXIS_DIRECTIONS.index(direction)] if direction in AXIS_DIRECTIONS else str(direction)
+    )
+
+
+def phase_label(run: PhysicsRun, phase: int) -> str:
+    """What the scene does during a replay phase (-1: settling or closing, k: the k-th push)."""
+    if phase < 0:
+        return "the hand closes" if run.protocol.closes else "the grasp settles"
+    return f"push {_direction_label(run.protocol.directions[phase])}"
+
+
+def physics_table(run: PhysicsRun) -> str:
+    """The physics test's readout: each quantity once, named by what it measures."""
+    r, p = run.result, run.protocol
+    verdict = "holds" if r.success else "slips"
+    strict = "passes" if r.strict_success else "fails"
+    parts = len(run.decomposition)
+    full = p.settle_time + len(p.directions) * p.force_time
+    stopped = "" if r.simulated_time >= full - 1e-6 else " (stopped early: the object had slipped)"
+    if not r.stable:
+        stopped = " (the simulation diverged)"
+    moved = f"{1000 * r.max_displacement:.1f} mm" if np.isfinite(r.max_displacement) else "diverged"
+    when = "once the hand has closed" if p.closes else "after settling"
+    return "\n".join(
+        [
+            f"**Physics ({r.protocol})**: the grasp **{verdict}** (strict: {strict})",
+            "",
+            "| quantity | value |",
+            "| :-- | --: |",
+            f"| object moved during the pushes (most) | {moved} (fails above {1000 * p.max_displacement:g} mm) |",
+            f"| hand into the collision shape at t = 0 | {1000 * r.initial_penetration:.1f} mm "
+            f"(strict: ≤ {1000 * p.strict_penetration:g} mm) |",
+            f"| hand–object contacts {when} | {r.contacts} |",
+            f"| simulated time | {r.simulated_time:.2f} s of {full:g} s{stopped} |",
+            f"| wall time | {run.seconds:.2f} s: collision shape {run.preparation_seconds:.2f} s "
+            f"({run.decomposition.method}, {parts} part{'s' if parts != 1 else ''}), "
+            f"simulation {r.wall_time:.2f} s |",
+        ]
+    )
 
 
 def energy_table(result: Optimisation) -> str:
@@ -47,7 +98,7 @@ class PlanningPanel(ViewBase):
     def _build_predict_tab(self) -> None:
         gui = self.gui
         self.planner_md = gui.add_markdown("")
-        self.live = gui.add_checkbox("Live prediction", True, hint="Recompute ĉ while the palm gizmo moves")
+        self.live = gui.add_checkbox("Live prediction", True)
         self.show_field = gui.add_checkbox("Show contact field ĉ", True)
         self.field_threshold = gui.add_slider("Show ĉ above", 0.0, 1.0, 0.05, 0.5)
         self._button("Resample z", self._resample_z, kind="planner")
@@ -60,37 +111,58 @@ class PlanningPanel(ViewBase):
     def _build_optimise_tab(self) -> None:
         gui = self.gui
         self._button("Optimise", self._optimise, kind="planner")
-        empty = np.zeros(1)
-        self.plot = gui.add_uplot(
-            data=(empty,) * (1 + len(ENERGY_TERMS)),
-            series=(
-                viser.uplot.Series(label="step"),
-                *(
-                    viser.uplot.Series(label=label, stroke=colour, width=2)
-                    for label, colour in zip(_PLOT_LABELS, _ENERGY_COLOURS, strict=True)
-                ),
-            ),
-            title="log10 of E and its weighted terms per step",
-            scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
-            aspect=1.4,
-        )
+        with gui.add_folder("Energy per step (each term on its own scale)"):
+            self.energy_plots = [
+                gui.add_uplot(
+                    data=(np.zeros(1), np.zeros(1)),
+                    series=(
+                        viser.uplot.Series(label="step"),
+                        viser.uplot.Series(label=label, stroke=colour, width=2),
+                    ),
+                    title=label,
+                    scales={"x": viser.uplot.Scale(time=False, auto=True), "y": viser.uplot.Scale(auto=True)},
+                    legend=viser.uplot.Legend(show=False),
+                    aspect=3.2,
+                )
+                for label, colour in zip(_PLOT_LABELS, _ENERGY_COLOURS, strict=True)
+            ]
+            self.energy_md = gui.add_markdown("")
         self.optimise_md = gui.add_markdown("")
         protocols = Session.physics_protocols()
         self.protocol_dd = gui.add_dropdown(
-            "Physics protocol",
-            tuple(protocols),
-            initial_value=DEFAULT_PROTOCOL,
-            hint="The physics test's constants (goag.eval.sim.PROTOCOLS); see 'About the protocol'",
+            "Physics protocol", tuple(protocols), initial_value=DEFAULT_PROTOCOL
         )
         with gui.add_folder("About the protocol", expand_by_default=False):
             self.protocol_md = gui.add_markdown(protocols[DEFAULT_PROTOCOL].describe())
         self._button("Physics test", self._simulate, kind="optimised")
         self.physics_bar = gui.add_progress_bar(0.0, visible=False, animated=True)
         self.physics_md = gui.add_markdown("")
+        self.physics_result_md = gui.add_markdown("")
+        self.replay_folder = gui.add_folder("Replay of the physics test", visible=False)
+        with self.replay_folder:
+            self.play_button = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
+            self.replay_speed = gui.add_dropdown("Speed", REPLAY_SPEEDS, initial_value=REPLAY_SPEEDS[0])
+            self.replay_slider: Any = None
+            self.replay_md = gui.add_markdown("")
+            self.replay_back = gui.add_button("Back to the grasp")
+        self._replay_lock = threading.Lock()
+        self._replay_stop = threading.Event()
+        self._replay_thread: threading.Thread | None = None
 
         @self.protocol_dd.on_update
         def _(event: viser.GuiEvent) -> None:
             self.protocol_md.content = Session.physics_protocols()[self.protocol_dd.value].describe()
+
+        @self.play_button.on_click
+        def _(event: viser.GuiEvent) -> None:
+            if self._replay_thread is not None and self._replay_thread.is_alive():
+                self._pause_replay()
+            else:
+                self._play_replay()
+
+        @self.replay_back.on_click
+        def _(event: viser.GuiEvent) -> None:
+            self._stop_replay()
 
         self._button("Export grasp", self._export, kind="optimised")
 
@@ -123,8 +195,11 @@ class PlanningPanel(ViewBase):
         names = self.session.gripper.link_names
         palette = colors.link_colors(len(names))
         used = sorted(set(int(i) for i in p.links))
+        # A diamond swatch in the marker's own colour, then the link's name in the panel's text colour.
         self.legend.content = " ".join(
-            f'<span style="color:{colors.hex_color(palette[i])};font-size:0.8em">◆ {names[i]}</span>'
+            '<span style="white-space:nowrap;margin-right:0.7em;font-size:0.85em">'
+            '<span style="display:inline-block;width:0.7em;height:0.7em;margin:0 0.35em 0 0.1em;'
+            f'transform:rotate(45deg);background:{colors.hex_color(palette[i])}"></span>{names[i]}</span>'
             for i in used
         )
 
@@ -137,6 +212,7 @@ class PlanningPanel(ViewBase):
     def _resample_z(self) -> None:
         p = self.session.resample_latent()
         self._draw_prediction()
+        self._frame_camera()
         verdict = "passes" if p.force_closure else "fails"
         self.status(f"new latent: force closure {verdict} after {p.tries} tr{'y' if p.tries == 1 else 'ies'}")
 
@@ -147,6 +223,7 @@ class PlanningPanel(ViewBase):
         self.status(f"force closure of prediction `{p.digest}` {verdict} (margin {p.margin:.3g})")
 
     def _optimise(self) -> None:
+        self._clear_results()
         self.live_frames = 0
         self._last_live = self._last_plot = 0.0
         rows: list[dict[str, float]] = []
@@ -171,6 +248,8 @@ class PlanningPanel(ViewBase):
         self._plot(rows)
         self._after_q()
         self._place_palm()
+        self._style_hand()
+        self._frame_camera()
         rate = result.steps / result.seconds if result.seconds > 0 else float("nan")
         kept = "the start" if result.best_step == 0 else f"step {result.best_step}"
         planner = self.session.planner
@@ -180,8 +259,9 @@ class PlanningPanel(ViewBase):
             f"**Final grasp** after {result.steps} steps ({result.seconds:.1f} s, {rate:.0f} steps/s, "
             f"{self.live_frames} shown live); lowest energy at {kept}{closed}\n\n"
             f"{energy_table(result)}\n\n"
-            f"penetration {1000 * result.penetration:.1f} mm (final grasp) · contact distance "
-            f"{1000 * result.contact_distance:.1f} mm (optimiser's Q*)"
+            f"hand into the object mesh: {1000 * result.penetration:.1f} mm (deepest hand surface "
+            f"sample of the final grasp) · contact distance {1000 * result.contact_distance:.1f} mm "
+            "(optimiser's Q*)"
         )
         self._sync_buttons()
         depth = self.session.palm_penetration()
@@ -191,18 +271,35 @@ class PlanningPanel(ViewBase):
             self.status("optimisation done: final grasp shown")
 
     def _plot(self, rows: list[dict[str, float]]) -> None:
-        """log10 of E and of each weighted term per step, the parts that sum to E (a zero term sits
-        on the floor, -6)."""
+        """E and each weighted term per step, each in its own plot and on its own linear scale (a
+        term that stays 0 is a flat line, not hidden under the others), and their last values."""
         if not rows:
             return
         weights = {"total": 1.0, **self.session.energy_weights}
         steps = np.arange(len(rows), dtype=np.float64)
-        columns = [
-            np.log10(np.maximum(weights[k] * np.array([r[k] for r in rows]), 1e-6)) for k in ENERGY_TERMS
-        ]
-        self.plot.data = (steps, *columns)
+        last = []
+        with self.client.atomic():
+            for plot, label, k in zip(self.energy_plots, _PLOT_LABELS, ENERGY_TERMS, strict=True):
+                values = weights[k] * np.array([r[k] for r in rows])
+                plot.data = (steps, values)
+                last.append(f"{label} = {values[-1]:.4g}")
+            self.energy_md.content = f"step {len(rows) - 1}: " + " · ".join(last)
+
+    def _clear_results(self) -> None:
+        """Forget the readouts of a grasp that is gone (a new object, gripper or palm pose)."""
+        self._stop_replay()
+        with self.client.atomic():
+            for plot in self.energy_plots:
+                plot.data = (np.zeros(1), np.zeros(1))
+            self.energy_md.content = ""
+            self.optimise_md.content = ""
+            self.physics_result_md.content = ""
+            self.replay_folder.visible = False
+            self._style_hand()
 
     def _simulate(self) -> None:
+        self._stop_replay()
+        self.physics_result_md.content = ""
         name = self.protocol_dd.value
         protocol = Session.physics_protocols()[name]
         start = time.perf_counter()
@@ -247,17 +344,134 @@ class PlanningPanel(ViewBase):
             self.physics_md.content = ""
         r = run.result
         verdict = "holds" if r.success else "slips"
-        strict = "passes" if r.strict_success else "fails"
-        parts = len(run.decomposition)
-        shape = f"{run.decomposition.method}, {parts} part{'s' if parts != 1 else ''}"
-        self.optimise_md.content += (
-            f"\n\n**Physics ({r.protocol})**: the grasp {verdict} (strict: {strict}); "
-            f"max displacement {1000 * r.max_displacement:.1f} mm, initial penetration "
-            f"{1000 * r.initial_penetration:.1f} mm, {r.contacts} contacts; "
-            f"**{run.seconds:.1f} s** in all: collision shape {run.preparation_seconds:.1f} s ({shape}), "
-            f"simulation {r.wall_time:.1f} s"
+        self.physics_result_md.content = physics_table(run)
+        self._show_replay_controls(run)
+        self.status(
+            f"physics test ({r.protocol}) done in {run.seconds:.1f} s: the grasp {verdict}; "
+            "**Play** replays it"
         )
-        self.status(f"physics test ({r.protocol}) done in {run.seconds:.1f} s: the grasp {verdict}")
+
+    # Replay -------------------------------------------------------------------------------------
+
+    def _show_replay_controls(self, run: PhysicsRun) -> None:
+        """A timeline of the run: marks where each phase starts, and where the object slipped."""
+        t = run.trajectory
+        end = float(t.time[-1])
+        slip = run.slip_index
+        starts = [int(i) for i in np.flatnonzero(np.diff(t.phase, prepend=-2))]
+        marks: list[tuple[float, str]] = [
+            (
+                float(t.time[i]),
+                "settle" if t.phase[i] < 0 else _direction_label(run.protocol.directions[t.phase[i]]),
+            )
+            for i in starts
+        ]
+        if slip is not None:
+            t_slip = float(t.time[slip])
+            marks = [m for m in marks if abs(m[0] - t_slip) > 0.35 * max(end, 1.0) / 8] + [(t_slip, "slip")]
+        with self.client.atomic():
+            if self.replay_slider is not None:
+                self.replay_slider.remove()
+            with self.replay_folder:
+                self.replay_slider = self.gui.add_slider(
+                    "Time [s]",
+                    0.0,
+                    max(end, run.protocol.check_interval),
+                    run.protocol.check_interval,
+                    0.0,
+                    marks=tuple(marks),
+                    order=0.5 * (self.replay_speed.order + self.replay_md.order),
+                )
+            self.replay_folder.visible = True
+            self.play_button.label, self.play_button.icon = "Play", viser.Icon.PLAYER_PLAY
+        self.replay_md.content = self._replay_text(run, 0)
+
+        @self.replay_slider.on_update
+        def _(event: viser.GuiEvent) -> None:
+            if event.client is not None:
+                self._pause_replay()
+                self._show_replay_time(float(self.replay_slider.value))
+
+    def _replay_text(self, run: PhysicsRun, index: int) -> str:
+        t = run.trajectory
+        text = (
+            f"t = {t.time[index]:.2f} s · {phase_label(run, int(t.phase[index]))} · "
+            f"object moved {1000 * t.displacement[index]:.1f} mm"
+        )
+        slip = run.slip_index
+        if slip is not None:
+            mark = "⚠️ **slipped**" if index >= slip else "slips"
+            text += (
+                f"\n\n{mark} at t = {t.time[slip]:.2f} s, during the {phase_label(run, int(t.phase[slip]))} "
+                f"(moved {1000 * t.displacement[slip]:.1f} mm > {1000 * run.protocol.max_displacement:g} mm)"
+            )
+        else:
+            text += "\n\nthe object held through every push"
+        return text
+
+    def _show_replay_time(self, seconds: float) -> int:
+        """Show the replay sample nearest ``seconds``; returns its index."""
+        opt = self.session.optimisation
+        run = opt.physics if opt is not None else None
+        if run is None:
+            return 0
+        t = run.trajectory
+        index = int(np.clip(np.searchsorted(t.time, seconds - 1e-9), 0, len(t.time) - 1))
+        with self._replay_lock:
+            if self._closed:
+                return index
+            self._show_replay_sample(index)
+            self.replay_md.content = self._replay_text(run, index)
+        return index
+
+    def _play_replay(self) -> None:
+        opt = self.session.optimisation
+        run = opt.physics if opt is not None else None
+        if run is None or self.replay_slider is None:
+            return
+        t = run.trajectory
+        end = float(t.time[-1])
+        start = float(self.replay_slider.value)
+        if start >= end - 1e-9:
+            start = 0.0
+        speed = float(str(self.replay_speed.value).rstrip("×"))
+        self._replay_stop.clear()
+        stop = self._replay_stop
+        self.play_button.label, self.play_button.icon = "Pause", viser.Icon.PLAYER_PAUSE
+
+        def play() -> None:
+            began = time.monotonic()
+            while not stop.is_set():
+                now = min(start + speed * (time.monotonic() - began), end)
+                index = self._show_replay_time(now)
+                slider = self.replay_slider
+                if slider is not None:
+                    slider.value = float(t.time[index])
+                if now >= end:
+                    break
+                stop.wait(1.0 / REPLAY_RATE)
+            if not self._closed:
+                self.play_button.label, self.play_button.icon = "Play", viser.Icon.PLAYER_PLAY
+
+        self._replay_thread = threading.Thread(target=play, name="goag-replay", daemon=True)
+        self._replay_thread.start()
+
+    def _pause_replay(self) -> None:
+        self._replay_stop.set()
+        thread = self._replay_thread
+        if thread is not None and thread is not threading.current_thread():
+            thread.join(timeout=5.0)
+        self._replay_thread = None
+
+    def _stop_replay(self) -> None:
+        """End the replay: the scene shows the grasp again."""
+        if not hasattr(self, "_replay_stop"):
+            return
+        self._pause_replay()
+        with self._replay_lock:
+            self._end_replay_view()
+        if self.replay_slider is not None and not self._closed:
+            self.replay_slider.value = 0.0
 
     def _export(self) -> None:
         files = self.session.export_grasp()

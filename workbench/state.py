@@ -144,6 +144,10 @@ class ObjectState:
         """The sessions showing this object (a collected session leaves by itself)."""
         self.preparation: Future | None = None
         """The ``PreparedObject``, once a tab started building it."""
+        self.simulators: dict[str, Any] = {}
+        """The object's compiled physics scenes (``goag.eval.sim.GraspSimulator``) by protocol name."""
+        self.simulator_lock = threading.Lock()
+        """Held while one of them runs (a simulator holds one MuJoCo state)."""
 
 
 class Resources:
@@ -238,28 +242,43 @@ class Resources:
         return preparation.result()
 
     def release(self, user: Any) -> None:
-        """``user`` (a closed session) no longer shows any object."""
+        """``user`` (a closed session) no longer shows any object: the states no other session
+        uses go, demo objects' too (a closed tab gives back what it held)."""
         with self._lock:
             for entry in self._object_states.values():
                 entry.users.discard(user)
-            self._evict()
+            self._evict(idle_objects=0)
 
     def object_states(self) -> list[ObjectState]:
         """The per-object planner states kept now, least recently used first."""
         with self._lock:
             return list(self._object_states.values())
 
-    def _evict(self) -> None:
+    def _evict(self, idle_objects: int | None = None) -> None:
         """Drop the states no session uses: an uploaded object's at once, a demo object's beyond
-        the ``idle_objects`` most recently used."""
+        the ``idle_objects`` (default ``self.idle_objects``) most recently used."""
+        keep = self.idle_objects if idle_objects is None else idle_objects
         demos = {id(o) for o in self._objects.values()}
         idle = 0
         for key, entry in reversed(list(self._object_states.items())):
             if len(entry.users):
                 continue
             idle += id(entry.obj) in demos
-            if id(entry.obj) not in demos or idle > self.idle_objects:
+            if id(entry.obj) not in demos or idle > keep:
                 del self._object_states[key]
+
+    def simulator(self, entry: ObjectState, gripper: Gripper, protocol: Any, spec: Any) -> Any:
+        """The compiled physics scene of ``entry``'s object (``spec``, its ``ObjectSpec``) under
+        ``protocol``, built once and kept with the object's state (so it goes when that does)."""
+        from goag.eval.sim import GraspSimulator
+
+        with self._lock:
+            sim = entry.simulators.get(protocol.name)
+        if sim is None:
+            sim = GraspSimulator(gripper, spec, protocol)
+            with self._lock:
+                sim = entry.simulators.setdefault(protocol.name, sim)
+        return sim
 
     def _load_planner(self, name: str) -> tuple[Any | None, str]:
         if self.planner_loader is None:
@@ -339,10 +358,24 @@ class PhysicsRun:
     decomposition: Any
     """The object's ``goag.eval.sim.ConvexDecomposition`` (its method and parts)."""
     preparation_seconds: float
-    """Time to get the object's collision shape: its convex decomposition, computed the first
-    time an object is tested and read from the disk cache after that."""
+    """Time to get the object's collision shape and compile the scene: the convex decomposition
+    is shipped for the demo objects, computed the first time another object is tested and read
+    from the disk cache after that; the scene is compiled once per object and protocol."""
     seconds: float
     """The whole test: preparation and simulation."""
+
+    @property
+    def trajectory(self) -> Any:
+        """The simulated run (``goag.eval.sim.Trajectory``), for the replay."""
+        return self.result.trajectory
+
+    @property
+    def slip_index(self) -> int | None:
+        """The first sample of the replay at which the object had moved past the protocol's
+        threshold during a push (None: it held)."""
+        t = self.trajectory
+        over = (t.phase >= 0) & (t.displacement > self.protocol.max_displacement)
+        return int(np.argmax(over)) if over.any() else None
 
 
 @dataclass
@@ -361,7 +394,8 @@ class Optimisation:
     history: dict[str, np.ndarray]
     """Energy terms per step (step index under ``"step"``)."""
     penetration: float
-    """Deepest hand point inside the object [m] (0 when none is)."""
+    """Deepest hand point inside the object mesh [m] (0 when none is): goag's signed distance of
+    the object at the hand's surface samples, on the final (closed) hand."""
     contact_distance: float
     """Mean distance from each selected contact to the nearest handprint point of its link [m]."""
     steps: int
@@ -470,7 +504,7 @@ class Session:
         self.q = np.clip(q, lo, hi)
 
     def open_hand(self) -> None:
-        self.set_q(self.gripper.open_q.detach().cpu().numpy())
+        self.set_q(self.open_q)
 
     def link_poses(self, q: np.ndarray | None = None) -> np.ndarray:
         """(L, 4, 4) T_palm_link at ``q`` (default: the shown joint values)."""
@@ -479,17 +513,33 @@ class Session:
             poses = self.gripper.link_poses(torch.as_tensor(q, dtype=torch.float32)[None])
         return poses[0].cpu().numpy().astype(np.float64)
 
-    def handprint(self) -> tuple[np.ndarray, np.ndarray]:
-        """Handprint at the shown joint values in the palm frame: points (N, 3), normals (N, 3)."""
+    def handprint(self, q: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Handprint at ``q`` (default: the shown joint values) in the palm frame: points (N, 3),
+        normals (N, 3)."""
+        q = self.q if q is None else q
         with torch.no_grad():
-            pts, nrm = self.gripper.handprint_at(torch.as_tensor(self.q, dtype=torch.float32)[None])
+            pts, nrm = self.gripper.handprint_at(torch.as_tensor(q, dtype=torch.float32)[None])
         return pts[0].cpu().numpy(), nrm[0].cpu().numpy()
 
-    def handprint_in_world(self) -> tuple[np.ndarray, np.ndarray]:
-        """Handprint in the object (world) frame: points (N, 3), normals (N, 3)."""
-        pts, nrm = self.handprint()
+    def handprint_in_world(self, q: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Handprint at ``q`` in the object (world) frame: points (N, 3), normals (N, 3)."""
+        pts, nrm = self.handprint(q)
         R, t = self.T_object_palm[:3, :3], self.T_object_palm[:3, 3]
         return pts @ R.T + t, nrm @ R.T
+
+    def hand_surface_in_world(self, q: np.ndarray | None = None) -> np.ndarray:
+        """(S, 3) surface samples of every link at ``q`` (default: the shown joint values) in the
+        object (world) frame."""
+        q = self.q if q is None else q
+        with torch.no_grad():
+            pts, _ = self.gripper.surface_at(torch.as_tensor(q, dtype=torch.float32)[None])
+        R, t = self.T_object_palm[:3, :3], self.T_object_palm[:3, 3]
+        return pts[0].cpu().numpy().astype(np.float64) @ R.T + t
+
+    @property
+    def open_q(self) -> np.ndarray:
+        """(D,) the gripper's open joint values."""
+        return self.gripper.open_q.detach().cpu().numpy().astype(np.float64)
 
     @property
     def link_labels(self) -> np.ndarray:
@@ -966,33 +1016,36 @@ class Session:
     def simulate(
         self, protocol: str = DEFAULT_PROTOCOL, on_phase: Callable[[str], None] | None = None
     ) -> PhysicsRun:
-        """Run the physics success test (``goag.eval.sim.simulate_grasp``) on the optimised grasp under
-        the named protocol of ``goag.eval.sim.PROTOCOLS``.
+        """Run the physics success test (``goag.eval.sim.GraspSimulator``) on the optimised grasp
+        under the named protocol of ``goag.eval.sim.PROTOCOLS``, recording it for the replay.
 
         Two phases, each announced to ``on_phase`` as it starts: ``"decomposing"``, the object's
         collision shape for the protocol (``goag.eval.sim.object_spec``: its CoACD convex decomposition,
-        tens of seconds the first time an object is tested, then read from the disk cache) and
-        ``"simulating"``, the test itself."""
+        shipped for the demo objects, else tens of seconds the first time an object is tested, then
+        read from the disk cache) and the compiled scene, and ``"simulating"``, the test itself."""
         if self.optimisation is None:
             raise WorkbenchError("optimise a grasp first")
         if self.obj.mesh is None:
             raise WorkbenchError("the physics test needs a mesh; this object is a point cloud")
-        from goag.eval.sim import object_spec, simulate_grasp
+        from goag.eval.sim import object_spec
 
         protocols = self.physics_protocols()
         if protocol not in protocols:
             raise WorkbenchError(f"unknown physics protocol '{protocol}' (known: {', '.join(protocols)})")
         chosen = protocols[protocol]
+        entry = self._object_state
+        if entry is None:
+            raise WorkbenchError(self.planner_message)
         start = time.perf_counter()
         if on_phase is not None:
             on_phase("decomposing")
         spec = object_spec(self.obj.mesh, chosen)
+        sim = self.resources.simulator(entry, self.gripper, chosen, spec)
         prepared = time.perf_counter()
         if on_phase is not None:
             on_phase("simulating")
-        result = simulate_grasp(
-            self.gripper, self.obj.mesh, self.optimisation.T_object_palm, self.optimisation.q, chosen
-        )
+        with entry.simulator_lock:
+            result = sim.simulate(self.optimisation.T_object_palm, self.optimisation.q, record=True)
         run = PhysicsRun(
             result=result,
             protocol=chosen,
@@ -1002,6 +1055,17 @@ class Session:
         )
         self.optimisation.physics = run
         return run
+
+    def replay_q(self, index: int) -> np.ndarray:
+        """(D,) the hand's joint values at sample ``index`` of the last physics test's replay
+        (a joint the simulation does not move keeps its optimised value)."""
+        if self.optimisation is None or self.optimisation.physics is None:
+            raise WorkbenchError("run a physics test first")
+        t = self.optimisation.physics.trajectory
+        values = dict(zip(t.joint_names, t.joint_values[index].tolist(), strict=True))
+        return np.array(
+            [values.get(n, q) for n, q in zip(self.joint_names, self.optimisation.q, strict=True)]
+        )
 
     def grasps(self) -> Any:
         """The optimised grasp as goag ``Grasps`` (one grasp)."""

@@ -9,6 +9,7 @@ import viser
 
 from goag.hand.taxonomy import TaxonomyError
 
+from . import colors
 from .picking import CameraView, pick_on_ray, select_in_rect
 from .state import WorkbenchError
 from .view_base import ViewBase, _message
@@ -134,7 +135,7 @@ class TaxonomyPanel(ViewBase):
         self._enter_taxonomy_view()
         self._show_taxonomy()
         self._draw_handprint()
-        self.status(f"region **{name}** of **{self.session.grasp_type}** in dark green")
+        self.status(f"region **{name}** of **{self.session.grasp_type}** in {colors.REGION_NAME}")
 
     def _resample_examples(self) -> None:
         examples = self.session.resample_examples()
@@ -171,13 +172,19 @@ class TaxonomyPanel(ViewBase):
     def _set_pick_mode(self, mode: str) -> None:
         self.scene.remove_click_callback("all")
         self.scene.remove_rect_select_callback("all")
+        # The palm gizmo is drawn over the handprint: a pick there would move the palm instead.
+        self.palm.visible = mode == "off"
         if mode == "click":
             self.scene.on_click()(self._on_click)
         elif mode == "rectangle":
             self.scene.on_rect_select()(self._on_rect)
         if mode != "off":
-            self._enter_taxonomy_view()
-            self.worker.submit_latest("_draw_handprint", self._draw_handprint, label="redraw")
+
+            def job() -> None:
+                self._enter_taxonomy_view()
+                self._draw_handprint()
+
+            self.worker.submit_latest("_draw_handprint", job, label="redraw")
             how = (
                 "click a point to toggle it"
                 if mode == "click"
@@ -191,7 +198,7 @@ class TaxonomyPanel(ViewBase):
         origin, direction = np.array(event.ray_origin), np.array(event.ray_direction)
 
         def job() -> None:
-            points, normals = self.session.handprint_in_world()
+            points, normals = self.session.handprint_in_world(self._shown_q())
             hit = pick_on_ray(points, origin, direction, radius=0.004, normals=normals)
             if hit is None:
                 hit = pick_on_ray(points, origin, direction, radius=0.004)
@@ -207,7 +214,7 @@ class TaxonomyPanel(ViewBase):
         camera = CameraView(np.array(cam.wxyz), np.array(cam.position), float(cam.fov), float(cam.aspect))
 
         def job() -> None:
-            points, normals = self.session.handprint_in_world()
+            points, normals = self.session.handprint_in_world(self._shown_q())
             picked = select_in_rect(points, camera, event.screen_min, event.screen_max, normals=normals)
             self.session.select_points(picked, "add")
             self._show_taxonomy()

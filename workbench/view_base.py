@@ -57,6 +57,7 @@ class ViewBase:
     _planner_buttons: list[Any]
     _sync_lock: threading.Lock
     _taxonomy_view: bool
+    auto_frame: Any
     back_out_button: Any
     busy_md: Any
     client: viser.ClientHandle
@@ -69,6 +70,7 @@ class ViewBase:
     live_frames: int
     object_opacity: Any
     optimise_md: Any
+    palm: Any
     palm_md: Any
     pose_latencies: list[float]
     scene: Any
@@ -84,20 +86,26 @@ class ViewBase:
 
     # What one panel calls of another (defined by the panel named).
     _after_q: Callable[[], None]  # gripper_panel
+    _clear_results: Callable[[], None]  # planning_panel
     _draw_all: Callable[[], None]  # scene_view
+    _draw_links: Callable[[], None]  # scene_view
     _draw_basis: Callable[[], None]  # scene_view
     _draw_handprint: Callable[[], None]  # scene_view
     _draw_object: Callable[[], None]  # scene_view
     _draw_prediction: Callable[[], None]  # scene_view
+    _end_replay_view: Callable[[], None]  # scene_view
     _face_palm: Callable[[], None]  # scene_view
-    _frame_camera: Callable[[], None]  # scene_view
+    _frame_camera: Callable[..., None]  # scene_view
     _place_palm: Callable[[], None]  # scene_view
     _pose_links: Callable[..., None]  # scene_view
     _predict_live: Callable[[], None]  # planning_panel
     _show_object_info: Callable[[], None]  # object_panel
     _show_planner: Callable[[], None]  # planning_panel
     _show_prediction: Callable[[], None]  # planning_panel
+    _show_replay_sample: Callable[[int], None]  # scene_view
     _show_taxonomy: Callable[[], None]  # taxonomy_panel
+    _shown_q: Callable[[], np.ndarray]  # scene_view
+    _stop_replay: Callable[[], None]  # planning_panel
     _style_hand: Callable[[], None]  # scene_view
 
     def submit(self, fn: Callable[[], Any], label: str, busy: bool = True) -> Any:
@@ -106,7 +114,12 @@ class ViewBase:
 
     def _on_busy(self, busy: bool, label: str) -> None:
         if not self._closed:
-            self._sync_buttons(label)
+            self._sync_buttons()
+
+    def _on_activity(self, label: str | None) -> None:
+        """The busy line: what the tab's worker is doing, until it is done."""
+        if not self._closed:
+            self.busy_md.content = f"*working: {label}…*" if label else "*ready*"
 
     def _on_error(self, label: str, exc: BaseException, trace: str) -> None:
         if isinstance(exc, WorkbenchError | TaxonomyError):
@@ -159,18 +172,32 @@ class ViewBase:
         return job
 
     def _enter_taxonomy_view(self) -> None:
-        """Colour the handprint by the shown grasp type while the user works in the Taxonomy tab
-        (the "Colour handprint by" option is left as the user set it)."""
+        """While the user works in the Taxonomy tab: the open hand alone, its handprint coloured by
+        the shown grasp type (the "Colour handprint by" option is left as the user set it), the
+        object, the contact field and the contacts hidden, the camera on the palm."""
+        if self._taxonomy_view:
+            return
+        self._stop_replay()
         self._taxonomy_view = True
+        self._redraw_scene()
 
     def _leave_taxonomy_view(self) -> None:
-        """Back to the handprint's own colouring once the user acts outside the Taxonomy tab (viser
-        reports no tab switch, so the first action elsewhere is when the tab was left)."""
+        """Back to the grasp once the user acts outside the Taxonomy tab (viser reports no tab
+        switch, so the first action elsewhere is when the tab was left)."""
         if self._taxonomy_view:
             self._taxonomy_view = False
-            self._draw_handprint()
+            self._redraw_scene()
 
-    def _sync_buttons(self, label: str = "") -> None:
+    def _redraw_scene(self) -> None:
+        with self.client.atomic():
+            self._draw_object()
+            self._pose_links()
+            self._style_hand()
+            self._draw_handprint()
+            self._draw_prediction()
+        self._frame_camera()
+
+    def _sync_buttons(self) -> None:
         """Enable or disable the buttons from the current busy state and what the session has.
 
         Busy changes are reported from several threads; the lock and reading the state inside
@@ -186,4 +213,3 @@ class ViewBase:
                     disabled = disabled or session.optimisation is None
                 button.disabled = disabled
             self.upload.disabled = busy
-            self.busy_md.content = f"*working: {label}…*" if busy else "*ready*"
