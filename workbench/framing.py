@@ -15,7 +15,7 @@ PANEL_PX = 400
 """CSS pixels covered on the right by viser's floating control panel at ``control_width``
 "large" (24 em of 16 px, plus its margin)."""
 
-FOV = np.radians(45.0)
+FOV = np.radians(30.0)
 """Vertical field of view the framing sets [rad]: narrower than viser's 75°, so that a framed
 hand is seen from farther away, with less perspective."""
 

@@ -216,7 +216,7 @@ class SceneView(ViewBase):
             "/palm/handprint",
             points.astype(np.float32),
             rgb,
-            point_size=0.0035,
+            point_size=0.0025,
             point_shape="circle",
             precision="float32",
             visible=bool(self.show_handprint.value) and not self.replaying,
