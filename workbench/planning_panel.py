@@ -468,9 +468,11 @@ class PlanningPanel(ViewBase):
         if not hasattr(self, "_replay_stop"):
             return
         self._pause_replay()
+        if self._closed:  # the tab is gone: nothing to draw
+            return
         with self._replay_lock:
             self._end_replay_view()
-        if self.replay_slider is not None and not self._closed:
+        if self.replay_slider is not None:
             self.replay_slider.value = 0.0
 
     def _export(self) -> None:

@@ -19,6 +19,9 @@ PALM_OPACITY = 0.3
 """Opacity of the palm link once a grasp is shown (it would hide the fingers that close on the
 object)."""
 
+HAND_REACH = 0.12
+"""How far a hand reaches beyond the object [m], for the sphere the contacts are drawn in front of."""
+
 DEFAULT_CANVAS = (1120, 720)
 """Canvas size [px] assumed until the browser reported its own."""
 
@@ -284,7 +287,7 @@ class SceneView(ViewBase):
             if camera is not None:
                 scene = np.concatenate([s.obj.points, points])
                 centre = 0.5 * (scene.min(axis=0) + scene.max(axis=0))
-                radius = 0.5 * float(np.linalg.norm(scene.max(axis=0) - scene.min(axis=0))) + 0.12
+                radius = 0.5 * float(np.linalg.norm(scene.max(axis=0) - scene.min(axis=0))) + HAND_REACH
                 points, factor = in_front(points, camera, centre, radius)
                 size *= factor
             self.contacts_pc = self.scene.add_point_cloud(
