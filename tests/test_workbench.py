@@ -739,3 +739,43 @@ def test_optimise_reports_every_step_and_exports(planner_session: Session, tmp_p
     torch.testing.assert_close(
         torch.as_tensor(grasps.T_object_palm[0]), torch.as_tensor(result.T_object_palm, dtype=torch.float32)
     )
+
+
+def test_a_simulator_error_is_shown_as_the_grasps_result() -> None:
+    from types import SimpleNamespace
+
+    from goag.eval.sim import GOAG_MJ_CLOSE, PhysicsResult
+    from workbench.planning_panel import physics_table
+
+    nan = (float("nan"),) * len(GOAG_MJ_CLOSE.directions)
+    result = PhysicsResult(
+        success=False,
+        strict_success=False,
+        displacement=nan,
+        rotation=nan,
+        max_displacement=float("inf"),
+        max_rotation=float("inf"),
+        settle_displacement=float("inf"),
+        settle_rotation=float("inf"),
+        initial_penetration=0.001,
+        contacts=0,
+        stable=False,
+        wall_time=0.1,
+        simulated_time=0.4,
+        protocol=GOAG_MJ_CLOSE.name,
+        error="FatalError: makeFrameError: xaxis of contact frame undefined",
+    )
+
+    class Parts(list):
+        method = "coacd"
+
+    run = SimpleNamespace(
+        result=result,
+        protocol=GOAG_MJ_CLOSE,
+        decomposition=Parts([0, 1, 2]),
+        seconds=0.2,
+        preparation_seconds=0.05,
+    )
+    table = physics_table(run)  # type: ignore[arg-type]
+    assert "could not be tested" in table
+    assert "makeFrameError" in table

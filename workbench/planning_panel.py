@@ -55,6 +55,8 @@ def physics_table(run: PhysicsRun) -> str:
     stopped = "" if r.simulated_time >= full - 1e-6 else " (stopped early: the object had slipped)"
     if not r.stable:
         stopped = " (the simulation diverged)"
+    if r.error is not None:
+        verdict, stopped = "could not be tested", f" (stopped by a simulator error: {r.error})"
     moved = f"{1000 * r.max_displacement:.1f} mm" if np.isfinite(r.max_displacement) else "diverged"
     when = "once the hand has closed" if p.closes else "after settling"
     return "\n".join(
@@ -343,8 +345,11 @@ class PlanningPanel(ViewBase):
             self.physics_bar.visible = False
             self.physics_md.content = ""
         r = run.result
-        verdict = "holds" if r.success else "slips"
         self.physics_result_md.content = physics_table(run)
+        if r.error is not None:
+            self.status(f"**Physics test ({r.protocol}):** the simulator stopped: {r.error}", error=True)
+            return
+        verdict = "holds" if r.success else "slips"
         self._show_replay_controls(run)
         self.status(
             f"physics test ({r.protocol}) done in {run.seconds:.1f} s: the grasp {verdict}; "
