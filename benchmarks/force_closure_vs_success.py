@@ -66,9 +66,15 @@ def main() -> None:
     args = parser.parse_args()
     rows = list(csv.DictReader((args.run / "grasps.csv").open()))
     success = {
-        (r["protocol"], r["variant"], r["object"], int(r["grasp"])): int(r["strict_success"]) for r in rows
+        (r["protocol"], r["gripper"], r["variant"], r["object"], int(r["grasp"])): int(
+            r["strict_success"] in ("1", "True")
+        )
+        for r in rows
     }
-    predicted = {(r["variant"], r["object"], int(r["grasp"])): r["force_closure"] == "1" for r in rows}
+    predicted = {
+        (r["gripper"], r["variant"], r["object"], int(r["grasp"])): r["force_closure"] in ("1", "True")
+        for r in rows
+    }
     split: dict[tuple, list[int]] = collections.defaultdict(lambda: [0, 0])
     planners: dict[str, GraspPlanner] = {}
     for path in sorted((args.run / "grasps").glob("*/*/*.npz")):
@@ -81,8 +87,9 @@ def main() -> None:
         realised = realised_force_closure(planner, obj, saved["T_object_palm"], touching)
         for protocol in sorted({k[0] for k in success}):
             for b, real in enumerate(realised):
-                s = success[(protocol, variant, obj_name, b)]
-                for check, passed in (("predicted", predicted[(variant, obj_name, b)]), ("realised", real)):
+                s = success[(protocol, gripper_name, variant, obj_name, b)]
+                fc = predicted[(gripper_name, variant, obj_name, b)]
+                for check, passed in (("predicted", fc), ("realised", real)):
                     entry = split[(gripper_name, protocol, variant, check, bool(passed))]
                     entry[0] += 1
                     entry[1] += s

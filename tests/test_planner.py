@@ -262,3 +262,34 @@ def test_planning_a_prepared_object_gives_the_same_grasps(planner, sphere):
     again = planner.plan(planner.prepare(sphere), num_grasps=2, seed=7)
     np.testing.assert_array_equal(once.q, again.q)
     np.testing.assert_array_equal(once.contact_links, again.contact_links)
+
+
+def test_candidates_return_the_best_ranked_of_each_group(tiny_hand):
+    from goag.plan.ranking import rank_score
+
+    # Force closure outranks crossed fingers, which outrank the number of touching links.
+    score = rank_score(
+        torch.tensor([True, False, False, False]),
+        torch.tensor([0.01, 0.0, 0.01, 0.0]),
+        torch.tensor([1, 0, 5, 5]),
+        5,
+    )
+    assert score.argsort(descending=True).tolist() == [0, 3, 1, 2]
+    with pytest.raises(GoagError, match="candidates"):
+        PlannerConfig(candidates=0)
+
+
+def test_planning_with_candidates_returns_the_best_of_each(planner, sphere):
+    ranked = planner.with_config(dataclasses.replace(planner.cfg, candidates=3))
+    T = planner.sample_poses(sphere, 2, seed=4)
+    grasps = ranked.plan(sphere, palm_poses=T, seed=0)
+    assert len(grasps) == 2 and "ranking" in grasps.timings
+    # Each returned grasp is one of its pose's candidates, and the best ranked of them.
+    every = planner.with_config(dataclasses.replace(planner.cfg, candidates=1))
+    candidates = every.plan(sphere, palm_poses=T.repeat(3, 1, 1), seed=0)
+    prepared = planner.prepare(sphere)
+    score = planner.rank(
+        prepared, torch.as_tensor(candidates.T_object_palm), torch.as_tensor(candidates.q)
+    ).reshape(3, 2)
+    chosen = planner.rank(prepared, torch.as_tensor(grasps.T_object_palm), torch.as_tensor(grasps.q))
+    assert torch.allclose(chosen, score.amax(dim=0))

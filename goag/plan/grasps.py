@@ -8,7 +8,7 @@ an NPZ of arrays plus a JSON file of metadata (schema ``goag-grasps/1``).
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -64,10 +64,19 @@ class Grasps:
     timings: dict[str, float] = field(default_factory=dict)
     """Wall time per stage [s]: ``prepare_object`` (the object's hull, field and surface tree, built
     once per object and then reused, 0 when they were), ``poses``, ``encode``,
-    ``contacts_and_force_closure``, ``optimize``, and ``total`` (all of them)."""
+    ``contacts_and_force_closure``, ``optimize``, ``closing``, ``ranking`` (with
+    ``PlannerConfig.candidates`` > 1) and ``total`` (all of them)."""
 
     def __len__(self) -> int:
         return len(self.q)
+
+    def take(self, index: np.ndarray) -> Grasps:
+        """The grasps at ``index`` (an integer array into the batch), in that order."""
+        index = np.asarray(index)
+        if index.ndim != 1 or not np.issubdtype(index.dtype, np.integer):
+            raise ValueError(f"Grasps.take: expected a 1-D integer index, got {index.dtype} {index.shape}")
+        arrays = {name: getattr(self, name)[index] for name in _ARRAYS}
+        return replace(self, **arrays, energies={k: v[index] for k, v in self.energies.items()})
 
     def joint_values(self, i: int) -> dict[str, float]:
         """Joint values of grasp ``i`` by joint name."""

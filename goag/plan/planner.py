@@ -67,6 +67,7 @@ from .object_field import ObjectField, ObjectFieldConfig
 from .objects import GraspObject, load_object, resolve_object
 from .optimize import OptimizationResult, OptimizeConfig, optimize_grasps
 from .palm_poses import DEFAULT_HULL_DILATION, sample_palm_poses, validate_palm_poses
+from .ranking import rank_score, touching_points
 
 
 @dataclass(frozen=True)
@@ -115,11 +116,17 @@ class PlannerConfig:
     (``docs/results/planner_settings.md``)."""
     contact_source: Literal["cvae", "random"] = "cvae"
     """``random`` replaces ĉ by noise (a baseline measuring what the learned prior adds)."""
+    candidates: int = 1
+    """Grasps planned per returned grasp: each returned grasp is the best of this many candidates
+    (their own palm poses), ranked on the closed hand's real contacts (:mod:`goag.plan.ranking`,
+    :meth:`GraspPlanner.rank`); 1 returns every planned grasp."""
 
     def __post_init__(self) -> None:
         check_choices(self)
         if self.surface_gate is not None and not 0.0 < self.surface_gate <= 1.0:
             raise GoagError(f"PlannerConfig: surface_gate must be in (0, 1] or None, got {self.surface_gate}")
+        if self.candidates < 1:
+            raise GoagError(f"PlannerConfig: candidates must be >= 1, got {self.candidates}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -567,18 +574,50 @@ class GraspPlanner:
         prepared = obj if isinstance(obj, PreparedObject) else self.prepare(obj)
         timings["prepare_object"], t = time.perf_counter() - t, time.perf_counter()
         generator = torch.Generator().manual_seed(seed)
+        k = self.cfg.candidates
         if palm_poses is None:
-            T = self.sample_poses(prepared.obj, num_grasps, seed)
+            T = self.sample_poses(prepared.obj, num_grasps * k, seed)
         else:
             T = validate_palm_poses(torch.as_tensor(palm_poses, dtype=torch.float32)).to(self.device)
+            T = T.repeat(k, 1, 1)  # each imposed pose: k candidates from their own latent draws
         timings["poses"], t = time.perf_counter() - t, time.perf_counter()
         enc = self.encode(prepared, T)
         timings["encode"], t = time.perf_counter() - t, time.perf_counter()
         proposal = self.propose(prepared, enc, generator)
         timings["contacts_and_force_closure"] = time.perf_counter() - t
         realised = self.realise(prepared, enc, proposal, callback, timings)
+        grasps = self.grasps(prepared.obj.name, proposal, realised, timings)
+        if k > 1:
+            t = time.perf_counter()
+            score = self.rank(prepared, enc.T_object_palm, realised.q)
+            # Candidate i + j·n is the j-th of returned grasp i: its best.
+            best = score.reshape(k, -1).argmax(dim=0)
+            chosen = best * (len(score) // k) + torch.arange(len(score) // k, device=score.device)
+            grasps = grasps.take(chosen.cpu().numpy())
+            timings["ranking"] = time.perf_counter() - t
         timings["total"] = time.perf_counter() - t_all
-        return self.grasps(prepared.obj.name, proposal, realised, timings)
+        return grasps
+
+    @torch.no_grad()
+    def rank(self, prepared: PreparedObject, T_object_palm: Tensor, q: Tensor) -> Tensor:
+        """(B,) :func:`goag.plan.ranking.rank_score` of planned grasps, from the contacts the hand
+        makes at ``q`` (B, D): the force-closure check on the touching links' collision points,
+        the deepest self-penetration and the number of links touching. No physics."""
+        touching = touching_points(self.gripper, prepared.obj, T_object_palm, q)
+        selection = ContactSelection(
+            touching.points, torch.full_like(touching.links, -1), touching.near, touching.near.float()
+        )
+        encoding = ObjectEncoding(torch.empty(len(q), 0, device=q.device), T_object_palm)
+        realised_fc = self.check_force_closure(prepared, encoding, selection, touching.links).passed
+        pairs = self.gripper.collision_pairs
+        self_penetration = (
+            self.gripper.pair_penetration(q, pairs).amax(dim=1) if pairs else torch.zeros(len(q))
+        )
+        L = len(self.gripper.link_names)
+        near_points = torch.zeros(len(q), L, device=q.device).scatter_add_(
+            1, touching.links, touching.near.float()
+        )
+        return rank_score(realised_fc, self_penetration.to(q.device), (near_points > 0).sum(dim=1), L)
 
     def grasps(
         self, object_name: str, proposal: Proposal, realised: Realisation, timings: dict[str, float]
