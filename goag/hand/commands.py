@@ -281,7 +281,7 @@ def _describe(gripper: Gripper, bare: bool) -> tuple[list[str], list[str], list[
             f"(within {1000 * PALM_CLEARANCE_RADIUS:.0f} mm of the palm axis): sampled palm poses will "
             f"start grasps inside the object; move palm_center {1000 * clearance:.1f} mm along palm_normal"
         )
-    lines.append(f"closing directions (goag-mj-close): {_closing_text(gripper)}")
+    lines.append(f"closing directions (the planner's closing stage): {_closing_text(gripper)}")
     derived = gripper.derived_closing_directions()
     overridden = [
         f"{n} {v:+d} (derived {derived[n]:+d})"
@@ -622,7 +622,7 @@ def add_gripper(
     lines.append(
         f"  palm_center {_fmt(gripper.config.palm_center)}: derived from the palm's surface and the open hand"
     )
-    lines.append(f"  closing directions (physics protocol goag-mj-close): {_closing_text(gripper)}")
+    lines.append(f"  closing directions (the planner's closing stage): {_closing_text(gripper)}")
     lines.append("workspace: " + _build_workspace(dest, build_workspace))
     lines += [
         "check and edit:",

@@ -86,9 +86,10 @@ class GripperConfig:
     """Joint values at which the handprint's facing test is made (default: ``open_pose``)."""
     closing: Mapping[str, int] = field(default_factory=dict)
     """Per optimised joint, the sign of the motion that closes it on an object: +1, −1, or 0 for
-    a spread or wrist joint that a closing controller holds still (physics protocol
-    ``goag-mj-close``). Joints not listed take the direction derived from the kinematics
-    (:meth:`Gripper.derived_closing_directions`)."""
+    a spread or wrist joint that the planner's closing stage (:mod:`goag.plan.closing`) holds
+    still. Joints not listed take the direction derived from the kinematics
+    (:meth:`Gripper.derived_closing_directions`). The physics protocols derive their own signs per
+    grasp (`goag.eval.sim.controller`)."""
     self_penetration_margin: float = 0.025
     """Safety distance ε between link bounding-box centres in the self-penetration energy [m]."""
     workspace_points: int = 8192
