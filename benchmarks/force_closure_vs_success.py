@@ -5,9 +5,9 @@ contacts (the links touching the object at the planned joints).
     python benchmarks/force_closure_vs_success.py runs/benchmark [--touch 0.002]
 
 Realised contacts: the collision points (`Gripper.collision_surface`) closer than ``--touch`` to
-the object at the planned q, labelled with their links, go through the planner's own check
-(`GraspPlanner.check_force_closure`: one barycentre per link with enough points, projected on the
-surface, the planner's friction model). Needs the run's saved grasps
+the object at the planned q (`goag.plan.ranking.touching_points`), labelled with their links, go
+through the planner's own check (`GraspPlanner.realised_force_closure`: one barycentre per link
+with enough points, projected on the surface, the planner's friction model), as the ranking does. Needs the run's saved grasps
 (``<run>/grasps/<gripper>/<variant>/<object>.npz``).
 """
 
@@ -21,40 +21,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from goag.plan.objects import GraspObject, load_object, resolve_object
-from goag.plan.planner import ContactSelection, GraspPlanner, ObjectEncoding, PreparedObject
-
-
-def touching_points(
-    planner: GraspPlanner, obj: GraspObject, T_object_palm: np.ndarray, q: np.ndarray, touch: float
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """The hand's collision points at ``q`` (B, D), palm frame (B, N, 3), which of them lie within
-    ``touch`` of the object (B, N), and their links (B, N)."""
-    gripper = planner.gripper
-    T = torch.as_tensor(T_object_palm, dtype=torch.float32)
-    with torch.no_grad():
-        points = gripper.collision_surface_at(torch.as_tensor(q, dtype=torch.float32))[0]
-        near = obj.signed_distance(points @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]) < touch
-    return points, near, gripper.collision_surface.link_index.expand_as(near)
-
-
-def realised_force_closure(
-    planner: GraspPlanner,
-    obj: GraspObject,
-    T_object_palm: np.ndarray,
-    touching: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
-) -> np.ndarray:
-    """(B,) bool: the planner's force-closure check on the links touching the object
-    (:func:`touching_points`): their collision points near the surface stand in for the selected
-    contacts."""
-    points, near, links = touching
-    # Collision points, not basis points: no index into W (the check reads points and validity).
-    selection = ContactSelection(points, torch.full_like(links, -1), near, near.float())
-    encoding = ObjectEncoding(
-        torch.empty(len(points), 0), torch.as_tensor(T_object_palm, dtype=torch.float32)
-    )
-    check = planner.check_force_closure(PreparedObject(obj, None), encoding, selection, links)
-    return check.passed.cpu().numpy()
+from goag.plan.objects import load_object, resolve_object
+from goag.plan.planner import GraspPlanner, PreparedObject
+from goag.plan.ranking import touching_points
 
 
 def main() -> None:
@@ -83,8 +52,10 @@ def main() -> None:
             planners[gripper_name] = GraspPlanner.from_pretrained(gripper_name, device="cpu")
         saved = np.load(path)
         planner, obj = planners[gripper_name], load_object(resolve_object(obj_name))
-        touching = touching_points(planner, obj, saved["T_object_palm"], saved["q"], args.touch)
-        realised = realised_force_closure(planner, obj, saved["T_object_palm"], touching)
+        T = torch.as_tensor(saved["T_object_palm"], dtype=torch.float32)
+        q = torch.as_tensor(saved["q"], dtype=torch.float32)
+        touching = touching_points(planner.gripper, obj, T, q, args.touch)
+        realised = planner.realised_force_closure(PreparedObject(obj, None), T, touching).cpu().numpy()
         for protocol in sorted({k[0] for k in success}):
             for b, real in enumerate(realised):
                 s = success[(protocol, gripper_name, variant, obj_name, b)]

@@ -122,12 +122,6 @@ class _Evaluator:
         self.pairs = pairs.reshape(-1, 2)
         self.sphere_centre, self.sphere_radius, self.width = gripper.link_bounds
 
-    def _to_object(self, rows: Tensor, x: Tensor) -> Tensor:
-        """Palm-frame points x (n, ..., 3) of grasps ``rows`` (n,) → object frame."""
-        R, t = self.R[rows], self.t[rows]
-        shape = x.shape
-        return (x.reshape(len(rows), -1, 3) @ R.transpose(1, 2) + t[:, None]).reshape(shape)
-
     def link_distance(self, poses: Tensor, rows: Tensor, links: Tensor | None, exact_within: float) -> Tensor:
         """(b, L) lower bound on each link's closest signed distance to the object [m], exact where
         it is below ``exact_within``; ``poses`` (b, L, 4, 4) of grasps ``rows`` (b,); only links
@@ -142,7 +136,7 @@ class _Evaluator:
         if len(g) == 0:
             return out
         T = poses[g, c.link[k]]  # (n, 4, 4)
-        centre = (T[:, :3, :3] @ c.centre[k, :, None]).squeeze(-1) + T[:, :3, 3]
+        centre = _apply(T, c.centre[k])
         centre = (self.R[rows[g]] @ centre[:, :, None]).squeeze(-1) + self.t[rows[g]]
         bound = self.obj.signed_distance(centre) - c.radius[k]
         near = (bound < exact_within).nonzero().squeeze(1)
@@ -156,31 +150,31 @@ class _Evaluator:
         flat.scatter_reduce_(0, g * self.L + c.link[k], bound, "amin")
         return out
 
-    def pair_depth(self, poses: Tensor, pairs_wanted: Tensor, margin: float) -> tuple[Tensor, Tensor]:
-        """Self-collision depth [m] of the link pairs where ``pairs_wanted`` (b, P) is True: an
-        bound ``−separation`` of their bounding spheres where they are more than ``margin`` apart
-        (the pair stays apart while its links approach each other by less than that), the exact
-        `Gripper.pair_penetration_at` elsewhere, −inf for the pairs not wanted. Returns the (b, P)
-        depths and whether each was measured exactly (b, P)."""
-        b, P = pairs_wanted.shape
-        depth = poses.new_full((b, P), -torch.inf)
-        exact = torch.zeros(b, P, dtype=torch.bool, device=poses.device)
+    def pair_depth(self, poses: Tensor, pairs_wanted: Tensor, margin: float) -> Tensor:
+        """(b, P) self-collision depth [m] of the link pairs where ``pairs_wanted`` (b, P) is True:
+        the bound ``−separation`` of their bounding spheres where they are more than ``margin``
+        apart (the pair stays apart while its links approach each other by less than that), the
+        exact `Gripper.pair_penetration_at` elsewhere, −inf for the pairs not wanted."""
+        depth = poses.new_full(pairs_wanted.shape, -torch.inf)
         g, p = pairs_wanted.nonzero(as_tuple=True)
         if len(g) == 0:
-            return depth, exact
+            return depth
         la, lb = self.pairs[p, 0], self.pairs[p, 1]
         Ta, Tb = poses[g, la], poses[g, lb]
-        ca = (Ta[:, :3, :3] @ self.sphere_centre[la, :, None]).squeeze(-1) + Ta[:, :3, 3]
-        cb = (Tb[:, :3, :3] @ self.sphere_centre[lb, :, None]).squeeze(-1) + Tb[:, :3, 3]
+        ca, cb = _apply(Ta, self.sphere_centre[la]), _apply(Tb, self.sphere_centre[lb])
         separation = (ca - cb).norm(dim=1) - self.sphere_radius[la] - self.sphere_radius[lb]
         value = -separation
         close = (separation < margin).nonzero().squeeze(1)
         if len(close):
             value = value.clone()
             value[close] = self.gripper.pair_penetration_at(Ta[close], Tb[close], la[close], lb[close])
-            exact[g[close], p[close]] = True
         depth[g, p] = value
-        return depth, exact
+        return depth
+
+
+def _apply(T: Tensor, x: Tensor) -> Tensor:
+    """Points x (n, 3) under rigid transforms T (n, 4, 4)."""
+    return (T[:, :3, :3] @ x[:, :, None]).squeeze(-1) + T[:, :3, 3]
 
 
 @torch.no_grad()
@@ -270,16 +264,15 @@ def close_hand(
     pairs = evaluator.pairs
     has_pairs = len(pairs) > 0
     current = gripper.link_poses(q)  # (B, L, 4, 4) at q, kept up to date
-    poses = current
     if has_pairs:
         all_pairs = torch.ones(B, len(pairs), dtype=torch.bool, device=device)
-        allowance = evaluator.pair_depth(poses, all_pairs, 0.0)[0].clamp(min=0.0) + cfg.self_contact
+        allowance = evaluator.pair_depth(current, all_pairs, 0.0).clamp(min=0.0) + cfg.self_contact
     at_limit = torch.where(sign > 0, q >= gripper.upper, q <= gripper.lower)
     active = closing.expand(B, D) & ~at_limit
     step = torch.full((B, D), _MAX_STEP, device=device)
     moving = (active.float() @ moves_f) > 0
     room, object_room, pair_depth = _room(
-        evaluator, poses, every, moving, allowance if has_pairs else None, cfg
+        evaluator, current, every, moving, allowance if has_pairs else None, cfg
     )
     evaluations += 1
     arrived = moving & _arrived(room, object_room, cfg)
@@ -331,7 +324,7 @@ def close_hand(
         )
         # Links whose joints all went ahead take the room measured there; links a blocked joint
         # moves keep what they had (their other joints go ahead too, and the next step verifies).
-        kept = joints_of_links_moved_by(blocked, moves_f)
+        kept = (blocked.float() @ moves_f) > 0  # (b, L) links a blocked joint moves
         room[rows] = torch.where(kept, torch.minimum(before, new_room), new_room)
         object_room[rows] = torch.where(
             kept, torch.minimum(object_room[rows], new_object_room), new_object_room
@@ -342,7 +335,7 @@ def close_hand(
                 pair_kept, torch.maximum(pair_depth[rows], new_pair_depth), new_pair_depth
             )
         q[rows] = torch.where(go, trial, q[rows])
-        mixed = (blocked & (alpha > 0)).any(dim=1)
+        mixed = blocked.any(dim=1)
         current[rows] = poses
         if mixed.any():
             current[rows[mixed]] = gripper.link_poses(q[rows[mixed]])
@@ -360,11 +353,6 @@ def _arrived(room: Tensor, object_room: Tensor, cfg: ClosingConfig) -> Tensor:
     half the tolerance of self-penetration left to add to a pair (half of which is each link's
     room)."""
     return (object_room < cfg.tolerance) | (room < 0.25 * cfg.tolerance)
-
-
-def joints_of_links_moved_by(joints: Tensor, moves_f: Tensor) -> Tensor:
-    """(b, D) joints → (b, L) the links any of them moves."""
-    return (joints.float() @ moves_f) > 0
 
 
 def _room(
@@ -385,7 +373,7 @@ def _room(
     depth = poses.new_zeros(len(rows), 0)
     if allowance is not None:
         wanted = moving[:, pairs[:, 0]] | moving[:, pairs[:, 1]]
-        depth, _ = evaluator.pair_depth(poses, wanted, _EXACT_PAIRS_WITHIN)
+        depth = evaluator.pair_depth(poses, wanted, _EXACT_PAIRS_WITHIN)
         half = (allowance - depth) / 2
         for column in (0, 1):
             room.scatter_reduce_(1, pairs[:, column].expand(len(rows), -1), half, "amin")
@@ -425,7 +413,7 @@ def _pair_jumps(
         moved = []
         for poses in (before, after):
             T1, T2 = poses[g, first], poses[g, second]
-            centre = (T2[:, :3, :3] @ c[second, :, None]).squeeze(-1) + T2[:, :3, 3]
+            centre = _apply(T2, c[second])
             local = (T1[:, :3, :3].transpose(1, 2) @ (centre - T1[:, :3, 3])[:, :, None]).squeeze(-1)
             moved.append((local, T1[:, :3, :3].transpose(1, 2) @ T2[:, :3, :3]))
         (x0, R0), (x1, R1) = moved

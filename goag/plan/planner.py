@@ -67,7 +67,7 @@ from .object_field import ObjectField, ObjectFieldConfig
 from .objects import GraspObject, load_object, resolve_object
 from .optimize import OptimizationResult, OptimizeConfig, optimize_grasps
 from .palm_poses import DEFAULT_HULL_DILATION, sample_palm_poses, validate_palm_poses
-from .ranking import rank_score, touching_points
+from .ranking import TouchingPoints, rank_score, touching_points
 
 
 @dataclass(frozen=True)
@@ -601,14 +601,10 @@ class GraspPlanner:
     @torch.no_grad()
     def rank(self, prepared: PreparedObject, T_object_palm: Tensor, q: Tensor) -> Tensor:
         """(B,) :func:`goag.plan.ranking.rank_score` of planned grasps, from the contacts the hand
-        makes at ``q`` (B, D): the force-closure check on the touching links' collision points,
-        the deepest self-penetration and the number of links touching. No physics."""
+        makes at ``q`` (B, D): :meth:`realised_force_closure`, the deepest self-penetration and the
+        number of links touching. No physics."""
         touching = touching_points(self.gripper, prepared.obj, T_object_palm, q)
-        selection = ContactSelection(
-            touching.points, torch.full_like(touching.links, -1), touching.near, touching.near.float()
-        )
-        encoding = ObjectEncoding(torch.empty(len(q), 0, device=q.device), T_object_palm)
-        realised_fc = self.check_force_closure(prepared, encoding, selection, touching.links).passed
+        realised_fc = self.realised_force_closure(prepared, T_object_palm, touching)
         pairs = self.gripper.collision_pairs
         self_penetration = (
             self.gripper.pair_penetration(q, pairs).amax(dim=1) if pairs else torch.zeros(len(q))
@@ -618,6 +614,21 @@ class GraspPlanner:
             1, touching.links, touching.near.float()
         )
         return rank_score(realised_fc, self_penetration.to(q.device), (near_points > 0).sum(dim=1), L)
+
+    def realised_force_closure(
+        self, prepared: PreparedObject, T_object_palm: Tensor, touching: TouchingPoints
+    ) -> Tensor:
+        """(B,) bool: :meth:`check_force_closure` on the contacts the hand makes, the collision
+        points within touch of the object (:func:`goag.plan.ranking.touching_points`) standing in
+        for the selected contacts."""
+        # Collision points, not basis points: no index into W (the check reads points and validity).
+        selection = ContactSelection(
+            touching.points, torch.full_like(touching.links, -1), touching.near, touching.near.float()
+        )
+        encoding = ObjectEncoding(
+            torch.empty(len(touching.points), 0, device=T_object_palm.device), T_object_palm
+        )
+        return self.check_force_closure(prepared, encoding, selection, touching.links).passed
 
     def grasps(
         self, object_name: str, proposal: Proposal, realised: Realisation, timings: dict[str, float]
