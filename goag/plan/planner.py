@@ -116,10 +116,13 @@ class PlannerConfig:
     (``docs/results/planner_settings.md``)."""
     contact_source: Literal["cvae", "random"] = "cvae"
     """``random`` replaces ĉ by noise (a baseline measuring what the learned prior adds)."""
-    candidates: int = 1
+    candidates: int = 2
     """Grasps planned per returned grasp: each returned grasp is the best of this many candidates
     (their own palm poses), ranked on the closed hand's real contacts (:mod:`goag.plan.ranking`,
-    :meth:`GraspPlanner.rank`); 1 returns every planned grasp."""
+    :meth:`GraspPlanner.rank`); 1 returns every planned grasp. A deviation from the paper: 2
+    against 1 (50 grasps per object) raised strict success on the demo objects under every
+    protocol and on the real scans under goag-mj-v1, lost significantly nowhere, and doubles the
+    planning time (docs/results/ranking_session15.md)."""
 
     def __post_init__(self) -> None:
         check_choices(self)
