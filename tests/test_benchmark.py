@@ -10,6 +10,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import torch
 import trimesh
@@ -519,3 +520,32 @@ def test_simulator_errors_are_counted_not_raised(
     block = json.loads((tmp_path / "results.json").read_text())["protocols"]["goag-mj-close"]
     assert block["variants"]["no-fc"]["grippers"]["allegro"]["num_errors"] == 2
     assert "| sphere | 0.0 (0.0) |" in (tmp_path / "results.md").read_text()
+
+
+def test_crossed_fingers_are_counted_from_the_simulators_self_penetration(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """grasps.csv carries MuJoCo's link-link penetration at the planned grasp, and objects.csv and
+    the JSON count the grasps above 2 mm."""
+    from goag.eval.sim import physics
+
+    depths = iter([0.003, 0.001])
+    original = physics.GraspSimulator.hand_self_contacts
+    calls: list[float] = []
+
+    def contacts(self):  # type: ignore[no-untyped-def]
+        original(self)
+        calls.append(next(depths, 0.0))
+        return np.array([-calls[-1]])
+
+    monkeypatch.setattr(physics.GraspSimulator, "hand_self_contacts", contacts)
+    cmd = _one_sphere(tmp_path, variants=("no-fc",), protocols=("goag-mj-v1",))
+    results = run_benchmark_command(cmd, planner_factory=_untrained_factory, argv=["goag", "benchmark"])
+    assert results.summary("goag-mj-v1", "no-fc", "allegro").num_crossed == 1
+    with open(tmp_path / "grasps.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [float(r["initial_self_penetration_m"]) for r in rows] == pytest.approx([0.003, 0.001])
+    with open(tmp_path / "objects.csv") as f:
+        assert [c["crossed_fingers"] for c in csv.DictReader(f)] == ["1"]
+    block = json.loads((tmp_path / "results.json").read_text())["protocols"]["goag-mj-v1"]
+    assert block["variants"]["no-fc"]["grippers"]["allegro"]["num_crossed"] == 1

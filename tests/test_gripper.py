@@ -220,14 +220,16 @@ def test_handprint_normals_unit_outward_and_facing(name: str, load_gripper) -> N
     gripper = load_gripper(name)
     hp = gripper.handprint
     torch.testing.assert_close(hp.normals.norm(dim=1), torch.ones(len(hp.normals)), atol=1e-5, rtol=0)
-    # Outward: a small step along the normal leaves the link (its merged, closed mesh).
+    # Outward: a small step along the normal leaves the link (its merged, closed mesh). The step
+    # is 0.1 mm: the Shadow palm's collision boxes overhang one another within a millimetre, so a
+    # longer step from an outward face under an overhang enters the next box.
     for i, link in enumerate(gripper.link_names):
         sel = hp.link_index == i
         if not sel.any():
             continue
         mesh = gripper.link_meshes[link]
         body = mesh if mesh.is_watertight else mesh.convex_hull
-        stepped = (hp.points[sel] + 1e-3 * hp.normals[sel]).double().numpy()
+        stepped = (hp.points[sel] + 1e-4 * hp.normals[sel]).double().numpy()
         inside = body.contains(stepped)
         assert not inside.any(), (
             f"{name}: {int(inside.sum())} handprint points of {link} face inwards or are buried"

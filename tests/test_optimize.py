@@ -276,7 +276,7 @@ def _problem_inputs(gripper: Gripper, batch: int = 3):
 
 def _one_term(term: str, **settings) -> OptimizeConfig:
     """Settings whose total is the one term ``term`` (weight 1), so that its gradient is the total's."""
-    names = ("dist", "pen", "spen", "joints")
+    names = ("dist", "pen", "spen", "joints", "cross")
     weights = {f"weight_{name}": float(name == term) for name in names}
     return OptimizeConfig(**settings, **weights)
 
@@ -308,6 +308,34 @@ def test_problem_energies_equal_the_reference_energies(tiny_hand, sphere, where)
         torch.testing.assert_close(getattr(fast, term), want.detach(), rtol=1e-5, atol=1e-7)
         (grad_ref,) = torch.autograd.grad(want.sum(), q, retain_graph=True)
         torch.testing.assert_close(gradient, grad_ref, rtol=1e-4, atol=1e-6)
+
+
+def test_crossing_energy_equals_the_reference_and_uncrosses_the_fingers(load_gripper, sphere):
+    # Index and middle finger bent and spread towards each other: their links cross.
+    allegro = load_gripper("allegro")
+    q = allegro.open_q.clone()
+    for joint, value in {"joint_0.0": -0.3, "joint_4.0": 0.3, "joint_1.0": 0.6, "joint_5.0": 0.6}.items():
+        q[allegro.joint_names.index(joint)] = value
+    q = allegro.clamp_q(q[None]).requires_grad_(True)
+    pairs = allegro.collision_pairs
+    # Reference: every pair by the coarse test the optimiser uses, autograd through all of it.
+    poses = allegro.link_poses(q)[0]
+    a, b = torch.tensor(pairs).T
+    depth = allegro.pair_penetration_at(poses[a], poses[b], a, b, coarse=True)
+    want = depth.clamp(min=0.0).sum()[None]
+    assert want.item() > 0.01
+    targets = torch.zeros(1, 1, 3)
+    links = torch.zeros(1, 1, dtype=torch.long)
+    valid = torch.zeros(1, 1, dtype=torch.bool)
+    cfg = _one_term("cross")
+    problem = _Problem(allegro, sphere, FAR[0], targets, links, valid, cfg)
+    fast, gradient = _value_and_gradient(problem, q)
+    torch.testing.assert_close(fast.cross, want.detach(), rtol=1e-5, atol=1e-7)
+    (grad_ref,) = torch.autograd.grad(want.sum(), q)
+    torch.testing.assert_close(gradient, grad_ref, rtol=1e-4, atol=1e-6)
+    # Descending E_cross alone takes the fingers apart.
+    result = optimize_grasps(allegro, sphere, FAR[0], targets, links, valid, cfg, q_init=q.detach())
+    assert allegro.pair_penetration(result.q, pairs).max() <= 0.001
 
 
 def test_problem_penetration_with_a_margin_equals_the_reference(tiny_hand, sphere):
@@ -490,7 +518,9 @@ def test_batched_equals_one_by_one(tiny_hand, sphere):
 
 def test_reaches_targets_on_the_handprint_of_a_known_configuration(load_gripper, sphere):
     allegro = load_gripper("allegro")
-    q_star = (0.35 * allegro.lower + 0.65 * allegro.upper)[None]
+    q_star = (0.5 * allegro.lower + 0.5 * allegro.upper)[None]
+    # A configuration the optimiser may reach: no two links inside each other (E_cross = 0).
+    assert allegro.pair_penetration(q_star, allegro.collision_pairs).max() < 0
     fingers = ["link_3.0", "link_7.0", "link_11.0", "link_15.0", "link_2.0", "link_14.0"]
     targets, links = handprint_targets(allegro, q_star, fingers)
     valid = torch.ones(links.shape, dtype=torch.bool)
@@ -579,7 +609,7 @@ def test_result_layout_history_and_callback(tiny_hand, sphere):
     )
     assert [c[0] for c in calls] == list(range(6)) and all(c[1] == (3, 5) and c[2] is Energies for c in calls)
     assert len(result.history) == 6 and all(e.total.shape == (3,) for e in result.history)
-    assert set(Energies._fields) == {"total", "dist", "pen", "spen", "joints"}
+    assert set(Energies._fields) == {"total", "dist", "pen", "spen", "joints", "cross"}
     for term in result.energies:
         assert term.shape == (3,) and not term.requires_grad
     assert result.q.shape == (3, 5) and result.T_object_palm.shape == (3, 4, 4)

@@ -140,7 +140,7 @@ def test_plan_returns_grasps_that_round_trip(planner, sphere, tmp_path):
     assert len(grasps) == 3 and grasps.q.shape == (3, planner.gripper.num_joints)
     lower, upper = planner.gripper.lower.numpy(), planner.gripper.upper.numpy()
     assert (grasps.q >= lower - 1e-6).all() and (grasps.q <= upper + 1e-6).all()
-    assert set(grasps.energies) == {"total", "dist", "pen", "spen", "joints"}
+    assert set(grasps.energies) == {"total", "dist", "pen", "spen", "joints", "cross"}
     assert {"encode", "optimize", "total"} <= set(grasps.timings)
     grasps.save(tmp_path / "g.npz")
     back = Grasps.load(tmp_path / "g.npz")

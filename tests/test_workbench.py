@@ -698,7 +698,7 @@ def test_optimise_reports_every_step_and_exports(planner_session: Session, tmp_p
     lo, hi = s.limits
     assert ((result.q >= lo - 1e-6) & (result.q <= hi + 1e-6)).all()
     np.testing.assert_allclose(s.q, result.q)
-    assert set(result.energies) == {"total", "dist", "pen", "spen", "joints"}
+    assert set(result.energies) == {"total", "dist", "pen", "spen", "joints", "cross"}
     # The readout's weighted terms, the optimiser's weights times the terms, add up to E.
     optimizer = s.planner.cfg.optimizer
     assert result.weights == {
@@ -706,6 +706,7 @@ def test_optimise_reports_every_step_and_exports(planner_session: Session, tmp_p
         "pen": optimizer.weight_pen,
         "spen": optimizer.weight_spen,
         "joints": optimizer.weight_joints,
+        "cross": optimizer.weight_cross,
     }
     assert sum(result.weighted.values()) == pytest.approx(result.energies["total"], rel=1e-5, abs=1e-9)
     assert 0 <= result.best_step <= iterations

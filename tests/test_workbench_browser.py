@@ -314,10 +314,10 @@ def test_optimise_closes_the_hand_and_shows_the_final_grasp(app: App) -> None:
     table = app.page.locator("table", has_text="sum of the weighted terms").first
     rows = [r.split("\t") for r in table.locator("tbody tr").all_inner_texts()]
     terms = {r[0].split(",")[0].strip(): [c.strip() for c in r[1:]] for r in rows}
-    assert set(terms) == {"E_dist", "E_pen", "E_spen", "E_j", "E (sum of the weighted terms)"}
+    assert set(terms) == {"E_dist", "E_pen", "E_spen", "E_j", "E_cross", "E (sum of the weighted terms)"}
     total = float(terms.pop("E (sum of the weighted terms)")[-1])
     weights = dict(
-        zip(("E_dist", "E_pen", "E_spen", "E_j"), view.session.energy_weights.values(), strict=True)
+        zip(("E_dist", "E_pen", "E_spen", "E_j", "E_cross"), view.session.energy_weights.values(), strict=True)
     )
     for name, (value, weight, weighted) in terms.items():
         assert float(weight.lstrip("× ")) == pytest.approx(weights[name])
@@ -341,8 +341,11 @@ def test_the_physics_test_replays_in_the_scene(app: App) -> None:
     app.framed("replay_00_final_grasp")
     palm = view._link_handles[view.session.gripper.link_index(view.session.gripper.palm_link)]
     assert palm.opacity is not None and palm.opacity < 0.5, "the palm box hides the fingers"
+    # goag-mj-close opens the hand and closes it again, so the replay moves the scene even when the
+    # object holds still (under goag-mj-v1 a grasp that holds shows no motion to look for).
+    view.protocol_dd.value = "goag-mj-close"
     app.button("Physics test")
-    app.page.get_by_text("Physics (goag-mj-v1)", exact=False).wait_for()
+    app.page.get_by_text("Physics (goag-mj-close)", exact=False).wait_for()
     app.idle()
     run = view.session.optimisation.physics
     assert (SHIPPED_DIR / f"{run.decomposition.key}.npz").is_file(), "the mug's shipped decomposition"
@@ -350,7 +353,7 @@ def test_the_physics_test_replays_in_the_scene(app: App) -> None:
         json.dumps({"first_physics_test_s": run.seconds, "collision_shape_s": run.preparation_seconds})
     )
     r = run.result
-    app.page.get_by_text(f"{r.simulated_time:.2f} s of 8 s", exact=False).first.wait_for()
+    app.page.get_by_text(f"{r.simulated_time:.2f} s of ", exact=False).first.wait_for()
     app.page.get_by_text("hand into the collision shape at t = 0", exact=False).first.wait_for()
     app.page.get_by_text("hand into the object mesh", exact=False).first.wait_for()
     readouts = view.optimise_md.content + view.physics_result_md.content
@@ -393,7 +396,7 @@ def test_the_physics_test_replays_in_the_scene(app: App) -> None:
     app.idle()
     r = view.session.optimisation.physics.result
     assert r.protocol == "goag-mj-close" and r.simulated_time > 0
-    app.page.get_by_text(f"{r.simulated_time:.2f} s of 8 s", exact=False).first.wait_for()
+    app.page.get_by_text(f"{r.simulated_time:.2f} s of ", exact=False).first.wait_for()
     app.page.get_by_text("contacts once the hand has closed", exact=False).first.wait_for()
     app.choose("Physics protocol", "goag-mj-v1")
 

@@ -17,8 +17,8 @@ from . import colors
 from .state import DEFAULT_PROTOCOL, ENERGY_TERMS, WEIGHTED_TERMS, Optimisation, PhysicsRun, Session
 from .view_base import ViewBase, _palm_warning
 
-_ENERGY_COLOURS = ("#222222", "#d62728", "#1f77b4", "#cc5500", "#238c23")
-_PLOT_LABELS = ("E", "λd·E_dist", "λp·E_pen", "λs·E_spen", "λj·E_j")
+_ENERGY_COLOURS = ("#222222", "#d62728", "#1f77b4", "#cc5500", "#238c23", "#7b3fa0")
+_PLOT_LABELS = ("E", "λd·E_dist", "λp·E_pen", "λs·E_spen", "λj·E_j", "λx·E_cross")
 
 REPLAY_RATE = 25.0
 """Redraws per second of a playing replay."""
@@ -29,6 +29,7 @@ _TERM_NAMES = {
     "pen": "E_pen, penetration [m]",
     "spen": "E_spen, self-penetration [m²]",
     "joints": "E_j, joint limits",
+    "cross": "E_cross, crossed fingers [m]",
 }
 
 

@@ -175,7 +175,7 @@ class SceneView(ViewBase):
         poses = self.session.link_poses(self._shown_q())
         self._link_handles = []
         for i, name in enumerate(g.link_names):
-            mesh = g.link_meshes[name]
+            mesh = g.visual_meshes[name]  # the hand as it looks; the planner's solids are link_meshes
             wxyz, position = _pose(poses[i])
             colour = (0.55 * palette[i] + 0.45 * 235).astype(np.uint8)  # the link colour, paler
             self._link_handles.append(

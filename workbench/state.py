@@ -34,6 +34,7 @@ import trimesh
 from goag.errors import GoagError
 from goag.files import atomic_write
 from goag.hand.gripper import GRIPPERS_ROOT, Gripper, available_grippers
+from goag.plan.optimize import Energies
 from goag.hand.taxonomy import TAXONOMY_FILE, Region, Taxonomy, TaxonomyError
 from goag.hand.workspace import Workspace
 from goag.learn.data import SampleGenerator
@@ -413,18 +414,18 @@ class Optimisation:
 
     @property
     def weighted(self) -> dict[str, float]:
-        """Each term times its weight (dist, pen, spen, joints); they sum to ``energies["total"]``."""
+        """Each term times its weight (dist, pen, spen, joints, cross); they sum to ``energies["total"]``."""
         return {k: self.weights[k] * self.energies[k] for k in WEIGHTED_TERMS}
 
 
-ENERGY_TERMS = ("total", "dist", "pen", "spen", "joints")
+ENERGY_TERMS: tuple[str, ...] = Energies._fields
 """The optimiser's energy terms (goag.plan.optimize.Energies fields)."""
 WEIGHTED_TERMS = ENERGY_TERMS[1:]
 """The terms whose weighted sum is ``total``."""
 
 
 def energy_weights(cfg: Any) -> dict[str, float]:
-    """The weight of each term in ``goag.plan.optimize.OptimizeConfig`` ``cfg`` (dist, pen, spen, joints)."""
+    """The weight of each term in ``goag.plan.optimize.OptimizeConfig`` ``cfg`` (dist, pen, spen, joints, cross)."""
     return {k: float(getattr(cfg, f"weight_{k}")) for k in WEIGHTED_TERMS}
 
 

@@ -58,6 +58,7 @@ from ..paths import OBJECTS_ROOT
 from ..plan.grasps import Grasps
 from ..plan.objects import DEMO_OBJECTS, SUPPORTED_EXTENSIONS, GraspObject, load_object
 from ..plan.planner import GraspPlanner, PlannerConfig, planner_changes
+from ..plan.ranking import SELF_PENETRATION_LIMIT
 from .datasets import DatasetObject, find_objects, resolve_set_list
 from .environment import hardware
 from .metrics import Diversity, diversity
@@ -362,6 +363,7 @@ def _record(
         success=bool(r.success),
         strict_success=bool(r.strict_success),
         initial_penetration=float(r.initial_penetration),
+        initial_self_penetration=float(r.initial_self_penetration),
         max_displacement=float(r.max_displacement),
         max_rotation=float(r.max_rotation),
         settle_displacement=float(r.settle_displacement),
@@ -414,6 +416,7 @@ def _cell(
         if grasps.force_closure_checked and n
         else math.nan,
         num_errors=sum(r.error is not None for r in results),
+        num_crossed=sum(r.initial_self_penetration > SELF_PENETRATION_LIMIT for r in results),
     )
 
 

@@ -131,12 +131,12 @@ def format_table_ii(results: BenchmarkResults, protocol: str, markdown: bool = F
 
 def format_object_table(results: BenchmarkResults, protocol: str, markdown: bool = False) -> str:
     """One row per gripper × object under ``protocol``; per variant ``strict (plain)`` success %,
-    s/grasp, the mean initial penetration of its grasps and the grasps whose simulation ended in a
-    simulator error."""
+    s/grasp, the mean initial penetration of its grasps, the grasps whose simulation ended in a
+    simulator error and those with crossed fingers."""
     header = (
         ["gripper", "object"]
         + [f"{VARIANTS[v].label} %" for v in results.variants]
-        + ["s/grasp", "pen0 mm", "sim errors"]
+        + ["s/grasp", "pen0 mm", "sim errors", "crossed"]
     )
     by_key = {(c.gripper, c.variant, c.object): c for c in results.cells if c.protocol == protocol}
     rows = []
@@ -151,12 +151,14 @@ def format_object_table(results: BenchmarkResults, protocol: str, markdown: bool
                     "/".join(_num(c.seconds_per_grasp, 3) for c in cells if c),
                     "/".join(_num(1000 * c.mean_initial_penetration, 1) for c in cells if c),
                     "/".join(str(c.num_errors) for c in cells if c),
+                    "/".join(str(c.num_crossed) for c in cells if c),
                 ]
             )
     text = _render(header, rows, markdown)
     note = (
         f"protocol {protocol}; s/grasp, pen0 (mean initial penetration) and sim errors (grasps whose "
-        "simulation ended in a simulator error, counted as failures) per variant, in the column order above"
+        "simulation ended in a simulator error, counted as failures) and crossed (grasps whose hand starts "
+        "with two links more than 2 mm inside each other) per variant, in the column order above"
     )
     return text + ("\n\n" if markdown else "\n") + note
 
@@ -237,6 +239,7 @@ def _protocol_json(results: BenchmarkResults, protocol: PhysicsProtocol) -> dict
                 "seconds_per_grasp": s.seconds_per_grasp,
                 "num_grasps": s.num_grasps,
                 "num_errors": s.num_errors,
+                "num_crossed": s.num_crossed,
                 "num_objects": s.num_objects,
                 "diversity": s.diversity,
                 "diversity_plain": s.diversity_plain,
@@ -284,6 +287,7 @@ def results_json(results: BenchmarkResults, argv: Sequence[str] | None = None) -
                 "overall": "mean over the benchmarked grippers (the paper's Avg.)",
                 "ci95": "Wilson score interval of the rate over the gripper's grasps (grasps treated as independent)",
                 "seconds_per_grasp": "planning wall time / grasps, physics excluded",
+                "num_crossed": "grasps whose hand starts with two links more than 2 mm inside each other (crossed fingers, MuJoCo's contacts on the hand's collision geometry)",
                 "num_errors": "grasps whose simulation ended in a simulator error (MuJoCo FatalError, divergence); counted as failures",
                 "diversity": "std of T [m], R (rotation vector) [rad], Q [rad] over strict successes, per object, averaged",
                 f"paired_{a}_vs_{b}": f"per gripper, {a} against {b} on the same grasps (paired by object and index): strict successes only one of them had, exact two-sided McNemar p; null unless both ran",
@@ -321,6 +325,7 @@ GRASP_COLUMNS = (
     "success",
     "strict_success",
     "initial_penetration_m",
+    "initial_self_penetration_m",
     "max_displacement_m",
     "max_rotation_rad",
     "settle_displacement_m",
@@ -358,6 +363,7 @@ OBJECT_COLUMNS = (
     "mean_initial_penetration_m",
     "force_closure_rate",
     "sim_errors",
+    "crossed_fingers",
 )
 """Columns of ``objects.csv``."""
 
@@ -390,6 +396,7 @@ def _write_csvs(results: BenchmarkResults, out: Path) -> None:
                     int(r.success),
                     int(r.strict_success),
                     r.initial_penetration,
+                    r.initial_self_penetration,
                     r.max_displacement,
                     r.max_rotation,
                     r.settle_displacement,
@@ -427,6 +434,7 @@ def _write_csvs(results: BenchmarkResults, out: Path) -> None:
                     c.mean_initial_penetration,
                     c.force_closure_rate,
                     c.num_errors,
+                    c.num_crossed,
                 ]
             )
 

@@ -134,6 +134,9 @@ class GraspRecord:
     sim_wall_s: float
     error: str = ""
     """The simulator error that ended the grasp's run ("" when none); such a grasp fails."""
+    initial_self_penetration: float = float("nan")
+    """[m] deepest link–link penetration of the hand at the planned grasp, from the physics test
+    at t = 0 (crossed fingers)."""
 
 
 @dataclass(frozen=True)
@@ -160,6 +163,9 @@ class CellResult:
     """Share of grasps whose accepted contacts passed force closure (NaN when not checked)."""
     num_errors: int = 0
     """Grasps whose simulation ended in a simulator error (failures, counted in the rates)."""
+    num_crossed: int = 0
+    """Grasps whose hand starts with two links more than 2 mm inside each other (crossed fingers,
+    MuJoCo's ``initial_self_penetration``)."""
 
     @property
     def seconds_per_grasp(self) -> float:
@@ -180,6 +186,8 @@ class GripperSummary:
     diversity_plain: Diversity
     num_errors: int = 0
     """Grasps whose simulation ended in a simulator error."""
+    num_crossed: int = 0
+    """Grasps with crossed fingers (`CellResult.num_crossed`)."""
 
 
 class PairedComparison(NamedTuple):
@@ -249,6 +257,7 @@ class BenchmarkResults:
             diversity=_mean_diversity([c.diversity for c in cells]),
             diversity_plain=_mean_diversity([c.diversity_plain for c in cells]),
             num_errors=sum(c.num_errors for c in cells),
+            num_crossed=sum(c.num_crossed for c in cells),
         )
 
     def overall(self, protocol: str, variant: str) -> dict[str, Any]:

@@ -646,8 +646,8 @@ def _closing_table(directions: dict[str, int]) -> str:
     rows = "\n".join(f'"{name}" = {value}' for name, value in directions.items())
     return (
         "\n# CHECK: which way each joint closes the hand (+1 / -1; 0: a spread or wrist joint, held still)\n"
-        "# when the physics protocol goag-mj-close executes a grasp. Derived from the kinematics\n"
-        "# (Gripper.derived_closing_directions).\n"
+        "# in the planner's closing stage (goag/plan/closing.py). Derived from the kinematics\n"
+        "# (Gripper.derived_closing_directions); the physics protocols derive their own per grasp.\n"
         f"[closing]\n{rows}\n"
     )
 

@@ -255,6 +255,63 @@ def _geometry_mesh(
     raise GripperError(f"{where}: geometry has no box, cylinder, sphere or mesh")
 
 
+SELF_COLLISION_POINTS = 256
+"""Most test points per link of the self-collision test (`Gripper.pair_penetration_at`)."""
+SELF_COLLISION_EDGE_POINTS = 192
+"""Of those, most points along the link's sharp edges and at its corners, where two crossing
+boxes or hulls cut deepest into each other."""
+SELF_COLLISION_PLANES = 128
+"""Most planes per link hull in the self-collision test (`_outer_planes`)."""
+
+
+COARSE_SELF_COLLISION = (64, 48, 32)
+"""Points, of which edge points, and planes per link of the coarse self-collision test."""
+
+
+def _self_collision_points(
+    mesh: trimesh.Trimesh,
+    rng: np.random.Generator,
+    num_points: int = SELF_COLLISION_POINTS,
+    edge_points: int = SELF_COLLISION_EDGE_POINTS,
+) -> np.ndarray:
+    """Test points on one link: along its sharp edges and corners every 3 mm (or sparser, to
+    stay within ``edge_points``), then area-uniform samples up to ``num_points``."""
+    edge, _, _ = _sample_sharp_edges([mesh], COLLISION_EDGE_SPACING, edge_points)
+    if len(edge) > edge_points:
+        edge = edge[rng.choice(len(edge), edge_points, replace=False)]
+    area, _, _ = _sample_surface([mesh], num_points - len(edge), rng)
+    return np.concatenate([edge, area])
+
+
+def _outer_planes(hull: trimesh.Trimesh, limit: int = SELF_COLLISION_PLANES) -> np.ndarray:
+    """(F, 4) planes ``n·x = d`` of a convex hull: its faces when there are at most ``limit``
+    distinct ones; else support planes of the hull (an outer approximation that never misses a
+    penetration) along the normals of its largest flat facets and along directions spread over
+    the sphere, within about 2 % of the hull's radius of it."""
+    n = np.asarray(hull.face_normals)
+    planes = np.unique(np.round(np.c_[n, np.einsum("fi,fi->f", n, hull.triangles[:, 0])], 7), axis=0)
+    if len(planes) <= limit:
+        return planes
+    facets = np.asarray(hull.facets_normal).reshape(-1, 3)[np.argsort(hull.facets_area)[::-1][: limit // 4]]
+    k = limit - len(facets)
+    i = np.arange(k) + 0.5
+    z, phi = 1 - 2 * i / k, np.pi * (1 + 5**0.5) * i  # a Fibonacci sphere
+    spread = np.c_[np.sqrt(1 - z**2) * np.cos(phi), np.sqrt(1 - z**2) * np.sin(phi), z]
+    directions = np.concatenate([facets, spread])
+    support = (np.asarray(hull.vertices) @ directions.T).max(axis=0)
+    return np.c_[directions, support]
+
+
+def _convex_solid(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    """The convex hull of a mesh element; the mesh itself when it is flat (qhull finds no hull,
+    and the simulator then gives the element no collision geometry either)."""
+    try:
+        hull = mesh.convex_hull
+    except (QhullError, ValueError, IndexError):
+        return mesh
+    return hull if len(hull.faces) >= 4 and hull.volume > 1e-12 else mesh
+
+
 def _merge_parts(parts: Sequence[trimesh.Trimesh]) -> trimesh.Trimesh:
     """One mesh for the geometry elements of a link.
 
@@ -419,6 +476,22 @@ def _sample_sharp_edges(
     t = np.concatenate([np.linspace(0.0, 1.0, k + 1) for k in steps])
     points = ends[edge, 0] + t[:, None] * (ends[edge, 1] - ends[edge, 0])
     return points, nrm[edge], owner[edge]
+
+
+class PairWitness(NamedTuple):
+    """Depth of n link pairs in each other (`Gripper.pair_penetration_witness`) and where it is
+    measured. For pairs tested point by point, the depth is ``d − n·x`` with x the source link's
+    test ``point`` posed into the other link's frame and (n, d) = ``plane``, a plane of that link's
+    hull; ``a_in_b`` says whether the source is link a."""
+
+    depth: Tensor
+    """(n,) [m]; for pairs whose bounding spheres are apart, minus their gap (no witness)."""
+    a_in_b: Tensor
+    """(n,) bool: the witness point is link a's (inside b), else link b's (inside a)."""
+    point: Tensor
+    """(n, 3) the witness point, in its own link's frame [m]."""
+    plane: Tensor
+    """(n, 4) the binding plane (normal, offset), in the other link's frame."""
 
 
 class Gripper:
@@ -615,6 +688,10 @@ class Gripper:
                 mesh, source = _geometry_mesh(element.geometry, resolver, where)
                 if source is not None:
                     self._mesh_files.setdefault(link.name, []).append(source)
+                    # The simulators collide a mesh element as its convex hull (MuJoCo always;
+                    # Isaac Gym, where the anchors' numbers come from, by default), so the planner
+                    # measures penetration and contact against that same solid.
+                    mesh = _convex_solid(mesh)
                 mesh.apply_transform(_origin_matrix(element.origin))
                 parts.append(mesh)
             if parts:
@@ -651,6 +728,27 @@ class Gripper:
         )
         chosen.sort()
         self.handprint = self._template(pts[chosen], nrm[chosen], owner[chosen])
+
+    @cached_property
+    def visual_meshes(self) -> dict[str, trimesh.Trimesh]:
+        """Per link of ``link_names``, its URDF visual geometry as it is drawn (the collision
+        geometry where a link has no visual or its mesh files cannot be read), in the link frame.
+        Only for display: the planner and the simulators use ``link_meshes``."""
+        resolver = _MeshResolver(self.urdf_path)
+        links = {link.name: link for link in self.urdf.robot.links}
+        out: dict[str, trimesh.Trimesh] = {}
+        for name in self.link_names:
+            parts = []
+            for k, element in enumerate(links[name].visuals):
+                try:
+                    mesh, _ = _geometry_mesh(element.geometry, resolver, f"link '{name}' visual {k}")
+                except GripperError:
+                    parts = []
+                    break
+                mesh.apply_transform(_origin_matrix(element.origin))
+                parts.append(mesh)
+            out[name] = trimesh.util.concatenate(parts) if parts else self.link_meshes[name]
+        return out
 
     @cached_property
     def collision_surface(self) -> Handprint:
@@ -918,29 +1016,31 @@ class Gripper:
 
     @cached_property
     def _collision_geometry(self) -> tuple[Tensor, Tensor]:
-        """Per link, surface samples (L, S, 3) and convex-hull face planes (L, F, 4) in the link
-        frame, ``n·x − d ≤ 0`` inside; hulls with many faces are simplified to at most 64 faces
-        (an inner approximation), and short plane lists are padded with planes that never bind."""
+        """The self-collision test's geometry: `_pair_geometry` at `SELF_COLLISION_POINTS`,
+        `SELF_COLLISION_EDGE_POINTS` and `SELF_COLLISION_PLANES`."""
+        return self._pair_geometry(SELF_COLLISION_POINTS, SELF_COLLISION_EDGE_POINTS, SELF_COLLISION_PLANES)
+
+    @cached_property
+    def _coarse_collision_geometry(self) -> tuple[Tensor, Tensor]:
+        """The same, coarser (`COARSE_SELF_COLLISION`): for the optimiser and the closing, which test
+        every step, where the fine test costs seconds per hundred grasps."""
+        return self._pair_geometry(*COARSE_SELF_COLLISION)
+
+    def _pair_geometry(self, num_points: int, edge_points: int, num_planes: int) -> tuple[Tensor, Tensor]:
+        """Per link, test points on its surface (L, S, 3) and planes of its convex hull (L, F, 4)
+        in the link frame, ``n·x − d ≤ 0`` inside (`_self_collision_points`, `_outer_planes`);
+        short lists are padded with a repeated point and with planes that never bind."""
         rng = np.random.default_rng(self.config.seed + 1)
-        samples, planes = [], []
-        for name in self.link_names:
-            mesh = self.link_meshes[name]
-            pts, _, _ = _sample_surface([mesh], 32, rng)
-            samples.append(pts)
-            hull = mesh.convex_hull
-            if len(hull.faces) > 64:
-                keep = rng.choice(len(hull.vertices), size=min(len(hull.vertices), 30), replace=False)
-                hull = trimesh.convex.convex_hull(hull.vertices[keep])
-            n = np.asarray(hull.face_normals)
-            d = np.einsum("fi,fi->f", n, hull.triangles[:, 0])
-            planes.append(np.unique(np.round(np.c_[n, d], 7), axis=0))
-        F = max(len(p) for p in planes)
+        samples = [_self_collision_points(self.link_meshes[n], rng, num_points, edge_points) for n in self.link_names]
+        planes = [_outer_planes(self.link_meshes[n].convex_hull, num_planes) for n in self.link_names]
+        S, F = max(len(p) for p in samples), max(len(p) for p in planes)
+        points = np.stack([np.concatenate([p, np.repeat(p[:1], S - len(p), axis=0)]) for p in samples])
         padded = np.zeros((len(planes), F, 4))
         padded[:, :, 3] = 1e3
         for i, p in enumerate(planes):
             padded[i, : len(p)] = p
         as_tensor = lambda a: torch.tensor(np.asarray(a), dtype=torch.float32, device=self.device)  # noqa: E731
-        return as_tensor(np.stack(samples)), as_tensor(padded)
+        return as_tensor(points), as_tensor(padded)
 
     @cached_property
     def collision_pairs(self) -> list[tuple[int, int]]:
@@ -991,19 +1091,44 @@ class Gripper:
         pose_b: Float[Tensor, "n 4 4"],
         link_a: Tensor,
         link_b: Tensor,
+        coarse: bool = False,
     ) -> Tensor:
         """`pair_penetration` of n link pairs given their poses: links ``link_a`` (n,) and
-        ``link_b`` (n,) at ``pose_a`` and ``pose_b`` (n, 4, 4), in any common frame → (n,) [m].
+        ``link_b`` (n,) at ``pose_a`` and ``pose_b`` (n, 4, 4), in any common frame → (n,) [m];
+        ``coarse`` tests fewer points against fewer planes (`COARSE_SELF_COLLISION`).
 
         The depth of a point in a hull is ``−max_f (n_f·x − d_f)``: exact inside, and below the
         point's distance outside; it changes by at most the relative displacement of the pair.
         """
-        samples, planes = self._collision_geometry
+        return self.pair_penetration_witness(pose_a, pose_b, link_a, link_b, coarse).depth
+
+    def pair_penetration_witness(
+        self,
+        pose_a: Float[Tensor, "n 4 4"],
+        pose_b: Float[Tensor, "n 4 4"],
+        link_a: Tensor,
+        link_b: Tensor,
+        coarse: bool = False,
+    ) -> PairWitness:
+        """`pair_penetration_at`, with the test point and the hull plane that give each pair's
+        depth (`PairWitness`), from which its gradient is written out."""
+        samples, planes = self._coarse_collision_geometry if coarse else self._collision_geometry
         S, F = samples.shape[1], planes.shape[1]
+        n = len(link_a)
+        # Pairs whose bounding spheres are apart get minus the gap between the spheres, a value
+        # below their depth as defined here: only pairs that may touch are tested point by point.
+        centre, radius, _ = self.link_bounds
+        world_a = (pose_a[:, :3, :3] @ centre[link_a][..., None]).squeeze(-1) + pose_a[:, :3, 3]
+        world_b = (pose_b[:, :3, :3] @ centre[link_b][..., None]).squeeze(-1) + pose_b[:, :3, 3]
+        gap = (world_a - world_b).norm(dim=-1) - radius[link_a] - radius[link_b]
+        depth = -gap
+        a_in_b = torch.zeros(n, dtype=torch.bool, device=self.device)
+        point = pose_a.new_zeros(n, 3)
+        plane = pose_a.new_zeros(n, 4)
+        near = torch.nonzero(gap <= 0).squeeze(1)
         chunk = max(1, (1 << 22) // (S * F))  # bounded memory: ~4 M plane tests per chunk
-        out = []
-        for rows in torch.split(torch.arange(len(link_a), device=self.device), chunk):
-            depth = []
+        for rows in torch.split(near, chunk):
+            found = []
             for src, dst, T_src, T_dst in (
                 (link_a[rows], link_b[rows], pose_a[rows], pose_b[rows]),
                 (link_b[rows], link_a[rows], pose_b[rows], pose_a[rows]),
@@ -1014,11 +1139,19 @@ class Gripper:
                 local = samples[src] @ R.transpose(1, 2) + t[:, None]  # (n, S, 3)
                 pl = planes[dst]  # (n, F, 4)
                 signed = local @ pl[..., :3].transpose(1, 2) - pl[:, None, :, 3]  # (n, S, F)
-                depth.append((-signed.max(dim=2).values).max(dim=1).values)
-            out.append(torch.maximum(*depth))
-        if not out:
-            return pose_a.new_zeros(0)
-        return torch.cat(out)
+                binding = signed.max(dim=2)  # per point, the plane it is least inside
+                deepest = (-binding.values).max(dim=1)  # per pair, its deepest point
+                index = torch.arange(len(rows), device=self.device)
+                found.append(
+                    (deepest.values, samples[src, deepest.indices], pl[index, binding.indices[index, deepest.indices]])
+                )
+            (d_ab, p_ab, f_ab), (d_ba, p_ba, f_ba) = found
+            first = d_ab >= d_ba
+            depth[rows] = torch.where(first, d_ab, d_ba)
+            a_in_b[rows] = first
+            point[rows] = torch.where(first[:, None], p_ab, p_ba)
+            plane[rows] = torch.where(first[:, None], f_ab, f_ba)
+        return PairWitness(depth, a_in_b, point, plane)
 
     def self_collision(self, q: Tensor, tolerance: float = 1e-3) -> Tensor:
         """(B, D) → (B,) bool: some pair of non-adjacent links interpenetrates by more than
@@ -1063,8 +1196,9 @@ class Gripper:
         )
 
 
-_GEOMETRY_HASH_VERSION = b"goag-geometry-2"
-"""Bumped when the way geometry is built from the URDF changes (primitive tessellation, merging)."""
+_GEOMETRY_HASH_VERSION = b"goag-geometry-3"
+"""Bumped when the way geometry is built from the URDF changes (primitive tessellation, merging,
+mesh elements as their convex hulls)."""
 
 _GEOMETRY_FIELDS = frozenset(
     {

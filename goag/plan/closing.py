@@ -30,8 +30,8 @@ once per step, for the grasps still closing, and serves both tests.
 
 Touch is tested on the links' collision points (`Gripper.collision_surface`: area samples plus
 edges and corners), so box-shaped links do not enter the object between samples; self-contact on
-the gripper's self-collision pairs (`Gripper.pair_penetration_at`), counting only what the closing
-adds.
+the gripper's self-collision pairs (`Gripper.pair_penetration_at`): no pair of links gets deeper
+than Q* left it or than ``ClosingConfig.self_contact``, whichever is more.
 """
 
 from __future__ import annotations
@@ -85,7 +85,8 @@ class ClosingConfig:
     """Most steps to back links out of the object before closing (0: links inside stay where Q*
     left them)."""
     self_contact: float = 0.001
-    """Self-penetration the closing may add to a pair of links before both stop [m]."""
+    """Self-penetration a pair of links may reach while closing before both stop [m]; a pair
+    already deeper at Q* may not get deeper."""
 
     def __post_init__(self) -> None:
         if not -0.005 <= self.touch <= 0.01:
@@ -167,7 +168,7 @@ class _Evaluator:
         close = (separation < margin).nonzero().squeeze(1)
         if len(close):
             value = value.clone()
-            value[close] = self.gripper.pair_penetration_at(Ta[close], Tb[close], la[close], lb[close])
+            value[close] = self.gripper.pair_penetration_at(Ta[close], Tb[close], la[close], lb[close], coarse=True)
         depth[g, p] = value
         return depth
 
@@ -209,6 +210,7 @@ def close_hand(
     another link (or the joint reaches its closing limit), after backing out the links that ``q``
     leaves inside the object."""
     q = gripper.check_q(q).clone()
+    start = q.clone()
     B, D = q.shape
     if T_object_palm.shape != (B, 4, 4):
         raise GoagError(f"close_hand: T_object_palm must be ({B}, 4, 4), got {tuple(T_object_palm.shape)}")
@@ -230,10 +232,19 @@ def close_hand(
         """(b, L) links → (b, D) joints that move any of them."""
         return (links.float() @ moves_f.T) > 0
 
+    # How deep each pair of links may get: what Q* left, or ``self_contact``. Neither backing out
+    # nor closing takes a pair deeper.
+    pairs = evaluator.pairs
+    has_pairs = len(pairs) > 0
+    if has_pairs:
+        all_pairs = torch.ones(B, len(pairs), dtype=torch.bool, device=device)
+        allowance = evaluator.pair_depth(gripper.link_poses(q), all_pairs, 0.0).clamp(min=cfg.self_contact)
+
     # Backing out: the joints that move a link inside the object (and are not fully open yet)
     # open by at least the least that could bring it out (its depth over the bound on its speed),
     # and by a step that doubles while it stays inside; going too far is harmless, as the closing
-    # comes next.
+    # comes next. An opening that would push a finger into another is not taken, and that grasp
+    # stops backing out.
     movable = (closing.float() @ moves_f) > 0  # (L,) links some closing joint moves
     rows = every
     opening_step = torch.full((B, D), _MIN_STEP, device=device)
@@ -252,7 +263,12 @@ def close_hand(
         pace = (opening.float() @ speed).clamp(min=1e-12)  # (b, L)
         need = torch.where(inside, -distance / pace, 0.0)
         alpha = torch.maximum((need[:, None, :] * moves).amax(dim=2), opening_step[rows])
-        q[rows] = gripper.clamp_q(q[rows] - opening * sign * alpha * span)
+        trial = gripper.clamp_q(q[rows] - opening * sign * alpha * span)
+        if has_pairs:
+            depth = evaluator.pair_depth(gripper.link_poses(trial), all_pairs[rows], 0.0)
+            fine = ~(depth > allowance[rows]).any(dim=1)
+            rows, opening, trial = rows[fine], opening[fine], trial[fine]
+        q[rows] = trial
         opening_step[rows] = torch.where(opening, 2 * opening_step[rows], opening_step[rows])
 
     # Closing, by steps that are verified: each grasp's active joints try a step; a joint whose
@@ -261,12 +277,7 @@ def close_hand(
     # safe, nor above what could carry a link through a wall of ``_WALL`` behind its room; a step
     # that moves two links relative to each other by enough to pass one through the other goes
     # back and halves.
-    pairs = evaluator.pairs
-    has_pairs = len(pairs) > 0
     current = gripper.link_poses(q)  # (B, L, 4, 4) at q, kept up to date
-    if has_pairs:
-        all_pairs = torch.ones(B, len(pairs), dtype=torch.bool, device=device)
-        allowance = evaluator.pair_depth(current, all_pairs, 0.0).clamp(min=0.0) + cfg.self_contact
     at_limit = torch.where(sign > 0, q >= gripper.upper, q <= gripper.lower)
     active = closing.expand(B, D) & ~at_limit
     step = torch.full((B, D), _MAX_STEP, device=device)
@@ -344,8 +355,56 @@ def close_hand(
         done = reached | joints_of(arrived) | (blocked & (step[rows] < _MIN_STEP))
         active[rows] = act & ~done
 
+    if has_pairs:
+        q = _keep_links_apart(gripper, start, q, sign, cfg)
     depth = evaluator.link_distance(gripper.link_poses(q), every, None, 0.0)
     return ClosedHand(q, torch.relu(-depth).amax(dim=1), evaluations)
+
+
+_SETTLE_FRACTIONS = (0.75, 0.5, 0.25, 0.0)
+"""Fractions of its closing motion a joint keeps, tried in turn, where the fine self-collision test
+finds two links that closed into each other (`_keep_links_apart`)."""
+
+
+def _keep_links_apart(gripper: Gripper, opened: Tensor, closed: Tensor, sign: Tensor, cfg: ClosingConfig) -> Tensor:
+    """Backing out and closing test self-contact on the coarse geometry, which can miss a
+    millimetre or two between its test points; the fine `Gripper.pair_penetration` has the last
+    word. A grasp where a pair of links ends deeper than at Q* (``opened``), and deeper than
+    ``self_contact``, takes back part of the motion from Q* of the joints that move either link (the
+    first of `_SETTLE_FRACTIONS` that keeps every pair within that, else half of every joint's,
+    else Q* itself)."""
+    pairs = gripper.collision_pairs
+    index = torch.tensor(pairs, dtype=torch.long, device=closed.device).reshape(-1, 2)
+    depth = gripper.pair_penetration(closed, pairs)
+    rows = torch.nonzero((depth > cfg.self_contact).any(dim=1)).squeeze(1)
+    if len(rows) == 0:
+        return closed
+    allowed = gripper.pair_penetration(opened[rows], pairs).clamp(min=cfg.self_contact)
+    deep = depth[rows] > allowed
+    keep = deep.any(dim=1)
+    rows, allowed, deep = rows[keep], allowed[keep], deep[keep]
+    if len(rows) == 0:
+        return closed
+    L = len(gripper.link_names)
+    links = torch.zeros(len(rows), L, dtype=torch.bool, device=closed.device)
+    b, k = deep.nonzero(as_tuple=True)
+    links[b, index[k, 0]] = True
+    links[b, index[k, 1]] = True
+    joints = ((links.float() @ gripper.joint_link_moves.float().T) > 0) & (sign != 0)
+    q = closed.clone()
+    pending = torch.arange(len(rows), device=closed.device)
+    every = torch.ones_like(joints)
+    # Those joints first; where taking them back brings another pair too close, every joint.
+    for moved, fraction in [(joints, f) for f in _SETTLE_FRACTIONS] + [(every, 0.5)]:
+        r = rows[pending]
+        trial = torch.where(moved[pending], opened[r] + fraction * (closed[r] - opened[r]), closed[r])
+        fine = ~(gripper.pair_penetration(trial, pairs) > allowed[pending]).any(dim=1)
+        q[r[fine]] = trial[fine]
+        pending = pending[~fine]
+        if len(pending) == 0:
+            return q
+    q[rows[pending]] = opened[rows[pending]]  # Q*, where every pair is within what it allows
+    return q
 
 
 def _arrived(room: Tensor, object_room: Tensor, cfg: ClosingConfig) -> Tensor:

@@ -77,7 +77,7 @@ class Energies(NamedTuple):
     """The energy of each grasp and its four terms, each (B,); the terms are unweighted."""
 
     total: Tensor
-    """λ_d E_dist + λ_p E_pen + λ_s E_spen + λ_j E_j."""
+    """λ_d E_dist + λ_p E_pen + λ_s E_spen + λ_j E_j + λ_x E_cross."""
     dist: Tensor
     """E_dist, contact distance [m²]."""
     pen: Tensor
@@ -86,6 +86,8 @@ class Energies(NamedTuple):
     """E_spen, self-penetration [m²]."""
     joints: Tensor
     """E_j, joint-limit violation [rad or m]."""
+    cross: Tensor
+    """E_cross, links of the hand inside one another (crossed fingers) [m]."""
 
 
 # Energies ---------------------------------------------------------------------------------------
@@ -140,6 +142,10 @@ class OptimizeConfig:
     """λ_s, weight of the self-penetration E_spen."""
     weight_joints: float = 1.0
     """λ_j, weight of the joint-limit violation E_j."""
+    weight_cross: float = 50.0
+    """λ_x, weight of E_cross, the depth of links inside one another on the hand's collision
+    geometry (`_crossing`). Not in the paper, whose E_spen only keeps link centres apart and lets
+    adjacent fingers overlap; the weight is E_pen's, the other penetration of a hand solid."""
     optimizer: Literal["adam", "sgd"] = "adam"
     """``adam`` (the release's choice) or plain ``sgd``."""
     penetration_points: Literal["surface", "handprint"] = "surface"
@@ -370,15 +376,16 @@ class _Problem:
         self.surface = _PosedTemplate(gripper.surface, L, None)
         self.inside = _InsideCandidates(obj, dev, cfg.penetration_margin)
 
-    def _weighted(self, dist: Tensor, pen: Tensor, spen: Tensor, joints: Tensor) -> Energies:
+    def _weighted(self, dist: Tensor, pen: Tensor, spen: Tensor, joints: Tensor, cross: Tensor) -> Energies:
         cfg = self.cfg
         total = (
             cfg.weight_dist * dist
             + cfg.weight_pen * pen
             + cfg.weight_spen * spen
             + cfg.weight_joints * joints
+            + cfg.weight_cross * cross
         )
-        return Energies(total, dist, pen, spen, joints)
+        return Energies(total, dist, pen, spen, joints, cross)
 
     @torch.no_grad()
     def energies_and_gradient(
@@ -398,13 +405,16 @@ class _Problem:
             self.obj, self.inside, self.T_object_palm, poses, cfg.penetration_margin, gradient
         )
         spen, d_spen = _self_penetration(poses, self.centres, self.pairs, self.margin, gradient)
-        energies = self._weighted(dist, pen, spen, joint_limit_energy(q, gripper.lower, gripper.upper))
+        cross, d_cross = _crossing(gripper, poses, self.pairs, gradient and cfg.weight_cross != 0.0)
+        energies = self._weighted(dist, pen, spen, joint_limit_energy(q, gripper.lower, gripper.upper), cross)
         if not gradient:
             return energies, None, search
         assert d_dist is not None and d_pen is not None and d_spen is not None
         d_links = (
             d_dist.mul_(cfg.weight_dist).add_(d_pen, alpha=cfg.weight_pen).add_(d_spen, alpha=cfg.weight_spen)
         )
+        if d_cross is not None:
+            d_links.add_(d_cross, alpha=cfg.weight_cross)
         with torch.enable_grad():
             (d_q,) = torch.autograd.grad(taped[..., :3, :], leaf, d_links)
         if cfg.weight_joints != 0.0:
@@ -594,6 +604,49 @@ def _self_penetration(
     push = (-2.0 * short / distance.clamp(min=1e-12))[..., None] * offset
     d_centre = poses.new_zeros(B, L, 3).index_add_(1, pairs[:, 0], push).index_add_(1, pairs[:, 1], -push)
     return value, _point_pose_gradient(d_centre, centres)
+
+
+def _crossing(gripper: Gripper, poses: Tensor, pairs: Tensor, gradient: bool) -> tuple[Tensor, Tensor | None]:
+    """Crossed fingers E_cross [m] (B,) of link poses T_palm_link (B, L, 4, 4) and, with
+    ``gradient``, its gradient (B, L, 3, 4) with respect to the link poses [R | t] (else None):
+
+        E_cross = Σ_{(i,j) ∈ pairs} max(0, depth_ij)
+
+    with depth_ij the coarse `Gripper.pair_penetration_at`: the deepest test point of one link
+    inside the other's convex hull. Only pairs whose bounding spheres overlap are evaluated. Each
+    depth is d − n·R_dstᵀ(R_src s + t_src − t_dst) at its witness point s and plane (n, d)
+    (`Gripper.pair_penetration_witness`); with w = R_dst n and p = R_src s + t_src,
+    ∂/∂R_src = −w sᵀ, ∂/∂t_src = −w, ∂/∂R_dst = −(p − t_dst) nᵀ, ∂/∂t_dst = w."""
+    B, L = poses.shape[:2]
+    value = poses.new_zeros(B)
+    d_poses = poses.new_zeros(B, L, 3, 4) if gradient else None
+    if pairs.shape[0] == 0:
+        return value, d_poses
+    centre, radius, _ = gripper.link_bounds
+    world = (poses[..., :3, :3] @ centre[..., None]).squeeze(-1) + poses[..., :3, 3]
+    a, b = pairs[:, 0], pairs[:, 1]
+    gap = torch.linalg.vector_norm(world[:, a] - world[:, b], dim=-1) - radius[a] - radius[b]
+    rows, k = torch.nonzero(gap <= 0, as_tuple=True)
+    if len(rows) == 0:
+        return value, d_poses
+    witness = gripper.pair_penetration_witness(poses[rows, a[k]], poses[rows, b[k]], a[k], b[k], coarse=True)
+    inside = witness.depth > 0
+    value.index_add_(0, rows, witness.depth.clamp(min=0.0))
+    if d_poses is None or not inside.any():
+        return value, d_poses
+    rows, k, first = rows[inside], k[inside], witness.a_in_b[inside]
+    src = torch.where(first, a[k], b[k])
+    dst = torch.where(first, b[k], a[k])
+    T_src, T_dst = poses[rows, src], poses[rows, dst]
+    point, normal = witness.point[inside], witness.plane[inside, :3]
+    w = (T_dst[:, :3, :3] @ normal[:, :, None]).squeeze(-1)
+    p = (T_src[:, :3, :3] @ point[:, :, None]).squeeze(-1) + T_src[:, :3, 3]
+    flat = d_poses.view(B * L, 3, 4)
+    flat.index_add_(0, rows * L + src, _point_pose_gradient(-w, point))
+    lever = p - T_dst[:, :3, 3]
+    d_dst = torch.cat([-lever[:, :, None] * normal[:, None, :], w[:, :, None]], dim=-1)
+    flat.index_add_(0, rows * L + dst, d_dst)
+    return value, d_poses
 
 
 def _point_pose_gradient(d_point: Tensor, local: Tensor) -> Tensor:

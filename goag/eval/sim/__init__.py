@@ -10,6 +10,7 @@ from .mjcf import ObjectSpec as ObjectSpec
 from .mjcf import build_mjcf as build_mjcf
 from .mjcf import hand_spec as hand_spec
 from .mjcf import object_spec as object_spec
+from .mjcf import self_penetration as self_penetration
 from .parallel import simulate_many as simulate_many
 from .physics import GraspSimulator as GraspSimulator
 from .physics import PhysicsResult as PhysicsResult

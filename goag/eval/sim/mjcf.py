@@ -326,19 +326,21 @@ def _link_geoms(
     return (), (f"link '{link.name}': geometry unreadable, no collision geometry" if elements else None)
 
 
-def _reference_contacts(spec: HandSpec, reference: Sequence[Mapping[str, float]]) -> set[tuple[str, str]]:
-    """Link pairs in contact when the hand alone stands at each reference configuration."""
-    xml = _hand_only_xml(spec)
-    model = mujoco.MjModel.from_xml_string(xml)
+def self_penetration(spec: HandSpec, configurations: Sequence[Mapping[str, float]]) -> list[dict[tuple[str, str], float]]:
+    """Per configuration (joint name → value, missing joints at 0), the link pairs of the hand
+    alone that interpenetrate, with MuJoCo's depth [m] (> 0) on the collision geometry the
+    simulator uses; pairs the model excludes from colliding are left out, pair names sorted."""
+    model = mujoco.MjModel.from_xml_string(_hand_only_xml(spec))
     data = mujoco.MjData(model)
-    pairs: set[tuple[str, str]] = set()
-    for values in reference:
+    out: list[dict[tuple[str, str], float]] = []
+    for values in configurations:
         mujoco.mj_resetData(model, data)
         for name, value in values.items():
             jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, PALM_PREFIX + name)
             if jid >= 0:
                 data.qpos[model.jnt_qposadr[jid]] = value
         mujoco.mj_forward(model, data)
+        depth: dict[tuple[str, str], float] = {}
         for i in range(data.ncon):
             c = data.contact[i]
             if c.dist < 0:
@@ -348,8 +350,10 @@ def _reference_contacts(spec: HandSpec, reference: Sequence[Mapping[str, float]]
                     ]
                     for g in c.geom
                 )
-                pairs.add((min(a, b), max(a, b)))
-    return pairs
+                key = (min(a, b), max(a, b))
+                depth[key] = max(depth.get(key, 0.0), -float(c.dist))
+        out.append(depth)
+    return out
 
 
 def hand_spec(gripper: GripperLike, palm_link: str | None = None) -> HandSpec:
@@ -477,7 +481,7 @@ def hand_spec(gripper: GripperLike, palm_link: str | None = None) -> HandSpec:
     open_q = getattr(gripper, "open_q", None)
     if open_q is not None:
         references.append(spec.full_values(_as_numpy(open_q).reshape(-1)))
-    touching = _reference_contacts(spec, references)
+    touching = {pair for depths in self_penetration(spec, references) for pair in depths}
     return HandSpec(
         name,
         palm_link,

@@ -9,9 +9,12 @@ Object decompositions are computed (or read from the cache) once, in the calling
 
 from __future__ import annotations
 
+import contextlib
 import math
 import multiprocessing as mp
 import os
+import pickle
+import tempfile
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
@@ -46,6 +49,15 @@ def _init_worker(
     global _worker_hand, _worker_objects, _worker_protocol, _worker_early_stop
     _worker_hand, _worker_objects, _worker_protocol, _worker_early_stop = hand, objects, protocol, early_stop
     _worker_sims.clear()
+
+
+def _init_worker_from_file(path: str) -> None:
+    """`_init_worker` with its arguments read from a pickle file: the scene passes through a file,
+    not through the pipe that starts the worker. A worker that dies while starting (a script
+    without a main guard) reads no more of that pipe, and a parent writing a scene larger than the
+    pipe's buffer into it would wait forever."""
+    with open(path, "rb") as f:
+        _init_worker(*pickle.load(f))
 
 
 def _run_task(task: _Task) -> list[tuple[int, PhysicsResult]]:
@@ -204,6 +216,7 @@ def simulate_many(
 
     results: list[PhysicsResult | None] = [None] * n
     bar = tqdm(total=n, desc=f"physics {protocol.name}", unit="grasp", disable=not progress)
+    stack = contextlib.ExitStack()
     try:
         if ray is not None:
             if not ray.is_initialized():
@@ -229,11 +242,15 @@ def simulate_many(
         else:
             # An executor, not multiprocessing.Pool: a worker that dies (killed, out of memory, a
             # crash inside MuJoCo) breaks it with an error, where a Pool waits for the lost task forever.
+            scene = tempfile.NamedTemporaryFile(prefix="goag-physics-", suffix=".pkl", delete=False)
+            stack.callback(os.unlink, scene.name)
+            with scene:
+                pickle.dump((hand, specs, protocol, early_stop), scene, protocol=pickle.HIGHEST_PROTOCOL)
             with ProcessPoolExecutor(
                 min(workers, len(tasks)),
                 mp_context=mp.get_context("spawn"),
-                initializer=_init_worker,
-                initargs=(hand, specs, protocol, early_stop),
+                initializer=_init_worker_from_file,
+                initargs=(scene.name,),
             ) as pool:
                 try:
                     for future in as_completed([pool.submit(_run_task, task) for task in tasks]):
@@ -248,5 +265,6 @@ def simulate_many(
                     ) from exc
     finally:
         bar.close()
+        stack.close()
     assert all(r is not None for r in results)
     return results  # type: ignore[return-value]

@@ -134,6 +134,10 @@ class PhysicsResult:
     error: str | None = None
     """The simulator error that ended the run (``"FatalError: ..."``, ``"diverged at t = ...: ..."``),
     None when it ran to its verdict. A grasp with an error fails."""
+    initial_self_penetration: float = math.nan
+    """Deepest penetration between two links of the hand at the planned grasp (hand at Q*), ≥ 0:
+    MuJoCo's most negative hand–hand contact distance on the hand's collision geometry, over the
+    link pairs the simulator lets collide [m] (crossed fingers); NaN when not measured."""
     trajectory: Trajectory | None = field(default=None, compare=False, repr=False)
     """The run, sampled for a replay (``simulate(..., record=True)``; None otherwise)."""
 
@@ -323,6 +327,16 @@ class GraspSimulator:
         mask = obj[:, 0] ^ obj[:, 1]
         return np.array(d.contact.dist[:n][mask])
 
+    def hand_self_contacts(self) -> np.ndarray:
+        """Signed distances [m] of the current contacts between two hand links (negative:
+        penetration), over the pairs the model lets collide."""
+        d = self.data
+        n = d.ncon
+        if n == 0:
+            return np.zeros(0)
+        obj = self._is_obj_geom[d.contact.geom[:n]]
+        return np.array(d.contact.dist[:n][~obj[:, 0] & ~obj[:, 1]])
+
     def _at_rest(self) -> bool:
         """Every degree of freedom slower than its at-rest limit (see ``quiescent_speed``)."""
         return bool((np.abs(self.data.qvel) < self._rest_speed).all())
@@ -442,6 +456,8 @@ class GraspSimulator:
         self._check_state()
         dist = self.hand_object_contacts()
         run.penetration = float(max(0.0, -dist.min())) if len(dist) else 0.0
+        own = self.hand_self_contacts()
+        run.self_penetration = float(max(0.0, -own.min())) if len(own) else 0.0
         if p.closes:
             self._start_closing(T, q)
         com0, quat0 = self._object_pose()
@@ -489,6 +505,7 @@ class GraspSimulator:
             settle_displacement=settle_disp,
             settle_rotation=settle_rot,
             initial_penetration=run.penetration,
+            initial_self_penetration=run.self_penetration,
             contacts=contacts,
             stable=True,
             wall_time=time.perf_counter() - start,
@@ -512,6 +529,7 @@ class GraspSimulator:
             settle_displacement=math.inf,
             settle_rotation=math.inf,
             initial_penetration=run.penetration,
+            initial_self_penetration=run.self_penetration,
             contacts=0,
             stable=False,
             wall_time=time.perf_counter() - start,
@@ -535,6 +553,7 @@ class _Run:
     """What a run has measured so far, kept for the result of a run that ends in an error."""
 
     penetration: float = math.nan
+    self_penetration: float = math.nan
 
 
 class _ForcePhase:

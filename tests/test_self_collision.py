@@ -1,0 +1,81 @@
+"""Link-against-link penetration of the hand (crossed fingers): the planner's test
+(`Gripper.pair_penetration`) against MuJoCo's on the simulator's collision geometry
+(`goag.eval.sim.self_penetration`)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from goag.eval.sim import hand_spec, self_penetration
+from goag.plan.ranking import SELF_PENETRATION_LIMIT
+
+SHIPPED = ("allegro", "barrett", "shadow")
+
+
+def _crossed_allegro(gripper):
+    """Index and middle finger bent half way and spread towards each other: they cross."""
+    q = gripper.open_q.clone()
+    for joint, value in {"joint_0.0": -0.3, "joint_4.0": 0.3, "joint_1.0": 0.6, "joint_5.0": 0.6}.items():
+        q[gripper.joint_names.index(joint)] = value
+    return gripper.clamp_q(q[None])
+
+
+def _planner_pairs(gripper, q: torch.Tensor) -> dict[tuple[str, str], float]:
+    depth = gripper.pair_penetration(q, gripper.collision_pairs)[0]
+    names = gripper.link_names
+    return {
+        tuple(sorted((names[i], names[j]))): float(d)
+        for (i, j), d in zip(gripper.collision_pairs, depth.tolist(), strict=True)
+        if d > SELF_PENETRATION_LIMIT
+    }
+
+
+def test_crossed_fingers_are_seen_by_the_planner_and_the_simulator(load_gripper) -> None:
+    gripper = load_gripper("allegro")
+    spec = hand_spec(gripper)
+    crossed = _crossed_allegro(gripper)
+    planner = _planner_pairs(gripper, crossed)
+    mujoco = {k: v for k, v in self_penetration(spec, [spec.full_values(crossed[0].numpy())])[0].items() if v > SELF_PENETRATION_LIMIT}
+    # The distal links of index and middle finger overlap by centimetres in both.
+    assert planner.get(("link_3.0", "link_7.0"), 0.0) > 0.005
+    assert mujoco.get(("link_3.0", "link_7.0"), 0.0) > 0.005
+    assert set(planner) <= set(mujoco)
+    # Only index against middle finger.
+    assert all(pair[0] in {f"link_{k}.0" for k in (1, 2, 3)} | {"link_3.0_tip"} for pair in mujoco)
+    # The open hand touches nowhere, in either.
+    assert not _planner_pairs(gripper, gripper.open_q[None])
+    assert not self_penetration(spec, [spec.full_values(gripper.open_q.numpy())])[0]
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_planner_and_simulator_agree_on_which_random_hands_cross(name: str, load_gripper) -> None:
+    gripper = load_gripper(name)
+    spec = hand_spec(gripper)
+    q = gripper.sample_q(100, torch.Generator().manual_seed(0))
+    planner = gripper.pair_penetration(q, gripper.collision_pairs).amax(dim=1).numpy() > SELF_PENETRATION_LIMIT
+    depths = self_penetration(spec, [spec.full_values(row.numpy()) for row in q])
+    mujoco = np.array([max(d.values(), default=0.0) > SELF_PENETRATION_LIMIT for d in depths])
+    assert mujoco.any() and not mujoco.all()  # the sample holds both kinds
+    assert (planner == mujoco).mean() >= 0.95
+
+
+@pytest.mark.parametrize("name", ("barrett", "shadow"))
+def test_planner_solids_of_mesh_links_are_the_simulator_hulls(name: str, load_gripper) -> None:
+    """A link made of one collision mesh is, for the planner, the convex hull MuJoCo collides."""
+    import trimesh
+
+    gripper = load_gripper(name)
+    checked = 0
+    for body in hand_spec(gripper).bodies:
+        if len(body.geoms) != 1 or body.geoms[0].kind != "mesh" or body.name not in gripper.link_meshes:
+            continue
+        geom = body.geoms[0]
+        vertices = geom.vertices @ geom.T_body_geom[:3, :3].T + geom.T_body_geom[:3, 3]
+        hull = trimesh.convex.convex_hull(vertices)
+        solid = gripper.link_meshes[body.name]
+        assert solid.volume == pytest.approx(hull.volume, rel=1e-4), body.name
+        assert np.abs(solid.bounds - hull.bounds).max() < 1e-6, body.name
+        checked += 1
+    assert checked >= 3
