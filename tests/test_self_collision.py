@@ -37,7 +37,11 @@ def test_crossed_fingers_are_seen_by_the_planner_and_the_simulator(load_gripper)
     spec = hand_spec(gripper)
     crossed = _crossed_allegro(gripper)
     planner = _planner_pairs(gripper, crossed)
-    mujoco = {k: v for k, v in self_penetration(spec, [spec.full_values(crossed[0].numpy())])[0].items() if v > SELF_PENETRATION_LIMIT}
+    mujoco = {
+        k: v
+        for k, v in self_penetration(spec, [spec.full_values(crossed[0].numpy())])[0].items()
+        if v > SELF_PENETRATION_LIMIT
+    }
     # The distal links of index and middle finger overlap by centimetres in both.
     assert planner.get(("link_3.0", "link_7.0"), 0.0) > 0.005
     assert mujoco.get(("link_3.0", "link_7.0"), 0.0) > 0.005
@@ -54,7 +58,9 @@ def test_planner_and_simulator_agree_on_which_random_hands_cross(name: str, load
     gripper = load_gripper(name)
     spec = hand_spec(gripper)
     q = gripper.sample_q(100, torch.Generator().manual_seed(0))
-    planner = gripper.pair_penetration(q, gripper.collision_pairs).amax(dim=1).numpy() > SELF_PENETRATION_LIMIT
+    planner = (
+        gripper.pair_penetration(q, gripper.collision_pairs).amax(dim=1).numpy() > SELF_PENETRATION_LIMIT
+    )
     depths = self_penetration(spec, [spec.full_values(row.numpy()) for row in q])
     mujoco = np.array([max(d.values(), default=0.0) > SELF_PENETRATION_LIMIT for d in depths])
     assert mujoco.any() and not mujoco.all()  # the sample holds both kinds

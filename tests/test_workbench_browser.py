@@ -317,7 +317,9 @@ def test_optimise_closes_the_hand_and_shows_the_final_grasp(app: App) -> None:
     assert set(terms) == {"E_dist", "E_pen", "E_spen", "E_j", "E_cross", "E (sum of the weighted terms)"}
     total = float(terms.pop("E (sum of the weighted terms)")[-1])
     weights = dict(
-        zip(("E_dist", "E_pen", "E_spen", "E_j", "E_cross"), view.session.energy_weights.values(), strict=True)
+        zip(
+            ("E_dist", "E_pen", "E_spen", "E_j", "E_cross"), view.session.energy_weights.values(), strict=True
+        )
     )
     for name, (value, weight, weighted) in terms.items():
         assert float(weight.lstrip("× ")) == pytest.approx(weights[name])

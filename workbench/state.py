@@ -34,7 +34,6 @@ import trimesh
 from goag.errors import GoagError
 from goag.files import atomic_write
 from goag.hand.gripper import GRIPPERS_ROOT, Gripper, available_grippers
-from goag.plan.optimize import Energies
 from goag.hand.taxonomy import TAXONOMY_FILE, Region, Taxonomy, TaxonomyError
 from goag.hand.workspace import Workspace
 from goag.learn.data import SampleGenerator
@@ -47,6 +46,7 @@ from goag.plan.objects import (
     load_object_set,
     resolve_object,
 )
+from goag.plan.optimize import Energies
 from goag.plan.palm_poses import sample_palm_poses
 
 BACKUP_SUFFIX = ".bak"

@@ -1031,7 +1031,9 @@ class Gripper:
         in the link frame, ``n·x − d ≤ 0`` inside (`_self_collision_points`, `_outer_planes`);
         short lists are padded with a repeated point and with planes that never bind."""
         rng = np.random.default_rng(self.config.seed + 1)
-        samples = [_self_collision_points(self.link_meshes[n], rng, num_points, edge_points) for n in self.link_names]
+        samples = [
+            _self_collision_points(self.link_meshes[n], rng, num_points, edge_points) for n in self.link_names
+        ]
         planes = [_outer_planes(self.link_meshes[n].convex_hull, num_planes) for n in self.link_names]
         S, F = max(len(p) for p in samples), max(len(p) for p in planes)
         points = np.stack([np.concatenate([p, np.repeat(p[:1], S - len(p), axis=0)]) for p in samples])
@@ -1143,7 +1145,11 @@ class Gripper:
                 deepest = (-binding.values).max(dim=1)  # per pair, its deepest point
                 index = torch.arange(len(rows), device=self.device)
                 found.append(
-                    (deepest.values, samples[src, deepest.indices], pl[index, binding.indices[index, deepest.indices]])
+                    (
+                        deepest.values,
+                        samples[src, deepest.indices],
+                        pl[index, binding.indices[index, deepest.indices]],
+                    )
                 )
             (d_ab, p_ab, f_ab), (d_ba, p_ba, f_ba) = found
             first = d_ab >= d_ba

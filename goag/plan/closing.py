@@ -168,7 +168,9 @@ class _Evaluator:
         close = (separation < margin).nonzero().squeeze(1)
         if len(close):
             value = value.clone()
-            value[close] = self.gripper.pair_penetration_at(Ta[close], Tb[close], la[close], lb[close], coarse=True)
+            value[close] = self.gripper.pair_penetration_at(
+                Ta[close], Tb[close], la[close], lb[close], coarse=True
+            )
         depth[g, p] = value
         return depth
 
@@ -366,7 +368,9 @@ _SETTLE_FRACTIONS = (0.75, 0.5, 0.25, 0.0)
 finds two links that closed into each other (`_keep_links_apart`)."""
 
 
-def _keep_links_apart(gripper: Gripper, opened: Tensor, closed: Tensor, sign: Tensor, cfg: ClosingConfig) -> Tensor:
+def _keep_links_apart(
+    gripper: Gripper, opened: Tensor, closed: Tensor, sign: Tensor, cfg: ClosingConfig
+) -> Tensor:
     """Backing out and closing test self-contact on the coarse geometry, which can miss a
     millimetre or two between its test points; the fine `Gripper.pair_penetration` has the last
     word. A grasp where a pair of links ends deeper than at Q* (``opened``), and deeper than

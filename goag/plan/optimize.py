@@ -405,7 +405,10 @@ class _Problem:
             self.obj, self.inside, self.T_object_palm, poses, cfg.penetration_margin, gradient
         )
         spen, d_spen = _self_penetration(poses, self.centres, self.pairs, self.margin, gradient)
-        cross, d_cross = _crossing(gripper, poses, self.pairs, gradient and cfg.weight_cross != 0.0)
+        if cfg.weight_cross != 0.0:
+            cross, d_cross = _crossing(gripper, poses, self.pairs, gradient)
+        else:  # off: not computed (it costs as much as the rest of a step)
+            cross, d_cross = poses.new_zeros(len(q)), None
         energies = self._weighted(dist, pen, spen, joint_limit_energy(q, gripper.lower, gripper.upper), cross)
         if not gradient:
             return energies, None, search

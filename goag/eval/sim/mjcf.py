@@ -326,7 +326,9 @@ def _link_geoms(
     return (), (f"link '{link.name}': geometry unreadable, no collision geometry" if elements else None)
 
 
-def self_penetration(spec: HandSpec, configurations: Sequence[Mapping[str, float]]) -> list[dict[tuple[str, str], float]]:
+def self_penetration(
+    spec: HandSpec, configurations: Sequence[Mapping[str, float]]
+) -> list[dict[tuple[str, str], float]]:
     """Per configuration (joint name → value, missing joints at 0), the link pairs of the hand
     alone that interpenetrate, with MuJoCo's depth [m] (> 0) on the collision geometry the
     simulator uses; pairs the model excludes from colliding are left out, pair names sorted."""
