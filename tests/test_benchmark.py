@@ -27,6 +27,7 @@ from goag.eval.reports import (
     format_paper_reference,
     format_table_ii,
     results_json,
+    write_reports,
 )
 from goag.eval.results import BenchmarkResults, CellResult, GraspRecord, wilson_interval
 from goag.eval.sim import GOAG_MJ_CLOSE, GOAG_MJ_REAL, GOAG_MJ_V1
@@ -104,6 +105,18 @@ def test_summary_pools_objects(hand_made: BenchmarkResults) -> None:
         != hand_made.summary(V1, "random", "barrett").diversity.T_m
     )
     assert hand_made.summary(GOAG_MJ_CLOSE.name, "goag", "barrett").num_grasps == 0  # not in these results
+
+
+def test_objects_simulated_as_their_hull_are_reported(hand_made: BenchmarkResults, tmp_path) -> None:
+    # A mug that CoACD could not split is a solid cylinder to the physics test: every finger in
+    # its cavity penetrates. The report must say which objects that was.
+    hand_made.hull_objects = {"mug": "CoACD ran over 600 s"}
+    write_reports(hand_made, tmp_path, argv=[])
+    assert json.loads((tmp_path / "results.json").read_text())["hull_objects"] == {
+        "mug": "CoACD ran over 600 s"
+    }
+    md = (tmp_path / "results.md").read_text()
+    assert "## Simulated as their convex hull" in md and "- object mug: CoACD ran over 600 s" in md
 
 
 def test_table_ii_layout(hand_made: BenchmarkResults) -> None:

@@ -472,13 +472,34 @@ def _ring() -> trimesh.Trimesh:
     return trimesh.creation.annulus(r_min=0.02, r_max=0.035, height=0.03, sections=24)
 
 
-def test_coacd_timeout_falls_back_to_the_hull(tmp_path):
+def test_coacd_timeout_falls_back_to_the_hull_says_so_and_is_not_cached(tmp_path):
+    from goag.eval.sim.decomposition import DecompositionWarning
+
     ring = _ring()
     assert not ring.is_convex
-    dec = convex_decomposition(ring, timeout=0.001, cache_dir=tmp_path)
+    with pytest.warns(DecompositionWarning, match="convex hull: CoACD ran over"):
+        dec = convex_decomposition(ring, timeout=0.001, cache_dir=tmp_path)
     assert dec.method == "convex_hull" and len(dec) == 1 and "CoACD" in dec.note
+    # A time-out depends on the machine's load: the next call must try CoACD again.
+    assert not list(tmp_path.glob("*.npz"))
     spec = object_spec(ring, decomposition=dec)
     assert spec.mass == pytest.approx(500 * ring.volume)
+
+
+def test_a_cached_time_out_is_computed_again(tmp_path, monkeypatch):
+    import goag.eval.sim.decomposition as decomposition
+
+    ring = _ring()
+    key, _ = decomposition._keys(ring, 0.05, 16, 0)
+    stale = decomposition.ConvexDecomposition(
+        (decomposition._hull_part(ring),), "convex_hull", key, "CoACD ran over 120 s"
+    )
+    decomposition._save(tmp_path / f"{key}.npz", stale)
+    parts = ((np.asarray(ring.vertices[:8]), np.asarray(ring.faces[:4])),) * 2
+    monkeypatch.setattr(decomposition, "_run_coacd", lambda *args, **kwargs: parts)
+    dec = convex_decomposition(ring, cache_dir=tmp_path)
+    assert dec.method == "coacd" and len(dec) == 2
+    assert convex_decomposition(ring, cache_dir=tmp_path).method == "coacd"  # cached this time
 
 
 @pytest.mark.slow

@@ -259,6 +259,16 @@ def _prepare_objects(
     return prepared, failed
 
 
+def _hull_objects(prepared: Sequence[_Prepared]) -> dict[str, str]:
+    """Object → why it is simulated as its convex hull, for the objects CoACD did not split."""
+    out: dict[str, str] = {}
+    for p in prepared:
+        for spec in p.specs.values():
+            if spec.decomposition.method == "convex_hull":
+                out[p.label] = spec.decomposition.note
+    return out
+
+
 # Planning -----------------------------------------------------------------------------------------
 
 
@@ -495,6 +505,7 @@ def run_benchmark(
         objects=[p.entry for p in prepared],
         skipped_grippers=skipped,
         failed_objects=failed,
+        hull_objects=_hull_objects(prepared),
         config={
             **_config_dict(cmd),
             "weights": {name: _weights_used(planner) for name, planner in planners.items()},
@@ -608,5 +619,7 @@ def run_benchmark_command(
         print(f"skipped gripper {g}: {why}")
     for o, why in results.failed_objects.items():
         print(f"skipped object {o}: {why}")
+    for o, why in results.hull_objects.items():
+        print(f"object {o} simulated as its convex hull: {why}")
     print(f"\nwrote {', '.join(str(p) for p in paths.values())}")
     return results

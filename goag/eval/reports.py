@@ -297,6 +297,7 @@ def results_json(results: BenchmarkResults, argv: Sequence[str] | None = None) -
             "skipped_grippers": results.skipped_grippers,
             "objects": [{"name": o.name, "path": str(o.path), "source": o.source} for o in results.objects],
             "failed_objects": results.failed_objects,
+            "hull_objects": results.hull_objects,
             "config": results.config,
             "command": list(argv) if argv is not None else sys.argv,
             "git": git_state(SOURCE_ROOT),
@@ -544,6 +545,13 @@ def _markdown(results: BenchmarkResults, report: dict[str, Any]) -> str:
         lines += ["## Skipped", ""]
         lines += [f"- gripper {g}: {why}" for g, why in results.skipped_grippers.items()]
         lines += [f"- object {o}: {why}" for o, why in results.failed_objects.items()]
+        lines += [""]
+    if results.hull_objects:
+        lines += [
+            "## Simulated as their convex hull (CoACD gave no decomposition; concavities are solid)",
+            "",
+        ]
+        lines += [f"- object {o}: {why}" for o, why in results.hull_objects.items()]
         lines += [""]
     lines += [
         "## Paper (Isaac Gym, MultiDex) — reference only, not measured here",

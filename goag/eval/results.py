@@ -228,6 +228,9 @@ class BenchmarkResults:
     """Gripper → why it was skipped."""
     failed_objects: dict[str, str] = field(default_factory=dict)
     """Object (name or path) → why it could not be loaded or prepared."""
+    hull_objects: dict[str, str] = field(default_factory=dict)
+    """Object → why the physics test simulates it as its single convex hull (CoACD failed or ran
+    out of time): its concavities are solid there."""
     hardware: dict[str, Any] = field(default_factory=dict)
     config: dict[str, Any] = field(default_factory=dict)
     wall_s: float = math.nan

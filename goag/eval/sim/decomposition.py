@@ -2,8 +2,11 @@
 
 MuJoCo collides meshes through their convex hulls, so a concave object (a mug, a duck) needs
 several convex parts to be grasped faithfully. CoACD runs in a child process with a time limit;
-when it fails or runs out of time the object falls back to its single convex hull, and the
-result records which method produced it. Convex meshes skip CoACD altogether.
+when it fails or runs out of time the object falls back to its single convex hull, the result
+records which method produced it, and a :class:`DecompositionWarning` says so: a hull fills a mug's
+cavity and handle, so every finger inside them counts as penetrating. A failure is cached (the same
+mesh fails again); a time-out is not, because it depends on the machine and its load rather than
+on the mesh, and a later call tries again. Convex meshes skip CoACD altogether.
 
 The demo objects' decompositions ship with goag (``objects/decompositions/``, written by
 :func:`ship_decompositions`): they are read before anything is computed, whatever CoACD version is
@@ -17,6 +20,7 @@ import importlib.metadata
 import subprocess
 import sys
 import tempfile
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,6 +31,15 @@ from ...files import atomic_write
 from ...paths import CACHE_DIR, OBJECTS_ROOT
 
 _CACHE_FORMAT = "goag-decomposition-v1"
+
+_TIMED_OUT = "CoACD ran over"
+"""Start of the note of a time-out fallback: such cache entries (written before time-outs stopped
+being cached) are computed again."""
+
+
+class DecompositionWarning(UserWarning):
+    """An object is simulated as its single convex hull because CoACD failed or ran out of time."""
+
 
 _COACD_SCRIPT = """
 import sys
@@ -157,6 +170,8 @@ def _load(path: Path, key: str) -> ConvexDecomposition | None:
         with np.load(path, allow_pickle=False) as data:
             if str(data["format"]) != _CACHE_FORMAT:
                 return None
+            if str(data["note"]).startswith(_TIMED_OUT):
+                return None
             count = int(data["count"])
             parts = tuple((data[f"vertices_{i}"], data[f"faces_{i}"]) for i in range(count))
             return ConvexDecomposition(parts, str(data["method"]), key, str(data["note"]))
@@ -169,7 +184,7 @@ def convex_decomposition(
     *,
     threshold: float = 0.05,
     max_parts: int = 16,
-    timeout: float | None = 120.0,
+    timeout: float | None = 600.0,
     seed: int = 0,
     cache_dir: Path | str | None = None,
     use_cache: bool = True,
@@ -181,7 +196,8 @@ def convex_decomposition(
         mesh: object surface [m].
         threshold: CoACD concavity threshold (smaller: more, tighter parts).
         max_parts: CoACD's maximum number of convex hulls after merging.
-        timeout: seconds CoACD may run before the convex hull is used instead; None: no limit.
+        timeout: seconds CoACD may run before the convex hull is used instead (not cached, and
+            warned about); None: no limit.
         seed: CoACD's random seed (the decomposition is deterministic for a given seed).
         cache_dir: cache folder (default :func:`default_cache_dir`); files are
             ``<mesh hash>-<parameter hash>.npz``, written atomically.
@@ -206,10 +222,18 @@ def convex_decomposition(
         try:
             dec = ConvexDecomposition(_run_coacd(mesh, threshold, max_parts, timeout, seed), "coacd", key)
         except subprocess.TimeoutExpired:
-            dec = ConvexDecomposition((_hull_part(mesh),), "convex_hull", key, f"CoACD ran over {timeout} s")
+            dec = ConvexDecomposition((_hull_part(mesh),), "convex_hull", key, f"{_TIMED_OUT} {timeout:g} s")
         except (RuntimeError, OSError, ValueError) as exc:
             dec = ConvexDecomposition((_hull_part(mesh),), "convex_hull", key, f"CoACD failed: {exc}")
-    if use_cache:
+        if dec.method == "convex_hull":
+            warnings.warn(
+                f"mesh {key.split('-')[0]} ({len(mesh.faces)} faces) is simulated as its convex hull: "
+                f"{dec.note}. Its concavities (a cup's cavity, a handle's hole) are solid to the "
+                "physics test; give CoACD more time (PhysicsProtocol.coacd_timeout) or a cleaner mesh",
+                DecompositionWarning,
+                stacklevel=2,
+            )
+    if use_cache and not dec.note.startswith(_TIMED_OUT):
         _save(path, dec)
     return dec
 

@@ -185,8 +185,10 @@ class PhysicsProtocol:
     """CoACD concavity threshold of the object's convex decomposition."""
     coacd_max_parts: int = 16
     """Maximum number of convex parts kept by CoACD (more parts: slower contacts)."""
-    coacd_timeout: float = 120.0
-    """Seconds CoACD may take before the object falls back to its convex hull [s]."""
+    coacd_timeout: float = 600.0
+    """Seconds CoACD may take before the object falls back to its convex hull [s]. A compute
+    budget, not a physical constant: CoACD takes about two minutes on a scanned mug with holes on
+    one core of a 2-core machine, and a fallback makes the mug a solid cylinder."""
 
     @property
     def settle_steps(self) -> int:
