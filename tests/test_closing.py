@@ -23,15 +23,29 @@ def _sphere(centre: tuple[float, float, float], radius: float) -> GraspObject:
 
 
 def _link_distances(gripper: Gripper, obj: GraspObject, q: torch.Tensor) -> np.ndarray:
-    """(L,) closest signed distance of each link's collision points to the object at q (one grasp),
-    from every point: the naive reference of `link_distances`."""
+    """(L,) per link at q (one grasp), from every point: the closest signed distance of its
+    collision points to the object; for a link within 5 mm of it, the lower of that and of the
+    object's collision points within 5 mm of its bounding sphere to its hull planes (capped at
+    5 mm); the naive reference of `link_distances`."""
     template = gripper.collision_surface
     poses = gripper.link_poses(q)[0]
     pts = (poses[template.link_index, :3, :3] @ template.points[:, :, None]).squeeze(-1)
     pts = pts + poses[template.link_index, :3, 3]
     phi = obj.signed_distance(pts).numpy()
     owner = template.link_index.numpy()
-    return np.array([phi[owner == i].min() for i in range(len(gripper.link_names))])
+    _, planes = gripper._collision_geometry
+    centre, radius, _ = gripper.link_bounds
+    x = torch.as_tensor(obj.collision_points, dtype=torch.float32)
+    out = []
+    for i in range(len(gripper.link_names)):
+        hand = float(phi[owner == i].min())
+        local = (x - poses[i, :3, 3]) @ poses[i, :3, :3]
+        close = (local - centre[i]).norm(dim=1) <= radius[i] + 0.005
+        if hand < 0.005 and close.any():
+            inside = (local[close] @ planes[i, :, :3].T - planes[i, :, 3]).amax(dim=1).min()
+            hand = min(hand, float(inside), 0.005)
+        out.append(hand)
+    return np.array(out)
 
 
 EYE = torch.eye(4)[None]
@@ -131,6 +145,7 @@ def test_link_distances_match_every_point(tiny_hand):
     fast = link_distances(tiny_hand, obj, EYE.expand(6, 4, 4), q).numpy()
     for b in range(6):
         np.testing.assert_allclose(fast[b], _link_distances(tiny_hand, obj, q[b : b + 1]), atol=1e-6)
+    assert (fast < 0).any(), "some sampled links enter the ball: the test covers inside points"
 
 
 def test_closing_takes_a_handful_of_evaluations(tiny_hand):
@@ -148,3 +163,20 @@ def test_fingers_do_not_pass_through_a_thin_wall(tiny_hand):
     poses = tiny_hand.link_poses(q)[0]
     assert (poses[tips, 0, 3] < 0.03).all(), "the fingertips stay on the palm side of the plate"
     assert float(link_distances(tiny_hand, obj, EYE, q).min()) > ClosingConfig().touch - 1e-4
+
+
+def test_a_thin_plate_edge_does_not_enter_a_finger(tiny_hand):
+    # A 2 mm plate edge-on in front of the fingers' distal links: its edge passes between the
+    # fingers' collision points (3 mm apart along their edges). Measured the one way only (hand
+    # points in the object), the closing let the edge 2.8 mm into a distal link; MuJoCo, which
+    # collides the link's hull with the plate, reports that depth as the grasp's penetration.
+    plate = trimesh.creation.box(extents=(0.07, 0.2, 0.002))
+    plate.apply_translation((0.047, 0.0, 0.09))
+    obj = GraspObject.from_mesh(plate, name="plate", cache_dir=None)
+    cfg = ClosingConfig()
+    closed = close_hand(tiny_hand, obj, EYE, tiny_hand.open_q[None], cfg)
+    distances = link_distances(tiny_hand, obj, EYE, closed.q)[0]
+    fingers = [tiny_hand.link_index(f"{f}_{p}") for f in ("finger1", "finger2") for p in ("distal", "tip")]
+    assert float(distances[fingers].min()) > cfg.touch - 0.0003, "no link deeper than touch, both ways"
+    assert float(distances[fingers].min()) < cfg.touch + 0.002, "the fingers did close onto the edge"
+    assert float(closed.max_penetration[0]) == pytest.approx(-float(distances.min()), abs=1e-6)

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+import trimesh
 
 from goag.eval.sim import hand_spec, self_penetration
 from goag.plan.ranking import SELF_PENETRATION_LIMIT
@@ -85,3 +86,39 @@ def test_planner_solids_of_mesh_links_are_the_simulator_hulls(name: str, load_gr
         assert np.abs(solid.bounds - hull.bounds).max() < 1e-6, body.name
         checked += 1
     assert checked >= 3
+
+
+def test_hull_clearance_is_the_depth_inside_and_a_lower_bound_outside(tiny_hand):
+    # For a convex hull, an inside point's depth is its distance to the nearest face plane.
+    link = tiny_hand.link_index("finger1_distal")
+    hull = tiny_hand.link_meshes["finger1_distal"].convex_hull
+    rng = np.random.default_rng(0)
+    lo, hi = hull.bounds
+    x = rng.uniform(lo - 0.01, hi + 0.01, size=(400, 3))
+    truth = -trimesh.proximity.signed_distance(hull, x)  # trimesh: positive inside
+    pose = torch.eye(4)
+    pose[:3, 3] = torch.tensor([0.1, -0.2, 0.05])
+    points = torch.as_tensor(x + pose[:3, 3].numpy(), dtype=torch.float32)
+    value = np.array(
+        [
+            tiny_hand.hull_clearance(
+                pose[None], torch.tensor([link]), points[i : i + 1], torch.zeros(1, dtype=torch.long)
+            )[0]
+            for i in range(len(x))
+        ]
+    )
+    inside = truth < 0
+    assert inside.sum() > 20 and (~inside).sum() > 20
+    np.testing.assert_allclose(value[inside], truth[inside], atol=1e-5)
+    assert (value[~inside] <= truth[~inside] + 1e-5).all() and (value[~inside] > 0).all()
+    # Several links at once, points grouped by owner; a link without points is +inf.
+    both = tiny_hand.hull_clearance(
+        pose[None].expand(3, 4, 4),
+        torch.tensor([link, link, 0]),
+        points[:10],
+        torch.tensor([0] * 5 + [1] * 5),
+    )
+    assert both[0] == pytest.approx(value[:5].min(), abs=1e-6) and both[1] == pytest.approx(
+        value[5:10].min(), abs=1e-6
+    )
+    assert both[2] == float("inf")

@@ -385,11 +385,15 @@ def test_the_physics_test_replays_in_the_scene(app: App) -> None:
     if run.slip_index is not None:
         app.page.get_by_text("slipped at t = ", exact=False).first.wait_for()
     app.button("Back to the grasp")
-    wait_until(lambda: not view.replaying, what="the grasp again")
-    np.testing.assert_allclose(view.object_handle.position, 0.0)
-    np.testing.assert_allclose(
-        [h.position for h in view._link_handles], view.session.link_poses()[:, :3, 3], atol=1e-6
-    )
+
+    def grasp_again() -> bool:
+        # The flag drops before the scene is posed (the prediction's drawing reads it), so the
+        # handles are waited for too: under load the posing can lag the flag.
+        links = np.array([h.position for h in view._link_handles])
+        at_grasp = np.allclose(links, view.session.link_poses()[:, :3, 3], atol=1e-6)
+        return not view.replaying and at_grasp and np.allclose(view.object_handle.position, 0.0)
+
+    wait_until(grasp_again, what="the grasp again, object and links")
 
     # Every protocol reports its contacts and its simulated time.
     app.choose("Physics protocol", "goag-mj-close")

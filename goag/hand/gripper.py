@@ -276,7 +276,7 @@ def _self_collision_points(
 ) -> np.ndarray:
     """Test points on one link: along its sharp edges and corners every 3 mm (or sparser, to
     stay within ``edge_points``), then area-uniform samples up to ``num_points``."""
-    edge, _, _ = _sample_sharp_edges([mesh], COLLISION_EDGE_SPACING, edge_points)
+    edge, _, _ = sample_sharp_edges([mesh], COLLISION_EDGE_SPACING, edge_points)
     if len(edge) > edge_points:
         edge = edge[rng.choice(len(edge), edge_points, replace=False)]
     area, _, _ = _sample_surface([mesh], num_points - len(edge), rng)
@@ -450,7 +450,7 @@ COLLISION_EDGE_POINTS = 8192
 """Most edge points of the collision surface (the spacing grows beyond it)."""
 
 
-def _sample_sharp_edges(
+def sample_sharp_edges(
     meshes: Sequence[trimesh.Trimesh], spacing: float, limit: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Points every ``spacing`` along the sharp edges (and at their ends: the corners) of several
@@ -759,7 +759,7 @@ class Gripper:
         models were built on; not part of the geometry hash."""
         meshes = [self.link_meshes[n] for n in self.link_names]
         area = _sample_surface(meshes, COLLISION_AREA_POINTS, np.random.default_rng(self.config.seed + 1))
-        edge = _sample_sharp_edges(meshes, COLLISION_EDGE_SPACING, COLLISION_EDGE_POINTS)
+        edge = sample_sharp_edges(meshes, COLLISION_EDGE_SPACING, COLLISION_EDGE_POINTS)
         return self._template(*(np.concatenate(x) for x in zip(area, edge, strict=True)))
 
     @cached_property
@@ -1158,6 +1158,37 @@ class Gripper:
             point[rows] = torch.where(first[:, None], p_ab, p_ba)
             plane[rows] = torch.where(first[:, None], f_ab, f_ba)
         return PairWitness(depth, a_in_b, point, plane)
+
+    def hull_clearance(self, poses: Tensor, links: Tensor, points: Tensor, owner: Tensor) -> Tensor:
+        """How far outside its link's convex hull the nearest of a set of points lies, per link.
+
+        For n links ``links`` (n,) at ``poses`` (n, 4, 4) and m points (m, 3) in the same frame,
+        point i belonging to link ``owner[i]`` (in [0, n)): (n,) min over a link's points of
+        ``max_f (n_f·x − d_f)`` on the hull's planes (`_outer_planes`) [m]; +inf for a link with no
+        point. Negative: a point is inside, by that much (exact); positive: a lower bound on the
+        nearest point's distance. The planner measures its own points inside the object; this is
+        the other way round, the object's points inside the hand, where a thin plate or a corner
+        enters a phalanx between the hand's test points (and what MuJoCo measures on the hulls).
+        """
+        _, planes = self._collision_geometry
+        out = poses.new_full((len(links),), torch.inf)
+        if len(owner) == 0:
+            return out
+        T = poses[owner]
+        local = ((points - T[:, :3, 3])[:, None] @ T[:, :3, :3]).squeeze(1)  # Rᵀ (x − t), link frame
+        # Grouped by link, each group is one product with that link's planes.
+        point_link = links[owner]
+        order = torch.argsort(point_link)
+        counts = torch.bincount(point_link, minlength=len(planes)).tolist()
+        value = torch.empty(len(owner), dtype=poses.dtype, device=poses.device)
+        chunk = max(1, (1 << 22) // planes.shape[1])
+        start = 0
+        for link, count in enumerate(counts):
+            for rows in torch.split(order[start : start + count], chunk):
+                pl = planes[link]
+                value[rows] = (local[rows] @ pl[:, :3].T - pl[:, 3]).amax(dim=1)
+            start += count
+        return out.scatter_reduce_(0, owner, value, "amin")
 
     def self_collision(self, q: Tensor, tolerance: float = 1e-3) -> Tensor:
         """(B, D) → (B,) bool: some pair of non-adjacent links interpenetrates by more than

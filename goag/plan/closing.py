@@ -28,8 +28,12 @@ is far from the object is settled by one lookup at its centre; only clusters nea
 link pairs whose bounding spheres nearly meet, are tested point by point. Forward kinematics runs
 once per step, for the grasps still closing, and serves both tests.
 
-Touch is tested on the links' collision points (`Gripper.collision_surface`: area samples plus
-edges and corners), so box-shaped links do not enter the object between samples; self-contact on
+Touch is tested both ways: the links' collision points (`Gripper.collision_surface`: area samples
+plus edges and corners) against the object's signed distance, so box-shaped links do not enter the
+object between samples, and the object's collision points (`GraspObject.collision_points`, with its
+sharp edges) against each link's convex hull, so that a thin plate, a rim or a corner does not
+enter a phalanx between the hand's points either. The hull is what MuJoCo collides, and the second
+test is what its initial penetration measures on such objects. Self-contact on
 the gripper's self-collision pairs (`Gripper.pair_penetration_at`): no pair of links gets deeper
 than Q* left it or than ``ClosingConfig.self_contact``, whichever is more.
 """
@@ -39,6 +43,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numpy as np
 import torch
 from jaxtyping import Float
 from torch import Tensor
@@ -56,6 +61,11 @@ of room. (Backing out tests only the clusters whose sphere reaches inside.)"""
 _EXACT_PAIRS_WITHIN = 0.01
 """Link pairs whose bounding spheres are closer than this [m] are tested for self-collision point
 by point; pairs further apart cannot touch within the tolerance."""
+_OBJECT_TEST_WITHIN = 0.005
+"""Only links whose collision points come within this of the object test the object's points
+against their hull [m]. For the object to enter a link's hull its surface must cross the link's
+surface, within about a point spacing (3 mm or less) of some collision point; a link further off
+keeps the hand-side distance, which is then within that spacing of the two-way one."""
 _WALL = 0.005
 """No closing step may carry a link more than this past its room [m], so that no link passes
 through a wall or another link this thick between two tests."""
@@ -106,7 +116,8 @@ class ClosedHand(NamedTuple):
     q: Tensor
     """(B, D) joint values after closing."""
     max_penetration: Tensor
-    """(B,) deepest penetration of a collision point into the object at ``q`` [m]."""
+    """(B,) deepest penetration at ``q`` [m], both ways: a link's collision point into the
+    object, or an object's collision point into a link's hull (`link_distances`)."""
     evaluations: Tensor
     """(B,) distance evaluations each grasp took (backing out and closing)."""
 
@@ -122,11 +133,68 @@ class _Evaluator:
         pairs = torch.tensor(gripper.collision_pairs, dtype=torch.long, device=T_object_palm.device)
         self.pairs = pairs.reshape(-1, 2)
         self.sphere_centre, self.sphere_radius, self.width = gripper.link_bounds
+        self.object_points = torch.as_tensor(
+            obj.collision_points, dtype=T_object_palm.dtype, device=T_object_palm.device
+        )
 
     def link_distance(self, poses: Tensor, rows: Tensor, links: Tensor | None, exact_within: float) -> Tensor:
         """(b, L) lower bound on each link's closest signed distance to the object [m], exact where
         it is below ``exact_within``; ``poses`` (b, L, 4, 4) of grasps ``rows`` (b,); only links
-        where ``links`` (b, L) is True are measured (the others are +inf)."""
+        where ``links`` (b, L) is True are measured (the others are +inf). Both ways: the link's
+        collision points in the object, and, for links within `_OBJECT_TEST_WITHIN`, the object's
+        points in the link (`object_clearance`); a link further off keeps its hand-side distance."""
+        hand = self.hand_clearance(poses, rows, links, exact_within)
+        near = hand < _OBJECT_TEST_WITHIN
+        if not near.any():
+            return hand
+        within = min(max(exact_within, 0.0), _OBJECT_TEST_WITHIN)
+        return torch.minimum(hand, self.object_clearance(poses, rows, near, within))
+
+    def object_clearance(
+        self, poses: Tensor, rows: Tensor, links: Tensor | None, exact_within: float
+    ) -> Tensor:
+        """(b, L) lower bound on how far the object's collision points (`GraspObject.collision_points`)
+        are outside each link's convex hull (negative: inside, by that much), exact where below
+        ``exact_within`` (≥ 0): links whose bounding sphere is further from every point are bounded
+        by that distance, the others test the points within ``exact_within`` of their sphere
+        (`Gripper.hull_clearance`); only links where ``links`` (b, L) is True (the others +inf)."""
+        b = len(rows)
+        out = poses.new_full((b, self.L), torch.inf)
+        wanted = torch.ones(b, self.L, dtype=torch.bool, device=poses.device) if links is None else links
+        g, k = wanted.nonzero(as_tuple=True)
+        if len(g) == 0:
+            return out
+        T = poses[g, k]
+        centre = _apply(T, self.sphere_centre[k])
+        centre = (self.R[rows[g]] @ centre[:, :, None]).squeeze(-1) + self.t[rows[g]]
+        radius = self.sphere_radius[k]
+        tree = self.obj.collision_tree
+        at = centre.detach().cpu().double().numpy()
+        nearest, _ = tree.query(at, k=1)
+        bound = torch.as_tensor(nearest, dtype=poses.dtype, device=poses.device) - radius
+        near = (bound < exact_within).nonzero().squeeze(1)
+        if len(near):
+            reach = (radius[near] + max(exact_within, 0.0)).cpu().double().numpy()
+            found = tree.query_ball_point(at[near.cpu().numpy()], reach, return_sorted=False)
+            counts = torch.tensor([len(f) for f in found], dtype=torch.long, device=poses.device)
+            index = torch.as_tensor(
+                np.concatenate([np.asarray(f, dtype=np.int64) for f in found]), device=poses.device
+            )
+            owner = torch.repeat_interleave(torch.arange(len(near), device=poses.device), counts)
+            # The object's points into the palm frame of their grasp: Rᵀ (x − t).
+            grasp = rows[g[near]][owner]
+            points = ((self.object_points[index] - self.t[grasp])[:, None] @ self.R[grasp]).squeeze(1)
+            inner = self.gripper.hull_clearance(T[near], k[near], points, owner)
+            bound = bound.clone()
+            bound[near] = torch.minimum(inner, torch.full_like(inner, max(exact_within, 0.0)))
+        out[g, k] = bound
+        return out
+
+    def hand_clearance(
+        self, poses: Tensor, rows: Tensor, links: Tensor | None, exact_within: float
+    ) -> Tensor:
+        """(b, L) lower bound on each link's collision points' signed distance to the object [m],
+        exact where below ``exact_within`` (a cluster further off is bounded by its sphere)."""
         c = self.clusters
         b = len(rows)
         out = poses.new_full((b, self.L), torch.inf)
@@ -187,8 +255,11 @@ def link_distances(
     T_object_palm: Float[Tensor, "B 4 4"],
     q: Float[Tensor, "B D"],
 ) -> Tensor:
-    """(B, L) signed distance [m] of each link's closest collision point to the object (> 0
-    outside, < 0 inside), as the closing measures it."""
+    """(B, L) signed distance [m] of each link to the object (> 0 apart, < 0 inside), as the
+    closing measures it: the lower of its collision points' signed distance to the object and of
+    the object's collision points' to the link's convex hull (`Gripper.hull_clearance`). Exact
+    inside; outside, the second is a lower bound within a few millimetres of the object and is
+    left out further off."""
     q = gripper.check_q(q)
     if T_object_palm.shape != (q.shape[0], 4, 4):
         raise GoagError(

@@ -58,7 +58,8 @@ class Grasps:
     energies: dict[str, np.ndarray]
     """Final energy terms per grasp: total, dist, pen, spen, joints."""
     max_penetration: np.ndarray
-    """(B,) deepest hand point inside the object at the end [m]."""
+    """(B,) deepest penetration of the planned grasp [m], both ways: a hand point into the object
+    or an object point into a link's convex hull (`goag.plan.closing.link_distances`)."""
     contact_distance: np.ndarray
     """(B,) mean distance from each contact to its assigned link [m]."""
     timings: dict[str, float] = field(default_factory=dict)

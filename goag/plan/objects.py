@@ -37,6 +37,7 @@ from scipy.sparse.csgraph import breadth_first_order, connected_components, mini
 from scipy.spatial import KDTree
 
 from ..errors import GoagError
+from ..hand.gripper import sample_sharp_edges
 from ..paths import OBJECTS_ROOT
 from .sdf import DEFAULT_SDF_CACHE_DIR, SdfGrid, SdfGridConfig, empty_grid, mesh_sdf_grid, sample_surface
 
@@ -57,6 +58,12 @@ DEMO_OBJECTS: Path = OBJECTS_ROOT / "demo.txt"
 
 class ObjectLoadError(GoagError):
     """An object file or array could not be turned into a `GraspObject`; the message says why."""
+
+
+COLLISION_POINT_SPACING = 0.002
+"""Spacing of `GraspObject.collision_points` [m], as long as they number at most
+`MAX_COLLISION_POINTS` (a larger object gets sparser ones)."""
+MAX_COLLISION_POINTS = 32768
 
 
 class NonWatertightMeshWarning(UserWarning):
@@ -297,6 +304,24 @@ class GraspObject:
     @cached_property
     def _cloud_tree(self) -> KDTree:
         return KDTree(self.points.astype(np.float64))
+
+    @cached_property
+    def collision_points(self) -> np.ndarray:
+        """(C, 3) float64 points of the surface for the test of the object entering the hand
+        (`goag.plan.closing`): area samples every `COLLISION_POINT_SPACING` or so and points along
+        the sharp edges and corners, where a box or a thin part cuts into a phalanx first; a point
+        cloud's own points. Deterministic; built on first use."""
+        if self.mesh is None:
+            return self.points.astype(np.float64)
+        count = int(np.clip(self.mesh.area / COLLISION_POINT_SPACING**2, 4096, MAX_COLLISION_POINTS))
+        area, _ = sample_surface(self.mesh, count, 1)
+        edges, _, _ = sample_sharp_edges([self.mesh], COLLISION_POINT_SPACING, MAX_COLLISION_POINTS // 4)
+        return np.concatenate([area, edges])
+
+    @cached_property
+    def collision_tree(self) -> KDTree:
+        """KD-tree of `collision_points`."""
+        return KDTree(self.collision_points)
 
     @property
     def surface_tree(self) -> KDTree:

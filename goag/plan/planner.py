@@ -60,7 +60,7 @@ from ..models.checkpoint import basis_meta, default_weights, load_cvae, load_lin
 from ..models.cvae import CVAE
 from ..models.links_mapper import LinksMapper, select_contact_points
 from ..settings import check_choices, convert_field
-from .closing import ClosingConfig, close_hand
+from .closing import ClosingConfig, close_hand, link_distances
 from .force_closure import FrictionConfig, force_closure_batch, link_barycentres_batch
 from .grasps import Grasps
 from .object_field import ObjectField, ObjectFieldConfig
@@ -207,8 +207,9 @@ class Realisation(NamedTuple):
     q: Tensor
     """(B, D) the planned joint values: Q* after closing the hand (Q* itself without closing)."""
     max_penetration: Tensor
-    """(B,) deepest penetration into the object at ``q`` [m] (after closing: over the collision
-    points, `goag.plan.closing`)."""
+    """(B,) deepest penetration at ``q`` [m], both ways, with or without closing: a link's
+    collision point into the object or an object point into a link's hull
+    (`goag.plan.closing.link_distances`)."""
 
 
 def _device(device: str | torch.device) -> torch.device:
@@ -280,13 +281,15 @@ class GraspPlanner:
 
     def prepare(self, obj: GraspObject) -> PreparedObject:
         """Build what planning needs of ``obj`` once: its convex hull (for the palm poses), its
-        object field (``field_method="grid"``) and its surface tree (for the force-closure check)."""
+        object field (``field_method="grid"``), its surface tree (for the force-closure check) and
+        the tree of its collision points (for closing and ranking)."""
         obj.convex_hull  # noqa: B018 - cached on the object
         lookup = None
         if self.cfg.field_method == "grid":
             lookup = ObjectField(obj, self.cfg.fields, self.cfg.object_field)
         if self.cfg.force_closure:
             obj.surface_tree  # noqa: B018 - cached on the object
+        obj.collision_tree  # noqa: B018 - cached on the object; closing and ranking read it
         return PreparedObject(obj, lookup)
 
     def sample_poses(self, obj: GraspObject, n: int, seed: int = 0) -> Tensor:
@@ -545,7 +548,8 @@ class GraspPlanner:
         result = self.optimize(prepared, enc, proposal.selection, proposal.links, callback)
         optimised = time.perf_counter()
         if self.cfg.closing is None:
-            realised = Realisation(result, result.q, result.max_penetration)
+            depth = link_distances(self.gripper, prepared.obj, result.T_object_palm, result.q)
+            realised = Realisation(result, result.q, torch.relu(-depth).amax(dim=1))
         else:
             closed = close_hand(self.gripper, prepared.obj, result.T_object_palm, result.q, self.cfg.closing)
             realised = Realisation(result, closed.q, closed.max_penetration)
@@ -592,7 +596,7 @@ class GraspPlanner:
         grasps = self.grasps(prepared.obj.name, proposal, realised, timings)
         if k > 1:
             t = time.perf_counter()
-            score = self.rank(prepared, enc.T_object_palm, realised.q)
+            score = self.rank(prepared, enc.T_object_palm, realised.q, realised.max_penetration)
             # Candidate i + j·n is the j-th of returned grasp i: its best.
             best = score.reshape(k, -1).argmax(dim=0)
             chosen = best * (len(score) // k) + torch.arange(len(score) // k, device=score.device)
@@ -602,10 +606,13 @@ class GraspPlanner:
         return grasps
 
     @torch.no_grad()
-    def rank(self, prepared: PreparedObject, T_object_palm: Tensor, q: Tensor) -> Tensor:
+    def rank(
+        self, prepared: PreparedObject, T_object_palm: Tensor, q: Tensor, penetration: Tensor | None = None
+    ) -> Tensor:
         """(B,) :func:`goag.plan.ranking.rank_score` of planned grasps, from the contacts the hand
-        makes at ``q`` (B, D): :meth:`realised_force_closure`, the deepest self-penetration and the
-        number of links touching. No physics."""
+        makes at ``q`` (B, D): :meth:`realised_force_closure`, the deepest self-penetration, the
+        deepest penetration into the object (both ways; ``penetration`` (B,) [m] when it is known
+        already, as `Realisation.max_penetration`) and the number of links touching. No physics."""
         touching = touching_points(self.gripper, prepared.obj, T_object_palm, q)
         realised_fc = self.realised_force_closure(prepared, T_object_palm, touching)
         pairs = self.gripper.collision_pairs
@@ -616,7 +623,12 @@ class GraspPlanner:
         near_points = torch.zeros(len(q), L, device=q.device).scatter_add_(
             1, touching.links, touching.near.float()
         )
-        return rank_score(realised_fc, self_penetration.to(q.device), (near_points > 0).sum(dim=1), L)
+        if penetration is None:
+            depth = link_distances(self.gripper, prepared.obj, T_object_palm, q)
+            penetration = torch.relu(-depth).amax(dim=1)
+        return rank_score(
+            realised_fc, self_penetration.to(q.device), penetration, (near_points > 0).sum(dim=1), L
+        )
 
     def realised_force_closure(
         self, prepared: PreparedObject, T_object_palm: Tensor, touching: TouchingPoints

@@ -5,8 +5,9 @@ of the surface (`touching_points`). The planner's own force-closure test on thos
 barycentre per touching link, `GraspPlanner.check_force_closure`) says whether the grasp the hand
 makes can resist any wrench, which the predicted contacts' test does not (the optimiser stops the
 links centimetres from them; docs/results/closing_speed_session15.md has the split of physics
-success by both tests). `rank_score` orders candidates: realised force closure first, then no
-self-penetration above `SELF_PENETRATION_LIMIT`, then more touching links.
+success by both tests). `rank_score` orders candidates: realised force closure first, then a
+valid hand (no self-penetration above `SELF_PENETRATION_LIMIT` and no penetration into the object
+above `PENETRATION_LIMIT`, measured both ways), then more touching links.
 """
 
 from __future__ import annotations
@@ -20,10 +21,13 @@ from torch import Tensor
 from ..hand.gripper import Gripper
 from .objects import GraspObject
 
-__all__ = ["SELF_PENETRATION_LIMIT", "TouchingPoints", "rank_score", "touching_points"]
+__all__ = ["PENETRATION_LIMIT", "SELF_PENETRATION_LIMIT", "TouchingPoints", "rank_score", "touching_points"]
 
 SELF_PENETRATION_LIMIT = 0.002
 """Self-penetration of a link pair [m] above which a grasp counts as having crossed fingers."""
+PENETRATION_LIMIT = 0.002
+"""Hand–object penetration [m] (either way, `goag.plan.closing.link_distances`) above which a
+ranked grasp counts as entering the object: twice what closing presses in (``ClosingConfig.touch``)."""
 
 
 class TouchingPoints(NamedTuple):
@@ -55,13 +59,20 @@ def touching_points(
 
 
 def rank_score(
-    realised_force_closure: Tensor, self_penetration: Tensor, touching_links: Tensor, num_links: int
+    realised_force_closure: Tensor,
+    self_penetration: Tensor,
+    penetration: Tensor,
+    touching_links: Tensor,
+    num_links: int,
 ) -> Tensor:
     """(B,) score, higher is better: 4 for force closure of the realised contacts (B,) bool, 2 for
-    a deepest self-penetration (B,) [m] within `SELF_PENETRATION_LIMIT`, and the share of links
-    touching the object ((B,) counts over ``num_links``), so that each criterion outranks the next."""
+    a valid hand, its deepest self-penetration (B,) [m] within `SELF_PENETRATION_LIMIT` and its
+    deepest penetration into the object (B,) [m] within `PENETRATION_LIMIT`, and the share of
+    links touching the object ((B,) counts over ``num_links``), so that each criterion outranks the
+    next."""
+    valid = (self_penetration <= SELF_PENETRATION_LIMIT) & (penetration <= PENETRATION_LIMIT)
     return (
         4.0 * realised_force_closure.float()
-        + 2.0 * (self_penetration <= SELF_PENETRATION_LIMIT).float()
+        + 2.0 * valid.float()
         + touching_links.float() / max(num_links, 1)
     )
