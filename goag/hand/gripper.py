@@ -1184,8 +1184,8 @@ class Gripper:
         chunk = max(1, (1 << 22) // planes.shape[1])
         start = 0
         for link, count in enumerate(counts):
+            pl = planes[link]
             for rows in torch.split(order[start : start + count], chunk):
-                pl = planes[link]
                 value[rows] = (local[rows] @ pl[:, :3].T - pl[:, 3]).amax(dim=1)
             start += count
         return out.scatter_reduce_(0, owner, value, "amin")

@@ -150,18 +150,14 @@ class _Evaluator:
         within = min(max(exact_within, 0.0), _OBJECT_TEST_WITHIN)
         return torch.minimum(hand, self.object_clearance(poses, rows, near, within))
 
-    def object_clearance(
-        self, poses: Tensor, rows: Tensor, links: Tensor | None, exact_within: float
-    ) -> Tensor:
+    def object_clearance(self, poses: Tensor, rows: Tensor, links: Tensor, exact_within: float) -> Tensor:
         """(b, L) lower bound on how far the object's collision points (`GraspObject.collision_points`)
         are outside each link's convex hull (negative: inside, by that much), exact where below
         ``exact_within`` (≥ 0): links whose bounding sphere is further from every point are bounded
         by that distance, the others test the points within ``exact_within`` of their sphere
         (`Gripper.hull_clearance`); only links where ``links`` (b, L) is True (the others +inf)."""
-        b = len(rows)
-        out = poses.new_full((b, self.L), torch.inf)
-        wanted = torch.ones(b, self.L, dtype=torch.bool, device=poses.device) if links is None else links
-        g, k = wanted.nonzero(as_tuple=True)
+        out = poses.new_full((len(rows), self.L), torch.inf)
+        g, k = links.nonzero(as_tuple=True)
         if len(g) == 0:
             return out
         T = poses[g, k]
