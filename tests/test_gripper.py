@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import tomllib
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +14,7 @@ import trimesh
 import yourdfpy
 
 from goag.errors import GripperError
+from goag.hand.derive import derived_closing_directions, palm_clearance
 from goag.hand.gripper import Gripper, GripperConfig, available_grippers
 
 SHIPPED = ("allegro", "barrett", "shadow")
@@ -409,7 +411,7 @@ def test_geometry_hash_ignores_the_triangulation_of_primitives(tiny_hand_folder:
 def test_shipped_palm_centre_is_in_front_of_the_open_hand(name: str) -> None:
     # Sampled palm poses put palm_center on the object's dilated hull: nothing of the open hand
     # near the palm axis may reach further forward, or every grasp starts inside the object.
-    clearance, link = Gripper.from_name(name).palm_clearance()
+    clearance, link = palm_clearance(Gripper.from_name(name))
     assert clearance <= 0.002, f"{link} reaches {1000 * clearance:.1f} mm in front of palm_center"
 
 
@@ -450,7 +452,7 @@ def test_shipped_closing_directions_close_the_hand(name: str, load_gripper) -> N
 
 def test_closing_directions_of_the_tiny_hand_and_an_override(tiny_hand_folder: Path) -> None:
     g = Gripper.load(tiny_hand_folder)
-    derived = g.derived_closing_directions()
+    derived = derived_closing_directions(g)
     assert set(derived) == set(g.joint_names) and set(derived.values()) <= {-1, 0, 1}
     first = g.joint_names[0]
     text = (tiny_hand_folder / "gripper.toml").read_text()
@@ -484,3 +486,35 @@ def test_grippers_root_is_settable(tmp_path: Path) -> None:
         check=True,
     )
     assert out.stdout.split() == [str(tmp_path.resolve()), "[]"]
+
+
+def test_with_config_equals_a_fresh_load(tiny_hand: Gripper) -> None:
+    cfg = replace(
+        tiny_hand.config,
+        name="other",
+        palm_normal=(0.0, 0.0, 1.0),
+        handprint_threshold=-0.5,
+        palm_center=(0.01, 0.0, 0.0),
+        closing={tiny_hand.joint_names[0]: 0},
+    )
+    swapped = tiny_hand.with_config(cfg)
+    fresh = Gripper(cfg, tiny_hand.folder)
+    assert swapped.name == "other" and swapped.config == cfg
+    for mine, theirs in ((swapped.handprint, fresh.handprint), (swapped.surface, fresh.surface)):
+        for a, b in zip(mine, theirs, strict=True):
+            torch.testing.assert_close(a, b)
+    assert swapped.geometry_hash == fresh.geometry_hash != tiny_hand.geometry_hash
+    assert swapped.closing_directions == fresh.closing_directions
+    # The gripper it was made from keeps its own config and samples.
+    again = Gripper.load(tiny_hand.folder)
+    torch.testing.assert_close(tiny_hand.handprint.points, again.handprint.points)
+    assert tiny_hand.geometry_hash == again.geometry_hash
+
+
+def test_with_config_refuses_what_needs_a_new_load(tiny_hand: Gripper) -> None:
+    with pytest.raises(GripperError, match="cannot change ignored_links, open_pose"):
+        tiny_hand.with_config(
+            replace(tiny_hand.config, open_pose={tiny_hand.joint_names[0]: 0.1}, ignored_links=("palm",))
+        )
+    with pytest.raises(GripperError, match="closing names 'no_such_joint'"):
+        tiny_hand.with_config(replace(tiny_hand.config, closing={"no_such_joint": 1}))

@@ -1,4 +1,4 @@
-"""The ``goag gripper list|check|add`` commands (goag.hand.commands)."""
+"""The ``goag gripper list|check|add`` commands (goag.cli.gripper)."""
 
 from __future__ import annotations
 
@@ -11,15 +11,15 @@ import pytest
 import trimesh
 from conftest import TINY_HAND_URDF
 
-from goag.errors import GripperError
-from goag.hand.commands import (
+from goag.cli.gripper import (
     add_gripper,
     check_gripper,
     clearance_text,
-    guess_palm_normal,
     list_grippers,
     unknown_tags_text,
 )
+from goag.errors import GripperError
+from goag.hand.derive import derived_closing_directions, derived_palm_center, palm_clearance
 from goag.hand.gripper import Gripper, default_palm_link
 from goag.hand.taxonomy import Taxonomy
 
@@ -158,20 +158,6 @@ def test_check_warns_about_missing_taxonomy(tiny_hand_folder: Path) -> None:
 # add ----------------------------------------------------------------------------------------
 
 
-def test_guessed_palm_normal_of_tiny_hand(tiny_hand: Gripper) -> None:
-    guess = guess_palm_normal(tiny_hand)
-    np.testing.assert_array_equal(guess.normal, [1.0, 0.0, 0.0])
-    assert guess.measured[0] > 0.95
-    assert guess.fingers == ["finger1_proximal", "finger2_proximal"], "the thumb is left out"
-
-
-@pytest.mark.parametrize(
-    ("name", "normal"), [("allegro", [1, 0, 0]), ("barrett", [0, 0, 1]), ("shadow", [0, -1, 0])]
-)
-def test_guessed_palm_normal_of_shipped_hands(name: str, normal: list[float], load_gripper) -> None:
-    np.testing.assert_array_equal(guess_palm_normal(load_gripper(name)).normal, normal)
-
-
 def test_add_tiny_hand(tiny_hand_urdf: Path, tmp_path: Path) -> None:
     root = tmp_path / "registry"
     text = add_gripper(tiny_hand_urdf, "tiny", root=root, build_workspace=False)
@@ -185,9 +171,9 @@ def test_add_tiny_hand(tiny_hand_urdf: Path, tmp_path: Path) -> None:
     taxonomy = Taxonomy.for_gripper(gripper)
     assert taxonomy.region_names("f34") == ["thumb", "index"]
     # The palm point is placed, and the closing table written, from the gripper itself.
-    np.testing.assert_allclose(config["palm_center"], gripper.derived_palm_center(), atol=1e-4)
-    assert gripper.palm_clearance()[0] <= 1e-3, "the open hand does not reach past palm_center"
-    assert config["closing"] == gripper.derived_closing_directions()
+    np.testing.assert_allclose(config["palm_center"], derived_palm_center(gripper), atol=1e-4)
+    assert palm_clearance(gripper)[0] <= 1e-3, "the open hand does not reach past palm_center"
+    assert config["closing"] == derived_closing_directions(gripper)
     assert set(config["closing"]) == set(gripper.joint_names)
     for needle in (
         "palm_normal",
@@ -221,10 +207,14 @@ def test_add_copies_meshes_and_keeps_paths_working(tmp_path: Path) -> None:
 def test_add_refuses_bad_input(tmp_path: Path, write_urdf, tiny_hand_urdf: Path) -> None:
     with pytest.raises(GripperError, match="invalid gripper name"):
         add_gripper(tiny_hand_urdf, "../escape", root=tmp_path / "r", build_workspace=False)
+    with pytest.raises(
+        GripperError, match=r"cannot add this URDF:\n  - palm_link 'hand' is not a link \(links: "
+    ):
+        add_gripper(tiny_hand_urdf, "tiny", root=tmp_path / "r", palm_link="hand", build_workspace=False)
     broken = write_urdf('<robot name="r"><link name="a"/></robot>', "broken.urdf")
     with pytest.raises(GripperError, match="cannot add this URDF:\n  - .*no movable joints"):
         add_gripper(broken, "broken", root=tmp_path / "r", build_workspace=False)
-    assert not (tmp_path / "r" / "broken").exists()
+    assert not (tmp_path / "r" / "broken").exists() and not (tmp_path / "r" / "tiny").exists()
 
 
 def test_add_builds_the_workspace_when_available(tiny_hand_urdf: Path, tmp_path: Path, monkeypatch) -> None:

@@ -1,7 +1,12 @@
-"""The package layout: importing the planner imports no training module."""
+"""The package layout: importing the planner imports no training module, and the library does not
+import the command line."""
 
+import ast
 import subprocess
 import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
 
 PROBE = """
 import sys
@@ -38,3 +43,27 @@ def test_unknown_attribute_raises_attribute_error():
         assert "no_such_name" in str(error)
     else:
         raise AssertionError("goag.no_such_name resolved")
+
+
+def _imported_modules(path: Path) -> set[str]:
+    """The goag modules a source file imports (relative imports resolved)."""
+    package = path.parent.relative_to(REPO).parts
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = list(package[: len(package) - node.level + 1]) if node.level else []
+            module = ".".join([*base, node.module] if node.module else base)
+            out.add(module)
+            out.update(f"{module}.{alias.name}" for alias in node.names)
+    return out
+
+
+def test_the_library_does_not_import_the_command_line():
+    # The CLI sits on top: goag/cli/ imports the library, never the other way round.
+    for path in sorted((REPO / "goag").rglob("*.py")):
+        if (REPO / "goag" / "cli") in path.parents:
+            continue
+        cli = sorted(m for m in _imported_modules(path) if m == "goag.cli" or m.startswith("goag.cli."))
+        assert not cli, f"{path.relative_to(REPO)} imports {cli}"

@@ -10,6 +10,7 @@ Frames: every pose and point returned here is in the **palm frame**, the frame o
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import math
 import re
@@ -18,7 +19,7 @@ import tomllib
 import warnings
 import xml.etree.ElementTree as ElementTree
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from functools import cached_property
 from pathlib import Path
 from typing import NamedTuple
@@ -41,10 +42,6 @@ from .motion_bounds import ChainJoint, PointClusters, cluster_points, joint_reac
 CONFIG_FILE = "gripper.toml"
 
 
-PALM_CLEARANCE_RADIUS = 0.04
-"""Lateral radius around the palm axis [m] in which :meth:`Gripper.palm_clearance` looks."""
-
-
 @dataclass(frozen=True)
 class GripperConfig:
     """Everything specific to one gripper; read from ``grippers/<name>/gripper.toml``."""
@@ -62,7 +59,7 @@ class GripperConfig:
     object's dilated hull (the palm frame's origin is often elsewhere, e.g. at the knuckles).
     Put it on the outermost palm-side surface at the open pose (knuckles included), or grasps
     start inside the object; ``goag gripper check`` reports how far in front of it the hand
-    reaches (:meth:`Gripper.palm_clearance`)."""
+    reaches (:func:`goag.hand.derive.palm_clearance`)."""
     handprint_threshold: float = 0.0
     """Keep handprint points whose normal has a dot product with ``palm_normal`` above this,
     measured at ``reference_pose`` (pads and the inner sides of the fingers)."""
@@ -88,8 +85,8 @@ class GripperConfig:
     """Per optimised joint, the sign of the motion that closes it on an object: +1, −1, or 0 for
     a spread or wrist joint that the planner's closing stage (:mod:`goag.plan.closing`) holds
     still. Joints not listed take the direction derived from the kinematics
-    (:meth:`Gripper.derived_closing_directions`). The physics protocols derive their own signs per
-    grasp (`goag.eval.sim.controller`)."""
+    (:func:`goag.hand.derive.derived_closing_directions`). The physics protocols derive their own
+    signs per grasp (`goag.eval.sim.controller`)."""
     self_penetration_margin: float = 0.025
     """Safety distance ε between link bounding-box centres in the self-penetration energy [m]."""
     workspace_points: int = 8192
@@ -182,7 +179,7 @@ def _origin_matrix(origin: np.ndarray | None) -> np.ndarray:
     return np.eye(4) if origin is None else np.asarray(origin, dtype=float)
 
 
-class _MeshResolver:
+class MeshResolver:
     """Finds mesh files named in a URDF: relative, absolute, ``file://`` and ``package://``."""
 
     def __init__(self, urdf_path: Path, search_roots: Sequence[Path] = ()):
@@ -227,7 +224,7 @@ def _load_mesh_file(path: Path) -> trimesh.Trimesh:
 
 
 def _geometry_mesh(
-    geometry: yourdfpy.Geometry, resolver: _MeshResolver, where: str
+    geometry: yourdfpy.Geometry, resolver: MeshResolver, where: str
 ) -> tuple[trimesh.Trimesh, Path | None]:
     """The mesh of one URDF geometry element, and the mesh file it was read from (None for the
     primitive shapes, which the URDF itself describes)."""
@@ -332,8 +329,13 @@ def _merge_parts(parts: Sequence[trimesh.Trimesh]) -> trimesh.Trimesh:
     return trimesh.util.concatenate(list(parts))
 
 
-def _check_tree(robot: yourdfpy.Robot, where: Path) -> str:
-    """Validate the kinematic tree; return the root link."""
+MOVABLE_JOINT_TYPES = ("revolute", "continuous", "prismatic")
+"""URDF joint types that move; a gripper needs at least one."""
+
+
+def _tree_problems(robot: yourdfpy.Robot) -> tuple[str | None, list[str]]:
+    """The root link of the kinematic tree, and every problem that stops the links from forming
+    one tree (unknown links, two parents, several roots, loops); no root when there are problems."""
     links = {link.name for link in robot.links}
     problems = []
     parent_of: dict[str, str] = {}
@@ -362,8 +364,74 @@ def _check_tree(robot: yourdfpy.Robot, where: Path) -> str:
                 break
             seen.add(link)
     if problems:
-        raise GripperError(f"{where}: " + "; ".join(sorted(set(problems))))
-    return roots[0]
+        return None, sorted(set(problems))
+    return roots[0], []
+
+
+def _kinematic_problems(robot: yourdfpy.Robot, palm_link: str | None = None) -> tuple[str | None, list[str]]:
+    """The root link and every problem of a parsed URDF's kinematics that stops it from loading as
+    a gripper: the tree (:func:`_tree_problems`), a ``palm_link`` that is not a link, no movable
+    joint, floating or planar joints. The one check of both the loader and :func:`urdf_problems`."""
+    root, problems = _tree_problems(robot)
+    links = sorted(link.name for link in robot.links)
+    if palm_link is not None and palm_link not in links:
+        problems.append(f"palm_link '{palm_link}' is not a link (links: {', '.join(links)})")
+    if not any(j.type in MOVABLE_JOINT_TYPES for j in robot.joints):
+        problems.append("no movable joints (revolute, continuous or prismatic); a gripper needs one")
+    for joint in robot.joints:
+        if joint.type in ("floating", "planar"):
+            problems.append(f"joint '{joint.name}': {joint.type} joints are not supported")
+    return root, problems
+
+
+def urdf_problems(urdf: Path | str, palm_link: str | None = None) -> list[str]:
+    """Every problem found in a URDF file that would stop it from loading as a gripper, without
+    loading it: XML syntax, the kinematics the loader checks (:func:`_kinematic_problems`, with
+    ``palm_link`` when given), and what the loader would stop at one at a time or take on trust:
+    joint limits (a revolute or prismatic joint needs both; lower <= upper), every mesh file that
+    cannot be found and a URDF without any geometry. Empty when none is found."""
+    path = Path(urdf)
+    if not path.is_file():
+        return [f"URDF file {path} not found"]
+    try:
+        root = ElementTree.parse(path).getroot()
+    except ElementTree.ParseError as exc:
+        line, column = exc.position
+        return [f"{path.name}: malformed XML at line {line}, column {column}: {exc}"]
+    if root.tag != "robot":
+        return [f"{path.name}: the root element is <{root.tag}>, a URDF needs <robot>"]
+    try:
+        robot = _parse_urdf(path).robot
+    except GripperError as exc:
+        return [str(exc)]
+    _, problems = _kinematic_problems(robot, palm_link)
+    for joint in robot.joints:
+        if joint.type in ("revolute", "prismatic"):
+            lim = joint.limit
+            if lim is None or lim.lower is None or lim.upper is None:
+                problems.append(f"joint '{joint.name}': a {joint.type} joint needs <limit lower=… upper=…>")
+            elif lim.lower > lim.upper:
+                problems.append(
+                    f"joint '{joint.name}': lower limit {lim.lower} is above the upper limit {lim.upper}"
+                )
+    resolver = MeshResolver(path)
+    any_geometry = False
+    for link in robot.links:
+        for kind, elements in (("visual", link.visuals), ("collision", link.collisions)):
+            for k, element in enumerate(elements):
+                geometry = element.geometry
+                if geometry is None:
+                    continue
+                any_geometry = True
+                if geometry.mesh is not None and resolver.resolve(geometry.mesh.filename) is None:
+                    tried = ", ".join(str(p) for p in resolver.candidates(geometry.mesh.filename)[:3])
+                    problems.append(
+                        f"link '{link.name}' {kind} {k}: mesh file '{geometry.mesh.filename}' not found "
+                        f"(looked at {tried}, …)"
+                    )
+    if not any_geometry:
+        problems.append(f"{path.name}: no link carries geometry (visual or collision)")
+    return problems
 
 
 def default_palm_link(urdf: Path | str) -> str:
@@ -373,7 +441,9 @@ def default_palm_link(urdf: Path | str) -> str:
     to."""
     path = Path(urdf)
     robot = _parse_urdf(path).robot
-    root = _check_tree(robot, path)
+    root, problems = _tree_problems(robot)
+    if root is None:
+        raise GripperError(f"{path}: " + "; ".join(problems))
     has_geometry = {link.name: bool(link.visuals or link.collisions) for link in robot.links}
     children: dict[str, list[str]] = {}
     for joint in robot.joints:
@@ -554,25 +624,45 @@ class Gripper:
         )
         return cls(cfg, urdf.parent)
 
+    def with_config(self, config: GripperConfig) -> Gripper:
+        """This gripper with ``config`` in place of its config, built from the parsed URDF, the
+        kinematic chain and the link meshes it holds: no file is read again. ``config`` may differ
+        only in fields that leave the kinematics and the link geometry as they are
+        (:data:`RECONFIGURABLE_FIELDS`: the name, the palm direction and point, the handprint and
+        surface sampling, ``closing``, and the workspace and training sizes); the surface and the
+        handprint are sampled again when a field of theirs changes, as a fresh load samples them.
+        Used where a gripper is configured from what is measured on it (``goag gripper add``)."""
+        changed = {
+            f.name for f in fields(GripperConfig) if getattr(config, f.name) != getattr(self.config, f.name)
+        }
+        fixed = sorted(changed - RECONFIGURABLE_FIELDS)
+        if fixed:
+            raise GripperError(
+                f"{self.name}: a new config cannot change {', '.join(fixed)} of a loaded gripper; load it again"
+            )
+        problems = _closing_problems(config.closing, self.movable_joint_names)
+        if problems:
+            raise GripperError(f"{self.folder / CONFIG_FILE}: " + "; ".join(problems))
+        out = copy.copy(self)
+        for name in _CACHED_PROPERTIES:  # every cached value may depend on the config
+            out.__dict__.pop(name, None)
+        out.config = config
+        out.name = config.name
+        if changed & _SAMPLING_FIELDS:
+            out._sample_points()
+        return out
+
     def _load_urdf(self) -> None:
         cfg = self.config
         urdf = _parse_urdf(self.urdf_path)
         self.urdf = urdf
         robot = urdf.robot
-        self.root_link = _check_tree(robot, self.urdf_path)
+        root, problems = _kinematic_problems(robot, cfg.palm_link)
+        if root is None or problems:
+            raise GripperError(f"{self.urdf_path}: " + "; ".join(problems))
+        self.root_link = root
         link_names = {link.name for link in robot.links}
-        if cfg.palm_link not in link_names:
-            raise GripperError(
-                f"{self.urdf_path}: palm_link '{cfg.palm_link}' is not a link (links: {', '.join(sorted(link_names))})"
-            )
-        movable = [j for j in robot.joints if j.type in ("revolute", "continuous", "prismatic")]
-        if not movable:
-            raise GripperError(
-                f"{self.urdf_path}: the URDF has no movable joints; a gripper needs at least one"
-            )
-        unsupported = [j.name for j in robot.joints if j.type in ("floating", "planar")]
-        if unsupported:
-            raise GripperError(f"{self.urdf_path}: floating/planar joints are not supported: {unsupported}")
+        movable = [j for j in robot.joints if j.type in MOVABLE_JOINT_TYPES]
 
         chain, unknown = _build_chain(self.urdf_path)
         self.unknown_urdf_tags: dict[str, int] = unknown
@@ -607,9 +697,7 @@ class Gripper:
             for name in pose:
                 if name not in self.movable_joint_names:
                     problems.append(f"{key} names '{name}', which is not a movable joint")
-        for name in cfg.closing:
-            if name not in self.movable_joint_names:
-                problems.append(f"closing names '{name}', which is not a movable joint")
+        problems += _closing_problems(cfg.closing, self.movable_joint_names)
         for name in cfg.ignored_links:
             if name not in link_names:
                 problems.append(f"ignored link '{name}' is not a link")
@@ -670,7 +758,7 @@ class Gripper:
         cfg = self.config
         if cfg.geometry not in ("collision", "visual"):
             raise GripperError(f"geometry must be 'collision' or 'visual', got '{cfg.geometry}'")
-        resolver = _MeshResolver(self.urdf_path)
+        resolver = MeshResolver(self.urdf_path)
         meshes: dict[str, trimesh.Trimesh] = {}
         self._mesh_files: dict[str, list[Path]] = {}
         for link in self.urdf.robot.links:
@@ -707,9 +795,13 @@ class Gripper:
         self._link_col = {n: i for i, n in enumerate(order)}
         self._link_frames = self._chain.get_frame_indices(*order).to(self.device)
         self._palm_frame = int(self._chain.frame_to_idx[cfg.palm_link])
+        self._sample_points()
 
+    def _sample_points(self) -> None:
+        """Sample ``surface`` and ``handprint`` from the link meshes, seeded by the config."""
+        cfg = self.config
         rng = np.random.default_rng(cfg.seed)
-        mesh_list = [self.link_meshes[n] for n in order]
+        mesh_list = [self.link_meshes[n] for n in self.link_names]
         self.surface = self._template(*_sample_surface(mesh_list, cfg.surface_points, rng))
         pool = max(cfg.handprint_points * 8, 20000)
         pts, nrm, owner = _sample_surface(mesh_list, pool, rng)
@@ -734,7 +826,7 @@ class Gripper:
         """Per link of ``link_names``, its URDF visual geometry as it is drawn (the collision
         geometry where a link has no visual or its mesh files cannot be read), in the link frame.
         Only for display: the planner and the simulators use ``link_meshes``."""
-        resolver = _MeshResolver(self.urdf_path)
+        resolver = MeshResolver(self.urdf_path)
         links = {link.name: link for link in self.urdf.robot.links}
         out: dict[str, trimesh.Trimesh] = {}
         for name in self.link_names:
@@ -905,91 +997,14 @@ class Gripper:
         """Penetration test points (`collision_surface`) in the palm frame: (B, D) → (B, N, 3) twice."""
         return self._posed(self.collision_surface, q)
 
-    def palm_clearance(self, radius: float = PALM_CLEARANCE_RADIUS) -> tuple[float, str]:
-        """How far the hand reaches in front of ``palm_center`` at the open pose [m], and the link.
-
-        Only the surface within ``radius`` of the palm axis (the line through ``palm_center``
-        along ``palm_normal``) counts. Sampled palm poses put ``palm_center`` on the object's
-        dilated hull, so a clearance of more than a millimetre or two starts grasps inside the
-        object: move ``palm_center`` forward by it.
-        """
-        with torch.no_grad():
-            points, _ = self.surface_at(self.open_q[None])
-        p = points[0].cpu().double().numpy() - np.asarray(self.config.palm_center)
-        height = p @ self.palm_normal
-        lateral = np.linalg.norm(p - height[:, None] * self.palm_normal, axis=1)
-        height = np.where(lateral < radius, height, -np.inf)
-        i = int(np.argmax(height))
-        if not np.isfinite(height[i]):
-            return 0.0, ""
-        return float(height[i]), self.link_names[int(self.surface.link_index[i])]
-
-    def derived_palm_center(self, radius: float = PALM_CLEARANCE_RADIUS) -> np.ndarray:
-        """A ``palm_center`` (3,) [m] derived from the geometry, for a gripper without one: the
-        centroid of the palm link's surface that faces ``palm_normal``, brought to that surface's
-        front and then forward past whatever the open hand has within ``radius`` of the palm axis
-        (knuckles, a thumb lying on the palm), so that sampled palm poses do not start grasps
-        inside the object."""
-        n = self.palm_normal
-        with torch.no_grad():
-            points, normals = self.surface_at(self.open_q[None])
-        points = points[0].cpu().double().numpy()
-        normals = normals[0].cpu().double().numpy()
-        palm = (self.surface.link_index.cpu().numpy() == self.link_index(self.palm_link)) & (
-            normals @ n > 0.7
-        )
-        if not palm.any():
-            palm = self.surface.link_index.cpu().numpy() == self.link_index(self.palm_link)
-        face = points[palm]
-        center = face.mean(axis=0)
-        center += (float((face @ n).max()) - float(center @ n)) * n
-        rel = points - center
-        height = rel @ n
-        lateral = np.linalg.norm(rel - height[:, None] * n, axis=1)
-        reach = height[lateral < radius]
-        if len(reach) and reach.max() > 0:
-            center += float(reach.max()) * n
-        return center
-
-    def derived_closing_directions(self) -> dict[str, int]:
-        """Which way each optimised joint closes the hand, from the kinematics alone (+1, −1, 0).
-
-        Judged at the pose a quarter of the way through every joint's range from its lower limit
-        (a partly closed hand: at the straight open pose a finger's flexion and abduction axes can
-        coincide with symmetry lines). Joint ``j``'s velocity ``v`` at each handprint point ``p`` is
-        split, about the palm axis (the line through ``palm_center`` along the palm normal ``n``),
-        into an inward part ``w = v·n − v·r`` (towards the palm's front and towards the axis, ``r``
-        the radial unit vector from the axis to ``p``) and a sideways part ``|v·(n × r)|`` (around
-        the axis). Summed over the points, a joint that moves them more sideways than inwards is a
-        spread joint, 0; any other closes in the sign of ``w``. Thumbs that oppose the fingers
-        across the palm flex sideways by this measure: check the result (``goag gripper check``)
-        and override it in ``gripper.toml``'s ``[closing]``.
-        """
-        q = (self.lower + 0.25 * (self.upper - self.lower))[None]
-        step = 1e-3
-        n = self.palm_normal
-        center = np.asarray(self.config.palm_center, dtype=float)
-        with torch.no_grad():
-            base = self.handprint_at(q)[0][0].cpu().double().numpy()
-            rel = base - center
-            radial = rel - (rel @ n)[:, None] * n
-            radial /= np.maximum(np.linalg.norm(radial, axis=1, keepdims=True), 1e-9)
-            around = np.cross(n, radial)
-            out: dict[str, int] = {}
-            for d, name in enumerate(self.joint_names):
-                dq = torch.zeros_like(q)
-                dq[0, d] = step
-                velocity = (self.handprint_at(q + dq)[0][0].cpu().double().numpy() - base) / step
-                inward = float((velocity @ n - (velocity * radial).sum(1)).sum())
-                sideways = float(np.abs((velocity * around).sum(1)).sum())
-                out[name] = 0 if sideways >= abs(inward) else (1 if inward > 0 else -1)
-        return out
-
     @cached_property
     def closing_directions(self) -> dict[str, int]:
         """Optimised joint → +1 / −1 / 0: how a closing controller moves it (see
-        ``GripperConfig.closing``); ``gripper.toml``'s ``[closing]`` overrides the derived ones."""
-        out = self.derived_closing_directions()
+        ``GripperConfig.closing``); ``gripper.toml``'s ``[closing]`` overrides the ones derived from
+        the kinematics (:func:`goag.hand.derive.derived_closing_directions`)."""
+        from .derive import derived_closing_directions  # derive builds on this module
+
+        out = derived_closing_directions(self)
         out.update({k: v for k, v in self.config.closing.items() if k in out})
         return out
 
@@ -1257,6 +1272,37 @@ _GEOMETRY_FIELDS = frozenset(
     }
 )
 """Config fields that change the handprint, the workspace or the meaning of joint values."""
+
+_SAMPLING_FIELDS = frozenset(
+    {"palm_normal", "handprint_threshold", "handprint_points", "surface_points", "seed"}
+)
+"""Config fields that the surface and handprint samples depend on."""
+
+RECONFIGURABLE_FIELDS = _SAMPLING_FIELDS | {
+    "name",
+    "palm_center",
+    "closing",
+    "self_penetration_margin",
+    "workspace_points",
+    "workspace_configs",
+    "train_configs",
+}
+"""Config fields that :meth:`Gripper.with_config` may change: none of them changes the URDF, the
+kinematics or the link geometry."""
+
+_CACHED_PROPERTIES = tuple(
+    name for name, value in vars(Gripper).items() if isinstance(value, cached_property)
+)
+"""The cached properties of :class:`Gripper`, dropped from a copy with another config."""
+
+
+def _closing_problems(closing: Mapping[str, int], movable_joint_names: Sequence[str]) -> list[str]:
+    """The joints of a ``[closing]`` table that are not movable joints."""
+    return [
+        f"closing names '{name}', which is not a movable joint"
+        for name in closing
+        if name not in movable_joint_names
+    ]
 
 
 def _parse_urdf(path: Path) -> yourdfpy.URDF:

@@ -40,7 +40,6 @@ import ast
 import copy
 import dataclasses
 import math
-import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
@@ -64,7 +63,7 @@ from .closing import ClosingConfig, close_hand, link_distances
 from .force_closure import FrictionConfig, force_closure_batch, link_barycentres_batch
 from .grasps import Grasps
 from .object_field import ObjectField, ObjectFieldConfig
-from .objects import GraspObject, load_object, resolve_object
+from .objects import GraspObject
 from .optimize import OptimizationResult, OptimizeConfig, optimize_grasps
 from .palm_poses import DEFAULT_HULL_DILATION, sample_palm_poses, validate_palm_poses
 from .ranking import TouchingPoints, rank_score, touching_points
@@ -760,61 +759,3 @@ def planner_changes(items: Sequence[str], cfg: PlannerConfig) -> PlannerConfig:
             raise GoagError(f"--planner {item!r}: {error}") from error
         cfg = changed  # type: ignore[assignment]
     return cfg
-
-
-@dataclass(frozen=True)
-class PlanCommand:
-    """Plan grasps of one object and save them (NPZ + JSON)."""
-
-    object: Path
-    """Mesh or point cloud (OBJ, STL, PLY, OFF, GLB, NPY/NPZ, XYZ), or a demo object name."""
-    gripper: str = "allegro"
-    """Registered gripper name."""
-    num: int = 100
-    """Number of grasps."""
-    out: Path = Path("grasps.npz")
-    """Output file (a ``.json`` with the metadata is written beside it)."""
-    seed: int = 0
-    """Seed of the palm poses and the latent samples."""
-    no_force_closure: bool = False
-    """Skip the force-closure check (the paper's "w/o FC" ablation)."""
-    device: str = "auto"
-    """``cpu``, ``cuda`` or ``auto`` (CUDA when present)."""
-    planner: tuple[str, ...] = ()
-    """Planner settings changed from the defaults, as ``field=value`` of ``PlannerConfig`` or
-    ``optimizer.field=value`` of its ``OptimizeConfig`` (values as Python literals, e.g.
-    ``tau=0.7 optimizer.iterations=300``), as ``goag benchmark --planner`` takes them."""
-
-
-def check_plan_command(cmd: PlanCommand) -> tuple[PlannerConfig, Path]:
-    """The planner settings and the object file of ``goag plan``, after checking what can be
-    checked before anything is loaded: ``--num``, the ``--out`` folder, ``--planner`` and
-    ``--object`` (a :class:`GoagError` names the first bad one)."""
-    if cmd.num < 1:
-        raise GoagError(f"--num must be >= 1 (the number of grasps to plan), got {cmd.num}")
-    out = cmd.out.with_suffix(".npz")
-    if cmd.out.is_dir() or out.is_dir():
-        raise GoagError(
-            f"--out {cmd.out}: is a folder; expected a file path such as {cmd.out / 'grasps.npz'}"
-        )
-    if not out.parent.is_dir():
-        raise GoagError(
-            f"--out {cmd.out}: the folder {out.parent} does not exist; expected the path of a file in an "
-            "existing folder (create the folder first)"
-        )
-    if not os.access(out.parent, os.W_OK):
-        raise GoagError(
-            f"--out {cmd.out}: the folder {out.parent} is not writable; expected a folder you can write to"
-        )
-    cfg = planner_changes(cmd.planner, PlannerConfig(force_closure=not cmd.no_force_closure))
-    return cfg, resolve_object(cmd.object)
-
-
-def run_plan_command(cmd: PlanCommand) -> None:
-    cfg, path = check_plan_command(cmd)
-    obj = load_object(path)
-    planner = GraspPlanner.from_pretrained(cmd.gripper, cfg, device=cmd.device)
-    grasps = planner.plan(obj, cmd.num, seed=cmd.seed)
-    grasps.save(cmd.out)
-    print(grasps.summary())
-    print(f"saved {cmd.out} and {cmd.out.with_suffix('.json')}")

@@ -1,194 +1,68 @@
-"""The ``goag gripper list|check|add`` commands, as plain functions that return text.
+"""``goag gripper list|check|add``: the commands, and the functions behind them that return text.
 
 - :func:`list_grippers`: the registered grippers, one line each.
 - :func:`check_gripper`: load a registered gripper or a bare URDF and describe it (joints with
   limits and coupled/locked marks, links with their handprint points, workspace, taxonomy), or
   list every problem found; returns the text and an exit code (0 = usable, 1 = problems).
 - :func:`add_gripper`: make ``grippers/<name>/`` from a URDF: the URDF and its meshes, a
-  commented ``gripper.toml`` with a guessed palm link and palm normal, a default taxonomy, and
-  the workspace when :mod:`goag.hand.workspace` is available.
+  commented ``gripper.toml`` with a guessed palm link, palm normal, palm point and closing
+  directions (:mod:`goag.hand.derive`), a default taxonomy, and the workspace.
 
-Errors of :func:`add_gripper` are raised as :class:`goag.GripperError` (the CLI prints the
-message and exits with 2).
+The URDF checks are the loader's (:func:`goag.hand.gripper.urdf_problems`). Errors of
+:func:`add_gripper` are raised as :class:`goag.GripperError` (the CLI prints the message and exits
+with 2).
 """
 
 from __future__ import annotations
 
-import importlib
 import os
 import re
 import shutil
 import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
-from dataclasses import MISSING, fields
+from dataclasses import MISSING, fields, replace
 from pathlib import Path
-from typing import NamedTuple
 
 import numpy as np
 import torch
+import tyro
 
 from ..errors import GoagError, GripperError, TaxonomyError
-from ..models.checkpoint import WEIGHTS_DIR, default_weights
-from .gripper import (
+from ..hand.derive import (
+    CLOSING_FRACTION,
+    PALM_CLEARANCE_RADIUS,
+    PalmGuess,
+    derived_closing_directions,
+    derived_palm_center,
+    guess_palm_normal,
+    palm_clearance,
+)
+from ..hand.gripper import (
     CONFIG_FILE,
     GRIPPERS_ROOT,
-    PALM_CLEARANCE_RADIUS,
     Gripper,
     GripperConfig,
-    _check_tree,
-    _MeshResolver,
-    _parse_urdf,
+    MeshResolver,
     available_grippers,
+    urdf_problems,
 )
-from .taxonomy import TAXONOMY_FILE, Taxonomy
-from .topology import default_taxonomy, distal_links, finger_chains, guess_thumb
-
-CLOSING_FRACTION = 0.6
-"""Fraction of each joint's range the palm-normal guess closes the hand to."""
+from ..hand.taxonomy import TAXONOMY_FILE, Taxonomy
+from ..hand.topology import default_taxonomy
+from ..hand.workspace import Workspace
+from ..models.checkpoint import WEIGHTS_DIR, default_weights
 
 DEFAULT_THRESHOLD = 0.2
-"""``handprint_threshold`` written into a new ``gripper.toml``."""
+"""``handprint_threshold`` written into a new ``gripper.toml`` (and used to check a bare URDF)."""
+
+PROBE_THRESHOLD = -2.0
+"""``handprint_threshold`` of a gripper loaded before its palm normal is known: every surface
+sample is kept, whichever way the palm faces."""
 
 _NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_\-]*$")
-_AXES = ("x", "y", "z")
-
-
-# Palm normal guess ---------------------------------------------------------------------------
-
-
-class PalmGuess(NamedTuple):
-    """A guessed palm direction and how it was measured."""
-
-    normal: np.ndarray
-    """(3,) the guess snapped to the nearest axis of the palm frame."""
-    measured: np.ndarray
-    """(3,) unit mean closing direction before snapping (zeros when nothing moved)."""
-    fingers: list[str]
-    """Finger chains (their first links) whose motion was averaged."""
-
-
-def guess_palm_normal(gripper: Gripper, fraction: float = CLOSING_FRACTION) -> PalmGuess:
-    """Guess the direction the palm faces from how the fingertips close.
-
-    Every optimised joint goes from 0 (clipped to its limits) to ``lower + fraction·(upper −
-    lower)`` (couplings follow). For each finger of :func:`goag.hand.topology.finger_chains`, the
-    fingertip (the distal-link vertex farthest from the finger's base at the start) moves by d;
-    the component of d along the finger (base → tip at the start) is removed, since curling also
-    pulls the tip back along the finger. The mean of these over the fingers (the thumb left out
-    when there are three or more, see :func:`goag.hand.topology.guess_thumb`) is the measured
-    direction, snapped to the nearest ±x/±y/±z axis. This is how the fact sheets of the shipped
-    hands define their palm normals; it assumes that the fingers curl towards the palm side, so
-    check it (a parallel-jaw gripper, whose fingers close towards each other, gets no useful guess).
-    """
-    chains = finger_chains(gripper)
-    if not chains:
-        raise GripperError(
-            f"{gripper.name}: cannot guess the palm normal: no finger chains below the palm link '{gripper.palm_link}'"
-        )
-    thumb = guess_thumb(gripper, chains) if len(chains) >= 3 else None
-    used = [name for name in chains if name != thumb]
-    q0 = gripper.clamp_q(torch.zeros_like(gripper.lower))
-    q1 = gripper.lower + fraction * (gripper.upper - gripper.lower)
-    with torch.no_grad():
-        poses = gripper.link_poses(torch.stack([q0, q1])).cpu().numpy().astype(np.float64)
-    moves = []
-    for name in used:
-        chain = chains[name]
-        base = poses[0, gripper.link_index(chain[0]), :3, 3]
-        best = None
-        for link in distal_links(gripper, chain):
-            i = gripper.link_index(link)
-            verts = np.asarray(gripper.link_meshes[link].vertices, dtype=np.float64)
-            start = verts @ poses[0, i, :3, :3].T + poses[0, i, :3, 3]
-            k = int(np.argmax(np.linalg.norm(start - base, axis=1)))
-            dist = float(np.linalg.norm(start[k] - base))
-            if best is None or dist > best[0]:
-                end = poses[1, i, :3, :3] @ verts[k] + poses[1, i, :3, 3]
-                best = (dist, start[k], end)
-        assert best is not None
-        _, start, end = best
-        along = start - base
-        along = along / max(float(np.linalg.norm(along)), 1e-12)
-        d = end - start
-        moves.append(d - (d @ along) * along)
-    mean = np.mean(moves, axis=0)
-    norm = float(np.linalg.norm(mean))
-    if norm < 1e-9:
-        return PalmGuess(np.array([0.0, 0.0, 1.0]), np.zeros(3), used)
-    measured = mean / norm
-    axis = int(np.argmax(np.abs(measured)))
-    snapped = np.zeros(3)
-    snapped[axis] = 1.0 if measured[axis] > 0 else -1.0
-    return PalmGuess(snapped, measured, used)
-
-
-def _probe(urdf: Path, palm_link: str | None = None) -> Gripper:
-    """A gripper from a bare URDF whose handprint keeps every surface sample (any palm normal),
-    for guessing the palm normal and for checks."""
-    return Gripper.from_urdf(urdf, palm_link=palm_link, handprint_threshold=-2.0)
 
 
 # Checks -------------------------------------------------------------------------------------
-
-
-def urdf_problems(urdf: Path | str) -> list[str]:
-    """Every problem found in a URDF file that would stop it from loading as a gripper: XML
-    syntax, the kinematic tree, joints and limits, and every mesh file that cannot be found."""
-    path = Path(urdf)
-    if not path.is_file():
-        return [f"URDF file {path} not found"]
-    try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as exc:
-        line, column = exc.position
-        return [f"{path.name}: malformed XML at line {line}, column {column}: {exc}"]
-    if root.tag != "robot":
-        return [f"{path.name}: the root element is <{root.tag}>, a URDF needs <robot>"]
-    problems: list[str] = []
-    try:
-        urdf_model = _parse_urdf(path)
-    except GripperError as exc:
-        return [str(exc)]
-    robot = urdf_model.robot
-    try:
-        _check_tree(robot, path)
-    except GripperError as exc:
-        problems.extend(_split(str(exc)))
-    movable = [j for j in robot.joints if j.type in ("revolute", "continuous", "prismatic")]
-    if not movable:
-        problems.append(
-            f"{path.name}: no movable joints (revolute, continuous or prismatic); a gripper needs one"
-        )
-    for joint in robot.joints:
-        if joint.type in ("floating", "planar"):
-            problems.append(f"joint '{joint.name}': {joint.type} joints are not supported")
-        if joint.type in ("revolute", "prismatic"):
-            lim = joint.limit
-            if lim is None or lim.lower is None or lim.upper is None:
-                problems.append(f"joint '{joint.name}': a {joint.type} joint needs <limit lower=… upper=…>")
-            elif lim.lower > lim.upper:
-                problems.append(
-                    f"joint '{joint.name}': lower limit {lim.lower} is above the upper limit {lim.upper}"
-                )
-    resolver = _MeshResolver(path)
-    any_geometry = False
-    for link in robot.links:
-        for kind, elements in (("visual", link.visuals), ("collision", link.collisions)):
-            for k, element in enumerate(elements):
-                geometry = element.geometry
-                if geometry is None:
-                    continue
-                any_geometry = True
-                if geometry.mesh is not None and resolver.resolve(geometry.mesh.filename) is None:
-                    tried = ", ".join(str(p) for p in resolver.candidates(geometry.mesh.filename)[:3])
-                    problems.append(
-                        f"link '{link.name}' {kind} {k}: mesh file '{geometry.mesh.filename}' not found "
-                        f"(looked at {tried}, …)"
-                    )
-    if not any_geometry:
-        problems.append(f"{path.name}: no link carries geometry (visual or collision)")
-    return problems
 
 
 def _split(message: str) -> list[str]:
@@ -200,12 +74,7 @@ def _split(message: str) -> list[str]:
 
 
 def _workspace_status(gripper: Gripper) -> str:
-    try:
-        workspace = importlib.import_module("goag.hand.workspace")
-        path = workspace.Workspace.cache_path(gripper)
-    except (ImportError, AttributeError):
-        files = sorted(gripper.folder.glob("workspace*"))
-        return ", ".join(p.name for p in files) if files else "not built"
+    path = Workspace.cache_path(gripper)
     if not path.is_file():
         return f"not built ({path.name})"
     try:
@@ -273,7 +142,7 @@ def _describe(gripper: Gripper, bare: bool) -> tuple[list[str], list[str], list[
     with torch.no_grad():
         if bool(gripper.self_collision(gripper.open_q[None])[0]):
             warnings.append("the open pose self-collides")
-    clearance, link = gripper.palm_clearance()
+    clearance, link = palm_clearance(gripper)
     lines.append(f"palm clearance: {clearance_text(clearance, link)}")
     if clearance > 0.002:
         warnings.append(
@@ -282,7 +151,7 @@ def _describe(gripper: Gripper, bare: bool) -> tuple[list[str], list[str], list[
             f"start grasps inside the object; move palm_center {1000 * clearance:.1f} mm along palm_normal"
         )
     lines.append(f"closing directions (the planner's closing stage): {_closing_text(gripper)}")
-    derived = gripper.derived_closing_directions()
+    derived = derived_closing_directions(gripper)
     overridden = [
         f"{n} {v:+d} (derived {derived[n]:+d})"
         for n, v in gripper.closing_directions.items()
@@ -311,7 +180,7 @@ def _describe(gripper: Gripper, bare: bool) -> tuple[list[str], list[str], list[
 
 
 def clearance_text(clearance: float, link: str) -> str:
-    """How far the open hand reaches past ``palm_center`` (:meth:`Gripper.palm_clearance`), in
+    """How far the open hand reaches past ``palm_center`` (:func:`goag.hand.derive.palm_clearance`), in
     words: a positive clearance [m] reaches in front of it, a negative one stays behind it."""
     if not link:
         return f"nothing of the open hand lies within {1000 * PALM_CLEARANCE_RADIUS:.0f} mm of the palm axis"
@@ -336,10 +205,14 @@ def check_gripper(name_or_urdf: str | Path, root: Path = GRIPPERS_ROOT) -> tuple
         problems = urdf_problems(target)
         if not problems:
             try:
-                probe = _probe(target)
+                probe = Gripper.from_urdf(target, handprint_threshold=PROBE_THRESHOLD)
                 guess = guess_palm_normal(probe)
-                gripper = Gripper.from_urdf(
-                    target, palm_normal=tuple(guess.normal), handprint_threshold=DEFAULT_THRESHOLD
+                gripper = probe.with_config(
+                    replace(
+                        probe.config,
+                        palm_normal=_as_normal(guess.normal),
+                        handprint_threshold=DEFAULT_THRESHOLD,
+                    )
                 )
             except GoagError as exc:
                 problems.extend(_split(str(exc)))
@@ -355,7 +228,7 @@ def check_gripper(name_or_urdf: str | Path, root: Path = GRIPPERS_ROOT) -> tuple
             problems.extend(_split(str(exc)))
         else:
             urdf = folder / config.urdf
-            problems = urdf_problems(urdf)
+            problems = urdf_problems(urdf, config.palm_link)
             if not problems:
                 try:
                     gripper = Gripper.load(folder)
@@ -440,7 +313,7 @@ def _copy_urdf_with_meshes(urdf: Path, dest: Path) -> tuple[list[str], dict[str,
     URDF's own folder, from which only the referenced files are copied. Returns the copied
     paths (relative to ``dest``) and the rewritten references.
     """
-    resolver = _MeshResolver(urdf)
+    resolver = MeshResolver(urdf)
     text = urdf.read_text(encoding="utf-8")
     home = urdf.parent.resolve()
     copied: list[str] = []
@@ -495,9 +368,9 @@ def unknown_tags_text(counts: dict[str, int]) -> str:
     return f"ignored {total} unknown URDF tag{'s' if total != 1 else ''}: {', '.join(sorted(counts))}"
 
 
-def _config_skeleton(
-    name: str, urdf: Path, palm_link: str, palm_note: str, guess: PalmGuess, source: Path
-) -> str:
+def _config_skeleton(name: str, urdf: Path, palm_link: str, palm_note: str, guess: PalmGuess) -> str:
+    """The first part of a new ``gripper.toml``: the URDF, palm link, palm normal and handprint
+    threshold, and the optional settings with their defaults, commented out."""
     defaults = []
     skip = {"name", "urdf", "palm_link", "palm_normal", "handprint_threshold", "palm_center", "closing"}
     for f in fields(GripperConfig):
@@ -510,7 +383,7 @@ def _config_skeleton(
         defaults.append(f"# {f.name} = {text}")
     measured = _fmt(guess.measured) if np.any(guess.measured) else "nothing moved"
     normal = ", ".join(f"{v:.1f}" for v in guess.normal)
-    return f"""# Gripper '{name}', added by `goag gripper add` from {source}.
+    return f"""# Gripper '{name}', added by `goag gripper add` from {urdf}.
 # Check the values marked CHECK, then run `goag gripper check {name}`.
 urdf = "{urdf.name}"
 
@@ -542,6 +415,16 @@ handprint_threshold = {DEFAULT_THRESHOLD}
 """
 
 
+def _as_normal(normal: np.ndarray) -> tuple[float, float, float]:
+    x, y, z = (float(v) for v in normal)
+    return (x, y, z)
+
+
+def _read_config(path: Path, name: str) -> GripperConfig:
+    """The config as a later load reads it from ``path`` (a temporary folder: the name given)."""
+    return replace(GripperConfig.from_toml(path), name=name)
+
+
 def add_gripper(
     urdf: Path | str,
     name: str,
@@ -552,12 +435,16 @@ def add_gripper(
     """Create ``root/<name>/`` from a URDF and return a report of what was made and what to check.
 
     The folder gets the URDF with its meshes (see :func:`_copy_urdf_with_meshes`), a commented
-    ``gripper.toml`` with the palm link (default:
-    :func:`goag.hand.gripper.default_palm_link`) and the palm normal guessed by
-    :func:`guess_palm_normal`, ``taxonomy.json`` from :func:`goag.hand.topology.default_taxonomy`,
-    and, with ``build_workspace`` and when :mod:`goag.hand.workspace` is importable, the workspace.
-    It is built in a hidden temporary folder and renamed into place, so a failure leaves nothing
-    behind. An existing folder is never overwritten.
+    ``gripper.toml`` with the palm link (default: :func:`goag.hand.gripper.default_palm_link`),
+    the palm normal guessed by :func:`goag.hand.derive.guess_palm_normal`, the palm point of
+    :func:`goag.hand.derive.derived_palm_center` and the ``[closing]`` table of
+    :func:`goag.hand.derive.derived_closing_directions` (judged about that palm point),
+    ``taxonomy.json`` from :func:`goag.hand.topology.default_taxonomy`, and, with
+    ``build_workspace``, the workspace. The URDF is checked first (:func:`urdf_problems`), then
+    loaded once, from the copy; every value measured on it reconfigures that gripper
+    (:meth:`Gripper.with_config`) to the config as it is written. The folder is built in a hidden
+    temporary folder and renamed into place, so a failure leaves nothing behind. An existing
+    folder is never overwritten.
     """
     urdf = Path(urdf).resolve()
     if not _NAME.match(name):
@@ -567,38 +454,36 @@ def add_gripper(
         raise GripperError(
             f"{dest} exists already; goag never overwrites a gripper folder: choose another name or remove it"
         )
-    problems = urdf_problems(urdf)
+    problems = urdf_problems(urdf, palm_link)
     if problems:
         raise GripperError(f"{urdf}: cannot add this URDF:\n  - " + "\n  - ".join(problems))
-    probe = _probe(urdf, palm_link)
-    guess = guess_palm_normal(probe)
-    palm = probe.palm_link
-    if palm_link is not None:
-        palm_note = "given to `goag gripper add`"
-    elif palm == probe.root_link:
-        palm_note = "the URDF's root link"
-    else:
-        palm_note = f"the link with geometry nearest the root link '{probe.root_link}', which has none"
     dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=dest.parent, prefix=f".{name}.tmp-"))
+    config_path = tmp / CONFIG_FILE
     try:
         copied, rewritten = _copy_urdf_with_meshes(urdf, tmp)
-        (tmp / CONFIG_FILE).write_text(
-            _config_skeleton(name, urdf, palm, palm_note, guess, urdf), encoding="utf-8"
+        probe = Gripper.from_urdf(
+            tmp / urdf.name, palm_link=palm_link, name=name, handprint_threshold=PROBE_THRESHOLD
         )
-        gripper = Gripper.load(tmp)
-        center = gripper.derived_palm_center()
-        with open(tmp / CONFIG_FILE, "a", encoding="utf-8") as f:
-            f.write(
-                "\n# CHECK: the palm point that sampled palm poses put on the object's hull [m]: derived as the\n"
-                "# front of the palm link's palm-facing surface, moved forward past the open hand near the palm\n"
-                "# axis (Gripper.derived_palm_center).\n"
-                f"palm_center = [{', '.join(f'{v:.4f}' for v in center)}]\n"
-            )
-            f.write(_closing_table(gripper.derived_closing_directions()))
-        gripper = Gripper.load(tmp)
+        guess = guess_palm_normal(probe)
+        palm = probe.palm_link
+        if palm_link is not None:
+            palm_note = "given to `goag gripper add`"
+        elif palm == probe.root_link:
+            palm_note = "the URDF's root link"
+        else:
+            palm_note = f"the link with geometry nearest the root link '{probe.root_link}', which has none"
+        config_path.write_text(_config_skeleton(name, urdf, palm, palm_note, guess), encoding="utf-8")
+        gripper = probe.with_config(_read_config(config_path, name))
+        with open(config_path, "a", encoding="utf-8") as f:
+            f.write(_palm_center_entry(derived_palm_center(gripper)))
+        gripper = gripper.with_config(_read_config(config_path, name))
+        with open(config_path, "a", encoding="utf-8") as f:
+            f.write(_closing_table(derived_closing_directions(gripper)))
+        gripper = gripper.with_config(_read_config(config_path, name))
         taxonomy = default_taxonomy(gripper)
         taxonomy.save(tmp / TAXONOMY_FILE)
+        workspace = _build_workspace(gripper, dest, build_workspace)
         os.rename(tmp, dest)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -623,7 +508,7 @@ def add_gripper(
         f"  palm_center {_fmt(gripper.config.palm_center)}: derived from the palm's surface and the open hand"
     )
     lines.append(f"  closing directions (the planner's closing stage): {_closing_text(gripper)}")
-    lines.append("workspace: " + _build_workspace(dest, build_workspace))
+    lines.append("workspace: " + workspace)
     lines += [
         "check and edit:",
         f"  1. palm_normal in {CONFIG_FILE}: the palm must face it (the guess assumes fingers that curl",
@@ -641,13 +526,23 @@ def add_gripper(
     return "\n".join(lines)
 
 
+def _palm_center_entry(center: np.ndarray) -> str:
+    """The ``palm_center`` line of a new ``gripper.toml``, with its comment."""
+    return (
+        "\n# CHECK: the palm point that sampled palm poses put on the object's hull [m]: derived as the\n"
+        "# front of the palm link's palm-facing surface, moved forward past the open hand near the palm\n"
+        "# axis (goag.hand.derive.derived_palm_center).\n"
+        f"palm_center = [{', '.join(f'{v:.4f}' for v in center)}]\n"
+    )
+
+
 def _closing_table(directions: dict[str, int]) -> str:
     """The ``[closing]`` table of a new ``gripper.toml``."""
     rows = "\n".join(f'"{name}" = {value}' for name, value in directions.items())
     return (
         "\n# CHECK: which way each joint closes the hand (+1 / -1; 0: a spread or wrist joint, held still)\n"
         "# in the planner's closing stage (goag/plan/closing.py). Derived from the kinematics\n"
-        "# (Gripper.derived_closing_directions); the physics protocols derive their own per grasp.\n"
+        "# (goag.hand.derive.derived_closing_directions); the physics protocols derive their own per grasp.\n"
         f"[closing]\n{rows}\n"
     )
 
@@ -663,16 +558,49 @@ def _closing_text(gripper: Gripper) -> str:
     return "; ".join(parts)
 
 
-def _build_workspace(folder: Path, build: bool) -> str:
+def _build_workspace(gripper: Gripper, dest: Path, build: bool) -> str:
+    """Build and cache the workspace of a new gripper (in its folder); a failure is reported, not
+    raised, since the gripper folder is usable without it (`goag train` builds it)."""
     if not build:
         return "not built (skipped); `goag train` builds it"
     try:
-        workspace = importlib.import_module("goag.hand.workspace")
-        for_gripper = workspace.Workspace.for_gripper
-    except (ImportError, AttributeError):
-        return "not built: goag.hand.workspace is not available in this version; `goag train` builds it"
-    try:
-        ws = for_gripper(Gripper.load(folder), progress=False)
+        ws = Workspace.for_gripper(gripper, progress=False)
     except Exception as exc:  # the gripper folder stays usable; report and go on
         return f"not built: {type(exc).__name__}: {exc}"
-    return f"{ws.num_points} basis points built and cached in {folder}"
+    return f"{ws.num_points} basis points built and cached in {dest}"
+
+
+# Commands -----------------------------------------------------------------------------------
+
+
+def gripper_list() -> None:
+    """List the registered grippers."""
+    print(list_grippers())
+
+
+def gripper_check(gripper: tyro.conf.Positional[str]) -> None:
+    """Load a gripper (registered name, gripper folder or URDF path) and print what it holds,
+    or every problem found (non-zero exit status on errors)."""
+    text, code = check_gripper(gripper)
+    print(text)
+    raise SystemExit(code)
+
+
+def gripper_add(
+    urdf: tyro.conf.Positional[Path],
+    name: str,
+    palm_link: str | None = None,
+    no_workspace: bool = False,
+) -> None:
+    """Register a URDF as ``grippers/<name>/`` with a config skeleton, a guessed palm direction,
+    a taxonomy template and its workspace; prints what to check and edit next."""
+    print(add_gripper(urdf, name, palm_link=palm_link, build_workspace=not no_workspace))
+
+
+def run(args: list[str]) -> None:
+    """``goag gripper list|check|add`` with the arguments after ``gripper``."""
+    tyro.extras.subcommand_cli_from_dict(
+        {"list": gripper_list, "check": gripper_check, "add": gripper_add},
+        args=args,
+        prog="goag gripper",
+    )

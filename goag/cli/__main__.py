@@ -1,0 +1,5 @@
+"""``python -m goag.cli``: the ``goag`` command line."""
+
+from . import main
+
+main()
