@@ -147,7 +147,7 @@ class Taxonomy:
         self._masks: dict[tuple[str, str], Tensor] = {}
         problems = _semantic_problems(self)
         if problems:
-            raise TaxonomyError(_format_problems(_where, problems))
+            raise TaxonomyError(format_problems(_where, problems))
 
     # Files ------------------------------------------------------------------------------------
 
@@ -180,7 +180,7 @@ class Taxonomy:
             # Link and point checks too, so that one pass reports everything that is wrong.
             if parsed is not None:
                 problems += _semantic_problems_of(gripper, *parsed, broken=broken)
-            raise TaxonomyError(_format_problems(where, problems))
+            raise TaxonomyError(format_problems(where, problems))
         description, hp_hash, gripper_name, grasp_types = parsed
         return cls(gripper, grasp_types, description, hp_hash, gripper_name, _source=text, _where=where)
 
@@ -275,7 +275,7 @@ class Taxonomy:
     def with_region(self, type_name: str, region_name: str, region: Region) -> Taxonomy:
         """A copy with one region set (added at the end if the type lacks it)."""
         gtype = self._type(type_name)
-        _check_name(region_name, "region")
+        check_name(region_name, "region")
         regions = dict(gtype.regions)
         regions[region_name] = region
         types = dict(self.grasp_types)
@@ -341,7 +341,7 @@ class Taxonomy:
     def with_type(self, name: str, regions: Mapping[str, Region], description: str | None = None) -> Taxonomy:
         """A copy with grasp type ``name`` set to ``regions`` (added at the end if new; an existing
         type keeps its place and, unless given, its description)."""
-        _check_name(name, "grasp type")
+        check_name(name, "grasp type")
         old = self.grasp_types.get(name)
         desc = description if description is not None else (old.description if old else "")
         types = dict(self.grasp_types)
@@ -352,7 +352,7 @@ class Taxonomy:
     def renamed_type(self, old: str, new: str) -> Taxonomy:
         """A copy with grasp type ``old`` called ``new`` (same place in the order)."""
         self._type(old)
-        _check_name(new, "grasp type")
+        check_name(new, "grasp type")
         if new in self.grasp_types and new != old:
             raise TaxonomyError(f"cannot rename '{old}' to '{new}': a grasp type '{new}' exists")
         return self._edited({(new if k == old else k): v for k, v in self.grasp_types.items()})
@@ -398,12 +398,16 @@ class Taxonomy:
 # Parsing and validation ---------------------------------------------------------------------
 
 
-def _format_problems(where: str, problems: Sequence[str]) -> str:
+def format_problems(where: str, problems: Sequence[str]) -> str:
+    """One :class:`TaxonomyError` message for several problems: ``where: N problems:`` and one
+    ``  - problem`` line each."""
     count = f"{len(problems)} problem" + ("s" if len(problems) != 1 else "")
     return f"{where}: {count}:\n  - " + "\n  - ".join(problems)
 
 
-def _check_name(name: object, what: str) -> None:
+def check_name(name: object, what: str) -> None:
+    """Raise a :class:`TaxonomyError` unless ``name`` is a valid name of a ``what`` (a grasp type,
+    a region, a finger): letters, digits, ``_``, ``.`` and ``-``, not starting with ``.`` or ``-``."""
     if not isinstance(name, str) or not _NAME.match(name):
         raise TaxonomyError(
             f"invalid {what} name {name!r}: use letters, digits, '_', '.' or '-' (not starting with '.' or '-')"
@@ -547,7 +551,9 @@ def _parse(
     return description, hp_hash, gripper_name, types
 
 
-def _link_problem(gripper: Gripper, link: str) -> str | None:
+def link_problem(gripper: Gripper, link: str) -> str | None:
+    """Why a taxonomy cannot name ``link`` of ``gripper`` (unknown, or without handprint points);
+    None when it can."""
     if link in gripper.link_names:
         return None
     if link in {lk.name for lk in gripper.urdf.robot.links}:
@@ -577,13 +583,13 @@ def _semantic_problems_of(
             where = f"grasp_types.{name}.regions.{rname}"
             bad = len(problems)
             for i, link in enumerate(region.links):
-                problem = _link_problem(gripper, link)
+                problem = link_problem(gripper, link)
                 if problem:
                     problems.append(f"{where}.links[{i}]: {problem}")
                 elif link in region.links[:i]:
                     problems.append(f"{where}.links[{i}]: link '{link}' is listed twice")
             for i, part in enumerate(region.parts):
-                problem = _link_problem(gripper, part.link)
+                problem = link_problem(gripper, part.link)
                 if problem:
                     problems.append(f"{where}.parts[{i}].link: {problem}")
                 elif not _part_mask(gripper, part).any():

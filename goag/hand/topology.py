@@ -16,7 +16,7 @@ import torch
 
 from ..errors import TaxonomyError
 from .gripper import Gripper
-from .taxonomy import GraspType, Part, Region, Taxonomy, _check_name, _format_problems, _link_problem
+from .taxonomy import GraspType, Part, Region, Taxonomy, check_name, format_problems, link_problem
 
 __all__ = [
     "DEFAULT_TYPES",
@@ -290,20 +290,20 @@ def default_taxonomy(
     seen: dict[str, str] = {}
     for name, chain in fingers.items():
         try:
-            _check_name(name, "finger")
+            check_name(name, "finger")
         except TaxonomyError as exc:
             problems.append(str(exc))
         if not chain:
             problems.append(f"fingers.{name}: no links")
         for i, link in enumerate(chain):
-            problem = _link_problem(gripper, link)
+            problem = link_problem(gripper, link)
             if problem:
                 problems.append(f"fingers.{name}[{i}]: {problem}")
             elif link in seen:
                 problems.append(f"fingers.{name}[{i}]: link '{link}' is also in finger '{seen[link]}'")
             seen.setdefault(link, name)
     if problems:
-        raise TaxonomyError(_format_problems(f"default taxonomy of {gripper.name}", problems))
+        raise TaxonomyError(format_problems(f"default taxonomy of {gripper.name}", problems))
 
     roles: dict[str, str] = {}
     free = [r for r in FINGER_ROLES if r not in fingers]
