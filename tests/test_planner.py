@@ -21,7 +21,6 @@ from goag.plan.optimize import OptimizeConfig
 from goag.plan.planner import (
     ContactPrediction,
     GraspPlanner,
-    ObjectEncoding,
     PlannerConfig,
     _near_object,
     planner_changes,
@@ -223,10 +222,12 @@ def test_encoding_is_pose_equivariant(planner, sphere):
     shift = torch.eye(4)
     shift[:3, 3] = torch.tensor([0.01, -0.02, 0.005])
     moved = sphere.transformed(shift.numpy())
-    a = planner.encode(planner.prepare(sphere), T).field
+    encoding = planner.encode(planner.prepare(sphere), T)
+    a = encoding.field
     b = planner.encode(planner.prepare(moved), shift @ T).field
     assert torch.allclose(a, b, rtol=0.05, atol=0.02)
-    assert isinstance(ObjectEncoding(a, T), tuple)
+    # The later stages read the palm pose from the encoding: it is the pose the field was taken at.
+    assert torch.equal(encoding.T_object_palm, T)
 
 
 def test_with_config_keeps_the_planner_and_its_state(planner, sphere):

@@ -1,6 +1,9 @@
 """The shipped checkpoints: they load, match their gripper, and the CVAE is object-agnostic.
 
-Skipped for a gripper whose weights are not shipped."""
+Skipped for a gripper whose weights are not shipped. A case that the shipped weights are known to
+fail is a strict xfail saying what was measured, so that a checkpoint that passes it shows up."""
+
+from collections.abc import Callable
 
 import pytest
 import torch
@@ -14,75 +17,114 @@ from goag.plan.planner import GraspPlanner, PlannerConfig
 TRAINED = [
     g for g in available_grippers() if default_weights(g)["cvae"].with_suffix(".safetensors").is_file()
 ]
+SHAPES = ("sphere", "cylinder", "box")
+POSES = 16
+"""Palm poses per shape (seed 0), one latent sample each (seed 0)."""
 
-
-SPARSE_ABOVE_TAU = {
-    "shadow": "the shipped Shadow CVAE (per-type training field) lifts few basis points above tau on "
-    "the unseen cylinder and box, most poses fewer than 5 of 8192 (the previous whole-hand checkpoint lifted "
-    "many, on fields far outside its training range, benchmarks/field_shift.py); the planner then "
-    "keeps the top k (docs/results/prior_factors.md)",
-    "barrett": "the shipped Barrett CVAE (1500 configurations x 10 contact sets) lifts no basis point "
-    "above tau on the unseen sphere (the cylinder and box pass); the planner then keeps the top k, "
-    "and on the demo objects it plans as the previous checkpoint did (docs/results/prior_factors.md)",
+_BARRETT_SPARSE = (
+    "the shipped Barrett CVAE (1500 configurations x 10 contact sets) lifts almost no basis point above "
+    "tau on the unseen {shape}: median {median} of 8192 over the 16 poses; the planner then keeps the "
+    "top k (docs/results/prior_factors.md)"
+)
+_SHADOW_SPARSE = (
+    "the shipped Shadow CVAE (per-type training field) lifts no basis point above tau at most poses of "
+    "the unseen {shape}: median 0 of 8192 over the 16 poses; the planner then keeps the top k "
+    "(docs/results/prior_factors.md)"
+)
+TOO_FEW_ABOVE_TAU = {
+    ("barrett", "sphere"): _BARRETT_SPARSE.format(shape="sphere", median=0),
+    ("barrett", "cylinder"): _BARRETT_SPARSE.format(shape="cylinder", median=4),
+    **{("shadow", s): _SHADOW_SPARSE.format(shape=s) for s in SHAPES},
 }
-"""Grippers whose shipped decoder is known to fail the count below, and why."""
+"""(gripper, shape) whose shipped decoder lifts fewer than 5 points above τ (median over poses)."""
+
+_ALLEGRO_FAR = (
+    "the shipped Allegro CVAE (CPU checkpoint, held-out IoU 0.2-0.4) puts its points above tau a median "
+    "{mm} mm from the unseen {shape}, beyond the 10 mm bar"
+)
+OFF_THE_OBJECT = {
+    ("allegro", "sphere"): _ALLEGRO_FAR.format(mm=20, shape="sphere"),
+    ("allegro", "cylinder"): _ALLEGRO_FAR.format(mm=17, shape="cylinder"),
+    ("allegro", "box"): _ALLEGRO_FAR.format(mm=14, shape="box"),
+    **TOO_FEW_ABOVE_TAU,
+}
+"""(gripper, shape) whose shipped decoder's points above τ are too few or too far from the object."""
 
 
-def _shapes():
+def _cases(known_failures: dict[tuple[str, str], str]) -> list:
+    return [
+        pytest.param(
+            gripper,
+            shape,
+            marks=[
+                pytest.mark.xfail(strict=True, raises=AssertionError, reason=known_failures[gripper, shape])
+            ]
+            if (gripper, shape) in known_failures
+            else [],
+            id=f"{gripper}-{shape}",
+        )
+        for gripper in TRAINED
+        for shape in SHAPES
+    ]
+
+
+def _shape(name: str) -> trimesh.Trimesh:
     return {
-        "sphere": trimesh.creation.icosphere(subdivisions=3, radius=0.035),
-        "cylinder": trimesh.creation.cylinder(radius=0.03, height=0.12, sections=48),
-        "box": trimesh.creation.box(extents=(0.05, 0.07, 0.09)),
-    }
+        "sphere": lambda: trimesh.creation.icosphere(subdivisions=3, radius=0.035),
+        "cylinder": lambda: trimesh.creation.cylinder(radius=0.03, height=0.12, sections=48),
+        "box": lambda: trimesh.creation.box(extents=(0.05, 0.07, 0.09)),
+    }[name]()
 
 
-@pytest.fixture(scope="module", params=TRAINED)
-def planner(request):
-    # The decoder itself is under test: no surface gate (it would keep only near-surface points).
-    return GraspPlanner.from_pretrained(request.param, cfg=PlannerConfig(surface_gate=None), device="cpu")
+@pytest.fixture(scope="module")
+def planners() -> Callable[[str], GraspPlanner]:
+    """The shipped planner of a gripper, loaded once for this module."""
+    loaded: dict[str, GraspPlanner] = {}
+
+    def get(gripper: str) -> GraspPlanner:
+        if gripper not in loaded:
+            # The decoder itself is under test: no surface gate (it would keep only near-surface points).
+            cfg = PlannerConfig(surface_gate=None)
+            loaded[gripper] = GraspPlanner.from_pretrained(gripper, cfg=cfg, device="cpu")
+        return loaded[gripper]
+
+    return get
+
+
+def _above_tau(planner: GraspPlanner, shape: str) -> tuple[GraspObject, torch.Tensor, torch.Tensor]:
+    """The unseen object, the palm poses T_object_palm (B, 4, 4) and which basis points the decoder
+    lifts above τ at each (B, M) bool."""
+    obj = GraspObject.from_mesh(_shape(shape), name=shape, num_points=2048, cache_dir=None)
+    T = planner.sample_poses(obj, POSES, seed=0)
+    pred = planner.predict_contacts(planner.encode(planner.prepare(obj), T), torch.Generator().manual_seed(0))
+    return obj, T, pred.contact > planner.cfg.tau
 
 
 @pytest.mark.skipif(not TRAINED, reason="no shipped weights")
-@pytest.mark.parametrize("shape", ["sphere", "cylinder", "box"])
-def test_enough_predicted_contacts_to_form_a_grasp(planner, shape):
+@pytest.mark.parametrize(("gripper", "shape"), _cases(TOO_FEW_ABOVE_TAU))
+def test_enough_predicted_contacts_to_form_a_grasp(planners, gripper, shape):
     """On an unseen primitive the decoder marks enough basis points above τ to form a grasp."""
-    mesh = _shapes()[shape]
-    obj = GraspObject.from_mesh(mesh, name=shape, num_points=2048, cache_dir=None)
-    T = planner.sample_poses(obj, 16, seed=0)
-    pred = planner.predict_contacts(planner.encode(planner.prepare(obj), T), torch.Generator().manual_seed(0))
-    counts = (pred.contact > planner.cfg.tau).sum(1)
-    if counts.float().median() < 5 and planner.gripper.name in SPARSE_ABOVE_TAU:
-        pytest.xfail(SPARSE_ABOVE_TAU[planner.gripper.name] + f" (counts {counts.tolist()})")
+    _, _, above = _above_tau(planners(gripper), shape)
+    counts = above.sum(1)
     assert counts.float().median() >= 5, f"too few points above tau: {counts.tolist()}"
 
 
 @pytest.mark.skipif(not TRAINED, reason="no shipped weights")
-@pytest.mark.xfail(
-    reason="the shipped CPU checkpoints (90k samples, 5 epochs; held-out IoU 0.2-0.4) put their points "
-    "above tau a median 10-15 mm from unseen primitives (the Allegro box passes); kept so that a "
-    "better checkpoint passes",
-    strict=False,
-)
-@pytest.mark.parametrize("shape", ["sphere", "cylinder", "box"])
-def test_predicted_contacts_lie_on_the_object(planner, shape):
+@pytest.mark.parametrize(("gripper", "shape"), _cases(OFF_THE_OBJECT))
+def test_predicted_contacts_lie_on_the_object(planners, gripper, shape):
     """Trained on the gripper alone, the decoder's points with ĉ > τ on an unseen primitive lie
     on or near its surface.
 
     "Near" is bounded by the encoding itself: the basis points are about 1 cm apart, and the
     training targets' own points above τ lie at a median 6.5-7 mm from the hand surface (measured
     on Allegro and Barrett samples), so the bar is a median of 10 mm."""
-    mesh = _shapes()[shape]
-    obj = GraspObject.from_mesh(mesh, name=shape, num_points=2048, cache_dir=None)
-    T = planner.sample_poses(obj, 16, seed=0)
-    enc = planner.encode(planner.prepare(obj), T)
-    pred = planner.predict_contacts(enc, torch.Generator().manual_seed(0))
-    above = pred.contact > planner.cfg.tau
+    planner = planners(gripper)
+    obj, T, above = _above_tau(planner, shape)
     counts = above.sum(1)
     assert counts.float().median() >= 5, f"too few points above tau: {counts.tolist()}"
-    w = planner.basis
     distances = []
     for b in range(len(T)):
-        pts = w[above[b]]
+        pts = planner.basis[above[b]]
         if len(pts) == 0:
             continue
         p_obj = pts @ T[b, :3, :3].T + T[b, :3, 3]
