@@ -6,7 +6,8 @@ Usage::
     python launch_workbench.py --gripper barrett --object banana
     python launch_workbench.py --object path/to/scan.ply --port 8081
     python launch_workbench.py --grippers-root /tmp/my_grippers   # edit a copy of the grippers
-    python launch_workbench.py --planner tau=0.7 optimizer.iterations=100   # any PlannerConfig field
+    python launch_workbench.py --planner.tau 0.7 --planner.optimizer.iterations 100   # any PlannerConfig field
+    python launch_workbench.py planner.closing:none   # the optimiser's Q* without closing the hand
 
 then open the printed URL (``http://127.0.0.1:8080`` by default). The server binds to 127.0.0.1;
 pass ``--host 0.0.0.0`` to reach it from other machines. Stop it with Ctrl-C.
@@ -64,16 +65,15 @@ from __future__ import annotations
 import sys
 import time
 
-import tyro
-
 from goag.errors import GoagError
+from goag.settings import settings_from_args
 from workbench import Workbench, WorkbenchConfig
 
 
 def main(config: WorkbenchConfig) -> None:
     try:
         workbench = Workbench(config)
-    except GoagError as error:  # a bad gripper, object or --planner setting: say which, no trace
+    except GoagError as error:  # a bad gripper or object: say which, no trace
         print(f"error: {error}", file=sys.stderr)
         raise SystemExit(2) from None
     print(f"goag workbench: {workbench.url}  (Ctrl-C to stop)", flush=True)
@@ -87,4 +87,4 @@ def main(config: WorkbenchConfig) -> None:
 
 
 if __name__ == "__main__":
-    main(tyro.cli(WorkbenchConfig, description="Start the goag workbench."))
+    main(settings_from_args(WorkbenchConfig, description="Start the goag workbench."))

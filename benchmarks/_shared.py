@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
-import ast
 import csv
 import json
+import shlex
+from dataclasses import replace
 from pathlib import Path
 
 from goag.eval.benchmark import PROTOCOLS
 from goag.eval.sim import GOAG_MJ_V1, PhysicsProtocol
-from goag.plan.planner import GraspPlanner, planner_changes
+from goag.plan.planner import GraspPlanner
+from goag.settings import settings_from_args
 
 
 def benchmark_output(out: Path, inside: str) -> Path:
@@ -66,14 +68,11 @@ def named_protocols(names: list[str]) -> list[PhysicsProtocol]:
 
 
 def parse_protocol_variant(text: str) -> PhysicsProtocol:
-    """``goag-mj-v1`` with the changes ``'field=value;field=value'`` (values as Python literals);
-    named ``text`` unless a ``name`` is given."""
-    changes = {}
-    for item in text.split(";"):
-        key, _, value = item.partition("=")
-        changes[key.strip()] = ast.literal_eval(value.strip())
-    changes.setdefault("name", text)
-    return GOAG_MJ_V1.replace(**changes)
+    """``goag-mj-v1`` with the changes ``text`` gives as flags of its fields, read as `goag` reads
+    settings (``'--timestep 0.004 --contact-solref 0.008 1.0'``; ``--variant --help`` lists them);
+    named ``text`` unless it gives a ``--name``. A bad flag or value exits with a one-line error."""
+    protocol = settings_from_args(PhysicsProtocol, shlex.split(text), prog="--variant", default=GOAG_MJ_V1)
+    return protocol if protocol.name != GOAG_MJ_V1.name else protocol.replace(name=text)
 
 
 def mesh_file(folder: Path, name: str) -> Path:
@@ -88,7 +87,5 @@ def planners_by_source(gripper: str) -> tuple[GraspPlanner, dict[str, GraspPlann
     """The shipped planner of ``gripper`` on the CPU, and one copy of it per contact source (the
     learned prior ``cvae`` and ``random`` contacts), alike otherwise."""
     base = GraspPlanner.from_pretrained(gripper, device="cpu")
-    sources = {
-        s: base.with_config(planner_changes([f"contact_source={s}"], base.cfg)) for s in ("cvae", "random")
-    }
+    sources = {s: base.with_config(replace(base.cfg, contact_source=s)) for s in ("cvae", "random")}
     return base, sources

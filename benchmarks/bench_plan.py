@@ -1,7 +1,7 @@
 """Planning speed: seconds per grasp and a per-stage breakdown at 1, 10, 100 and 1000 grasps.
 
     python benchmarks/bench_plan.py --gripper allegro --object mug --sizes 1 10 100 1000
-    python benchmarks/bench_plan.py --sizes 100 --planner optimizer.iterations=75 max_tries=10
+    python benchmarks/bench_plan.py --sizes 100 --planner.optimizer.iterations 75 --planner.max-tries 10
 
 Times are wall-clock on this machine, generation only (pose sampling, encoding, contact
 prediction with force-closure resampling, joint optimisation, closing the hand, which also has a
@@ -14,40 +14,44 @@ and the share of CPU time the hypervisor took from this machine during the runs 
 
 from __future__ import annotations
 
-import argparse
 import resource
 import statistics
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
 
-from goag.errors import GoagError
 from goag.plan.objects import load_object, resolve_object
-from goag.plan.planner import GraspPlanner, PlannerConfig, planner_changes
+from goag.plan.planner import GraspPlanner, PlannerConfig
+from goag.settings import changed_settings, format_changes, settings_from_args
+
+
+@dataclass(frozen=True)
+class Args:
+    """Planning speed: seconds per grasp and a per-stage breakdown."""
+
+    gripper: str = "allegro"
+    object: str = "mug"
+    """Demo object name or mesh path."""
+    sizes: tuple[int, ...] = (1, 10, 100, 1000)
+    """Grasps per run."""
+    device: str = "auto"
+    repeats: int = 3
+    """Runs per size; the best is shown."""
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    """Planner settings, as ``goag plan`` takes them (``--planner.no-force-closure``)."""
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--gripper", default="allegro")
-    parser.add_argument("--object", default="mug")
-    parser.add_argument("--sizes", type=int, nargs="+", default=[1, 10, 100, 1000])
-    parser.add_argument("--no-force-closure", action="store_true")
-    parser.add_argument("--device", default="auto")
-    parser.add_argument("--repeats", type=int, default=3, help="runs per size; the best is shown")
-    parser.add_argument(
-        "--planner", nargs="*", default=[], help="PlannerConfig changes, field=value (as goag plan --planner)"
-    )
-    args = parser.parse_args()
-    try:
-        cfg = planner_changes(args.planner, PlannerConfig(force_closure=not args.no_force_closure))
-    except GoagError as error:
-        raise SystemExit(f"error: {error}") from None
+    args = settings_from_args(Args)
+    cfg = args.planner
     planner = GraspPlanner.from_pretrained(args.gripper, cfg, device=args.device)
     obj = load_object(resolve_object(args.object))
     start = time.perf_counter()
     prepared = planner.prepare(obj)
-    changes = f", planner {' '.join(args.planner)}" if args.planner else ""
+    changed = format_changes(changed_settings(cfg, PlannerConfig()))
+    changes = f", planner {' '.join(changed)}" if changed else ""
     print(
         f"{args.gripper} on {obj.name}, device {planner.device}, torch threads {torch.get_num_threads()}{changes}"
     )

@@ -8,14 +8,15 @@ forces, ``early_stop=False``: the cost of a grasp that holds) and with early sto
 failing sample (what ``goag benchmark`` runs). Speeds are CPU seconds of this process (MuJoCo steps
 on one thread), after building the scene; the decomposition of each object is cached on disk.
 
-``--variant`` adds protocol variants (``field=value;field=value``, values as Python literals) and
-prints how often their verdicts agree with the last protocol listed.
+``--variant`` adds protocol variants (``goag-mj-v1`` changed by the flags of its fields, as `goag`
+reads settings; ``--variant=--help`` lists them) and prints how often their verdicts agree with the
+last protocol listed.
 
 Run from the repository root::
 
     python benchmarks/bench_sim.py                         # 4 grasps per hand and object
     python benchmarks/bench_sim.py --repeats 8 --hands allegro
-    python benchmarks/bench_sim.py --variant 'name="dt4ms";timestep=0.004;contact_solref=(0.008,1.0)'
+    python benchmarks/bench_sim.py --variant='--name dt4ms --timestep 0.004 --contact-solref 0.008 1.0'
 """
 
 from __future__ import annotations
@@ -91,7 +92,12 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=4, help="grasps per hand and object")
     parser.add_argument("--hands", nargs="+", default=["allegro", "barrett", "shadow"])
     parser.add_argument("--squeeze", type=float, default=0.03, help="extra closing past contact [rad]")
-    parser.add_argument("--variant", action="append", default=[], help="protocol changes 'field=value;…'")
+    parser.add_argument(
+        "--variant",
+        action="append",
+        default=[],
+        help="goag-mj-v1 changed by the flags of its fields ('--timestep 0.004 --name dt4ms')",
+    )
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 

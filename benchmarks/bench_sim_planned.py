@@ -15,7 +15,7 @@ repository root after a benchmark, e.g.::
     goag benchmark --grasps 100 --variants goag --out runs/benchmark
     python benchmarks/bench_sim_planned.py runs/benchmark --holds 3 --fails 2 --mix 40
     python benchmarks/bench_sim_planned.py runs/benchmark --protocol goag-mj-v1-rest \\
-        --variant 'name="no-self";hand_self_collision=False'
+        --variant='--name no-self --no-hand-self-collision'
 """
 
 from __future__ import annotations
@@ -44,7 +44,12 @@ def main() -> None:
     parser.add_argument(
         "--protocol", action="append", default=[], help=f"named protocol ({', '.join(PROTOCOLS)})"
     )
-    parser.add_argument("--variant", action="append", default=[], help="protocol changes 'field=value;…'")
+    parser.add_argument(
+        "--variant",
+        action="append",
+        default=[],
+        help="goag-mj-v1 changed by the flags of its fields ('--timestep 0.004 --name dt4ms')",
+    )
     args = parser.parse_args()
     protocols = [GOAG_MJ_V1, *named_protocols([p for p in args.protocol if p != GOAG_MJ_V1.name])]
     protocols += [parse_protocol_variant(v) for v in args.variant]

@@ -2,7 +2,7 @@
 
     python benchmarks/plan_fingerprint.py --out before.npz
     python benchmarks/plan_fingerprint.py --out after.npz --compare before.npz
-    python benchmarks/plan_fingerprint.py --out after.npz --compare before.npz --planner closing=None
+    python benchmarks/plan_fingerprint.py --out after.npz --compare before.npz planner.closing:none
 
 For each shipped gripper and each object it plans ``--grasps`` grasps with the shipped weights, the
 default settings and a fixed seed on the CPU, and saves per (gripper, object) the joint values
@@ -14,15 +14,16 @@ also prints, per array, whether it equals the other file's and the largest diffe
 
 from __future__ import annotations
 
-import argparse
 import hashlib
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from goag.plan.objects import load_object, resolve_object
-from goag.plan.planner import GraspPlanner, PlannerConfig, planner_changes
+from goag.plan.planner import GraspPlanner, PlannerConfig
+from goag.settings import settings_from_args
 
 GRIPPERS = ("allegro", "barrett", "shadow")
 OBJECTS = ("sphere", "mug")
@@ -68,24 +69,27 @@ def digest(arrays: dict[str, np.ndarray], prefix: str) -> str:
     return h.hexdigest()[:16]
 
 
+@dataclass(frozen=True)
+class Args:
+    """A fingerprint of the planner's outputs, to show that a refactoring left them unchanged."""
+
+    out: Path
+    """The .npz to write."""
+    compare: Path | None = None
+    """An earlier output to compare with."""
+    grippers: tuple[str, ...] = GRIPPERS
+    objects: tuple[str, ...] = OBJECTS
+    grasps: int = 10
+    seed: int = 0
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    """Planner settings, as ``goag plan`` takes them (e.g. ``planner.closing:none``)."""
+
+
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, required=True, help="the .npz to write")
-    parser.add_argument("--compare", type=Path, default=None, help="an earlier output to compare with")
-    parser.add_argument("--grippers", nargs="+", default=list(GRIPPERS))
-    parser.add_argument("--objects", nargs="+", default=list(OBJECTS))
-    parser.add_argument("--grasps", type=int, default=10)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument(
-        "--planner",
-        nargs="*",
-        default=[],
-        help="planner settings changed, as for goag plan (e.g. closing=None)",
-    )
-    args = parser.parse_args()
+    args = settings_from_args(Args)
     torch.manual_seed(0)
-    cfg = planner_changes(args.planner, PlannerConfig())
-    arrays = fingerprint(args.grippers, args.objects, args.grasps, args.seed, cfg)
+    cfg = args.planner
+    arrays = fingerprint(list(args.grippers), list(args.objects), args.grasps, args.seed, cfg)
     np.savez(args.out, **arrays)
     print(f"{'gripper':8s} {'digest':16s} {'fc %':>5s} {'tries':>6s} {'points':>7s} {'|q| mean':>9s}")
     for name in args.grippers:

@@ -14,10 +14,9 @@ import numpy as np
 import pytest
 import torch
 import trimesh
-import tyro
 
 from goag.errors import GoagError
-from goag.eval.benchmark import BenchmarkCommand, planner_changes, resolve_objects, run_benchmark_command
+from goag.eval.benchmark import BenchmarkCommand, resolve_objects, run_benchmark_command
 from goag.eval.metrics import Diversity
 from goag.eval.reports import (
     GRASP_COLUMNS,
@@ -38,6 +37,7 @@ from goag.models.links_mapper import LinksMapper, LinksMapperConfig
 from goag.plan.object_field import ObjectFieldConfig
 from goag.plan.optimize import OptimizeConfig
 from goag.plan.planner import GraspPlanner, PlannerConfig, PreparedObject
+from goag.settings import settings_from_args
 
 OBJECTS = GRIPPERS_ROOT.parent / "objects"
 PROTOCOL_NAMES = (GOAG_MJ_V1.name, GOAG_MJ_CLOSE.name, GOAG_MJ_REAL.name)
@@ -175,9 +175,9 @@ def test_wilson_interval() -> None:
 
 
 def test_cli_parses_the_documented_flags() -> None:
-    cmd = tyro.cli(
+    cmd = settings_from_args(
         BenchmarkCommand,
-        args=[
+        [
             "--grippers",
             "allegro",
             "shadow",
@@ -194,8 +194,8 @@ def test_cli_parses_the_documented_flags() -> None:
     assert (cmd.grasps, cmd.workers) == (3, 1)
     assert cmd.protocols == ("goag-mj-v1", "goag-mj-close", "goag-mj-real")  # the default: all three
     assert cmd.objects == OBJECTS / "demo.txt"
-    one = tyro.cli(BenchmarkCommand, args=["--protocol", "goag-mj-v1-rest"])
-    two = tyro.cli(BenchmarkCommand, args=["--protocol", "goag-mj-close", "goag-mj-v1"])
+    one = settings_from_args(BenchmarkCommand, ["--protocol", "goag-mj-v1-rest"])
+    two = settings_from_args(BenchmarkCommand, ["--protocol", "goag-mj-close", "goag-mj-v1"])
     assert one.protocols == ("goag-mj-v1-rest",) and two.protocols == ("goag-mj-close", "goag-mj-v1")
 
 
@@ -332,27 +332,20 @@ def _untrained_factory(name: str) -> GraspPlanner:
     )
 
 
-def test_planner_changes_set_nested_fields_and_name_mistakes() -> None:
-    cmd = tyro.cli(
-        BenchmarkCommand,
-        args=[
-            "--planner",
-            "optimizer.penetration_margin=0.001",
-            "optimizer.penetration_points=handprint",
-            "tau=0.7",
-        ],
-    )
-    cfg = planner_changes(cmd.planner, PlannerConfig())
-    assert cfg.optimizer.penetration_margin == 0.001 and cfg.optimizer.penetration_points == "handprint"
-    assert cfg.tau == 0.7 and cfg.optimizer.lr == OptimizeConfig().lr
-    with pytest.raises(GoagError, match="no field 'penetration_margn'.*penetration_margin"):
-        planner_changes(["optimizer.penetration_margn=0.001"], PlannerConfig())
-    with pytest.raises(GoagError, match="'tau' is not a settings section"):
-        planner_changes(["tau.x=1"], PlannerConfig())
-    with pytest.raises(GoagError, match="penetration_margin must be >= 0"):
-        planner_changes(["optimizer.penetration_margin=-1"], PlannerConfig())
-    with pytest.raises(GoagError, match="expects field=value"):
-        planner_changes(["optimizer.lr"], PlannerConfig())
+def test_planner_settings_are_nested_flags_and_name_mistakes(capsys: pytest.CaptureFixture[str]) -> None:
+    args = ["--planner.optimizer.penetration-margin", "0.001", "--planner.tau", "0.7", "planner.closing:none"]
+    cmd = settings_from_args(BenchmarkCommand, args, prog="goag benchmark")
+    cfg = cmd.planner
+    assert cfg.optimizer.penetration_margin == 0.001 and cfg.tau == 0.7 and cfg.closing is None
+    assert cfg.optimizer.lr == OptimizeConfig().lr and cmd.grasps == BenchmarkCommand().grasps
+    for bad, message in {
+        "--planner.optimizer.penetration-margn": "did you mean --planner.optimizer.penetration-margin?",
+        "--planner.optimizer.penetration-margin": "penetration_margin must be >= 0",
+    }.items():
+        with pytest.raises(SystemExit) as done:
+            settings_from_args(BenchmarkCommand, [bad, "-1"], prog="goag benchmark")
+        err = capsys.readouterr().err.strip()
+        assert done.value.code == 2 and len(err.splitlines()) == 1 and message in err, err
 
 
 def test_benchmark_end_to_end(
@@ -385,7 +378,7 @@ def test_benchmark_end_to_end(
         workers=1,
         out=out,
         progress=False,
-        planner=("optimizer.iterations=20",),
+        planner=PlannerConfig(optimizer=OptimizeConfig(iterations=20)),
     )
     assert cmd.protocols == PROTOCOL_NAMES
     results = run_benchmark_command(
@@ -490,7 +483,7 @@ def test_paired_table_in_every_report(tmp_path: Path, capsys: pytest.CaptureFixt
     """goag and random both run: the paired table is printed and in results.md and results.json,
     its counts those of grasps.csv."""
     cmd = _one_sphere(
-        tmp_path, variants=("goag", "random"), protocols=("goag-mj-v1",), planner=("max_tries=1",)
+        tmp_path, variants=("goag", "random"), protocols=("goag-mj-v1",), planner=PlannerConfig(max_tries=1)
     )
     results = run_benchmark_command(cmd, planner_factory=_untrained_factory, argv=["goag", "benchmark"])
     with open(tmp_path / "grasps.csv") as f:

@@ -41,10 +41,18 @@ def _cases(tmp: Path) -> dict[str, tuple[list[str], list[str]]]:
     return {
         "num_zero": (_plan(tmp, "--num", "0"), ["--num must be >= 1", "got 0"]),
         "num_negative": (_plan(tmp, "--num", "-5"), ["--num must be >= 1", "got -5"]),
-        "planner_type": (_plan(tmp, "--planner", "tau=banana"), ["'tau=banana'", "tau must be a number"]),
+        "planner_type": (
+            _plan(tmp, "--planner.tau", "banana"),
+            ["--planner.tau: expected FLOAT", "'banana'"],
+        ),
+        "planner_range": (_plan(tmp, "--planner.tau", "-1"), ["tau must be in [0, 1]", "got -1.0"]),
+        "planner_unknown": (
+            _plan(tmp, "--planner.optimizer.iters", "4"),
+            ["--planner.optimizer.iters", "did you mean --planner.optimizer.iterations?"],
+        ),
         "planner_choice": (
-            _plan(tmp, "--planner", "contact_source=randm"),
-            ["'contact_source=randm'", "contact_source must be one of 'cvae', 'random'"],
+            _plan(tmp, "--planner.contact-source", "randm"),
+            ["--planner.contact-source 'randm'", "expected one of cvae, random"],
         ),
         "demo_typo": (
             _plan(tmp, obj="mugg"),
@@ -73,6 +81,10 @@ def _cases(tmp: Path) -> dict[str, tuple[list[str], list[str]]]:
         "workbench_missing_file": (
             [*LAUNCHER, "--object", "/no/such/file.obj"],
             ["/no/such/file.obj: no such file (it does not exist)", "expected an existing mesh"],
+        ),
+        "workbench_planner": (
+            [*LAUNCHER, "--planner.optimizer.iterations", "-3"],
+            ["OptimizeConfig: iterations must be >= 0, got -3"],
         ),
         "workbench_garbage_obj": (
             [*LAUNCHER, "--object", str(garbage)],
@@ -137,4 +149,5 @@ def test_plan_help_names_each_flag_once(capsys: pytest.CaptureFixture[str]) -> N
         main(["plan", "--help"])
     assert done.value.code == 0
     text = capsys.readouterr().out
-    assert "--no-force-closure" in text and "--no-no-" not in text
+    assert "--planner.no-force-closure" in text and "--planner.force-closure" not in text
+    assert "no-no-" not in text and "--planner.optimizer.iterations" in text

@@ -13,7 +13,8 @@ from goag.errors import GoagError
 from goag.hand.gripper import Gripper
 from goag.plan.closing import ClosingConfig, close_hand, link_distances
 from goag.plan.objects import GraspObject
-from goag.plan.planner import PlannerConfig, planner_changes
+from goag.plan.planner import PlannerConfig
+from goag.settings import settings_from_args
 
 
 def _sphere(centre: tuple[float, float, float], radius: float) -> GraspObject:
@@ -117,8 +118,9 @@ def test_bad_settings_and_shapes_are_refused(tiny_hand):
 
 def test_planner_setting_turns_closing_off_and_tunes_it():
     assert PlannerConfig().closing == ClosingConfig()
-    assert planner_changes(["closing=None"], PlannerConfig()).closing is None
-    assert planner_changes(["closing.touch=0.002"], PlannerConfig()).closing == ClosingConfig(touch=0.002)
+    assert settings_from_args(PlannerConfig, ["closing:none"]).closing is None
+    tuned = settings_from_args(PlannerConfig, ["--closing.touch", "0.002"])
+    assert tuned.closing == ClosingConfig(touch=0.002)
 
 
 def test_a_link_inside_the_object_backs_out_before_closing(tiny_hand):

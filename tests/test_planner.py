@@ -2,7 +2,6 @@
 checked in tests/test_pretrained.py)."""
 
 import dataclasses
-import re
 
 import numpy as np
 import pytest
@@ -24,7 +23,6 @@ from goag.plan.planner import (
     ObjectEncoding,
     PlannerConfig,
     _near_object,
-    planner_changes,
 )
 
 
@@ -183,25 +181,10 @@ def test_planner_config_refuses_an_unknown_choice(settings, message):
         PlannerConfig(**settings)
 
 
-def test_planner_changes_are_type_checked_and_converted():
-    cfg = planner_changes(
-        ["tau=1", "surface_gate=None", "optimizer.iterations=3", "field_method=exact"], PlannerConfig()
-    )
-    assert cfg.tau == 1.0 and isinstance(cfg.tau, float) and cfg.surface_gate is None
-    assert cfg.optimizer.iterations == 3 and cfg.field_method == "exact"
-    bad = {
-        "tau=banana": "PlannerConfig.tau must be a number; got 'banana'",
-        "max_tries=2.5": "PlannerConfig.max_tries must be an integer; got 2.5",
-        "max_tries=True": "max_tries must be an integer; got True",
-        "force_closure=1": "force_closure must be True or False; got 1",
-        "surface_gate=high": "surface_gate must be a number or None; got 'high'",
-        "field_method=grd": "field_method must be one of 'grid', 'exact'; got 'grd'",
-        "optimizer.optimizer=lbfgs": "OptimizeConfig.optimizer must be one of 'adam', 'sgd'; got 'lbfgs'",
-        "friction.mu=[1]": r"FrictionConfig.mu must be a number; got \[1\]",
-    }
-    for item, message in bad.items():
-        with pytest.raises(GoagError, match=f"--planner '{re.escape(item)}': .*{message}"):
-            planner_changes([item], PlannerConfig())
+@pytest.mark.parametrize("tau", [-0.1, 1.5])
+def test_planner_config_refuses_a_threshold_outside_the_contact_range(tau):
+    with pytest.raises(GoagError, match=rf"tau must be in \[0, 1\].*got {tau}"):
+        PlannerConfig(tau=tau)
 
 
 def test_without_force_closure_nothing_is_resampled(planner, sphere):

@@ -568,13 +568,12 @@ def planner_session(grippers_root: Path) -> Session:
     return Session(Resources(grippers_root, planner_loader=tiny_planner_loader()), GRIPPER, OBJECT)
 
 
-def test_pretrained_loader_takes_planner_settings_and_refuses_bad_ones() -> None:
+def test_pretrained_loader_takes_planner_settings() -> None:
+    from goag.plan.planner import PlannerConfig
     from workbench.state import pretrained_planner_loader
 
-    planner = pretrained_planner_loader(["tau=0.7"])(Gripper.from_name(GRIPPER))
+    planner = pretrained_planner_loader(PlannerConfig(tau=0.7))(Gripper.from_name(GRIPPER))
     assert planner.cfg.tau == 0.7
-    with pytest.raises(GoagError, match="no field 'nosuch'"):
-        pretrained_planner_loader(["nosuch=1"])
 
 
 def test_prediction_keeps_its_latent_until_resampled(planner_session: Session) -> None:

@@ -18,13 +18,14 @@ from __future__ import annotations
 import ctypes
 import gc
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import viser
 
 from goag.hand.gripper import GRIPPERS_ROOT
+from goag.plan.planner import PlannerConfig
 
 from .gripper_panel import GripperPanel
 from .object_panel import ObjectPanel
@@ -62,9 +63,8 @@ class WorkbenchConfig:
     """Least time between two redraws of the energy plot during an optimisation [s]."""
     seed: int = 0
     """Seed of each tab's latent and palm-pose samples."""
-    planner: tuple[str, ...] = ()
-    """Planner settings changed from the defaults, as ``goag plan --planner`` takes them
-    (``field=value``, e.g. ``tau=0.7``)."""
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    """Planner settings, each a flag as ``goag plan`` takes them (``--planner.tau 0.7``)."""
 
 
 def _give_memory_back() -> None:

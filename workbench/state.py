@@ -21,11 +21,11 @@ import time
 import warnings
 import weakref
 from collections import OrderedDict
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -48,6 +48,9 @@ from goag.plan.objects import (
 )
 from goag.plan.optimize import Energies
 from goag.plan.palm_poses import sample_palm_poses
+
+if TYPE_CHECKING:
+    from goag.plan.planner import PlannerConfig
 
 BACKUP_SUFFIX = ".bak"
 """Saving a taxonomy first keeps the previous file as ``taxonomy.json.bak``."""
@@ -77,22 +80,18 @@ PlannerLoader = Callable[[Gripper], Any]
 """Builds the planner of a gripper (raises when there are no weights)."""
 
 
-def load_pretrained_planner(gripper: Gripper, changes: Sequence[str] = ()) -> Any:
+def load_pretrained_planner(gripper: Gripper, cfg: PlannerConfig | None = None) -> Any:
     """``GraspPlanner.from_pretrained`` with the weights in the gripper's folder (``weights/``) and
-    the planner settings changed as ``goag plan --planner`` takes them (``field=value``)."""
-    from goag.plan.planner import GraspPlanner, PlannerConfig, planner_changes
+    these planner settings (default: the defaults)."""
+    from goag.plan.planner import GraspPlanner, PlannerConfig
 
-    cfg = planner_changes(changes, PlannerConfig())
+    cfg = PlannerConfig() if cfg is None else cfg
     return GraspPlanner.from_pretrained(gripper.name, cfg, root=gripper.folder.parent)
 
 
-def pretrained_planner_loader(changes: Sequence[str] = ()) -> PlannerLoader:
-    """A ``planner_loader`` for :func:`load_pretrained_planner` with these settings; a bad setting
-    raises a ``GoagError`` here, before anything is served."""
-    from goag.plan.planner import PlannerConfig, planner_changes
-
-    planner_changes(changes, PlannerConfig())
-    return lambda gripper: load_pretrained_planner(gripper, changes)
+def pretrained_planner_loader(cfg: PlannerConfig | None = None) -> PlannerLoader:
+    """A ``planner_loader`` for :func:`load_pretrained_planner` with these settings."""
+    return lambda gripper: load_pretrained_planner(gripper, cfg)
 
 
 def _fingerprint(values: np.ndarray) -> str:

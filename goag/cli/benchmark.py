@@ -3,14 +3,12 @@
 
 from __future__ import annotations
 
-import tyro
-
 from ..eval.benchmark import BenchmarkCommand, run_benchmark_command
-from ..settings import check_device
+from ..settings import check_device, settings_from_args
 
 
 def run(args: list[str]) -> None:
     """``goag benchmark`` with the arguments after ``benchmark``."""
-    cmd = tyro.cli(BenchmarkCommand, args=args, prog="goag benchmark")
+    cmd = settings_from_args(BenchmarkCommand, args, prog="goag benchmark")
     check_device(cmd.device, "--device")
     run_benchmark_command(cmd)

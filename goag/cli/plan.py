@@ -3,15 +3,13 @@
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-
-import tyro
 
 from ..errors import GoagError
 from ..plan.objects import load_object, resolve_object
-from ..plan.planner import GraspPlanner, PlannerConfig, planner_changes
-from ..settings import check_device
+from ..plan.planner import GraspPlanner, PlannerConfig
+from ..settings import check_device, settings_from_args
 
 
 @dataclass(frozen=True)
@@ -28,20 +26,18 @@ class PlanCommand:
     """Output file (a ``.json`` with the metadata is written beside it)."""
     seed: int = 0
     """Seed of the palm poses and the latent samples."""
-    no_force_closure: bool = False
-    """Skip the force-closure check (the paper's "w/o FC" ablation)."""
     device: str = "auto"
     """``cpu``, ``cuda`` or ``auto`` (CUDA when present)."""
-    planner: tuple[str, ...] = ()
-    """Planner settings changed from the defaults, as ``field=value`` of ``PlannerConfig`` or
-    ``optimizer.field=value`` of its ``OptimizeConfig`` (values as Python literals, e.g.
-    ``tau=0.7 optimizer.iterations=300``), as ``goag benchmark --planner`` takes them."""
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    """Planner settings, each a flag as ``goag benchmark`` takes them: ``--planner.tau 0.7
+    --planner.optimizer.iterations 300``; ``--planner.no-force-closure`` skips the force-closure
+    check (the paper's "w/o FC" ablation) and ``planner.closing:none`` the closing."""
 
 
-def check_plan_command(cmd: PlanCommand) -> tuple[PlannerConfig, Path]:
-    """The planner settings and the object file of ``goag plan``, after checking what can be
-    checked before anything is loaded: ``--num``, the ``--out`` folder, ``--planner`` and
-    ``--object`` (a :class:`GoagError` names the first bad one)."""
+def check_plan_command(cmd: PlanCommand) -> Path:
+    """The object file of ``goag plan``, after checking what can be checked before anything is
+    loaded: ``--num``, the ``--out`` folder and ``--object`` (a :class:`GoagError` names the first
+    bad one; the planner settings checked themselves when the command was built)."""
     if cmd.num < 1:
         raise GoagError(f"--num must be >= 1 (the number of grasps to plan), got {cmd.num}")
     out = cmd.out.with_suffix(".npz")
@@ -58,15 +54,13 @@ def check_plan_command(cmd: PlanCommand) -> tuple[PlannerConfig, Path]:
         raise GoagError(
             f"--out {cmd.out}: the folder {out.parent} is not writable; expected a folder you can write to"
         )
-    cfg = planner_changes(cmd.planner, PlannerConfig(force_closure=not cmd.no_force_closure))
-    return cfg, resolve_object(cmd.object)
+    return resolve_object(cmd.object)
 
 
 def run_plan_command(cmd: PlanCommand) -> None:
     """Plan the grasps ``cmd`` asks for, save them and print their summary."""
-    cfg, path = check_plan_command(cmd)
-    obj = load_object(path)
-    planner = GraspPlanner.from_pretrained(cmd.gripper, cfg, device=cmd.device)
+    obj = load_object(check_plan_command(cmd))
+    planner = GraspPlanner.from_pretrained(cmd.gripper, cmd.planner, device=cmd.device)
     grasps = planner.plan(obj, cmd.num, seed=cmd.seed)
     grasps.save(cmd.out)
     print(grasps.summary())
@@ -75,7 +69,6 @@ def run_plan_command(cmd: PlanCommand) -> None:
 
 def run(args: list[str]) -> None:
     """``goag plan`` with the arguments after ``plan``."""
-    # One flag per boolean: `--no-force-closure` alone, not also `--no-no-force-closure`.
-    cmd = tyro.cli(PlanCommand, args=args, prog="goag plan", config=(tyro.conf.FlagCreatePairsOff,))
+    cmd = settings_from_args(PlanCommand, args, prog="goag plan")
     check_device(cmd.device, "--device")
     run_plan_command(cmd)

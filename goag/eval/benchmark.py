@@ -42,7 +42,7 @@ import dataclasses
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Annotated, Any, Literal, NamedTuple
 
@@ -57,8 +57,9 @@ from ..models.checkpoint import WEIGHTS_DIR, default_weights
 from ..paths import OBJECTS_ROOT
 from ..plan.grasps import Grasps
 from ..plan.objects import DEMO_OBJECTS, SUPPORTED_EXTENSIONS, GraspObject, load_object
-from ..plan.planner import GraspPlanner, PlannerConfig, planner_changes
+from ..plan.planner import GraspPlanner, PlannerConfig
 from ..plan.ranking import SELF_PENETRATION_LIMIT
+from ..settings import carry_changes, changed_settings, format_changes
 from .datasets import DatasetObject, find_objects, resolve_set_list
 from .environment import hardware
 from .metrics import Diversity, diversity
@@ -136,11 +137,10 @@ class BenchmarkCommand:
     """Benchmark only the first N objects of the set (quick runs)."""
     scale: float | None = None
     """Uniform scale applied to every object file (0.001 for files in millimetres)."""
-    planner: tuple[str, ...] = ()
-    """Planner settings changed for every variant, as ``field=value`` of ``PlannerConfig`` or
-    ``optimizer.field=value`` of its ``OptimizeConfig`` (values as Python literals, e.g.
-    ``optimizer.penetration_margin=0.001 closing=None``); recorded in
-    the reports."""
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    """Planner settings of every variant, each a flag (``--planner.optimizer.penetration-margin
+    0.001``, ``planner.closing:none``); the fields changed from the defaults are changed on each
+    gripper's planner, and recorded in the reports."""
     device: str = "auto"
     """Planner device: ``cpu``, ``cuda`` or ``auto``."""
     threads: int | None = None
@@ -472,7 +472,6 @@ def run_benchmark(
         entries = [e for e in entries if e.name in cmd.only]
     if cmd.max_objects is not None:
         entries = entries[: cmd.max_objects]
-    planner_changes(cmd.planner, PlannerConfig())  # a bad --planner fails here, before any loading
     factory = planner_factory or _pretrained_factory(cmd.device)
     planners: dict[str, GraspPlanner] = {}
     hands: dict[str, HandSpec] = {}
@@ -480,8 +479,7 @@ def run_benchmark(
     for gripper_name in cmd.grippers:
         try:
             planner = factory(gripper_name)
-            if cmd.planner:
-                planner.cfg = planner_changes(cmd.planner, planner.cfg)
+            planner.cfg = carry_changes(cmd.planner, PlannerConfig(), planner.cfg)
             planners[gripper_name] = planner
         except GoagError as error:
             skipped[gripper_name] = str(error)
@@ -594,7 +592,9 @@ def _weights_used(planner: GraspPlanner) -> dict[str, Any]:
 
 
 def _config_dict(cmd: BenchmarkCommand) -> dict[str, Any]:
-    return json_safe(dataclasses.asdict(cmd))
+    """The command as JSON, its planner settings as the changes from the defaults (``path=value``)."""
+    changes = format_changes(changed_settings(cmd.planner, PlannerConfig()))
+    return json_safe({**dataclasses.asdict(cmd), "planner": changes})
 
 
 def run_benchmark_command(

@@ -36,12 +36,10 @@ its own frame and reads it at the basis points for any pose (:mod:`goag.plan.obj
 
 from __future__ import annotations
 
-import ast
 import copy
-import dataclasses
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Literal, NamedTuple
@@ -58,7 +56,7 @@ from ..hand.workspace import Workspace
 from ..models.checkpoint import basis_meta, default_weights, load_cvae, load_links_mapper
 from ..models.cvae import CVAE
 from ..models.links_mapper import LinksMapper, select_contact_points
-from ..settings import check_choices, convert_field
+from ..settings import check_choices
 from .closing import ClosingConfig, close_hand, link_distances
 from .force_closure import FrictionConfig, force_closure_batch, link_barycentres_batch
 from .grasps import Grasps
@@ -125,6 +123,8 @@ class PlannerConfig:
 
     def __post_init__(self) -> None:
         check_choices(self)
+        if not 0.0 <= self.tau <= 1.0:
+            raise GoagError(f"PlannerConfig: tau must be in [0, 1] (a threshold on ĉ), got {self.tau}")
         if self.surface_gate is not None and not 0.0 < self.surface_gate <= 1.0:
             raise GoagError(f"PlannerConfig: surface_gate must be in (0, 1] or None, got {self.surface_gate}")
         if self.candidates < 1:
@@ -718,44 +718,3 @@ def _put(dst: Tensor, index: Tensor, values: Tensor) -> Tensor:
     out = dst.clone()
     out[index] = values
     return out
-
-
-def planner_changes(items: Sequence[str], cfg: PlannerConfig) -> PlannerConfig:
-    """``cfg`` with the ``field=value`` / ``section.field=value`` changes of ``--planner`` applied.
-
-    Values are Python literals (``0.001``, ``'collision'``, ``True``); a bare word is taken as a
-    string. Each value is checked against its field's type (an integer is taken for a float); unknown
-    fields, values of the wrong type, unknown choices and invalid values raise a :class:`GoagError`
-    that names them.
-    """
-    for item in items:
-        key, sep, text = item.partition("=")
-        if not sep or not key.strip():
-            raise GoagError(f"--planner expects field=value, got {item!r}")
-        try:
-            value = ast.literal_eval(text.strip())
-        except (ValueError, SyntaxError):
-            value = text.strip()
-        *sections, name = key.strip().split(".")
-        path, owner = [], cfg
-        for section in sections:
-            if not dataclasses.is_dataclass(getattr(owner, section, None)):
-                raise GoagError(
-                    f"--planner {item!r}: {section!r} is not a settings section of {type(owner).__name__}"
-                )
-            path.append((owner, section))
-            owner = getattr(owner, section)
-        fields = {f.name for f in dataclasses.fields(owner)}  # type: ignore[arg-type]
-        if name not in fields:
-            raise GoagError(
-                f"--planner {item!r}: {type(owner).__name__} has no field {name!r}; fields: {', '.join(sorted(fields))}"
-            )
-        try:
-            value = convert_field(type(owner), name, value)
-            changed = replace(owner, **{name: value})  # type: ignore[type-var]
-            for parent, section in reversed(path):
-                changed = replace(parent, **{section: changed})  # type: ignore[type-var]
-        except (GoagError, TypeError, ValueError) as error:
-            raise GoagError(f"--planner {item!r}: {error}") from error
-        cfg = changed  # type: ignore[assignment]
-    return cfg
