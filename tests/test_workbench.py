@@ -79,34 +79,45 @@ def test_without_weights_the_panel_says_how_to_train(grippers_root: Path) -> Non
 
     planner, message = Resources(grippers_root, planner_loader=load_pretrained_planner).planner(GRIPPER)
     assert planner is None
-    assert message.startswith(no_weights_message(GRIPPER))
+    # The planner's own message: which weights are missing, and how to train them.
+    assert message.startswith("no trained cvae and links_mapper weights for gripper 'allegro'")
     assert "run `goag train --gripper allegro`" in message
+    assert Resources(grippers_root, planner_loader=None).planner(GRIPPER)[1] == no_weights_message(GRIPPER)
 
-    def failing(gripper: Gripper) -> None:
+    def missing(gripper: Gripper) -> None:
         raise GoagError("no trained cvae weights")
 
-    _, message = Resources(grippers_root, planner_loader=failing).planner(GRIPPER)
-    assert message.startswith(no_weights_message(GRIPPER)) and "no trained cvae weights" in message
+    _, message = Resources(grippers_root, planner_loader=missing).planner(GRIPPER)
+    assert message == "no trained cvae weights"
+
+    def broken(gripper: Gripper) -> None:
+        raise RuntimeError("CUDA error: out of memory")
+
+    _, message = Resources(grippers_root, planner_loader=broken).planner(GRIPPER)
+    assert "RuntimeError: CUDA error: out of memory" in message
+    assert "no trained" not in message and "goag train" not in message, (
+        "another failure is not missing weights"
+    )
 
 
 def test_session_without_planner_refuses_predictions(session: Session) -> None:
-    assert not session.has_planner
+    assert not session.planning.has_planner
     with pytest.raises(WorkbenchError, match="no trained weights for allegro"):
-        session.predict()
+        session.planning.predict()
     with pytest.raises(WorkbenchError, match="optimise a grasp first"):
-        session.export_grasp()
+        session.planning.export_grasp()
 
 
 def test_joint_values_are_clipped_and_the_hand_follows_the_palm(session: Session) -> None:
-    lo, hi = session.limits
-    session.set_q(hi + 1.0)
-    np.testing.assert_allclose(session.q, hi)
-    assert session.link_poses().shape == (len(session.gripper.link_names), 4, 4)
+    lo, hi = session.hand.limits
+    session.hand.set_q(hi + 1.0)
+    np.testing.assert_allclose(session.hand.q, hi)
+    assert session.hand.link_poses().shape == (len(session.gripper.link_names), 4, 4)
     with pytest.raises(WorkbenchError, match="joint values"):
-        session.set_q(np.zeros(3))
-    points, normals = session.handprint()
-    world, world_normals = session.handprint_in_world()
-    T = session.T_object_palm
+        session.hand.set_q(np.zeros(3))
+    points, normals = session.hand.handprint()
+    world, world_normals = session.hand.handprint_in_world()
+    T = session.hand.T_object_palm
     np.testing.assert_allclose(world, points @ T[:3, :3].T + T[:3, 3], atol=1e-6)
     np.testing.assert_allclose(np.linalg.norm(world_normals, axis=1), 1.0, atol=1e-4)
 
@@ -120,47 +131,47 @@ def test_sampled_palm_poses_face_the_object(session: Session) -> None:
         assert facing @ -palm_centre > 0
     wxyz = np.array([np.cos(0.3), 0.0, np.sin(0.3), 0.0])
     session.set_palm_pose(wxyz, np.array([0.1, 0.0, 0.0]))
-    np.testing.assert_allclose(session.T_object_palm[:3, 3], [0.1, 0.0, 0.0])
-    np.testing.assert_allclose(np.linalg.det(session.T_object_palm[:3, :3]), 1.0, atol=1e-9)
+    np.testing.assert_allclose(session.hand.T_object_palm[:3, 3], [0.1, 0.0, 0.0])
+    np.testing.assert_allclose(np.linalg.det(session.hand.T_object_palm[:3, :3]), 1.0, atol=1e-9)
 
 
 # Taxonomy -------------------------------------------------------------------------------------
 
 
 def _points_of_link_outside_region(session: Session, count: int = 5) -> list[int]:
-    outside = np.flatnonzero(~session.region_mask())
+    outside = np.flatnonzero(~session.editor.region_mask())
     return outside[:count].tolist()
 
 
 def test_point_edit_undo_save_and_reload(session: Session, grippers_root: Path) -> None:
     path = grippers_root / GRIPPER / "taxonomy.json"
     original_text = path.read_text()
-    original = session.taxonomy
-    session.select_type("f34")
+    original = session.editor.taxonomy
+    session.editor.select_type("f34")
     picked = _points_of_link_outside_region(session)
-    assert session.select_points(picked, "add") == len(picked)
-    session.add_selection_to_region()
-    assert session.region_mask()[picked].all()
-    assert session.taxonomy_dirty and len(session.history) == 1
-    assert not session.selection.any()
+    assert session.editor.select_points(picked, "add") == len(picked)
+    session.editor.add_selection_to_region()
+    assert session.editor.region_mask()[picked].all()
+    assert session.editor.dirty and len(session.editor.history) == 1
+    assert not session.editor.selection.any()
 
-    session.undo()
-    assert session.taxonomy == original and not session.taxonomy_dirty
+    session.editor.undo()
+    assert session.editor.taxonomy == original and not session.editor.dirty
     with pytest.raises(WorkbenchError, match="nothing to undo"):
-        session.undo()
+        session.editor.undo()
 
-    session.select_points(picked, "replace")
-    session.add_selection_to_region()
-    saved = session.save_taxonomy()
+    session.editor.select_points(picked, "replace")
+    session.editor.add_selection_to_region()
+    saved = session.editor.save()
     assert saved == path
     assert (path.parent / "taxonomy.json.bak").read_text() == original_text
-    assert Taxonomy.load(path, session.gripper) == session.taxonomy
-    assert not session.taxonomy_dirty
+    assert Taxonomy.load(path, session.gripper) == session.editor.taxonomy
+    assert not session.editor.dirty
 
     reopened = Session(session.resources, GRIPPER, OBJECT)
-    reopened.select_type("f34")
-    reopened.select_region(session.region)
-    assert reopened.region_mask()[picked].all()
+    reopened.editor.select_type("f34")
+    reopened.editor.select_region(session.editor.region)
+    assert reopened.editor.region_mask()[picked].all()
 
     # Put the file back for the other tests (saving again keeps the edited one as the backup).
     path.write_text(original_text)
@@ -170,94 +181,97 @@ def test_two_tabs_saving_one_taxonomy_lose_no_edit_without_warning(resources: Re
     from workbench.state import TaxonomyChangedOnDisk
 
     a, b = Session(resources, GRIPPER, OBJECT), Session(resources, GRIPPER, OBJECT)
-    path = a.taxonomy_path
+    path = a.editor.path
     original = path.read_text()
     try:
         for s, count in ((a, 3), (b, 7)):
-            s.select_type("f34")
-            s.select_points(_points_of_link_outside_region(s, count), "replace")
-            s.add_selection_to_region()
-        a.save_taxonomy()
-        assert b.taxonomy_changed_on_disk and not a.taxonomy_changed_on_disk
+            s.editor.select_type("f34")
+            s.editor.select_points(_points_of_link_outside_region(s, count), "replace")
+            s.editor.add_selection_to_region()
+        a.editor.save()
+        assert b.editor.changed_on_disk and not a.editor.changed_on_disk
         written = path.read_text()
         with pytest.raises(TaxonomyChangedOnDisk, match="changed on disk since this tab read it"):
-            b.save_taxonomy()
-        assert path.read_text() == written and b.taxonomy_dirty  # nothing written, nothing lost
+            b.editor.save()
+        assert path.read_text() == written and b.editor.dirty  # nothing written, nothing lost
         # Reload takes the file's version; the tab's own edit stays in undo.
-        mine = b.taxonomy
-        b.reload_taxonomy()
-        assert b.taxonomy == a.taxonomy and not b.taxonomy_changed_on_disk
-        b.undo()
-        assert b.taxonomy == mine
+        mine = b.editor.taxonomy
+        b.editor.reload()
+        assert b.editor.taxonomy == a.editor.taxonomy and not b.editor.changed_on_disk
+        b.editor.undo()
+        assert b.editor.taxonomy == mine
         # Or overwrite on purpose: the other version becomes the backup.
         path.write_text(written + "\n")  # an editor's change (same taxonomy, other bytes)
-        assert b.taxonomy_changed_on_disk
+        assert b.editor.changed_on_disk
         with pytest.raises(TaxonomyChangedOnDisk):
-            b.save_taxonomy()
-        b.save_taxonomy(overwrite=True)
+            b.editor.save()
+        b.editor.save(overwrite=True)
         assert Taxonomy.load(path, b.gripper) == mine
         assert (path.parent / "taxonomy.json.bak").read_text() == written + "\n"
-        assert a.taxonomy_changed_on_disk and not b.taxonomy_changed_on_disk
+        assert a.editor.changed_on_disk and not b.editor.changed_on_disk
     finally:
         path.write_text(original)
 
 
 def test_invalid_edits_are_refused_and_change_nothing(session: Session) -> None:
-    before, undo_steps = session.taxonomy, len(session.history)
+    before, undo_steps = session.editor.taxonomy, len(session.editor.history)
     with pytest.raises(TaxonomyError, match="exists"):
-        session.rename_type(session.taxonomy.grasp_type_names[1])
+        session.editor.rename_type(session.editor.taxonomy.grasp_type_names[1])
     with pytest.raises(TaxonomyError):
-        session.rename_type("not a name!")
+        session.editor.rename_type("not a name!")
     with pytest.raises(WorkbenchError, match="no handprint points selected"):
-        session.new_type("pinch2")
+        session.editor.new_type("pinch2")
     with pytest.raises(WorkbenchError, match="no handprint points selected"):
-        session.add_selection_to_region()
+        session.editor.add_selection_to_region()
     with pytest.raises(TaxonomyError):
-        session.add_link_to_region("no_such_link")
+        session.editor.add_link_to_region("no_such_link")
     with pytest.raises(WorkbenchError, match="indices"):
-        session.select_points([10**6])
-    assert session.taxonomy == before and len(session.history) == undo_steps
+        session.editor.select_points([10**6])
+    assert session.editor.taxonomy == before and len(session.editor.history) == undo_steps
 
 
 def test_link_and_type_edits(session: Session) -> None:
-    session.select_type("f34")
+    session.editor.select_type("f34")
     link = next(
         n
         for n in session.gripper.link_names
-        if n not in session.taxonomy.grasp_types["f34"].regions[session.region].links
+        if n not in session.editor.taxonomy.grasp_types["f34"].regions[session.editor.region].links
     )
-    session.add_link_to_region(link)
-    assert link in session.taxonomy.grasp_types["f34"].regions[session.region].links
-    session.remove_link_from_region(link)
-    assert link not in session.taxonomy.grasp_types["f34"].regions[session.region].links
+    session.editor.add_link_to_region(link)
+    assert link in session.editor.taxonomy.grasp_types["f34"].regions[session.editor.region].links
+    session.editor.remove_link_from_region(link)
+    assert link not in session.editor.taxonomy.grasp_types["f34"].regions[session.editor.region].links
 
-    session.select_points([1, 2, 3], "replace")
-    session.new_type("pinch2")
-    assert session.grasp_type == "pinch2" and session.region == "contact"
-    assert session.region_mask().sum() == 3
-    session.rename_type("pinch3")
-    assert "pinch3" in session.taxonomy.grasp_types and "pinch2" not in session.taxonomy.grasp_types
-    session.delete_type()
-    assert "pinch3" not in session.taxonomy.grasp_types
-    assert len(session.history) == 5
-    session.reload_taxonomy()
-    assert not session.taxonomy_dirty
+    session.editor.select_points([1, 2, 3], "replace")
+    session.editor.new_type("pinch2")
+    assert session.editor.grasp_type == "pinch2" and session.editor.region == "contact"
+    assert session.editor.region_mask().sum() == 3
+    session.editor.rename_type("pinch3")
+    assert (
+        "pinch3" in session.editor.taxonomy.grasp_types
+        and "pinch2" not in session.editor.taxonomy.grasp_types
+    )
+    session.editor.delete_type()
+    assert "pinch3" not in session.editor.taxonomy.grasp_types
+    assert len(session.editor.history) == 5
+    session.editor.reload()
+    assert not session.editor.dirty
 
 
 def test_selection_modes(session: Session) -> None:
-    assert session.select_points([1, 2], "add") == 2
-    assert session.select_points([2, 3], "toggle") == 2
-    assert session.select_points([1], "remove") == 1
-    assert session.select_points([7, 8, 9], "replace") == 3
-    session.clear_selection()
-    assert not session.selection.any()
+    assert session.editor.select_points([1, 2], "add") == 2
+    assert session.editor.select_points([2, 3], "toggle") == 2
+    assert session.editor.select_points([1], "remove") == 1
+    assert session.editor.select_points([7, 8, 9], "replace") == 3
+    session.editor.clear_selection()
+    assert not session.editor.selection.any()
 
 
 def test_example_contacts_lie_in_the_admissible_regions(session: Session) -> None:
-    session.select_type("c6")
-    examples = session.resample_examples()
+    session.editor.select_type("c6")
+    examples = session.editor.resample_examples(session.hand.q)
     assert len(examples) > 0
-    assert session.type_mask()[examples].all()
+    assert session.editor.type_mask()[examples].all()
 
 
 # Objects --------------------------------------------------------------------------------------
@@ -271,10 +285,10 @@ def _stl_box() -> bytes:
 
 def test_uploads_load_or_are_refused_with_a_message(session: Session) -> None:
     before = session.obj
-    session.max_upload_bytes = 1000
+    session.objects.max_upload_bytes = 1000
     with pytest.raises(WorkbenchError, match="over the upload limit"):
         session.load_uploaded_object("big.obj", b"v 0 0 0\n" * 200)
-    session.max_upload_bytes = 20 * 2**20
+    session.objects.max_upload_bytes = 20 * 2**20
     for name, content, match in [
         ("empty.stl", b"", "empty"),
         ("notes.txt", b"hello", "unsupported file extension"),
@@ -286,14 +300,18 @@ def test_uploads_load_or_are_refused_with_a_message(session: Session) -> None:
         assert session.obj is before
 
     session.load_uploaded_object("box.stl", _stl_box())
-    assert session.obj.mesh is not None and session.object_label == "box.stl"
-    assert session.showing_upload and session.uploaded is not None and session.uploaded.label == "box.stl"
+    assert session.obj.mesh is not None and session.objects.label == "box.stl"
+    assert (
+        session.objects.showing_upload
+        and session.objects.uploaded is not None
+        and session.objects.uploaded.label == "box.stl"
+    )
     np.testing.assert_allclose(sorted(session.obj.extent), [0.03, 0.04, 0.05], atol=1e-6)
     box = session.obj
     session.load_demo_object(OBJECT)
-    assert not session.showing_upload
+    assert not session.objects.showing_upload
     session.load_uploaded_again()
-    assert session.obj is box and session.object_label == "box.stl"
+    assert session.obj is box and session.objects.label == "box.stl"
 
     buffer = io.BytesIO()
     cloud = np.random.default_rng(0).normal(size=(500, 3))
@@ -326,10 +344,10 @@ def test_bad_uploads_are_refused_and_other_tabs_keep_working(resources: Resource
     buffer = io.BytesIO()
     np.save(buffer, cloud)
     huge = _grid_mesh_ply(2_000_000)
-    mine.max_upload_bytes = 1000
+    mine.objects.max_upload_bytes = 1000
     with pytest.raises(WorkbenchError, match=r"huge.ply: .* MB is over the upload limit of 0 MB"):
         mine.load_uploaded_object("huge.ply", huge)
-    mine.max_upload_bytes = 2 * len(huge)
+    mine.objects.max_upload_bytes = 2 * len(huge)
     cases = [
         ("empty.obj", b"", "the file is empty"),
         ("nan.stl", nan_box.export(file_type="stl"), "nan.stl: .* vertices have NaN or infinite coordinates"),
@@ -340,22 +358,22 @@ def test_bad_uploads_are_refused_and_other_tabs_keep_working(resources: Resource
     for name, content, match in cases:
         with pytest.raises(WorkbenchError, match=match):
             mine.load_uploaded_object(name, content)
-        assert mine.obj is before and mine.uploaded is None
+        assert mine.obj is before and mine.objects.uploaded is None
     other.sample_palm_pose(1)
-    assert other.obj.name == "box" and other.palm_clearance() > 0
+    assert other.obj.name == "box" and other.hand.palm_clearance() > 0
     mine.load_uploaded_object("box.stl", _stl_box())
-    assert mine.showing_upload
+    assert mine.objects.showing_upload
 
 
 def test_a_new_object_starts_from_the_open_hand(session: Session) -> None:
     open_q = session.gripper.open_q.numpy()
-    lo, hi = session.limits
-    session.set_q(lo + 0.6 * (hi - lo))
+    lo, hi = session.hand.limits
+    session.hand.set_q(lo + 0.6 * (hi - lo))
     session.load_demo_object("box")
-    np.testing.assert_allclose(session.q, open_q, atol=1e-6)
-    session.set_q(hi)
+    np.testing.assert_allclose(session.hand.q, open_q, atol=1e-6)
+    session.hand.set_q(hi)
     session.load_uploaded_object("box.stl", _stl_box())
-    np.testing.assert_allclose(session.q, open_q, atol=1e-6)
+    np.testing.assert_allclose(session.hand.q, open_q, atol=1e-6)
     session.load_demo_object(OBJECT)
 
 
@@ -363,18 +381,18 @@ def test_a_palm_inside_the_object_is_measured_and_backed_out(session: Session) -
     from workbench.state import PALM_CLEARANCE
 
     session.sample_palm_pose(0)
-    gap = session.palm_clearance()
-    assert 0 < gap < 0.05 and session.palm_penetration() == 0.0
+    gap = session.hand.palm_clearance()
+    assert 0 < gap < 0.05 and session.hand.palm_penetration() == 0.0
     # Drag the palm 3.9 mm into the object, along its normal (the case).
-    normal = session.T_object_palm[:3, :3] @ session.gripper.palm_normal
-    session.T_object_palm[:3, 3] += (gap + 0.0039) * normal
-    before = session.T_object_palm.copy()
-    assert session.palm_penetration() == pytest.approx(0.0039, abs=5e-4)
+    normal = session.hand.T_object_palm[:3, :3] @ session.gripper.palm_normal
+    session.hand.T_object_palm[:3, 3] += (gap + 0.0039) * normal
+    before = session.hand.T_object_palm.copy()
+    assert session.hand.palm_penetration() == pytest.approx(0.0039, abs=5e-4)
     moved = session.back_palm_out()
-    assert session.palm_clearance() >= PALM_CLEARANCE and session.palm_penetration() == 0.0
+    assert session.hand.palm_clearance() >= PALM_CLEARANCE and session.hand.palm_penetration() == 0.0
     assert moved == pytest.approx(0.0039 + PALM_CLEARANCE, abs=5e-4)
-    np.testing.assert_allclose(session.T_object_palm[:3, 3], before[:3, 3] - moved * normal, atol=1e-9)
-    np.testing.assert_allclose(session.T_object_palm[:3, :3], before[:3, :3])
+    np.testing.assert_allclose(session.hand.T_object_palm[:3, 3], before[:3, 3] - moved * normal, atol=1e-9)
+    np.testing.assert_allclose(session.hand.T_object_palm[:3, :3], before[:3, :3])
     assert session.back_palm_out() == 0.0
 
 
@@ -579,21 +597,21 @@ def test_pretrained_loader_takes_planner_settings_and_refuses_bad_ones() -> None
 
 def test_prediction_keeps_its_latent_until_resampled(planner_session: Session) -> None:
     s = planner_session
-    assert s.has_planner and s.planner_message == ""
+    assert s.planning.has_planner and s.planning.planner_message == ""
     s.sample_palm_pose(3)
-    first = s.predict()
+    first = s.planning.predict()
     # Without a latent to keep, the prediction is the planner's proposal: force-closure checked.
-    assert first.force_closure is not None and 1 <= first.tries <= s.planner.cfg.max_tries
-    assert first.tries == s.planner.cfg.max_tries or first.force_closure
+    assert first.force_closure is not None and 1 <= first.tries <= s.planning.planner.cfg.max_tries
+    assert first.tries == s.planning.planner.cfg.max_tries or first.force_closure
     M = len(s.basis())
     assert first.contact.shape == (M,) and ((first.contact >= 0) & (first.contact <= 1)).all()
     assert len(first.index) == len(first.points) == len(first.links) > 0
     np.testing.assert_allclose(first.points, s.basis()[first.index], atol=1e-6)
-    assert s.predict().digest == first.digest
-    resampled = s.resample_latent()
-    assert 1 <= resampled.tries <= s.planner.cfg.max_tries
+    assert s.planning.predict().digest == first.digest
+    resampled = s.planning.resample_latent()
+    assert 1 <= resampled.tries <= s.planning.planner.cfg.max_tries
     assert resampled.force_closure is not None and resampled.digest != first.digest
-    checked = s.check_force_closure()
+    checked = s.planning.check_force_closure()
     assert checked.force_closure is not None and checked.tries >= 1
 
 
@@ -615,16 +633,19 @@ def test_tabs_on_different_objects_keep_their_own_object_state(
     resources = Resources(grippers_root, planner_loader=tiny_planner_loader(), idle_objects=1)
     a, b = Session(resources, GRIPPER, OBJECT), Session(resources, GRIPPER, "box")
     for _ in range(3):
-        a.resample_latent(), b.resample_latent(), a.predict(), b.predict()
+        a.planning.resample_latent(), b.planning.resample_latent(), a.planning.predict(), b.planning.predict()
     assert sorted(builds) == sorted([OBJECT, "box"]), "a field was rebuilt"
     c = Session(resources, GRIPPER, OBJECT)  # a third tab on the first tab's object shares its state
-    c.predict()
-    assert len(builds) == 2 and c._object_state is a._object_state
+    c.planning.predict()
+    assert len(builds) == 2 and c.planning.object_state is a.planning.object_state
     # One planner serves every object: the per-object state is the prepared object alone.
-    assert a._object_state is not None and a._object_state.planner is a.planner is b.planner
+    assert (
+        a.planning.object_state is not None
+        and a.planning.object_state.planner is a.planning.planner is b.planning.planner
+    )
 
     b.load_uploaded_object("box.stl", _stl_box())
-    b.predict()
+    b.planning.predict()
     upload = b.obj
     assert builds[-1] == "box" and len(builds) == 3
     b.close()  # the tab's upload is its own: its state goes with it
@@ -659,8 +680,8 @@ def test_tabs_preparing_one_object_at_once_build_it_once(
     monkeypatch.setattr(goag.plan.planner, "ObjectField", SlowField)
     resources = Resources(grippers_root, planner_loader=tiny_planner_loader())
     a, b = Session(resources, GRIPPER, OBJECT), Session(resources, GRIPPER, OBJECT)
-    entry = a._object_state
-    assert entry is not None and b._object_state is entry
+    entry = a.planning.object_state
+    assert entry is not None and b.planning.object_state is entry
     with pytest.raises(RuntimeError, match="field build failed"):
         resources.prepared(entry)
     got: list[object] = []
@@ -681,10 +702,10 @@ def test_the_first_prediction_is_the_planners_proposal() -> None:
     if resources.planner(GRIPPER)[0] is None:
         pytest.skip("no trained Allegro weights")
     s = Session(resources, GRIPPER, "mug")
-    first = s.predict()
+    first = s.planning.predict()
     assert first.force_closure and first.tries >= 1
     assert len(set(first.links.tolist())) >= 2
-    assert s.predict().digest == first.digest  # the accepted latent is kept
+    assert s.planning.predict().digest == first.digest  # the accepted latent is kept
 
 
 def test_optimise_reports_every_step_and_exports(planner_session: Session, tmp_path: Path) -> None:
@@ -692,15 +713,15 @@ def test_optimise_reports_every_step_and_exports(planner_session: Session, tmp_p
 
     s = planner_session
     steps: list[int] = []
-    result = s.optimise(lambda step, q, energies: steps.append(step))
-    iterations = s.planner.cfg.optimizer.iterations
+    result = s.planning.optimise(lambda step, q, energies: steps.append(step))
+    iterations = s.planning.planner.cfg.optimizer.iterations
     assert steps == list(range(iterations + 1)) and result.steps == iterations
-    lo, hi = s.limits
+    lo, hi = s.hand.limits
     assert ((result.q >= lo - 1e-6) & (result.q <= hi + 1e-6)).all()
-    np.testing.assert_allclose(s.q, result.q)
+    np.testing.assert_allclose(s.hand.q, result.q)
     assert set(result.energies) == {"total", "dist", "pen", "spen", "joints", "cross"}
     # The readout's weighted terms, the optimiser's weights times the terms, add up to E.
-    optimizer = s.planner.cfg.optimizer
+    optimizer = s.planning.planner.cfg.optimizer
     assert result.weights == {
         "dist": optimizer.weight_dist,
         "pen": optimizer.weight_pen,
@@ -711,9 +732,18 @@ def test_optimise_reports_every_step_and_exports(planner_session: Session, tmp_p
     assert sum(result.weighted.values()) == pytest.approx(result.energies["total"], rel=1e-5, abs=1e-9)
     assert 0 <= result.best_step <= iterations
     assert result.history["total"].shape == (iterations + 1,)
-    assert result.penetration >= 0.0
+    # The readout's penetration is the planner's measure of the grasp the hand shows.
+    from goag.plan.closing import link_distances
 
-    files = s.export_grasp()
+    depth = link_distances(
+        s.gripper,
+        s.obj,
+        torch.as_tensor(s.hand.T_object_palm, dtype=torch.float32)[None],
+        torch.as_tensor(s.hand.q, dtype=torch.float32)[None],
+    )
+    assert result.penetration == pytest.approx(float(torch.relu(-depth).max()), abs=1e-6)
+
+    files = s.planning.export_grasp()
     assert sorted(Path(n).suffix for n in files) == [".json", ".npz"]
     for name, content in files.items():
         (tmp_path / name).write_bytes(content)
@@ -721,22 +751,22 @@ def test_optimise_reports_every_step_and_exports(planner_session: Session, tmp_p
     assert len(grasps) == 1 and grasps.gripper == GRIPPER
     np.testing.assert_allclose(grasps.q[0], result.q, atol=1e-6)
     phases: list[str] = []
-    physics = s.simulate(on_phase=phases.append)
-    assert physics.result.protocol == "goag-mj-v1" and s.optimisation.physics is physics
+    physics = s.planning.simulate(on_phase=phases.append)
+    assert physics.result.protocol == "goag-mj-v1" and s.planning.optimisation.physics is physics
     # The run is kept for the replay: the hand's joint values at each sample, in goag's order.
     trajectory = physics.trajectory
     assert trajectory.time[-1] == pytest.approx(physics.result.simulated_time)
-    q0 = s.replay_q(0)
+    q0 = s.planning.replay_q(0)
     assert q0.shape == result.q.shape
-    np.testing.assert_allclose(q0, np.clip(result.q, *s.limits), atol=1e-6)
+    np.testing.assert_allclose(q0, np.clip(result.q, *s.hand.limits), atol=1e-6)
     assert (physics.slip_index is None) == physics.result.success
     assert phases == ["decomposing", "simulating"]
     assert physics.seconds >= physics.preparation_seconds + physics.result.wall_time
     assert physics.decomposition.method == "convex"  # the cube: no CoACD
-    closing = s.simulate("goag-mj-close")
+    closing = s.planning.simulate("goag-mj-close")
     assert closing.result.protocol == closing.protocol.name == "goag-mj-close"
     with pytest.raises(WorkbenchError, match="unknown physics protocol 'nosuch'.*goag-mj-v1"):
-        s.simulate("nosuch")
+        s.planning.simulate("nosuch")
     torch.testing.assert_close(
         torch.as_tensor(grasps.T_object_palm[0]), torch.as_tensor(result.T_object_palm, dtype=torch.float32)
     )

@@ -16,12 +16,18 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
 
 from goag.hand.gripper import GRIPPERS_ROOT
 from goag.hand.taxonomy import Taxonomy
+
+if TYPE_CHECKING:
+    from playwright.sync_api import BrowserContext, Page
+
+    from workbench import ClientView, Workbench
 
 pytestmark = pytest.mark.browser
 
@@ -62,13 +68,13 @@ def wait_until(condition: Callable[[], object], timeout: float = 60.0, what: str
 
 @dataclass
 class App:
-    workbench: object
-    page: object
-    context: object
+    workbench: Workbench
+    page: Page
+    context: BrowserContext
     root: Path
 
     @property
-    def view(self):
+    def view(self) -> ClientView:
         return self.workbench.views[min(self.workbench.views)]
 
     def idle(self, timeout: float = 90.0) -> None:
@@ -119,7 +125,7 @@ class App:
         self.idle()
 
         def arrived() -> bool:
-            pose, cam = view.framed_pose, view.client.camera
+            pose, cam = view.scene.framed_pose, view.client.camera
             return pose is not None and bool(
                 np.allclose(cam.position, pose.position, atol=1e-4)
                 and np.allclose(cam.look_at, pose.look_at, atol=1e-4)
@@ -127,11 +133,11 @@ class App:
 
         wait_until(arrived, what=f"the framed camera after {name}")
         s = view.session
-        parts = {"hand": s.hand_surface_in_world(view._shown_q())}
-        if not view._taxonomy_view:
+        parts = {"hand": s.hand.hand_surface_in_world(view.scene.shown_q())}
+        if not view.scene.taxonomy_view:
             parts["object"] = s.obj.points
-        if view._contacts_world is not None:
-            parts["contacts"] = view._contacts_world
+        if view.scene.contacts_world is not None:
+            parts["contacts"] = view.scene.contacts_world
         right = self.panel_left()
         for what, points in parts.items():
             px, depth = self.project(points)
@@ -196,8 +202,8 @@ def app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[App]:
             if close.count():
                 close.first.click()  # the "software WebGL" notice
             # The untrained decoder gives ĉ ≈ 0.5 everywhere: show only its top, or it hides the scene.
-            app.view.field_threshold.value = 0.62
-            app.view.worker.submit(app.view._draw_prediction, busy=False).result(timeout=30)
+            app.view.planning.field_threshold.value = 0.62
+            app.view.worker.submit(app.view.scene.draw_prediction, busy=False).result(timeout=30)
             yield app
         finally:
             context.close()  # before stopping the server, or the stop hangs
@@ -212,7 +218,7 @@ def test_page_shows_the_hand_and_the_object(app: App) -> None:
     # Hand and mug both drawn: the pixels around their projections are not the background.
     session = app.view.session
     background = canvas[5, canvas.shape[1] // 2].astype(int)
-    for world in (np.zeros(3), session.T_object_palm[:3, 3]):
+    for world in (np.zeros(3), session.hand.T_object_palm[:3, 3]):
         x, y = app.pixel(world)[0].astype(int)
         patch = canvas[y - 12 : y + 12, x - 12 : x + 12].astype(int)
         assert np.abs(patch - background).sum(-1).mean() > 30
@@ -234,43 +240,44 @@ def test_each_action_frames_the_hand_and_the_object(app: App) -> None:
         app.page.get_by_text(f"palm pose {seed + 1} sampled", exact=False).wait_for()
         app.framed(f"framed_03_sampled_pose_{k}")
     app.tab("Predict")
-    before = view.session.prediction.digest
+    before = view.session.planning.prediction.digest
     app.button("Resample z")
-    wait_until(lambda: view.session.prediction.digest != before, what="a new prediction")
+    wait_until(lambda: view.session.planning.prediction.digest != before, what="a new prediction")
     app.framed("framed_04_resampled")
     app.tab("Taxonomy")
     app.button("Face the palm")
     app.page.get_by_text("camera on the grasping side", exact=False).wait_for()
-    assert view._taxonomy_view and not view.object_handle.visible, "the object hides the palm"
+    assert view.scene.taxonomy_view and not view.scene.object_handle.visible, "the object hides the palm"
     np.testing.assert_allclose(
-        [h.position for h in view._link_handles], view.session.link_poses(view.session.open_q)[:, :3, 3]
+        [h.position for h in view.scene.link_handles],
+        view.session.hand.link_poses(view.session.hand.open_q)[:, :3, 3],
     )
-    assert view.field_pc is None or not view.field_pc.visible
+    assert view.scene.field_pc is None or not view.scene.field_pc.visible
     app.framed("framed_05_face_the_palm")
     app.tab("Object")
     app.choose("Object", "mug")
     app.page.get_by_text("object mug loaded", exact=False).wait_for()
-    assert not view._taxonomy_view and view.object_handle.visible
+    assert not view.scene.taxonomy_view and view.scene.object_handle.visible
     app.framed("framed_06_mug_again")
     # "Frame the view" off: the camera stays where the user left it.
     view.auto_frame.value = False
-    pose = view.framed_pose
+    pose = view.scene.framed_pose
     seed = view.session.pose_seed
     app.button("Sample palm pose")
     app.page.get_by_text(f"palm pose {seed + 1} sampled", exact=False).wait_for()
     app.idle()
-    assert view.framed_pose is pose
+    assert view.scene.framed_pose is pose
     view.auto_frame.value = True
 
 
 def test_resample_z_changes_the_prediction(app: App) -> None:
     app.tab("Predict")
-    before = app.view.session.prediction.digest
+    before = app.view.session.planning.prediction.digest
     app.page.get_by_text(f"Prediction {before}").wait_for()
     app.button("Resample z")
-    wait_until(lambda: app.view.session.prediction.digest != before, what="a new prediction")
+    wait_until(lambda: app.view.session.planning.prediction.digest != before, what="a new prediction")
     app.idle()
-    after = app.view.session.prediction
+    after = app.view.session.planning.prediction
     app.page.get_by_text(f"Prediction {after.digest}").wait_for()
     tries = "try" if after.tries == 1 else "tries"
     app.page.get_by_text(f"after {after.tries} {tries}").first.wait_for()
@@ -279,22 +286,22 @@ def test_resample_z_changes_the_prediction(app: App) -> None:
 
 def test_dragging_the_palm_updates_the_contact_field(app: App) -> None:
     view = app.view
-    T = view.session.T_object_palm.copy()
-    digest = view.session.prediction.digest
-    latencies = len(view.pose_latencies)
+    T = view.session.hand.T_object_palm.copy()
+    digest = view.session.planning.prediction.digest
+    latencies = len(view.objects.pose_latencies)
     start, end = app.pixel(np.stack([T[:3, 3], T[:3, 3] + 0.06 * T[:3, 0]]))
     app.page.mouse.move(*end)
     app.page.mouse.down()
     app.page.mouse.move(end[0] + 50, end[1] + 20, steps=10)
     app.page.mouse.up()
-    wait_until(lambda: len(view.pose_latencies) > latencies, what="the field update after the drag")
+    wait_until(lambda: len(view.objects.pose_latencies) > latencies, what="the field update after the drag")
     app.idle()
-    assert not np.allclose(view.session.T_object_palm, T), "the drag did not move the palm"
-    assert view.session.prediction.digest != digest
+    assert not np.allclose(view.session.hand.T_object_palm, T), "the drag did not move the palm"
+    assert view.session.planning.prediction.digest != digest
     app.page.get_by_text("palm moved", exact=False).first.wait_for()
     ARTIFACTS.mkdir(exist_ok=True)
     (ARTIFACTS / "workbench_latency.json").write_text(
-        json.dumps({"drag_end_to_field_ms": [1000 * t for t in view.pose_latencies]}, indent=2)
+        json.dumps({"drag_end_to_field_ms": [1000 * t for t in view.objects.pose_latencies]}, indent=2)
     )
 
 
@@ -304,11 +311,11 @@ def test_optimise_closes_the_hand_and_shows_the_final_grasp(app: App) -> None:
     app.page.get_by_text("Final grasp", exact=True).wait_for(timeout=180_000)
     app.idle()
     view = app.view
-    result = view.session.optimisation
+    result = view.session.planning.optimisation
     assert result is not None and result.steps == 40
-    assert view.live_frames >= 2, "the optimisation was not shown step by step"
+    assert view.planning.live_frames >= 2, "the optimisation was not shown step by step"
     app.page.get_by_text("penetration", exact=False).first.wait_for()
-    np.testing.assert_allclose(view.session.q, result.q)
+    np.testing.assert_allclose(view.session.hand.q, result.q)
     # The readout's table: each term, its weight and the weighted term; the weighted terms add up
     # to E as the page shows them (4 significant digits each).
     table = app.page.locator("table", has_text="sum of the weighted terms").first
@@ -318,7 +325,9 @@ def test_optimise_closes_the_hand_and_shows_the_final_grasp(app: App) -> None:
     total = float(terms.pop("E (sum of the weighted terms)")[-1])
     weights = dict(
         zip(
-            ("E_dist", "E_pen", "E_spen", "E_j", "E_cross"), view.session.energy_weights.values(), strict=True
+            ("E_dist", "E_pen", "E_spen", "E_j", "E_cross"),
+            view.session.planning.energy_weights.values(),
+            strict=True,
         )
     )
     for name, (value, weight, weighted) in terms.items():
@@ -339,17 +348,17 @@ def test_the_physics_test_replays_in_the_scene(app: App) -> None:
 
     view = app.view
     app.tab("Optimise")
-    assert view.session.optimisation is not None
+    assert view.session.planning.optimisation is not None
     app.framed("replay_00_final_grasp")
-    palm = view._link_handles[view.session.gripper.link_index(view.session.gripper.palm_link)]
+    palm = view.scene.link_handles[view.session.gripper.link_index(view.session.gripper.palm_link)]
     assert palm.opacity is not None and palm.opacity < 0.5, "the palm box hides the fingers"
     # goag-mj-close opens the hand and closes it again, so the replay moves the scene even when the
     # object holds still (under goag-mj-v1 a grasp that holds shows no motion to look for).
-    view.protocol_dd.value = "goag-mj-close"
+    view.planning.protocol_dd.value = "goag-mj-close"
     app.button("Physics test")
     app.page.get_by_text("Physics (goag-mj-close)", exact=False).wait_for()
     app.idle()
-    run = view.session.optimisation.physics
+    run = view.session.planning.optimisation.physics
     assert (SHIPPED_DIR / f"{run.decomposition.key}.npz").is_file(), "the mug's shipped decomposition"
     (ARTIFACTS / "workbench_physics.json").write_text(
         json.dumps({"first_physics_test_s": run.seconds, "collision_shape_s": run.preparation_seconds})
@@ -358,7 +367,7 @@ def test_the_physics_test_replays_in_the_scene(app: App) -> None:
     app.page.get_by_text(f"{r.simulated_time:.2f} s of ", exact=False).first.wait_for()
     app.page.get_by_text("hand into the collision shape at t = 0", exact=False).first.wait_for()
     app.page.get_by_text("hand into the object mesh", exact=False).first.wait_for()
-    readouts = view.optimise_md.content + view.physics_result_md.content
+    readouts = view.planning.optimise_md.content + view.planning.physics_result_md.content
     assert "initial penetration" not in readouts and "penetration 0" not in readouts
     trajectory = run.trajectory
     assert trajectory.time[-1] == pytest.approx(r.simulated_time)
@@ -367,17 +376,15 @@ def test_the_physics_test_replays_in_the_scene(app: App) -> None:
     else:
         app.page.get_by_text("held through every push", exact=False).first.wait_for()
     before = app.screenshot("replay_01_before")
-    view.replay_speed.value = "0.25×"  # slow enough for two screenshots of software WebGL
+    view.planning.replay_speed.value = "0.25×"  # slow enough for two screenshots of software WebGL
     app.button("Play")
     end = float(trajectory.time[-1])
-    wait_until(lambda: view.replay_slider.value >= min(0.5, end / 4), what="the replay to advance")
+    wait_until(lambda: view.planning.replay_slider.value >= min(0.5, end / 4), what="the replay to advance")
     first = app.screenshot("replay_02_playing")
-    shown = float(view.replay_slider.value)
-    assert view.replaying and shown < end, "the replay ran to its end before the first look"
-    wait_until(
-        lambda: not (view._replay_thread and view._replay_thread.is_alive()), what="the end", timeout=60
-    )
-    assert view.replay_slider.value == pytest.approx(end)
+    shown = float(view.planning.replay_slider.value)
+    assert view.scene.replaying and shown < end, "the replay ran to its end before the first look"
+    wait_until(lambda: not view.scene.replay_playing, what="the end", timeout=60)
+    assert view.planning.replay_slider.value == pytest.approx(end)
     last = app.screenshot("replay_03_end")
     assert np.abs(first.astype(int) - before.astype(int)).sum(-1).mean() > 0.5, "the replay shows nothing"
     assert np.abs(last.astype(int) - first.astype(int)).sum(-1).mean() > 0.5, "the replay did not move"
@@ -389,9 +396,9 @@ def test_the_physics_test_replays_in_the_scene(app: App) -> None:
     def grasp_again() -> bool:
         # The flag drops before the scene is posed (the prediction's drawing reads it), so the
         # handles are waited for too: under load the posing can lag the flag.
-        links = np.array([h.position for h in view._link_handles])
-        at_grasp = np.allclose(links, view.session.link_poses()[:, :3, 3], atol=1e-6)
-        return not view.replaying and at_grasp and np.allclose(view.object_handle.position, 0.0)
+        links = np.array([h.position for h in view.scene.link_handles])
+        at_grasp = np.allclose(links, view.session.hand.link_poses()[:, :3, 3], atol=1e-6)
+        return not view.scene.replaying and at_grasp and np.allclose(view.scene.object_handle.position, 0.0)
 
     wait_until(grasp_again, what="the grasp again, object and links")
 
@@ -400,7 +407,7 @@ def test_the_physics_test_replays_in_the_scene(app: App) -> None:
     app.button("Physics test")
     app.page.get_by_text("Physics (goag-mj-close)", exact=False).wait_for()
     app.idle()
-    r = view.session.optimisation.physics.result
+    r = view.session.planning.optimisation.physics.result
     assert r.protocol == "goag-mj-close" and r.simulated_time > 0
     app.page.get_by_text(f"{r.simulated_time:.2f} s of ", exact=False).first.wait_for()
     app.page.get_by_text("contacts once the hand has closed", exact=False).first.wait_for()
@@ -410,16 +417,21 @@ def test_the_physics_test_replays_in_the_scene(app: App) -> None:
 def test_a_new_object_clears_the_grasp_readouts(app: App) -> None:
     """Issue 28: after switching objects, the Optimise tab still showed the previous energy plot."""
     view = app.view
-    assert view.session.optimisation is not None
-    assert all(len(plot.data[0]) > 2 for plot in view.energy_plots)
+    assert view.session.planning.optimisation is not None
+    assert all(len(plot.data[0]) > 2 for plot in view.planning.energy_plots)
     app.page.get_by_text("Final grasp", exact=True).wait_for()
     app.tab("Object")
     app.choose("Object", "box")
     app.page.get_by_text("object box loaded", exact=False).wait_for()
     app.idle()
-    assert all(len(plot.data[0]) <= 1 for plot in view.energy_plots)
-    assert view.energy_md.content == view.optimise_md.content == view.physics_result_md.content == ""
-    assert not view.replay_folder.visible
+    assert all(len(plot.data[0]) <= 1 for plot in view.planning.energy_plots)
+    assert (
+        view.planning.energy_md.content
+        == view.planning.optimise_md.content
+        == view.planning.physics_result_md.content
+        == ""
+    )
+    assert not view.planning.replay_folder.visible
     app.tab("Optimise")
     content = app.page.content()
     assert "Final grasp" not in content and "Physics (" not in content and "step 40:" not in content
@@ -432,39 +444,41 @@ def test_a_new_object_clears_the_grasp_readouts(app: App) -> None:
 
 def test_sample_pose_and_open_hand_update_the_status(app: App) -> None:
     view = app.view
-    view.worker.submit(lambda: view.status("an earlier message"), busy=False).result(timeout=30)
+    view.worker.submit(lambda: view.tab.status("an earlier message"), busy=False).result(timeout=30)
     app.tab("Object")
     seed = view.session.pose_seed
     app.button("Sample palm pose")
     app.page.get_by_text(f"palm pose {seed + 1} sampled", exact=False).wait_for()
     app.idle()
-    assert "an earlier message" not in view.status_md.content
+    assert "an earlier message" not in view.tab.status_md.content
     app.tab("Gripper")
     app.button("Open hand")
     app.page.get_by_text("hand opened", exact=False).wait_for()
     app.idle()
-    np.testing.assert_allclose(view.session.q, view.session.gripper.open_q.numpy(), atol=1e-6)
+    np.testing.assert_allclose(view.session.hand.q, view.session.gripper.open_q.numpy(), atol=1e-6)
 
 
 def test_a_new_object_starts_from_the_open_hand(app: App) -> None:
     view = app.view
-    lo, hi = view.session.limits
+    lo, hi = view.session.hand.limits
 
     def close_the_hand() -> None:
-        view.session.set_q(lo + 0.6 * (hi - lo))
-        view._after_q()
+        view.session.hand.set_q(lo + 0.6 * (hi - lo))
+        view.gripper.show_q()
 
     view.worker.submit(close_the_hand, busy=False).result(timeout=30)
     open_q = view.session.gripper.open_q.numpy()
-    assert not np.allclose(view.session.q, open_q)
+    assert not np.allclose(view.session.hand.q, open_q)
     app.tab("Object")
     app.choose("Object", "box")
     app.page.get_by_text("object box loaded; the hand is open", exact=False).wait_for()
     app.idle()
-    np.testing.assert_allclose(view.session.q, open_q, atol=1e-6)
-    np.testing.assert_allclose([s.value for s in view._joint_sliders], open_q, atol=1e-6)
+    np.testing.assert_allclose(view.session.hand.q, open_q, atol=1e-6)
+    np.testing.assert_allclose([s.value for s in view.gripper.joint_sliders], open_q, atol=1e-6)
     np.testing.assert_allclose(
-        [h.position for h in view._link_handles], view.session.link_poses(open_q)[:, :3, 3], atol=1e-6
+        [h.position for h in view.scene.link_handles],
+        view.session.hand.link_poses(open_q)[:, :3, 3],
+        atol=1e-6,
     )
     app.screenshot("workbench_new_object_open_hand")
     app.choose("Object", "mug")
@@ -477,24 +491,26 @@ def test_leaving_the_taxonomy_tab_restores_the_hand_colours(app: App) -> None:
 
     view = app.view
     s = view.session
-    link_colours = colors.labels_to_colors(s.link_labels, len(s.gripper.link_names))
-    np.testing.assert_array_equal(view.handprint_pc.colors, link_colours)
+    link_colours = colors.labels_to_colors(s.hand.link_labels, len(s.gripper.link_names))
+    np.testing.assert_array_equal(view.scene.handprint_pc.colors, link_colours)
     app.tab("Taxonomy")
-    other = next(t for t in s.taxonomy.grasp_type_names if t != s.grasp_type)
+    other = next(t for t in s.editor.taxonomy.grasp_type_names if t != s.editor.grasp_type)
     app.choose("Grasp type", other)
-    wait_until(lambda: s.grasp_type == other, what="the grasp type")
+    wait_until(lambda: s.editor.grasp_type == other, what="the grasp type")
     app.idle()
     np.testing.assert_array_equal(
-        view.handprint_pc.colors,
-        colors.taxonomy_colors(s.type_mask(), s.region_mask(), s.examples, s.selection),
+        view.scene.handprint_pc.colors,
+        colors.taxonomy_colors(
+            s.editor.type_mask(), s.editor.region_mask(), s.editor.examples, s.editor.selection
+        ),
     )
     app.tab("Object")
     seed = s.pose_seed
     app.button("Sample palm pose")
     app.page.get_by_text(f"palm pose {seed + 1} sampled", exact=False).wait_for()
     app.idle()
-    np.testing.assert_array_equal(view.handprint_pc.colors, link_colours)
-    assert view.colouring.value == "link"
+    np.testing.assert_array_equal(view.scene.handprint_pc.colors, link_colours)
+    assert view.gripper.colouring.value == "link"
     app.screenshot("workbench_after_taxonomy_tab")
 
 
@@ -504,7 +520,7 @@ def test_taxonomy_edit_is_saved_to_disk_and_reloads(app: App) -> None:
     original = path.read_text()
     app.tab("Taxonomy")
     app.choose("Grasp type", "f34")
-    wait_until(lambda: view.session.grasp_type == "f34", what="the grasp type")
+    wait_until(lambda: view.session.editor.grasp_type == "f34", what="the grasp type")
     # Look at the grasping side (earlier tests dragged the palm around), and wait until the
     # browser reports that camera back: the rectangle is projected with it on both sides.
     app.button("Face the palm")
@@ -518,7 +534,7 @@ def test_taxonomy_edit_is_saved_to_disk_and_reloads(app: App) -> None:
         # Centre the box on a handprint point that faces the camera (only those are picked), the
         # one drawn nearest the middle of the handprint: the middle itself can fall in a gap
         # between the fingers of the optimised hand.
-        points, normals = view.session.handprint_in_world(view._shown_q())
+        points, normals = view.session.hand.handprint_in_world(view.scene.shown_q())
         pixels = app.pixel(points)
         facing = np.einsum("ij,ij->i", normals, np.asarray(view.client.camera.position) - points) > 0
         assert facing.any(), "no handprint point faces the camera"
@@ -530,7 +546,7 @@ def test_taxonomy_edit_is_saved_to_disk_and_reloads(app: App) -> None:
         app.page.mouse.move(*(centre + 35), steps=8)
         app.page.mouse.up()
         try:
-            wait_until(lambda: view.session.selection.any(), timeout=15, what="picked points")
+            wait_until(lambda: view.session.editor.selection.any(), timeout=15, what="picked points")
             break
         except AssertionError:
             # The status line in this screenshot tells the two failures apart: "0 points added" (the
@@ -541,9 +557,9 @@ def test_taxonomy_edit_is_saved_to_disk_and_reloads(app: App) -> None:
             app.choose("Pick points", "rectangle")
             app.idle()
             time.sleep(1.0)
-    wait_until(lambda: view.session.selection.any(), timeout=15, what="picked points")
+    wait_until(lambda: view.session.editor.selection.any(), timeout=15, what="picked points")
     app.idle()
-    picked = np.flatnonzero(view.session.selection)
+    picked = np.flatnonzero(view.session.editor.selection)
     app.page.get_by_text(f"{len(picked)} points selected").wait_for()
     app.choose("Pick points", "off")
     app.screenshot("workbench_taxonomy_selection")
@@ -551,28 +567,30 @@ def test_taxonomy_edit_is_saved_to_disk_and_reloads(app: App) -> None:
     # Add them to a region that does not hold them all yet (the edit must change the taxonomy).
     s = view.session
     target = next(
-        r for r in s.taxonomy.region_names("f34") if not s.taxonomy.region_mask("f34", r)[picked].all()
+        r
+        for r in s.editor.taxonomy.region_names("f34")
+        if not s.editor.taxonomy.region_mask("f34", r)[picked].all()
     )
-    if target != s.region:
+    if target != s.editor.region:
         app.choose("Region", target)
-        wait_until(lambda: s.region == target, what="the region")
+        wait_until(lambda: s.editor.region == target, what="the region")
         app.idle()
     app.button("Add selection to region")
-    wait_until(lambda: view.session.taxonomy_dirty, what="the edit")
+    wait_until(lambda: view.session.editor.dirty, what="the edit")
     app.button("Save taxonomy")
     app.page.get_by_text("taxonomy saved").wait_for()
     assert (path.parent / "taxonomy.json.bak").read_text() == original
     saved = Taxonomy.load(path, view.session.gripper)
-    assert saved == view.session.taxonomy
-    assert saved.region_mask("f34", view.session.region)[picked].all()
+    assert saved == view.session.editor.taxonomy
+    assert saved.region_mask("f34", view.session.editor.region)[picked].all()
 
     # An invalid edit is refused with the reason and changes nothing.
     app.text_input("Type name").fill("c1")
-    wait_until(lambda: view.type_name_text.value == "c1", what="the typed name")
+    wait_until(lambda: view.taxonomy.type_name_text.value == "c1", what="the typed name")
     app.button("Rename grasp type")
     app.page.get_by_text("edit refused").wait_for()
     app.page.get_by_text("a grasp type 'c1' exists").wait_for()
-    assert Taxonomy.load(path, view.session.gripper) == view.session.taxonomy
+    assert Taxonomy.load(path, view.session.gripper) == view.session.editor.taxonomy
     app.screenshot("workbench_taxonomy")
 
     # The file changes on disk (another tab or an editor): the save is refused with the reason
@@ -587,7 +605,7 @@ def test_taxonomy_edit_is_saved_to_disk_and_reloads(app: App) -> None:
     app.page.get_by_text("taxonomy overwritten", exact=False).wait_for()
     app.idle()
     assert (path.parent / "taxonomy.json.bak").read_text() == changed
-    assert not view.overwrite_button.visible
+    assert not view.taxonomy.overwrite_button.visible
 
 
 def test_invalid_upload_shows_an_error_and_the_app_keeps_working(app: App, tmp_path: Path) -> None:
@@ -603,11 +621,11 @@ def test_invalid_upload_shows_an_error_and_the_app_keeps_working(app: App, tmp_p
     app.page.get_by_text("broken.obj", exact=False).first.wait_for()
     app.idle()
     assert view.session.obj is before
-    T = view.session.T_object_palm.copy()
+    T = view.session.hand.T_object_palm.copy()
     app.button("Sample palm pose")
-    wait_until(lambda: not np.allclose(view.session.T_object_palm, T), what="a new palm pose")
+    wait_until(lambda: not np.allclose(view.session.hand.T_object_palm, T), what="a new palm pose")
     app.idle()
-    assert view.session.prediction is not None
+    assert view.session.planning.prediction is not None
     app.screenshot("workbench_upload_error")
 
 
@@ -625,24 +643,24 @@ def test_the_object_dropdown_shows_the_uploaded_object(app: App, tmp_path: Path)
     app.idle()
     dropdown = app.page.get_by_label("Object", exact=True)
     wait_until(lambda: dropdown.input_value() == "uploaded: my_box.stl", what="the dropdown's entry")
-    assert view.session.showing_upload
+    assert view.session.objects.showing_upload
     app.screenshot("workbench_uploaded_object")
     app.choose("Object", "mug")
     wait_until(lambda: dropdown.input_value() == "mug", what="the demo object's entry")
     app.idle()
-    assert view.session.object_label == "mug" and not view.session.showing_upload
+    assert view.session.objects.label == "mug" and not view.session.objects.showing_upload
     # The upload stays in the list and can be chosen again.
     app.choose("Object", "uploaded: my_box.stl")
-    wait_until(lambda: view.session.showing_upload, what="the uploaded object again")
+    wait_until(lambda: view.session.objects.showing_upload, what="the uploaded object again")
     app.idle()
     app.choose("Object", "mug")
-    wait_until(lambda: view.session.object_label == "mug", what="the mug again")
+    wait_until(lambda: view.session.objects.label == "mug", what="the mug again")
     app.idle()
 
 
 def test_two_tabs_do_not_share_state(app: App) -> None:
     first = app.view
-    first_selection = first.session.selection.copy()
+    first_selection = first.session.editor.selection.copy()
     second_page = app.context.new_page()
     second_page.set_default_timeout(120_000)
     try:
@@ -653,36 +671,43 @@ def test_two_tabs_do_not_share_state(app: App) -> None:
         second_page.get_by_role("tab", name="Predict").wait_for()
         assert second.worker.wait_idle(120)
         # The tabs work on different objects side by side, each with its own object state.
-        second.submit(lambda: second._load_object("box"), "loading box")
+        second.tab.submit(lambda: second.objects.load_object("box"), "loading box")
         assert second.worker.wait_idle(120)
-        assert second.session._object_state is not first.session._object_state
+        assert second.session.planning.object_state is not first.session.planning.object_state
         app.page.bring_to_front()
-        before_first, before_second = first.session.prediction.digest, second.session.prediction.digest
+        before_first, before_second = (
+            first.session.planning.prediction.digest,
+            second.session.planning.prediction.digest,
+        )
         # Both tabs resample at once: the first by a click, the second through its own session
         # (two pages drawing WebGL in software leave Playwright too few frames to click in both).
         app.tab("Predict")
-        second.submit(second._resample_z, "Resample z")
+        second.tab.submit(second.planning.resample_z, "Resample z")
         app.button("Resample z")
-        wait_until(lambda: first.session.prediction.digest != before_first, what="the first tab's prediction")
         wait_until(
-            lambda: second.session.prediction.digest != before_second, what="the second tab's prediction"
+            lambda: first.session.planning.prediction.digest != before_first,
+            what="the first tab's prediction",
+        )
+        wait_until(
+            lambda: second.session.planning.prediction.digest != before_second,
+            what="the second tab's prediction",
         )
         app.idle(120)
-        mine, theirs = first.session.prediction.digest, second.session.prediction.digest
+        mine, theirs = first.session.planning.prediction.digest, second.session.planning.prediction.digest
         assert mine != theirs
         app.page.get_by_text(f"Prediction {mine}").wait_for()
         assert theirs not in app.page.content()
-        np.testing.assert_array_equal(first.session.selection, first_selection)
-        assert second.session.taxonomy == Taxonomy.for_gripper(second.session.gripper)
-        assert second.session.grasp_type == second.session.taxonomy.grasp_type_names[0]
+        np.testing.assert_array_equal(first.session.editor.selection, first_selection)
+        assert second.session.editor.taxonomy == Taxonomy.for_gripper(second.session.gripper)
+        assert second.session.editor.grasp_type == second.session.editor.taxonomy.grasp_type_names[0]
     finally:
         second_page.close()
     wait_until(lambda: len(app.workbench.views) == 1, what="the closed tab's session to end")
     # The closed tab let go of its object: no per-object state is held for it any more.
     resources = first.session.resources
-    assert second.session._object_state is None
+    assert second.session.planning.object_state is None
     assert all(second.session not in entry.users for entry in resources.object_states())
-    assert first.session in first.session._object_state.users
+    assert first.session in first.session.planning.object_state.users
 
 
 def _rss_mib() -> float:
@@ -706,12 +731,15 @@ def test_closed_tabs_give_their_memory_back(app: App) -> None:
     objects and physics scenes no other tab uses, its GUI) is what must go."""
 
     def work(view, name: str) -> None:
-        view.submit(lambda: view._load_object(name), f"loading {name}")
-        view.submit(view._resample_z, "Resample z")
-        view.submit(view._optimise, "Optimise")
-        view.submit(view._simulate, "Physics test")
+        view.tab.submit(lambda: view.objects.load_object(name), f"loading {name}")
+        view.tab.submit(view.planning.resample_z, "Resample z")
+        view.tab.submit(view.planning.optimise, "Optimise")
+        view.tab.submit(view.planning.simulate, "Physics test")
         assert view.worker.wait_idle(180)
-        assert view.session.optimisation is not None and view.session.optimisation.physics is not None
+        assert (
+            view.session.planning.optimisation is not None
+            and view.session.planning.optimisation.physics is not None
+        )
 
     first = app.view
     objects = ("banana", "torus", "bottle")

@@ -1,11 +1,13 @@
 """The goag workbench: a viser app over goag's public API.
 
 :class:`Workbench` runs one viser server; every browser tab that connects gets its own
-:class:`ClientView`, which owns a :class:`~workbench.state.Session` (what the tab looks at and
-edits), a :class:`~workbench.worker.SessionWorker` (where the heavy work runs, one job at a time)
-and the tab's own GUI and scene handles (``client.gui`` / ``client.scene``), so that tabs never
-see each other's state. Callbacks only read the GUI and queue jobs; jobs update the session and
-then redraw. Buttons are disabled while a busy job is queued or running.
+:class:`ClientView`, which owns a :class:`~workbench.tab.Tab` (the tab's
+:class:`~workbench.state.Session`, what it looks at and edits, and its
+:class:`~workbench.worker.SessionWorker`, where the heavy work runs, one job at a time) and is
+composed of the tab's scene and one object per panel, each holding its own GUI handles
+(``client.gui`` / ``client.scene``), so that tabs never see each other's state. Callbacks only
+read the GUI and queue jobs; jobs update the session and then redraw. Buttons are disabled while
+a busy job is queued or running.
 
 Scene: the world frame is the object frame. ``/palm`` is a transform gizmo at ``T_object_palm``;
 everything in the palm frame (links, handprint, basis points, contact field, contacts) lives
@@ -20,7 +22,6 @@ import gc
 import threading
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import viser
 
@@ -31,6 +32,7 @@ from .object_panel import ObjectPanel
 from .planning_panel import PlanningPanel
 from .scene_view import SceneView
 from .state import DEMO_OBJECTS, PlannerLoader, Resources, Session, pretrained_planner_loader
+from .tab import Tab
 from .taxonomy_panel import TaxonomyPanel
 from .worker import SessionWorker
 
@@ -136,19 +138,13 @@ class Workbench:
         self.server.stop()
 
 
-class ClientView(PlanningPanel, ObjectPanel, TaxonomyPanel, GripperPanel, SceneView):
-    """One tab: its session, its worker, and its GUI and scene handles; each panel's controls and
-    callbacks live in its own module (``workbench/*_panel.py``, ``scene_view.py``)."""
+class ClientView:
+    """One browser tab: its :class:`~workbench.tab.Tab`, its scene and its panels, each panel's
+    controls and callbacks in its own module (``workbench/*_panel.py``, ``scene_view.py``); what
+    involves every panel (a new gripper) is done here."""
 
     def __init__(self, client: viser.ClientHandle, resources: Resources, config: WorkbenchConfig):
-        self.client = client
-        self.config = config
-        self.gui = client.gui
-        self.scene = client.scene
-        self.worker = SessionWorker(
-            f"goag-session-{client.client_id}", self._on_busy, self._on_error, self._on_activity
-        )
-        self.session = Session(
+        session = Session(
             resources,
             config.gripper,
             config.object,
@@ -156,63 +152,87 @@ class ClientView(PlanningPanel, ObjectPanel, TaxonomyPanel, GripperPanel, SceneV
             max_upload_bytes=int(config.max_upload_mb * 2**20),
             max_upload_faces=config.max_upload_faces,
         )
-        self.pose_latencies: list[float] = []
-        """Seconds from the end of each palm drag to the updated contact field being sent."""
-        self.live_frames = 0
-        """Optimiser steps drawn live during the last optimisation."""
-        self._drag_end: float | None = None
-        self._last_live = 0.0
-        self._last_plot = 0.0
-        self._link_handles: list[Any] = []
-        self._joint_sliders: list[viser.GuiInputHandle] = []
-        self._buttons: list[Any] = []
-        self._planner_buttons: list[Any] = []
-        self._optimised_buttons: list[Any] = []
-        self._closed = False
-        self._taxonomy_view = False
-        self._in_taxonomy_tab = False
-        self._sync_lock = threading.Lock()
         with client.atomic():
-            self._build_gui()
-            self._build_scene()
-        self._frame_camera()
-        self.submit(self._first_prediction, "first prediction (building the object's field)")
-
-    def _first_prediction(self) -> None:
-        self._predict_live()
-        self._frame_camera()
-
-    def close(self) -> None:
-        self._closed = True
-        self._stop_replay()
-        self.worker.close()
-        self.session.close()
-
-    def _build_gui(self) -> None:
-        gui = self.gui
-        gui.add_markdown("**goag workbench**: dexterous grasps learnt from the gripper alone")
-        self.status_md = gui.add_markdown("Ready.")
-        self.busy_md = gui.add_markdown("*ready*")
-        self.auto_frame = gui.add_checkbox("Frame the view", True)
-        tabs = gui.add_tab_group()
-        with tabs.add_tab("Gripper", icon=viser.Icon.HAND_STOP):
-            self._build_gripper_tab()
-        with tabs.add_tab("Taxonomy", icon=viser.Icon.CATEGORY):
-            self._in_taxonomy_tab = True
-            self._build_taxonomy_tab()
-            self._in_taxonomy_tab = False
-        with tabs.add_tab("Object", icon=viser.Icon.CUBE):
-            self._build_object_tab()
-        with tabs.add_tab("Predict", icon=viser.Icon.SPARKLES):
-            self._build_predict_tab()
-        with tabs.add_tab("Optimise", icon=viser.Icon.ADJUSTMENTS):
-            self._build_optimise_tab()
-        self._sync_buttons()
+            self.tab = tab = Tab(client, session, config)
+            self.scene = scene = SceneView(tab)
+            gui = client.gui
+            self.auto_frame = gui.add_checkbox("Frame the view", scene.options.auto_frame)
+            tabs = gui.add_tab_group()
+            gripper_tab = tabs.add_tab("Gripper", icon=viser.Icon.HAND_STOP)
+            taxonomy_tab = tabs.add_tab("Taxonomy", icon=viser.Icon.CATEGORY)
+            object_tab = tabs.add_tab("Object", icon=viser.Icon.CUBE)
+            predict_tab = tabs.add_tab("Predict", icon=viser.Icon.SPARKLES)
+            optimise_tab = tabs.add_tab("Optimise", icon=viser.Icon.ADJUSTMENTS)
+            with gripper_tab:
+                self.gripper = GripperPanel(tab, scene, self.set_gripper)
+            with taxonomy_tab:
+                self.taxonomy = TaxonomyPanel(tab, scene)
+            self.planning = PlanningPanel(tab, scene, self.gripper, predict_tab, optimise_tab)
+            with object_tab:
+                self.objects = ObjectPanel(tab, scene, self.gripper, self.planning)
+            tab.sync_buttons()
+            self._show_all()
 
         @self.auto_frame.on_update
         def _(event: viser.GuiEvent) -> None:
+            scene.options.auto_frame = self.auto_frame.value
             if event.client is not None and self.auto_frame.value:
-                self.worker.submit_latest("frame", self._frame_camera, label="framing the view")
+                tab.worker.submit_latest("frame", scene.frame_camera, label="framing the view")
+
+        scene.frame_camera()
+        tab.submit(self._first_prediction, "first prediction (building the object's field)")
+
+    @property
+    def client(self) -> viser.ClientHandle:
+        return self.tab.client
+
+    @property
+    def session(self) -> Session:
+        return self.tab.session
+
+    @property
+    def worker(self) -> SessionWorker:
+        return self.tab.worker
+
+    def _show_all(self) -> None:
+        """Draw the scene and fill every panel's readouts from the session."""
+        with self.client.atomic():
+            self.scene.draw_all()
+            self.taxonomy.show_taxonomy()
+            self.objects.show_object_info()
+            self.planning.show_planner()
+            self.planning.show_prediction()
+
+    def _first_prediction(self) -> None:
+        self.planning.predict_live()
+        self.scene.frame_camera()
+
+    def set_gripper(self, name: str) -> None:
+        """Switch the tab to another gripper: every panel shows it, from the open hand."""
+        tab = self.tab
+        tab.status(f"loading gripper {name}…")
+        self.scene.stop_replay()
+        try:
+            tab.session.set_gripper(name)
+        except Exception:
+            self.gripper.show_gripper()
+            raise
+        self.planning.clear_results()
+        with self.client.atomic():
+            self.gripper.build_joint_sliders()
+            self._show_all()
+        self.planning.predict_live()
+        self.scene.frame_camera()
+        tab.status(
+            f"gripper **{name}**: {len(tab.session.hand.joint_names)} joints, "
+            f"{len(tab.session.gripper.link_names)} links"
+        )
+
+    def close(self) -> None:
+        """The tab closed: stop the replay and the worker, let go of the session's objects."""
+        self.tab.closed = True  # from now on nothing is drawn or sent
+        self.scene.pause_replay()
+        self.tab.close()
 
 
 def run(config: WorkbenchConfig) -> Workbench:

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import Any
 
 import numpy as np
 import viser
@@ -14,14 +13,21 @@ import viser.uplot
 from goag.eval.sim.protocol import AXIS_DIRECTIONS, DIRECTION_LABELS
 
 from . import colors
-from .state import DEFAULT_PROTOCOL, ENERGY_TERMS, WEIGHTED_TERMS, Optimisation, PhysicsRun, Session
-from .view_base import ViewBase, _palm_warning
+from .gripper_panel import GripperPanel
+from .planning_session import (
+    DEFAULT_PROTOCOL,
+    ENERGY_TERMS,
+    WEIGHTED_TERMS,
+    Optimisation,
+    PhysicsRun,
+    PlanningSession,
+)
+from .scene_view import SceneView
+from .tab import Tab, palm_warning
 
 _ENERGY_COLOURS = ("#222222", "#d62728", "#1f77b4", "#cc5500", "#238c23", "#7b3fa0")
 _PLOT_LABELS = ("E", "λd·E_dist", "λp·E_pen", "λs·E_spen", "λj·E_j", "λx·E_cross")
 
-REPLAY_RATE = 25.0
-"""Redraws per second of a playing replay."""
 REPLAY_SPEEDS = ("1×", "0.5×", "0.25×")
 """Replay speeds (simulated seconds per second): real time, and slower to watch a slip."""
 _TERM_NAMES = {
@@ -95,25 +101,54 @@ def energy_table(result: Optimisation) -> str:
     )
 
 
-class PlanningPanel(ViewBase):
-    """The Predict and Optimise tabs."""
+class PlanningPanel:
+    """The Predict and Optimise tabs (built in ``predict_tab`` and ``optimise_tab``): they run the
+    session's :class:`~workbench.planning_session.PlanningSession` and show its results; an
+    optimised grasp is shown on the hand and the sliders (``gripper``)."""
+
+    def __init__(
+        self,
+        tab: Tab,
+        scene: SceneView,
+        gripper: GripperPanel,
+        predict_tab: viser.GuiTabHandle,
+        optimise_tab: viser.GuiTabHandle,
+    ) -> None:
+        self.tab = tab
+        self.scene = scene
+        self.gripper = gripper
+        self.live_frames = 0
+        """Optimiser steps drawn live during the last optimisation."""
+        self.drag_latency: float | None = None
+        """Seconds from the end of the last palm drag to its contact field being sent."""
+        self._last_live = 0.0
+        self._last_plot = 0.0
+        with predict_tab:
+            self._build_predict_tab()
+        with optimise_tab:
+            self._build_optimise_tab()
+        scene.on_replay_stopped(self._rewind_replay)
+
+    @property
+    def _planning(self) -> PlanningSession:
+        return self.tab.session.planning
 
     def _build_predict_tab(self) -> None:
-        gui = self.gui
+        gui, tab, scene, options = self.tab.gui, self.tab, self.scene, self.scene.options
         self.planner_md = gui.add_markdown("")
         self.live = gui.add_checkbox("Live prediction", True)
-        self.show_field = gui.add_checkbox("Show contact field ĉ", True)
-        self.field_threshold = gui.add_slider("Show ĉ above", 0.0, 1.0, 0.05, 0.5)
-        self._button("Resample z", self._resample_z, kind="planner")
-        self._button("Check force closure", self._check_force_closure, kind="planner")
+        self.show_field = gui.add_checkbox("Show contact field ĉ", options.show_field)
+        self.field_threshold = gui.add_slider("Show ĉ above", 0.0, 1.0, 0.05, options.field_threshold)
+        tab.button("Resample z", scene.outside_taxonomy(self.resample_z), needs="planner")
+        tab.button("Check force closure", scene.outside_taxonomy(self._check_force_closure), needs="planner")
         self.prediction_md = gui.add_markdown("")
         self.legend = gui.add_html("")
-        self._redraw_on(self.show_field, self._draw_prediction)
-        self._redraw_on(self.field_threshold, self._draw_prediction)
+        scene.bind_option(self.show_field, "show_field", scene.draw_prediction)
+        scene.bind_option(self.field_threshold, "field_threshold", scene.draw_prediction, float)
 
     def _build_optimise_tab(self) -> None:
-        gui = self.gui
-        self._button("Optimise", self._optimise, kind="planner")
+        gui, tab, scene = self.tab.gui, self.tab, self.scene
+        tab.button("Optimise", scene.outside_taxonomy(self.optimise), needs="planner")
         with gui.add_folder("Energy per step (each term on its own scale)"):
             self.energy_plots = [
                 gui.add_uplot(
@@ -131,13 +166,13 @@ class PlanningPanel(ViewBase):
             ]
             self.energy_md = gui.add_markdown("")
         self.optimise_md = gui.add_markdown("")
-        protocols = Session.physics_protocols()
+        protocols = PlanningSession.physics_protocols()
         self.protocol_dd = gui.add_dropdown(
             "Physics protocol", tuple(protocols), initial_value=DEFAULT_PROTOCOL
         )
         with gui.add_folder("About the protocol", expand_by_default=False):
             self.protocol_md = gui.add_markdown(protocols[DEFAULT_PROTOCOL].describe())
-        self._button("Physics test", self._simulate, kind="optimised")
+        tab.button("Physics test", scene.outside_taxonomy(self.simulate), needs="optimised")
         self.physics_bar = gui.add_progress_bar(0.0, visible=False, animated=True)
         self.physics_md = gui.add_markdown("")
         self.physics_result_md = gui.add_markdown("")
@@ -145,44 +180,46 @@ class PlanningPanel(ViewBase):
         with self.replay_folder:
             self.play_button = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
             self.replay_speed = gui.add_dropdown("Speed", REPLAY_SPEEDS, initial_value=REPLAY_SPEEDS[0])
-            self.replay_slider: Any = None
+            self.replay_slider: viser.GuiSliderHandle[float] | None = None
             self.replay_md = gui.add_markdown("")
             self.replay_back = gui.add_button("Back to the grasp")
-        self._replay_lock = threading.Lock()
-        self._replay_stop = threading.Event()
-        self._replay_thread: threading.Thread | None = None
 
         @self.protocol_dd.on_update
         def _(event: viser.GuiEvent) -> None:
-            self.protocol_md.content = Session.physics_protocols()[self.protocol_dd.value].describe()
+            self.protocol_md.content = PlanningSession.physics_protocols()[self.protocol_dd.value].describe()
 
         @self.play_button.on_click
         def _(event: viser.GuiEvent) -> None:
-            if self._replay_thread is not None and self._replay_thread.is_alive():
-                self._pause_replay()
+            if self.scene.replay_playing:
+                self.scene.pause_replay()
             else:
                 self._play_replay()
 
         @self.replay_back.on_click
         def _(event: viser.GuiEvent) -> None:
-            self._stop_replay()
+            self.scene.stop_replay()
 
-        self._button("Export grasp", self._export, kind="optimised")
+        tab.button("Export grasp", scene.outside_taxonomy(self._export), needs="optimised")
 
-    def _show_planner(self) -> None:
-        s = self.session
-        if s.has_planner:
-            self.planner_md.content = f"Planner for **{s.gripper_name}** loaded."
+    def show_planner(self) -> None:
+        """Whether the gripper has a planner (and why not)."""
+        planning = self._planning
+        if planning.has_planner:
+            self.planner_md.content = f"Planner for **{self.tab.session.gripper_name}** loaded."
         else:
-            self.planner_md.content = s.planner_message
-            self.optimise_md.content = s.planner_message
-        self._sync_buttons()
+            self.planner_md.content = planning.planner_message
+            self.optimise_md.content = planning.planner_message
+        self.tab.sync_buttons()
 
-    def _show_prediction(self) -> None:
-        s = self.session
-        p = s.prediction
+    def show_prediction(self, drag_latency: float | None = None) -> None:
+        """The prediction's readout and the legend of its links' colours (with the latency of the
+        palm drag that led to it, when one did)."""
+        if drag_latency is not None:
+            self.drag_latency = drag_latency
+        planning = self._planning
+        p = planning.prediction
         if p is None:
-            self.prediction_md.content = "No prediction." if s.has_planner else ""
+            self.prediction_md.content = "No prediction." if planning.has_planner else ""
             self.legend.content = ""
             return
         if p.force_closure is None:
@@ -190,12 +227,14 @@ class PlanningPanel(ViewBase):
         else:
             verdict = "**passes**" if p.force_closure else "**fails**"
             fc = f"force closure {verdict} (margin {p.margin:.3g}) after {p.tries} tr{'y' if p.tries == 1 else 'ies'}"
-        drag = f" · last drag → field {1000 * self.pose_latencies[-1]:.0f} ms" if self.pose_latencies else ""
+        drag = (
+            f" · last drag → field {1000 * self.drag_latency:.0f} ms" if self.drag_latency is not None else ""
+        )
         self.prediction_md.content = (
             f"Prediction `{p.digest}`: {len(p.index)} contacts, max ĉ {p.contact.max():.2f}\n\n"
             f"{fc}\n\nencode + decode {1000 * p.latency:.0f} ms{drag}"
         )
-        names = self.session.gripper.link_names
+        names = self.tab.session.gripper.link_names
         palette = colors.link_colors(len(names))
         used = sorted(set(int(i) for i in p.links))
         # A diamond swatch in the marker's own colour, then the link's name in the panel's text colour.
@@ -206,58 +245,64 @@ class PlanningPanel(ViewBase):
             for i in used
         )
 
-    def _predict_live(self) -> None:
-        if not self.session.has_planner:
+    def predict_live(self) -> None:
+        """Predict at the current pose with the current latent, and show it (with a planner)."""
+        if not self._planning.has_planner:
             return
-        self.session.predict()
-        self._draw_prediction()
+        self._planning.predict()
+        self.scene.draw_prediction()
+        self.show_prediction()
 
-    def _resample_z(self) -> None:
-        p = self.session.resample_latent()
-        self._draw_prediction()
-        self._frame_camera()
+    def resample_z(self) -> None:
+        p = self._planning.resample_latent()
+        self.scene.draw_prediction()
+        self.show_prediction()
+        self.scene.frame_camera()
         verdict = "passes" if p.force_closure else "fails"
-        self.status(f"new latent: force closure {verdict} after {p.tries} tr{'y' if p.tries == 1 else 'ies'}")
+        self.tab.status(
+            f"new latent: force closure {verdict} after {p.tries} tr{'y' if p.tries == 1 else 'ies'}"
+        )
 
     def _check_force_closure(self) -> None:
-        p = self.session.check_force_closure()
-        self._draw_prediction()
+        p = self._planning.check_force_closure()
+        self.scene.draw_prediction()
+        self.show_prediction()
         verdict = "passes" if p.force_closure else "fails"
-        self.status(f"force closure of prediction `{p.digest}` {verdict} (margin {p.margin:.3g})")
+        self.tab.status(f"force closure of prediction `{p.digest}` {verdict} (margin {p.margin:.3g})")
 
-    def _optimise(self) -> None:
-        self._clear_results()
+    def optimise(self) -> None:
+        """Run the optimiser, the hand drawn live, then show the final grasp and its energies."""
+        tab, scene, planning = self.tab, self.scene, self._planning
+        self.clear_results()
         self.live_frames = 0
         self._last_live = self._last_plot = 0.0
         rows: list[dict[str, float]] = []
         self.optimise_md.content = "optimising…"
-        depth = self.session.palm_penetration()
+        depth = tab.session.hand.palm_penetration()
         if depth > 0:
-            self.status(f"optimising although {_palm_warning(depth)}", error=True)
+            tab.status(f"optimising although {palm_warning(depth)}", error=True)
 
         def on_step(step: int, q: np.ndarray, energies: dict[str, float]) -> None:
             rows.append(energies)
             now = time.perf_counter()
-            if now - self._last_live >= self.config.live_interval:
+            if now - self._last_live >= tab.config.live_interval:
                 self._last_live = now
                 self.live_frames += 1
-                self._pose_links(q)
+                scene.pose_links(q)
                 self.optimise_md.content = f"step {step}: E = {energies['total']:.4g}"
-            if now - self._last_plot >= self.config.plot_interval:
+            if now - self._last_plot >= tab.config.plot_interval:
                 self._last_plot = now
                 self._plot(rows)
 
-        result = self.session.optimise(on_step)
+        result = planning.optimise(on_step)
         self._plot(rows)
-        self._after_q()
-        self._place_palm()
-        self._style_hand()
-        self._frame_camera()
+        self.gripper.show_q()
+        scene.place_palm()
+        scene.style_hand()
+        scene.frame_camera()
         rate = result.steps / result.seconds if result.seconds > 0 else float("nan")
         kept = "the start" if result.best_step == 0 else f"step {result.best_step}"
-        planner = self.session.planner
-        closing = planner is not None and planner.cfg.closing is not None
-        closed = "; then the hand closed onto the object" if closing else ""
+        closed = "; then the hand closed onto the object" if planning.closes_the_hand else ""
         self.optimise_md.content = (
             f"**Final grasp** after {result.steps} steps ({result.seconds:.1f} s, {rate:.0f} steps/s, "
             f"{self.live_frames} shown live); lowest energy at {kept}{closed}\n\n"
@@ -266,45 +311,46 @@ class PlanningPanel(ViewBase):
             f"sample of the final grasp) · contact distance {1000 * result.contact_distance:.1f} mm "
             "(optimiser's Q*)"
         )
-        self._sync_buttons()
-        depth = self.session.palm_penetration()
+        tab.sync_buttons()
+        depth = tab.session.hand.palm_penetration()
         if depth > 0:
-            self.status(f"optimisation done, but {_palm_warning(depth)}", error=True)
+            tab.status(f"optimisation done, but {palm_warning(depth)}", error=True)
         else:
-            self.status("optimisation done: final grasp shown")
+            tab.status("optimisation done: final grasp shown")
 
     def _plot(self, rows: list[dict[str, float]]) -> None:
         """E and each weighted term per step, each in its own plot and on its own linear scale (a
         term that stays 0 is a flat line, not hidden under the others), and their last values."""
         if not rows:
             return
-        weights = {"total": 1.0, **self.session.energy_weights}
+        weights = {"total": 1.0, **self._planning.energy_weights}
         steps = np.arange(len(rows), dtype=np.float64)
         last = []
-        with self.client.atomic():
+        with self.tab.client.atomic():
             for plot, label, k in zip(self.energy_plots, _PLOT_LABELS, ENERGY_TERMS, strict=True):
                 values = weights[k] * np.array([r[k] for r in rows])
                 plot.data = (steps, values)
                 last.append(f"{label} = {values[-1]:.4g}")
             self.energy_md.content = f"step {len(rows) - 1}: " + " · ".join(last)
 
-    def _clear_results(self) -> None:
+    def clear_results(self) -> None:
         """Forget the readouts of a grasp that is gone (a new object, gripper or palm pose)."""
-        self._stop_replay()
-        with self.client.atomic():
+        self.scene.stop_replay()
+        with self.tab.client.atomic():
             for plot in self.energy_plots:
                 plot.data = (np.zeros(1), np.zeros(1))
             self.energy_md.content = ""
             self.optimise_md.content = ""
             self.physics_result_md.content = ""
             self.replay_folder.visible = False
-            self._style_hand()
+            self.scene.style_hand()
 
-    def _simulate(self) -> None:
-        self._stop_replay()
+    def simulate(self) -> None:
+        """Run the physics test, with its progress, then show its readout and the replay controls."""
+        self.scene.stop_replay()
         self.physics_result_md.content = ""
         name = self.protocol_dd.value
-        protocol = Session.physics_protocols()[name]
+        protocol = PlanningSession.physics_protocols()[name]
         start = time.perf_counter()
         phase = ["starting", start]
         done = threading.Event()
@@ -314,7 +360,7 @@ class PlanningPanel(ViewBase):
 
         def progress(text: str) -> None:
             self.physics_md.content = text  # beside the button: the status line may be scrolled away
-            self.status(text)
+            self.tab.status(text)
 
         def show_progress() -> None:
             """Every half second until the test ends: what it is doing and for how long."""
@@ -339,7 +385,7 @@ class PlanningPanel(ViewBase):
         ticker = threading.Thread(target=show_progress, name="physics-progress", daemon=True)
         ticker.start()
         try:
-            run = self.session.simulate(name, on_phase)
+            run = self._planning.simulate(name, on_phase)
         finally:
             done.set()
             ticker.join()
@@ -348,11 +394,11 @@ class PlanningPanel(ViewBase):
         r = run.result
         self.physics_result_md.content = physics_table(run)
         if r.error is not None:
-            self.status(f"**Physics test ({r.protocol}):** the simulator stopped: {r.error}", error=True)
+            self.tab.status(f"**Physics test ({r.protocol}):** the simulator stopped: {r.error}", error=True)
             return
         verdict = "holds" if r.success else "slips"
         self._show_replay_controls(run)
-        self.status(
+        self.tab.status(
             f"physics test ({r.protocol}) done in {run.seconds:.1f} s: the grasp {verdict}; "
             "**Play** replays it"
         )
@@ -375,11 +421,11 @@ class PlanningPanel(ViewBase):
         if slip is not None:
             t_slip = float(t.time[slip])
             marks = [m for m in marks if abs(m[0] - t_slip) > 0.35 * max(end, 1.0) / 8] + [(t_slip, "slip")]
-        with self.client.atomic():
+        with self.tab.client.atomic():
             if self.replay_slider is not None:
                 self.replay_slider.remove()
             with self.replay_folder:
-                self.replay_slider = self.gui.add_slider(
+                self.replay_slider = slider = self.tab.gui.add_slider(
                     "Time [s]",
                     0.0,
                     max(end, run.protocol.check_interval),
@@ -392,11 +438,11 @@ class PlanningPanel(ViewBase):
             self.play_button.label, self.play_button.icon = "Play", viser.Icon.PLAYER_PLAY
         self.replay_md.content = self._replay_text(run, 0)
 
-        @self.replay_slider.on_update
+        @slider.on_update
         def _(event: viser.GuiEvent) -> None:
             if event.client is not None:
-                self._pause_replay()
-                self._show_replay_time(float(self.replay_slider.value))
+                self.scene.pause_replay()
+                self._show_replay_time(float(slider.value))
 
     def _replay_text(self, run: PhysicsRun, index: int) -> str:
         t = run.trajectory
@@ -417,72 +463,49 @@ class PlanningPanel(ViewBase):
 
     def _show_replay_time(self, seconds: float) -> int:
         """Show the replay sample nearest ``seconds``; returns its index."""
-        opt = self.session.optimisation
+        opt = self._planning.optimisation
         run = opt.physics if opt is not None else None
         if run is None:
             return 0
         t = run.trajectory
         index = int(np.clip(np.searchsorted(t.time, seconds - 1e-9), 0, len(t.time) - 1))
-        with self._replay_lock:
-            if self._closed:
+        with self.scene.replay_lock:
+            if self.tab.closed:
                 return index
-            self._show_replay_sample(index)
+            self.scene.show_replay_sample(index)
             self.replay_md.content = self._replay_text(run, index)
         return index
 
     def _play_replay(self) -> None:
-        opt = self.session.optimisation
+        opt = self._planning.optimisation
         run = opt.physics if opt is not None else None
-        if run is None or self.replay_slider is None:
+        slider = self.replay_slider
+        if run is None or slider is None:
             return
         t = run.trajectory
         end = float(t.time[-1])
-        start = float(self.replay_slider.value)
+        start = float(slider.value)
         if start >= end - 1e-9:
             start = 0.0
         speed = float(str(self.replay_speed.value).rstrip("×"))
-        self._replay_stop.clear()
-        stop = self._replay_stop
         self.play_button.label, self.play_button.icon = "Pause", viser.Icon.PLAYER_PAUSE
 
-        def play() -> None:
-            began = time.monotonic()
-            while not stop.is_set():
-                now = min(start + speed * (time.monotonic() - began), end)
-                index = self._show_replay_time(now)
-                slider = self.replay_slider
-                if slider is not None:
-                    slider.value = float(t.time[index])
-                if now >= end:
-                    break
-                stop.wait(1.0 / REPLAY_RATE)
-            if not self._closed:
-                self.play_button.label, self.play_button.icon = "Play", viser.Icon.PLAYER_PLAY
+        def show(seconds: float) -> None:
+            index = self._show_replay_time(seconds)
+            slider.value = float(t.time[index])
 
-        self._replay_thread = threading.Thread(target=play, name="goag-replay", daemon=True)
-        self._replay_thread.start()
+        def done() -> None:
+            self.play_button.label, self.play_button.icon = "Play", viser.Icon.PLAYER_PLAY
 
-    def _pause_replay(self) -> None:
-        self._replay_stop.set()
-        thread = self._replay_thread
-        if thread is not None and thread is not threading.current_thread():
-            thread.join(timeout=5.0)
-        self._replay_thread = None
+        self.scene.play_replay(start, end, speed, show, done)
 
-    def _stop_replay(self) -> None:
-        """End the replay: the scene shows the grasp again."""
-        if not hasattr(self, "_replay_stop"):
-            return
-        self._pause_replay()
-        if self._closed:  # the tab is gone: nothing to draw
-            return
-        with self._replay_lock:
-            self._end_replay_view()
+    def _rewind_replay(self) -> None:
+        """After the replay stopped: its timeline back at the start."""
         if self.replay_slider is not None:
             self.replay_slider.value = 0.0
 
     def _export(self) -> None:
-        files = self.session.export_grasp()
+        files = self._planning.export_grasp()
         for name, content in files.items():
-            self.client.send_file_download(name, content, save_immediately=True)
-        self.status("exported " + ", ".join(f"`{n}`" for n in files))
+            self.tab.client.send_file_download(name, content, save_immediately=True)
+        self.tab.status("exported " + ", ".join(f"`{n}`" for n in files))

@@ -6,6 +6,9 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import viser
@@ -13,7 +16,7 @@ import viser.transforms as vtf
 
 from . import colors
 from .framing import FOV, CameraPose, Viewport, fit_view, grasp_view_direction, in_front
-from .view_base import ViewBase, _palm_warning, _pose
+from .tab import Tab, pose_of
 
 PALM_OPACITY = 0.3
 """Opacity of the palm link once a grasp is shown (it would hide the fingers that close on the
@@ -25,6 +28,9 @@ HAND_REACH = 0.12
 DEFAULT_CANVAS = (1120, 720)
 """Canvas size [px] assumed until the browser reported its own."""
 
+REPLAY_RATE = 25.0
+"""Redraws per second of a playing replay."""
+
 
 def contact_marker_size(extent: np.ndarray) -> float:
     """Size of a contact marker [m] for an object of bounding-box ``extent`` (3,) [m]: 2.5 % of its
@@ -32,46 +38,144 @@ def contact_marker_size(extent: np.ndarray) -> float:
     return float(np.clip(0.025 * np.linalg.norm(extent), 0.0025, 0.006))
 
 
-class SceneView(ViewBase):
-    """The tab's 3D scene: what is drawn where, the palm gizmo and the camera."""
+@dataclass
+class SceneOptions:
+    """What the scene shows, as the panels' display controls set it (their initial values)."""
 
-    def _build_scene(self) -> None:
+    show_hand: bool = True
+    hand_opacity: float = 1.0
+    show_handprint: bool = True
+    handprint_by_type: bool = False
+    """Colour the handprint by the shown grasp type's regions (else by link)."""
+    show_basis: bool = False
+    show_object: bool = True
+    object_opacity: float = 1.0
+    show_field: bool = True
+    """Show the predicted contact field ĉ and the selected contacts."""
+    field_threshold: float = 0.5
+    """Show ĉ on the basis points above this value."""
+    auto_frame: bool = True
+    """Frame the hand and the object after every action."""
+
+
+class SceneView:
+    """The tab's 3D scene: what is drawn where, the palm gizmo, the camera, the Taxonomy view (the
+    open hand alone) and the replay of a physics test."""
+
+    def __init__(self, tab: Tab) -> None:
+        self.tab = tab
+        self.client = tab.client
+        self.scene = tab.client.scene
+        self.options = SceneOptions()
         self.palm = self.scene.add_transform_controls(
             "/palm", scale=0.08, line_width=3.0, depth_test=False, opacity=0.8
         )
-        self.palm.on_update(self._on_palm_drag)
-        self.handprint_pc = None
-        self.basis_pc = None
-        self.field_pc = None
-        self.contacts_pc = None
-        self.force_arrow = None
-        self.object_handle = None
+        """The palm gizmo at ``T_object_palm``: the parent of everything in the palm frame."""
+        self.link_handles: list[viser.MeshHandle] = []
+        self.handprint_pc: viser.PointCloudHandle | None = None
+        self.basis_pc: viser.PointCloudHandle | None = None
+        self.field_pc: viser.PointCloudHandle | None = None
+        self.contacts_pc: viser.PointCloudHandle | None = None
+        self.force_arrow: viser.ArrowsHandle | None = None
+        self.object_handle: viser.MeshHandle | viser.PointCloudHandle | None = None
+        self.taxonomy_view = False
+        """Whether the scene shows the Taxonomy view: the open hand alone, coloured by grasp type."""
         self.replaying = False
         """Whether the scene shows a sample of the physics replay instead of the grasp."""
         self.framed_pose: CameraPose | None = None
         """Where the camera was last put by the framing."""
-        self._contacts_world: np.ndarray | None = None
+        self.contacts_world: np.ndarray | None = None
+        """(K, 3) the contacts drawn, in the world frame (None: none drawn)."""
         self._contact_colours: np.ndarray | None = None
         self._overlay_lock = threading.Lock()
-        self.client.camera.on_update(lambda _: self._place_contacts())
-        self._draw_all()
+        self.replay_lock = threading.Lock()
+        """Held while a replay sample is drawn (the replay runs on its own thread)."""
+        self._replay_stop = threading.Event()
+        self._replay_thread: threading.Thread | None = None
+        self._palm_listeners: list[Callable[[], object]] = []
+        self._replay_stop_listeners: list[Callable[[], None]] = []
+        self.client.camera.on_update(lambda _: self.place_contacts())
 
-    def _draw_all(self) -> None:
+    def on_palm_placed(self, listener: Callable[[], object]) -> None:
+        """Call ``listener`` after every :meth:`place_palm` (a readout of the palm pose)."""
+        self._palm_listeners.append(listener)
+
+    def on_replay_stopped(self, listener: Callable[[], None]) -> None:
+        """Call ``listener`` after every :meth:`stop_replay` (the replay's controls)."""
+        self._replay_stop_listeners.append(listener)
+
+    def bind_option(
+        self,
+        handle: viser.GuiInputHandle[Any],
+        option: str,
+        draw: Callable[[], None],
+        value: Callable[[Any], Any] = lambda v: v,
+    ) -> None:
+        """A display control: every change of ``handle`` sets ``options.<option>`` to
+        ``value(handle.value)`` at once, and one the user made redraws with ``draw`` (a coalescing
+        job, outside the Taxonomy view: the hand's normal colouring comes back)."""
+        assert hasattr(self.options, option), option
+        job = self.outside_taxonomy(draw)
+
+        @handle.on_update
+        def _(event: viser.GuiEvent) -> None:
+            setattr(self.options, option, value(handle.value))
+            if event.client is not None:
+                self.tab.worker.submit_latest(draw.__name__, job, label="redraw")
+
+    def draw_all(self) -> None:
         with self.client.atomic():
-            self._place_palm()
-            self._draw_object()
-            self._draw_links()
-            self._draw_handprint()
-            self._draw_basis()
-            self._draw_prediction()
-            self._show_taxonomy()
-            self._show_object_info()
-            self._show_planner()
+            self.place_palm()
+            self.draw_object()
+            self.draw_links()
+            self.draw_handprint()
+            self.draw_basis()
+            self.draw_prediction()
 
-    def _shown_q(self) -> np.ndarray:
-        """The joint values the hand is drawn at: the open hand while the user works in the
-        Taxonomy tab (the regions lie on the inside of the fingers), else the session's."""
-        return self.session.open_q if self._taxonomy_view else self.session.q
+    def shown_q(self) -> np.ndarray:
+        """The joint values the hand is drawn at: the open hand in the Taxonomy view (the regions
+        lie on the inside of the fingers), else the session's."""
+        hand = self.tab.session.hand
+        return hand.open_q if self.taxonomy_view else hand.q
+
+    # Taxonomy view ------------------------------------------------------------------------------
+
+    def enter_taxonomy_view(self) -> None:
+        """While the user works in the Taxonomy tab: the open hand alone, its handprint coloured by
+        the shown grasp type (the "Colour handprint by" option is left as the user set it), the
+        object, the contact field and the contacts hidden, the camera on the palm."""
+        if self.taxonomy_view:
+            return
+        self.stop_replay()
+        self.taxonomy_view = True
+        self.redraw()
+
+    def leave_taxonomy_view(self) -> None:
+        """Back to the grasp once the user acts outside the Taxonomy tab (viser reports no tab
+        switch, so the first action elsewhere is when the tab was left)."""
+        if self.taxonomy_view:
+            self.taxonomy_view = False
+            self.redraw()
+
+    def outside_taxonomy(self, fn: Callable[[], Any]) -> Callable[[], Any]:
+        """``fn`` as a job of a control outside the Taxonomy tab: it first ends the taxonomy view."""
+
+        def job() -> Any:
+            self.leave_taxonomy_view()
+            return fn()
+
+        job.__name__ = getattr(fn, "__name__", "job")
+        return job
+
+    def redraw(self) -> None:
+        """Draw the scene again for the current view (Taxonomy or grasp)."""
+        with self.client.atomic():
+            self.draw_object()
+            self.pose_links()
+            self.style_hand()
+            self.draw_handprint()
+            self.draw_prediction()
+        self.frame_camera()
 
     # Camera -------------------------------------------------------------------------------------
 
@@ -86,28 +190,30 @@ class SceneView(ViewBase):
             width, height = DEFAULT_CANVAS
         return Viewport(width, height, FOV)
 
-    def _frame_camera(self, force: bool = False) -> None:
+    def frame_camera(self, force: bool = False) -> None:
         """Frame the hand, the object and the contacts from the hand's grasping side, clear of the
         control panel (unless the user keeps the camera: *Frame the view* off). In the Taxonomy
         view, the open hand alone, facing its palm."""
-        if not (force or self.auto_frame.value):
+        if not (force or self.options.auto_frame):
             return
-        s = self.session
-        q = self._shown_q()
-        hand, normals = s.handprint_in_world(q)
-        surface = s.hand_surface_in_world(q)
-        normal = s.T_object_palm[:3, :3] @ s.gripper.palm_normal
-        if self._taxonomy_view:
+        s = self.tab.session
+        hand = s.hand
+        q = self.shown_q()
+        points_hand, normals = hand.handprint_in_world(q)
+        surface = hand.hand_surface_in_world(q)
+        normal = hand.T_object_palm[:3, :3] @ s.gripper.palm_normal
+        if self.taxonomy_view:
             tilt = [0.0, 0.0, 0.15] if abs(normal[2]) < 0.95 else [0.15, 0.0, 0.0]
             direction = normal + np.array(tilt)  # a little off the normal, never along "up"
-            points = np.concatenate([surface, hand])
+            points = np.concatenate([surface, points_hand])
         else:
-            direction = grasp_view_direction(normal, hand, normals, s.obj.points)
-            points = [surface, hand, s.obj.points]
-            if s.prediction is not None and self.show_field.value:
-                T = s.T_object_palm
-                points.append(s.prediction.points.reshape(-1, 3) @ T[:3, :3].T + T[:3, 3])
-            points = np.concatenate(points)
+            direction = grasp_view_direction(normal, points_hand, normals, s.obj.points)
+            parts = [surface, points_hand, s.obj.points]
+            prediction = s.planning.prediction
+            if prediction is not None and self.options.show_field:
+                T = hand.T_object_palm
+                parts.append(prediction.points.reshape(-1, 3) @ T[:3, :3].T + T[:3, 3])
+            points = np.concatenate(parts)
         pose = fit_view(points, direction, self._viewport())
         self.framed_pose = pose
         with self.client.atomic():
@@ -116,44 +222,24 @@ class SceneView(ViewBase):
             self.client.camera.position = tuple(pose.position)
             self.client.camera.look_at = tuple(pose.look_at)
 
-    def _face_palm(self) -> None:
-        """Look at the open hand from its grasping side, where the handprint points face the
-        camera (the Taxonomy view: the object is hidden meanwhile)."""
-        self._enter_taxonomy_view()
-        self._frame_camera(force=True)
-        self.status("camera on the grasping side of the open hand")
-
     # Palm ---------------------------------------------------------------------------------------
 
-    def _place_palm(self) -> None:
-        wxyz, position = _pose(self.session.T_object_palm)
+    def place_palm(self) -> None:
+        """Put the gizmo (and all in the palm frame) at the session's palm pose."""
+        wxyz, position = pose_of(self.tab.session.hand.T_object_palm)
         self.palm.wxyz, self.palm.position = wxyz, position
-        self._show_palm_clearance()
-
-    def _show_palm_clearance(self) -> float:
-        """Say how far the palm is from the object, and warn when it is inside; returns the depth
-        inside [m] (0 when clear)."""
-        gap = self.session.palm_clearance()
-        depth = max(0.0, -gap)
-        with self.client.atomic():
-            if depth > 0:
-                self.palm_md.content = f"⚠️ {_palm_warning(depth)}"
-            elif np.isfinite(gap):
-                self.palm_md.content = f"Palm {1000 * gap:.1f} mm clear of the object."
-            else:
-                self.palm_md.content = ""
-            self.back_out_button.visible = depth > 0
-        return depth
+        for listener in self._palm_listeners:
+            listener()
 
     # Object and hand ----------------------------------------------------------------------------
 
-    def _draw_object(self) -> None:
-        obj = self.session.obj
+    def draw_object(self) -> None:
+        obj = self.tab.session.obj
         if self.object_handle is not None:
             self.object_handle.remove()
-        visible = bool(self.show_object.value) and not self._taxonomy_view
+        visible = self.options.show_object and not self.taxonomy_view
         if obj.mesh is not None:
-            opacity = float(self.object_opacity.value)
+            opacity = self.options.object_opacity
             self.object_handle = self.scene.add_mesh_simple(
                 "/object",
                 np.asarray(obj.mesh.vertices, dtype=np.float32),
@@ -167,18 +253,19 @@ class SceneView(ViewBase):
                 "/object", obj.points, colors.OBJECT, point_size=0.003, point_shape="circle", visible=visible
             )
 
-    def _draw_links(self) -> None:
-        for handle in self._link_handles:
+    def draw_links(self) -> None:
+        for handle in self.link_handles:
             handle.remove()
-        g = self.session.gripper
+        s = self.tab.session
+        g = s.gripper
         palette = colors.link_colors(len(g.link_names))
-        poses = self.session.link_poses(self._shown_q())
-        self._link_handles = []
+        poses = s.hand.link_poses(self.shown_q())
+        self.link_handles = []
         for i, name in enumerate(g.link_names):
             mesh = g.visual_meshes[name]  # the hand as it looks; the planner's solids are link_meshes
-            wxyz, position = _pose(poses[i])
+            wxyz, position = pose_of(poses[i])
             colour = (0.55 * palette[i] + 0.45 * 235).astype(np.uint8)  # the link colour, paler
-            self._link_handles.append(
+            self.link_handles.append(
                 self.scene.add_mesh_simple(
                     f"/palm/links/{i}",
                     np.asarray(mesh.vertices, dtype=np.float32),
@@ -188,33 +275,38 @@ class SceneView(ViewBase):
                     position=position,
                 )
             )
-        self._style_hand()
+        self.style_hand()
 
-    def _style_hand(self) -> None:
+    def style_hand(self) -> None:
         """Visibility and opacity of the links; the palm translucent once a grasp is shown."""
-        opacity = float(self.hand_opacity.value)
-        g = self.session.gripper
+        opacity = self.options.hand_opacity
+        s = self.tab.session
+        g = s.gripper
         palm = g.link_index(g.palm_link) if g.palm_link in g.link_names else -1
-        grasp = self.session.optimisation is not None and not self._taxonomy_view
-        for i, handle in enumerate(self._link_handles):
+        grasp = s.planning.optimisation is not None and not self.taxonomy_view
+        for i, handle in enumerate(self.link_handles):
             alpha = min(opacity, PALM_OPACITY) if grasp and i == palm else opacity
-            handle.visible = bool(self.show_hand.value)
+            handle.visible = self.options.show_hand
             handle.opacity = None if alpha >= 1.0 else alpha
 
-    def _pose_links(self, q: np.ndarray | None = None) -> None:
-        poses = self.session.link_poses(self._shown_q() if q is None else q)
+    def pose_links(self, q: np.ndarray | None = None) -> None:
+        """Pose the links at ``q`` (default: the joint values shown)."""
+        poses = self.tab.session.hand.link_poses(self.shown_q() if q is None else q)
         with self.client.atomic():
-            for handle, T in zip(self._link_handles, poses, strict=True):
-                handle.wxyz, handle.position = _pose(T)
+            for handle, T in zip(self.link_handles, poses, strict=True):
+                handle.wxyz, handle.position = pose_of(T)
 
-    def _draw_handprint(self) -> None:
-        s = self.session
-        points, _ = s.handprint(self._shown_q())
-        if self._taxonomy_view or self.colouring.value == "grasp type":
-            rgb = colors.taxonomy_colors(s.type_mask(), s.region_mask(), s.examples, s.selection)
+    def draw_handprint(self) -> None:
+        s = self.tab.session
+        editor = s.editor
+        points, _ = s.hand.handprint(self.shown_q())
+        if self.taxonomy_view or self.options.handprint_by_type:
+            rgb = colors.taxonomy_colors(
+                editor.type_mask(), editor.region_mask(), editor.examples, editor.selection
+            )
         else:
-            rgb = colors.labels_to_colors(s.link_labels, len(s.gripper.link_names))
-            rgb[s.selection] = colors.SELECTED
+            rgb = colors.labels_to_colors(s.hand.link_labels, len(s.gripper.link_names))
+            rgb[editor.selection] = colors.SELECTED
         self.handprint_pc = self.scene.add_point_cloud(
             "/palm/handprint",
             points.astype(np.float32),
@@ -222,37 +314,36 @@ class SceneView(ViewBase):
             point_size=0.0025,
             point_shape="circle",
             precision="float32",
-            visible=bool(self.show_handprint.value) and not self.replaying,
+            visible=self.options.show_handprint and not self.replaying,
         )
 
-    def _draw_basis(self) -> None:
-        if not self.show_basis.value:
+    def draw_basis(self) -> None:
+        if not self.options.show_basis:
             if self.basis_pc is not None:
                 self.basis_pc.visible = False
             return
-        basis = self.session.basis()
+        basis = self.tab.session.basis()
         self.basis_pc = self.scene.add_point_cloud(
             "/palm/basis", basis.astype(np.float32), colors.BASIS, point_size=0.0015, point_shape="circle"
         )
 
     # Prediction ---------------------------------------------------------------------------------
 
-    def _draw_prediction(self) -> None:
+    def draw_prediction(self) -> None:
         """The contact field ĉ on the basis points and the selected contacts (hidden in the Taxonomy
         view and during a replay)."""
-        p = self.session.prediction
-        if p is None or not self.show_field.value or self._taxonomy_view or self.replaying:
+        s = self.tab.session
+        p = s.planning.prediction
+        if p is None or not self.options.show_field or self.taxonomy_view or self.replaying:
             if self.field_pc is not None:
                 self.field_pc.visible = False
             with self._overlay_lock:
-                self._contacts_world = None
-            self._place_contacts()
-            self._show_prediction()
+                self.contacts_world = None
+            self.place_contacts()
             return
-        s = self.session
         basis = s.basis()
-        keep = p.contact >= float(self.field_threshold.value)
-        T = s.T_object_palm
+        keep = p.contact >= self.options.field_threshold
+        T = s.hand.T_object_palm
         with self.client.atomic():
             self.field_pc = self.scene.add_point_cloud(
                 "/palm/field",
@@ -262,17 +353,16 @@ class SceneView(ViewBase):
                 point_shape="circle",
             )
             with self._overlay_lock:
-                self._contacts_world = p.points.reshape(-1, 3).astype(np.float64) @ T[:3, :3].T + T[:3, 3]
+                self.contacts_world = p.points.reshape(-1, 3).astype(np.float64) @ T[:3, :3].T + T[:3, 3]
                 self._contact_colours = colors.labels_to_colors(p.links, len(s.gripper.link_names))
-            self._place_contacts()
-        self._show_prediction()
+            self.place_contacts()
 
-    def _place_contacts(self) -> None:
+    def place_contacts(self) -> None:
         """Draw the contacts where they show on the screen, in front of the hand and the object
         (again after every camera move: see :func:`~workbench.framing.in_front`)."""
         with self._overlay_lock:
-            points, rgb = self._contacts_world, self._contact_colours
-            if self._closed:
+            points, rgb = self.contacts_world, self._contact_colours
+            if self.tab.closed:
                 return
             if points is None or rgb is None or not len(points):
                 if self.contacts_pc is not None:
@@ -282,10 +372,10 @@ class SceneView(ViewBase):
                 camera = np.array(self.client.camera.position)
             except AssertionError:  # no camera reported yet: draw them where they are
                 camera = None
-            s = self.session
-            size = contact_marker_size(np.asarray(s.obj.extent))
+            obj = self.tab.session.obj
+            size = contact_marker_size(np.asarray(obj.extent))
             if camera is not None:
-                scene = np.concatenate([s.obj.points, points])
+                scene = np.concatenate([obj.points, points])
                 centre = 0.5 * (scene.min(axis=0) + scene.max(axis=0))
                 radius = 0.5 * float(np.linalg.norm(scene.max(axis=0) - scene.min(axis=0))) + HAND_REACH
                 points, factor = in_front(points, camera, centre, radius)
@@ -302,10 +392,12 @@ class SceneView(ViewBase):
 
     # Physics replay -----------------------------------------------------------------------------
 
-    def _show_replay_sample(self, index: int) -> None:
+    def show_replay_sample(self, index: int) -> None:
         """The object and the hand at sample ``index`` of the last physics test, with the push on
         the object drawn as an arrow."""
-        run = self.session.optimisation.physics if self.session.optimisation else None
+        s = self.tab.session
+        opt = s.planning.optimisation
+        run = opt.physics if opt is not None else None
         if run is None:
             return
         t = run.trajectory
@@ -315,19 +407,19 @@ class SceneView(ViewBase):
             with self.client.atomic():
                 if self.handprint_pc is not None:
                     self.handprint_pc.visible = False
-                self._draw_prediction()
-        q = self.session.replay_q(index)
+                self.draw_prediction()
+        q = s.planning.replay_q(index)
         position, wxyz = t.object_position[index], t.object_wxyz[index]
         k = int(t.phase[index])
         with self.client.atomic():
             if self.object_handle is not None:
                 self.object_handle.wxyz, self.object_handle.position = tuple(wxyz), tuple(position)
-            self._pose_links(q)
-            mesh = self.session.obj.mesh
+            self.pose_links(q)
+            mesh = s.obj.mesh
             if k >= 0 and mesh is not None:
                 R = vtf.SO3(np.asarray(wxyz)).as_matrix()
                 start = position + R @ np.asarray(mesh.center_mass)
-                length = 0.6 * float(np.max(self.session.obj.extent))
+                length = 0.6 * float(np.max(s.obj.extent))
                 tip = start + length * np.asarray(run.protocol.directions[k])
                 self.force_arrow = self.scene.add_arrows(
                     "/push",
@@ -340,7 +432,7 @@ class SceneView(ViewBase):
             elif self.force_arrow is not None:
                 self.force_arrow.visible = False
 
-    def _end_replay_view(self) -> None:
+    def end_replay_view(self) -> None:
         """Back to the grasp as planned: the object at rest, the hand at its joint values."""
         if not self.replaying:
             return
@@ -350,35 +442,59 @@ class SceneView(ViewBase):
                 self.object_handle.wxyz, self.object_handle.position = (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
             if self.force_arrow is not None:
                 self.force_arrow.visible = False
-            self._pose_links()
+            self.pose_links()
             if self.handprint_pc is not None:
-                self.handprint_pc.visible = bool(self.show_handprint.value)
-            self._draw_prediction()
+                self.handprint_pc.visible = self.options.show_handprint
+            self.draw_prediction()
 
-    # Palm gizmo ---------------------------------------------------------------------------------
+    @property
+    def replay_playing(self) -> bool:
+        """Whether a replay is playing now."""
+        thread = self._replay_thread
+        return thread is not None and thread.is_alive()
 
-    def _on_palm_drag(self, event: viser.TransformControlsEvent) -> None:
-        if event.client is None:
+    def play_replay(
+        self,
+        start: float,
+        end: float,
+        speed: float,
+        show: Callable[[float], None],
+        done: Callable[[], None],
+    ) -> None:
+        """Play the replay from ``start`` to ``end`` [s of simulated time] at ``speed`` on its own
+        thread: ``show(t)`` draws the sample at ``t``, ``done()`` runs when it stops (unless the
+        tab is closed)."""
+        self._replay_stop.clear()
+        stop = self._replay_stop
+
+        def play() -> None:
+            began = time.monotonic()
+            while not stop.is_set():
+                now = min(start + speed * (time.monotonic() - began), end)
+                show(now)
+                if now >= end:
+                    break
+                stop.wait(1.0 / REPLAY_RATE)
+            if not self.tab.closed:
+                done()
+
+        self._replay_thread = threading.Thread(target=play, name="goag-replay", daemon=True)
+        self._replay_thread.start()
+
+    def pause_replay(self) -> None:
+        """Stop the playing replay where it is."""
+        self._replay_stop.set()
+        thread = self._replay_thread
+        if thread is not None and thread is not threading.current_thread():
+            thread.join(timeout=5.0)
+        self._replay_thread = None
+
+    def stop_replay(self) -> None:
+        """End the replay: the scene shows the grasp again."""
+        self.pause_replay()
+        if self.tab.closed:  # the tab is gone: nothing to draw
             return
-        if event.phase == "end":
-            self._drag_end = time.perf_counter()
-        self.worker.submit_latest("pose", self._apply_palm_pose, label="pose")
-
-    def _apply_palm_pose(self) -> None:
-        self._leave_taxonomy_view()
-        self._stop_replay()
-        self.session.set_palm_pose(np.array(self.palm.wxyz), np.array(self.palm.position))
-        self._clear_results()
-        drag_end = self._drag_end
-        if self.live.value or drag_end is not None:
-            self._predict_live()
-        depth = self._show_palm_clearance()
-        if drag_end is not None and self._drag_end == drag_end:
-            self._drag_end = None
-            self.pose_latencies.append(time.perf_counter() - drag_end)
-            self._show_prediction()
-            self._frame_camera()
-            if depth > 0:
-                self.status(f"palm moved: {_palm_warning(depth)}", error=True)
-            else:
-                self.status(f"palm moved ({1000 * self.session.palm_clearance():.1f} mm clear of the object)")
+        with self.replay_lock:
+            self.end_replay_view()
+        for listener in self._replay_stop_listeners:
+            listener()
