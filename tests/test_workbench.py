@@ -6,6 +6,7 @@ import io
 import shutil
 import threading
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 import pytest
@@ -84,13 +85,13 @@ def test_without_weights_the_panel_says_how_to_train(grippers_root: Path) -> Non
     assert "run `goag train --gripper allegro`" in message
     assert Resources(grippers_root, planner_loader=None).planner(GRIPPER)[1] == no_weights_message(GRIPPER)
 
-    def missing(gripper: Gripper) -> None:
+    def missing(gripper: Gripper) -> NoReturn:
         raise GoagError("no trained cvae weights")
 
     _, message = Resources(grippers_root, planner_loader=missing).planner(GRIPPER)
     assert message == "no trained cvae weights"
 
-    def broken(gripper: Gripper) -> None:
+    def broken(gripper: Gripper) -> NoReturn:
         raise RuntimeError("CUDA error: out of memory")
 
     _, message = Resources(grippers_root, planner_loader=broken).planner(GRIPPER)

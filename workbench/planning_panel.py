@@ -307,9 +307,9 @@ class PlanningPanel:
             f"**Final grasp** after {result.steps} steps ({result.seconds:.1f} s, {rate:.0f} steps/s, "
             f"{self.live_frames} shown live); lowest energy at {kept}{closed}\n\n"
             f"{energy_table(result)}\n\n"
-            f"hand into the object mesh: {1000 * result.penetration:.1f} mm (deepest hand surface "
-            f"sample of the final grasp) · contact distance {1000 * result.contact_distance:.1f} mm "
-            "(optimiser's Q*)"
+            f"hand into the object mesh: {1000 * result.penetration:.1f} mm (deepest penetration of "
+            f"the final grasp, links into the object or object into a link) · contact distance "
+            f"{1000 * result.contact_distance:.1f} mm (optimiser's Q*)"
         )
         tab.sync_buttons()
         depth = tab.session.hand.palm_penetration()

@@ -8,7 +8,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import viser
@@ -30,6 +30,8 @@ DEFAULT_CANVAS = (1120, 720)
 
 REPLAY_RATE = 25.0
 """Redraws per second of a playing replay."""
+
+_Result = TypeVar("_Result")
 
 
 def contact_marker_size(extent: np.ndarray) -> float:
@@ -157,10 +159,10 @@ class SceneView:
             self.taxonomy_view = False
             self.redraw()
 
-    def outside_taxonomy(self, fn: Callable[[], Any]) -> Callable[[], Any]:
+    def outside_taxonomy(self, fn: Callable[[], _Result]) -> Callable[[], _Result]:
         """``fn`` as a job of a control outside the Taxonomy tab: it first ends the taxonomy view."""
 
-        def job() -> Any:
+        def job() -> _Result:
             self.leave_taxonomy_view()
             return fn()
 
