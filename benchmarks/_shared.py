@@ -9,6 +9,7 @@ from pathlib import Path
 
 from goag.eval.benchmark import PROTOCOLS
 from goag.eval.sim import GOAG_MJ_V1, PhysicsProtocol
+from goag.plan.contact_sources import CONTACT_SOURCES
 from goag.plan.planner import GraspPlanner, planner_changes
 
 
@@ -85,10 +86,10 @@ def mesh_file(folder: Path, name: str) -> Path:
 
 
 def planners_by_source(gripper: str) -> tuple[GraspPlanner, dict[str, GraspPlanner]]:
-    """The shipped planner of ``gripper`` on the CPU, and one copy of it per contact source (the
-    learned prior ``cvae`` and ``random`` contacts), alike otherwise."""
+    """The shipped planner of ``gripper`` on the CPU, and one copy of it per registered contact
+    source (the learned prior ``cvae``, ``random`` contacts, ...), alike otherwise."""
     base = GraspPlanner.from_pretrained(gripper, device="cpu")
     sources = {
-        s: base.with_config(planner_changes([f"contact_source={s}"], base.cfg)) for s in ("cvae", "random")
+        s: base.with_config(planner_changes([f"contact_source={s}"], base.cfg)) for s in CONTACT_SOURCES
     }
     return base, sources

@@ -4,7 +4,8 @@
   dataclasses nested in it) holds one of its choices; a settings class calls it from
   ``__post_init__``, so that a value built in Python is checked as one given on the command line.
 - :func:`convert_field`: a value given as text (``--planner field=value``) checked against, and
-  converted to, the annotated type of a field (``1`` for a ``float`` field becomes ``1.0``).
+  converted to, the annotated type of a field (``1`` for a ``float`` field becomes ``1.0``; the name
+  of a registered part, such as a closer, becomes that part with its default settings).
 - :func:`check_device`: a device setting (``auto``, ``cpu``, ``cuda``, ``cuda:N``) resolved to a
   torch device that this machine has.
 
@@ -19,6 +20,7 @@ import functools
 import re
 import types
 import typing
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, Union
 
@@ -53,6 +55,8 @@ def describe_type(annotation: Any) -> str:
         return names[annotation]
     if origin is tuple:
         return "a tuple"
+    if isinstance(annotation, type) and _registered(annotation):
+        return "one of " + ", ".join(repr(name) for name in _registered(annotation))
     return f"of type {getattr(annotation, '__name__', str(annotation))}"
 
 
@@ -108,8 +112,18 @@ def _convert(value: Any, annotation: Any) -> Any:
     if isinstance(annotation, type):
         if isinstance(value, annotation):
             return value
+        registered = _registered(annotation)
+        if isinstance(value, str) and value in registered:
+            return registered[value]()
         raise _Mismatch
     return value  # an annotation this module does not check
+
+
+def _registered(annotation: type) -> dict[str, type]:
+    """The parts registered by name for a stage type (its ``registered()``, as `goag.plan.closing.Closer`
+    has), which a setting may name; {} for any other type."""
+    registered: Callable[[], dict[str, type]] | None = getattr(annotation, "registered", None)
+    return registered() if callable(registered) else {}
 
 
 def _has_literal(annotation: Any) -> bool:

@@ -338,12 +338,12 @@ def test_planner_changes_set_nested_fields_and_name_mistakes() -> None:
         args=[
             "--planner",
             "optimizer.penetration_margin=0.001",
-            "optimizer.penetration_points=handprint",
+            "optimizer.penetration_samples=None",
             "tau=0.7",
         ],
     )
     cfg = planner_changes(cmd.planner, PlannerConfig())
-    assert cfg.optimizer.penetration_margin == 0.001 and cfg.optimizer.penetration_points == "handprint"
+    assert cfg.optimizer.penetration_margin == 0.001 and cfg.optimizer.penetration_samples is None
     assert cfg.tau == 0.7 and cfg.optimizer.lr == OptimizeConfig().lr
     with pytest.raises(GoagError, match="no field 'penetration_margn'.*penetration_margin"):
         planner_changes(["optimizer.penetration_margn=0.001"], PlannerConfig())

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import pytest
@@ -11,7 +13,15 @@ import trimesh
 
 from goag.errors import GoagError
 from goag.hand.gripper import Gripper
-from goag.plan.closing import ClosingConfig, close_hand, link_distances
+from goag.plan.closing import (
+    CLOSERS,
+    Closer,
+    ClosingConfig,
+    close_hand,
+    closed_hand,
+    link_distances,
+    register_closer,
+)
 from goag.plan.objects import GraspObject
 from goag.plan.planner import PlannerConfig, planner_changes
 
@@ -119,6 +129,30 @@ def test_planner_setting_turns_closing_off_and_tunes_it():
     assert PlannerConfig().closing == ClosingConfig()
     assert planner_changes(["closing=None"], PlannerConfig()).closing is None
     assert planner_changes(["closing.touch=0.002"], PlannerConfig()).closing == ClosingConfig(touch=0.002)
+    assert planner_changes(["closing=None", "closing=advance"], PlannerConfig()).closing == ClosingConfig()
+    with pytest.raises(GoagError, match="closing must be one of 'advance' or None; got 'squeeze'"):
+        planner_changes(["closing=squeeze"], PlannerConfig())
+
+
+def test_a_closer_registered_in_one_place_is_chosen_by_name(tiny_hand):
+    @register_closer
+    @dataclasses.dataclass(frozen=True)
+    class Opening(Closer):
+        """Opens the hand: a closer easy to recognise."""
+
+        name: ClassVar[str] = "opening"
+
+        def close(self, gripper, obj, T_object_palm, q):
+            return closed_hand(None, gripper, obj, T_object_palm, gripper.open_q.expand_as(q))
+
+    try:
+        cfg = planner_changes(["closing=opening"], PlannerConfig())
+        assert cfg.closing == Opening()
+        q = tiny_hand.sample_q(2, torch.Generator().manual_seed(0))
+        closed = closed_hand(cfg.closing, tiny_hand, _sphere(*BALL), EYE.expand(2, 4, 4), q)
+        assert torch.equal(closed.q, tiny_hand.open_q.expand_as(q)) and (closed.evaluations == 0).all()
+    finally:
+        del CLOSERS["opening"]
 
 
 def test_a_link_inside_the_object_backs_out_before_closing(tiny_hand):

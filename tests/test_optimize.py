@@ -17,6 +17,7 @@ from goag.plan.optimize import (
     OptimizeConfig,
     _InsideCandidates,
     _LinkFrameTargets,
+    _PosedTemplate,
     _Problem,
     _self_penetration,
     joint_limit_energy,
@@ -303,8 +304,12 @@ def test_problem_energies_equal_the_reference_energies(tiny_hand, sphere, where)
     )
     assert pen.min() > 0 and len(template.points) == points.shape[1]
     for term, want in (("dist", dist), ("pen", pen), ("spen", spen)):
-        cfg = _one_term(term, penetration_points=where, penetration_samples=None)
-        fast, gradient = _value_and_gradient(_Problem(tiny_hand, sphere, T, targets, links, valid, cfg), q)
+        problem = _Problem(
+            tiny_hand, sphere, T, targets, links, valid, _one_term(term, penetration_samples=None)
+        )
+        # E_pen on any template: the optimiser's surface samples, or the handprint, as the paper's.
+        problem.penetration = _PosedTemplate(template, len(tiny_hand.link_names), None)
+        fast, gradient = _value_and_gradient(problem, q)
         torch.testing.assert_close(getattr(fast, term), want.detach(), rtol=1e-5, atol=1e-7)
         (grad_ref,) = torch.autograd.grad(want.sum(), q, retain_graph=True)
         torch.testing.assert_close(gradient, grad_ref, rtol=1e-4, atol=1e-6)
@@ -343,7 +348,7 @@ def test_problem_penetration_with_a_margin_equals_the_reference(tiny_hand, spher
     tip = tiny_hand.link_poses(q)[:, tiny_hand.link_index("finger1_distal"), :3, 3].detach()
     T = translation(0.0, batch=3)
     T[:, :3, 3] = -tip + torch.tensor([0.0, 0.0, SPHERE_RADIUS + 0.004])  # ball just below the tip
-    cfg = _one_term("pen", penetration_points="surface", penetration_samples=None, penetration_margin=0.01)
+    cfg = _one_term("pen", penetration_samples=None, penetration_margin=0.01)
     fast, gradient = _value_and_gradient(_Problem(tiny_hand, sphere, T, targets, links, valid, cfg), q)
     want = penetration_energy(sphere, T, tiny_hand.surface_at(q)[0], margin=0.01)
     assert want.min() > 0
@@ -688,8 +693,6 @@ def test_rejects_bad_input(tiny_hand, sphere):
         {"lr": 0.0},
         {"iterations": -1},
         {"weight_pen": -1.0},
-        {"optimizer": "lbfgs"},
-        {"penetration_points": "x"},
         {"penetration_samples": 0},
         {"self_penetration_margin": -0.1},
     ],
@@ -701,5 +704,5 @@ def test_config_validation(bad):
 
 def test_release_defaults():
     cfg = OptimizeConfig()
-    assert (cfg.lr, cfg.iterations, cfg.optimizer) == (0.02, 150, "adam")
+    assert (cfg.lr, cfg.iterations) == (0.02, 150)
     assert (cfg.weight_dist, cfg.weight_pen, cfg.weight_spen, cfg.weight_joints) == (1.0, 50.0, 0.1, 1.0)

@@ -10,11 +10,12 @@ import torch
 import trimesh
 
 from goag.errors import GoagError
-from goag.hand.fields import FieldConfig
+from goag.hand.fields import FieldConfig, distance_field
 from goag.hand.gripper import Gripper
 from goag.hand.workspace import Workspace
 from goag.models.cvae import CVAE, CVAEConfig
 from goag.models.links_mapper import LinksMapper, LinksMapperConfig
+from goag.plan.contact_sources import CONTACT_SOURCES, ContactSource, RandomContacts, register_contact_source
 from goag.plan.grasps import Grasps
 from goag.plan.objects import GraspObject
 from goag.plan.optimize import OptimizeConfig
@@ -63,8 +64,52 @@ def test_stages_have_the_documented_shapes(planner, sphere):
     drawn = planner.draw(prepared, enc, torch.Generator().manual_seed(0))
     assert drawn.force_closure is not None and drawn.force_closure.passed.shape == (4,)
     assert drawn.selection.points.shape == (4, 32, 3) and (drawn.tries == 1).all()
-    unchecked = planner.draw(prepared, enc, torch.Generator().manual_seed(0), check=False)
+    without = planner.with_config(dataclasses.replace(planner.cfg, force_closure=False))
+    unchecked = without.draw(prepared, enc, torch.Generator().manual_seed(0))
     assert unchecked.force_closure is None and torch.equal(unchecked.links, drawn.links)
+
+
+def test_a_contact_source_registered_in_one_place_plans_and_is_a_variant(planner, sphere):
+    from goag.eval.results import VARIANTS
+
+    @register_contact_source
+    class Everywhere(ContactSource):
+        name = "everywhere"
+        label = "contacts everywhere"
+        description = "ĉ = 1 on every basis point the surface gate keeps"
+
+        def predict(self, planner, enc, z, generator):
+            return torch.ones_like(enc.field)
+
+    try:
+        cfg = planner_changes(["contact_source=everywhere"], planner.cfg)
+        everywhere = planner.with_config(cfg)
+        prepared = planner.prepare(sphere)
+        enc = everywhere.encode(prepared, everywhere.sample_poses(sphere, 3, seed=1))
+        proposal = everywhere.draw(prepared, enc, torch.Generator().manual_seed(0))
+        near = _near_object(enc.field, cfg.surface_gate)
+        assert torch.equal(proposal.prediction.contact, near.float())
+        selected = proposal.selection
+        assert near.gather(1, selected.index)[selected.valid].all()
+        grasps = everywhere.plan(sphere, num_grasps=2, seed=0)
+        assert len(grasps) == 2
+        assert VARIANTS["everywhere"].overrides == {"contact_source": "everywhere"}
+        assert list(VARIANTS)[-1] == "everywhere"
+    finally:
+        del CONTACT_SOURCES["everywhere"]
+    assert "everywhere" not in VARIANTS
+    with pytest.raises(GoagError, match="contact_source must be one of 'cvae', 'random'; got 'everywhere'"):
+        PlannerConfig(contact_source="everywhere")
+
+
+def test_random_contacts_keep_their_own_surface_gate(planner, sphere):
+    ungated = planner.with_config(
+        dataclasses.replace(planner.cfg, contact_source="random", surface_gate=None)
+    )
+    enc = ungated.encode(ungated.prepare(sphere), ungated.sample_poses(sphere, 3, seed=2))
+    contact = ungated.predict_contacts(enc, torch.Generator().manual_seed(0)).contact
+    near = _near_object(enc.field, RandomContacts.gate)
+    assert (contact[~near] == 0).all() and (contact[near] > 0).all()
 
 
 def test_surface_gate_keeps_contacts_only_near_the_object(planner, sphere):
@@ -105,11 +150,19 @@ def test_palm_centre_is_put_on_the_dilated_hull(planner, sphere):
         assert torch.allclose(on_hull.norm(dim=1), torch.full((16,), 0.030 * dilation), atol=1.5e-3)
 
 
+def _exact_field(planner: GraspPlanner, obj: GraspObject, T: torch.Tensor) -> torch.Tensor:
+    """F_O (B, M) the naive way: every object point moved into each palm frame, normals negated, and
+    the minimum over all of them at every basis point (M × P per pose)."""
+    Rt = T[:, :3, :3].transpose(1, 2)
+    p_palm = (torch.as_tensor(obj.points)[None] - T[:, None, :3, 3]) @ Rt.transpose(1, 2)
+    n_palm = torch.as_tensor(obj.normals)[None] @ Rt.transpose(1, 2)
+    return distance_field(p_palm, -n_palm, planner.basis, planner.cfg.fields)
+
+
 def test_grid_field_matches_the_exact_field(planner, sphere):
     T = planner.sample_poses(sphere, 3, seed=2)
     grid = planner.encode(planner.prepare(sphere), T).field
-    exact_planner = planner.with_config(PlannerConfig(field_method="exact"))
-    exact = exact_planner.encode(exact_planner.prepare(sphere), T).field
+    exact = _exact_field(planner, sphere, T)
     rel = ((grid - exact).abs() / exact).flatten()
     assert rel.median() < 0.02
 
@@ -169,9 +222,10 @@ def test_plan_refuses_no_grasps(planner, sphere):
 @pytest.mark.parametrize(
     ("settings", "message"),
     [
-        ({"field_method": "grd"}, "PlannerConfig.field_method must be one of 'grid', 'exact'; got 'grd'"),
-        ({"contact_source": "noise"}, "contact_source must be one of 'cvae', 'random'"),
-        ({"field_method": "fast"}, "field_method must be one of 'grid', 'exact'"),
+        (
+            {"contact_source": "noise"},
+            "PlannerConfig.contact_source must be one of 'cvae', 'random'; got 'noise'",
+        ),
         (
             {"fields": FieldConfig(distance="exact")},
             r"PlannerConfig.fields.distance must be one of 'release', 'paper'",
@@ -185,18 +239,19 @@ def test_planner_config_refuses_an_unknown_choice(settings, message):
 
 def test_planner_changes_are_type_checked_and_converted():
     cfg = planner_changes(
-        ["tau=1", "surface_gate=None", "optimizer.iterations=3", "field_method=exact"], PlannerConfig()
+        ["tau=1", "surface_gate=None", "optimizer.iterations=3", "contact_source=random"], PlannerConfig()
     )
     assert cfg.tau == 1.0 and isinstance(cfg.tau, float) and cfg.surface_gate is None
-    assert cfg.optimizer.iterations == 3 and cfg.field_method == "exact"
+    assert cfg.optimizer.iterations == 3 and cfg.contact_source == "random"
     bad = {
         "tau=banana": "PlannerConfig.tau must be a number; got 'banana'",
         "max_tries=2.5": "PlannerConfig.max_tries must be an integer; got 2.5",
         "max_tries=True": "max_tries must be an integer; got True",
         "force_closure=1": "force_closure must be True or False; got 1",
         "surface_gate=high": "surface_gate must be a number or None; got 'high'",
-        "field_method=grd": "field_method must be one of 'grid', 'exact'; got 'grd'",
-        "optimizer.optimizer=lbfgs": "OptimizeConfig.optimizer must be one of 'adam', 'sgd'; got 'lbfgs'",
+        "contact_source=randm": "contact_source must be one of 'cvae', 'random'; got 'randm'",
+        "fields.distance=grd": "FieldConfig.distance must be one of 'release', 'paper'; got 'grd'",
+        "optimizer.iterations=many": "OptimizeConfig.iterations must be an integer; got 'many'",
         "friction.mu=[1]": r"FrictionConfig.mu must be a number; got \[1\]",
     }
     for item, message in bad.items():
@@ -253,8 +308,6 @@ def test_a_prepared_object_serves_planners_with_its_field_settings(planner, sphe
     refusing = planner.with_config(dataclasses.replace(planner.cfg, object_field=coarser))
     with pytest.raises(GoagError, match="prepared with other field settings"):
         refusing.encode(prepared, T)
-    with pytest.raises(GoagError, match="prepared with other field settings"):
-        planner.encode(planner.with_config(PlannerConfig(field_method="exact")).prepare(sphere), T)
 
 
 def test_planning_a_prepared_object_gives_the_same_grasps(planner, sphere):

@@ -906,7 +906,7 @@ class Session:
         start = time.perf_counter()
         with torch.no_grad():
             enc = self._encode(planner, prepared)
-            proposal = planner.draw(prepared, enc, self.generator, z=self._z, check=False)
+            proposal = planner.draw(prepared, enc, self.generator, z=self._z)
         self._z = proposal.prediction.z
         self.prediction = self._prediction(enc, proposal, time.perf_counter() - start)
         return self.prediction
@@ -943,13 +943,15 @@ class Session:
         start = time.perf_counter()
         with torch.no_grad():
             enc = self._encode(planner, prepared)
-            # Exact margins: the batch test may report bounds, and this one is shown.
-            proposal = planner.propose(prepared, enc, self.generator, exact_margins=True)
+            proposal = planner.propose(prepared, enc, self.generator)
         self._z = proposal.prediction.z
         prediction = self._prediction(enc, proposal, time.perf_counter() - start)
         prediction.tries = int(proposal.tries[0])
-        check = proposal.force_closure
-        if check is not None:
+        if proposal.force_closure is not None:
+            # The same verdict with the exact margin: the batch test may report a bound, and this one is shown.
+            check = planner.check_force_closure(
+                prepared, enc, proposal.selection, proposal.links, exact_margins=True
+            )
             prediction.force_closure = bool(check.passed[0])
             prediction.margin = float(check.margin[0])
         self.prediction = prediction

@@ -20,8 +20,9 @@ and variant:
   counted as failures and counted apart (``grasps.csv`` column ``error``).
 
 Variants (:data:`VARIANTS`): ``goag`` (the method), ``no-fc`` (the paper's "w/o FC" ablation) and
-``random`` (ĉ replaced by random values near the object, the rest of the pipeline unchanged, so the
-learned contact prior's value is measured, not assumed). Every variant of a gripper plans from the
+one per other registered contact source (:mod:`goag.plan.contact_sources`), such as ``random`` (ĉ
+replaced by random values near the object, the rest of the pipeline unchanged, so the learned
+contact prior's value is measured, not assumed). Every variant of a gripper plans from the
 same palm poses (same seeds), so their rates are paired comparisons: when ``goag`` and ``random``
 both ran, each protocol's report adds, per gripper, the grasps (paired by object and index) that
 only one of them held strictly and the exact McNemar p-value (:func:`goag.eval.metrics.mcnemar_exact`).
@@ -44,7 +45,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Annotated, Any, Literal, NamedTuple
+from typing import Annotated, Any, NamedTuple
 
 import numpy as np
 import torch
@@ -89,8 +90,6 @@ USER_PATH_BASE = OBJECTS_ROOT.parent
 """Relative object paths that do not exist as given are looked up from here (a checkout's root by
 default, so ``objects/multidex_test.txt`` works from any folder)."""
 
-VariantName = Literal["goag", "no-fc", "random"]
-
 
 @dataclass(frozen=True)
 class BenchmarkCommand:
@@ -106,8 +105,9 @@ class BenchmarkCommand:
     """Grasps planned per gripper × object × variant."""
     seed: int = 0
     """Seed of the palm poses and latent samples (the same for every variant)."""
-    variants: tuple[VariantName, ...] = ("goag", "no-fc", "random")
-    """Planner variants: ``goag``, ``no-fc`` (the paper's "w/o FC") and ``random`` (random-contact baseline)."""
+    variants: tuple[str, ...] = tuple(VARIANTS)
+    """Planner variants (names in goag.eval.results.VARIANTS): ``goag``, ``no-fc`` (the paper's
+    "w/o FC") and one per other contact source, such as ``random`` (random-contact baseline)."""
     batch_size: int | None = 10
     """Grasps per planner call (the paper: 100 grasps in batches of 10); None plans all at once."""
     workers: int | None = None

@@ -5,12 +5,13 @@ the paper's Table II kept as a reference."""
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 import numpy as np
 
+from ..plan.contact_sources import CONTACT_SOURCES, DEFAULT_CONTACT_SOURCE
 from .datasets import DatasetObject
 from .metrics import Diversity, mcnemar_exact
 from .sim import PhysicsProtocol
@@ -39,16 +40,36 @@ class Variant(NamedTuple):
     """:class:`~goag.plan.planner.PlannerConfig` fields changed from the base planner's config."""
 
 
-VARIANTS: dict[str, Variant] = {
-    "goag": Variant("GOAG", "the full pipeline (force-closure check with resampling)", {}),
-    "no-fc": Variant("GOAG w/o FC", "the paper's ablation: no force-closure check", {"force_closure": False}),
-    "random": Variant(
-        "random contacts",
-        "baseline: ĉ replaced by random values near the object, force closure and optimiser unchanged",
-        {"contact_source": "random"},
-    ),
-}
-"""The planner variants a benchmark can compare."""
+class _Variants(Mapping[str, Variant]):
+    """``goag`` and ``no-fc`` (the method's contact source with and without the force-closure check),
+    then one variant per other registered contact source, named as the source: read from
+    :data:`goag.plan.contact_sources.CONTACT_SOURCES` at each use, so a source registered later is a
+    variant too."""
+
+    def _all(self) -> dict[str, Variant]:
+        variants = {
+            "goag": Variant("GOAG", "the full pipeline (force-closure check with resampling)", {}),
+            "no-fc": Variant(
+                "GOAG w/o FC", "the paper's ablation: no force-closure check", {"force_closure": False}
+            ),
+        }
+        for name, source in CONTACT_SOURCES.items():
+            if name != DEFAULT_CONTACT_SOURCE:
+                variants[name] = Variant(source.label, source.description, {"contact_source": name})
+        return variants
+
+    def __getitem__(self, name: str) -> Variant:
+        return self._all()[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._all())
+
+    def __len__(self) -> int:
+        return len(self._all())
+
+
+VARIANTS: Mapping[str, Variant] = _Variants()
+"""The planner variants a benchmark can compare, by name."""
 
 
 class PaperRow(NamedTuple):

@@ -40,8 +40,9 @@ than Q* left it or than ``ClosingConfig.self_contact``, whichever is more.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple, TypeVar
 
 import numpy as np
 import torch
@@ -52,7 +53,16 @@ from ..errors import GoagError
 from ..hand.gripper import Gripper
 from .objects import GraspObject
 
-__all__ = ["ClosedHand", "ClosingConfig", "close_hand", "link_distances"]
+__all__ = [
+    "CLOSERS",
+    "ClosedHand",
+    "Closer",
+    "ClosingConfig",
+    "close_hand",
+    "closed_hand",
+    "link_distances",
+    "register_closer",
+]
 
 _EXACT_WITHIN = 0.003
 """While closing, a cluster whose bounding sphere is within this of the object [m] is tested point
@@ -76,9 +86,62 @@ _MIN_STEP = 1.0 / 320
 a step of touching."""
 
 
+class ClosedHand(NamedTuple):
+    q: Tensor
+    """(B, D) joint values after closing."""
+    max_penetration: Tensor
+    """(B,) deepest penetration at ``q`` [m], both ways: a link's collision point into the
+    object, or an object's collision point into a link's hull (`link_distances`)."""
+    evaluations: Tensor
+    """(B,) distance evaluations each grasp took (backing out and closing)."""
+
+
+class Closer(ABC):
+    """A closing stage: its settings (a frozen dataclass deriving from this class) and what they do,
+    `close`. Registered by name in `CLOSERS` (`register_closer`), so that ``--planner
+    closing=<name>`` picks one with its default settings and ``closing.<field>=<value>`` changes them."""
+
+    name: ClassVar[str]
+    """Its name in `CLOSERS`."""
+
+    @abstractmethod
+    def close(
+        self,
+        gripper: Gripper,
+        obj: GraspObject,
+        T_object_palm: Float[Tensor, "B 4 4"],
+        q: Float[Tensor, "B D"],
+    ) -> ClosedHand:
+        """The hand closed from the optimiser's ``q`` (B, D) onto the object at the palm poses
+        ``T_object_palm`` (B, 4, 4), with its deepest penetration (`link_distances`)."""
+
+    @classmethod
+    def registered(cls) -> dict[str, type[Closer]]:
+        """Every closer, by name (the settings parser reads a name through this)."""
+        return CLOSERS
+
+
+CLOSERS: dict[str, type[Closer]] = {}
+"""Every closer, by name."""
+
+
+_C = TypeVar("_C", bound=type[Closer])
+
+
+def register_closer(closer: _C) -> _C:
+    """Register ``closer`` under its ``name`` (a class decorator); a name taken already raises."""
+    if closer.name in CLOSERS:
+        raise GoagError(f"a closer named {closer.name!r} is registered already")
+    CLOSERS[closer.name] = closer
+    return closer
+
+
+@register_closer
 @dataclass(frozen=True)
-class ClosingConfig:
-    """Settings of `close_hand`."""
+class ClosingConfig(Closer):
+    """`close_hand`, the closer by conservative advancement (the module docstring), and its settings."""
+
+    name: ClassVar[str] = "advance"
 
     touch: float = -0.001
     """A link touches the object when a collision point is closer than this to its surface [m];
@@ -111,15 +174,14 @@ class ClosingConfig:
                 f"{self.max_steps}, {self.release_steps}"
             )
 
-
-class ClosedHand(NamedTuple):
-    q: Tensor
-    """(B, D) joint values after closing."""
-    max_penetration: Tensor
-    """(B,) deepest penetration at ``q`` [m], both ways: a link's collision point into the
-    object, or an object's collision point into a link's hull (`link_distances`)."""
-    evaluations: Tensor
-    """(B,) distance evaluations each grasp took (backing out and closing)."""
+    def close(
+        self,
+        gripper: Gripper,
+        obj: GraspObject,
+        T_object_palm: Float[Tensor, "B 4 4"],
+        q: Float[Tensor, "B D"],
+    ) -> ClosedHand:
+        return close_hand(gripper, obj, T_object_palm, q, self)
 
 
 class _Evaluator:
@@ -264,6 +326,24 @@ def link_distances(
     every = torch.arange(q.shape[0], device=q.device)
     return _Evaluator(gripper, obj, T_object_palm).link_distance(
         gripper.link_poses(q), every, None, torch.inf
+    )
+
+
+@torch.no_grad()
+def closed_hand(
+    closer: Closer | None,
+    gripper: Gripper,
+    obj: GraspObject,
+    T_object_palm: Float[Tensor, "B 4 4"],
+    q: Float[Tensor, "B D"],
+) -> ClosedHand:
+    """The hand after ``closer`` (`Closer.close`); None: the hand at ``q`` as it is, its deepest
+    penetration measured (`link_distances`) and no evaluations."""
+    if closer is not None:
+        return closer.close(gripper, obj, T_object_palm, q)
+    depth = link_distances(gripper, obj, T_object_palm, q)
+    return ClosedHand(
+        q, torch.relu(-depth).amax(dim=1), torch.zeros(len(q), dtype=torch.long, device=q.device)
     )
 
 

@@ -7,10 +7,10 @@ Each term is computed by one function returning one value per grasp (B,) and, wh
 gradient with respect to the link poses [R | t] (B, L, 3, 4): `_LinkFrameTargets.value_and_gradient`
 (E_dist), `_PosedTemplate.penetration_and_gradient` (E_pen), `_self_penetration` (E_spen); E_j is
 `joint_limit_energy` with `_joint_limit_gradient`. `optimize_grasps` weights and sums them over all
-B grasps and runs one optimiser (torch.optim.Adam or SGD) over all of them at once. The grasps
-share no term, so the gradient of the sum with respect to grasp b's parameters is the gradient of
-grasp b's own energy; Adam (and SGD) update every parameter element-wise from its own gradient
-alone, so the batched run equals B separate runs up to floating-point error.
+B grasps and runs one optimiser (torch.optim.Adam) over all of them at once. The grasps share no
+term, so the gradient of the sum with respect to grasp b's parameters is the gradient of grasp b's
+own energy; Adam updates every parameter element-wise from its own gradient alone, so the batched
+run equals B separate runs up to floating-point error.
 
 Frames and units: targets, hand points and link poses are in the **palm frame** [m];
 ``T_object_palm`` (B, 4, 4) is the palm pose in the object frame (fixed); the object's signed
@@ -46,7 +46,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -55,7 +55,6 @@ from torch import Tensor
 
 from ..errors import GoagError
 from ..hand.gripper import Gripper, Handprint
-from ..settings import check_choices
 from .objects import GraspObject
 
 __all__ = [
@@ -137,7 +136,10 @@ class OptimizeConfig:
     weight_dist: float = 1.0
     """λ_d, weight of the contact distance E_dist."""
     weight_pen: float = 50.0
-    """λ_p, weight of the hand–object penetration E_pen."""
+    """λ_p, weight of the hand–object penetration E_pen. Its hand points are area samples over the
+    whole link surfaces (`Gripper.surface`), not the handprint H(Q) the paper writes: the backs and
+    sides of the fingers (and the palm's edges) can sink into the object too, and the handprint,
+    which only covers the grasping side, cannot see that."""
     weight_spen: float = 0.1
     """λ_s, weight of the self-penetration E_spen."""
     weight_joints: float = 1.0
@@ -146,20 +148,13 @@ class OptimizeConfig:
     """λ_x, weight of E_cross, the depth of links inside one another on the hand's collision
     geometry (`_crossing`). Not in the paper, whose E_spen only keeps link centres apart and lets
     adjacent fingers overlap; the weight is E_pen's, the other penetration of a hand solid."""
-    optimizer: Literal["adam", "sgd"] = "adam"
-    """``adam`` (the release's choice) or plain ``sgd``."""
-    penetration_points: Literal["surface", "handprint"] = "surface"
-    """Hand points of E_pen. ``surface`` (default): area samples over the whole link surfaces
-    (`Gripper.surface`), because the backs and sides of the fingers (and the palm's edges) can sink
-    into the object too, and the handprint, which only covers the grasping side, cannot see that.
-    ``handprint``: the handprint H(Q), as the paper writes E_pen."""
     penetration_margin: float = 0.0
     """Clearance δ [m] kept from the object: E_pen sums max(0, δ − Φ) instead of max(0, −Φ). 0 is
     the paper's energy, whose optimum puts the fingers exactly on the surface; a small δ keeps them
     off it by about that much, so that the simulator's geometry (the object's convex parts) does
     not start overlapping the hand. The reported ``max_penetration`` is always the true depth."""
     penetration_samples: int | None = 1024
-    """Evenly spread subset of those points used for E_pen during the optimisation (rescaled by
+    """Evenly spread subset of the hand points of E_pen used during the optimisation (rescaled by
     N / n to estimate the sum over all N); ``None`` uses all. The final ``max_penetration`` always
     checks all the surface samples."""
     self_penetration_margin: float | None = None
@@ -176,7 +171,6 @@ class OptimizeConfig:
     """Keep the energies of every iterate in ``OptimizationResult.history``."""
 
     def __post_init__(self) -> None:
-        check_choices(self)
         problems = []
         if not self.lr > 0:
             problems.append(f"lr must be > 0, got {self.lr}")
@@ -261,12 +255,10 @@ def optimize_grasps(
     if cfg.clamp_to_limits:
         q0 = gripper.clamp_q(q0)
     q = q0.detach().clone()
-    # torch.optim's Adam and SGD take on the CPU bit for bit the steps of the hand-written loop they
-    # replaced; their one cost is that a process's first optimiser imports torch._dynamo
+    # torch.optim's Adam takes on the CPU bit for bit the steps of the hand-written loop it
+    # replaced; its one cost is that a process's first optimiser imports torch._dynamo
     # (docs/results/one_implementation.md).
-    optimizer = (
-        torch.optim.Adam([q], lr=cfg.lr) if cfg.optimizer == "adam" else torch.optim.SGD([q], lr=cfg.lr)
-    )
+    optimizer = torch.optim.Adam([q], lr=cfg.lr)
 
     best_total = torch.full((B,), math.inf, device=gripper.device)
     best_q = q0.detach().clone()
@@ -371,8 +363,7 @@ class _Problem:
             else cfg.self_penetration_margin
         )
         self.targets = _LinkFrameTargets(targets, target_links, target_valid, gripper.handprint, L)
-        template = gripper.surface if cfg.penetration_points == "surface" else gripper.handprint
-        self.penetration = _PosedTemplate(template, L, cfg.penetration_samples)
+        self.penetration = _PosedTemplate(gripper.surface, L, cfg.penetration_samples)
         self.surface = _PosedTemplate(gripper.surface, L, None)
         self.inside = _InsideCandidates(obj, dev, cfg.penetration_margin)
 

@@ -12,26 +12,32 @@
 
 then, in :meth:`~GraspPlanner.propose`,
 
-1. contact source, :meth:`~GraspPlanner.predict_contacts`: z ~ N(0, I), the CVAE decoder gives
-   ĉ (B, M) (or noise, the random-contact baseline);
+1. contact source, :meth:`~GraspPlanner.predict_contacts`: z ~ N(0, I), and the source named by
+   ``PlannerConfig.contact_source`` (:mod:`goag.plan.contact_sources`: the CVAE decoder, or noise
+   for the random-contact baseline) gives ĉ (B, M), kept on the basis points nearest the object
+   (the source's surface gate);
 2. selection, :meth:`~GraspPlanner.select_contacts`: basis points with ĉ > τ (the top k when too
    few pass);
 3. link assignment, :meth:`~GraspPlanner.map_links`: the links mapper labels each selected point
    with a link;
-4. force-closure filter, :meth:`~GraspPlanner.check_force_closure`: one barycentre per link
-   projected on the object, friction cones, origin strictly inside the wrench hull. Stages 1-4 are
-   one :meth:`~GraspPlanner.draw`; the grasps that fail get a new draw (up to ``max_tries``) and
-   the ones that never pass are reported;
+4. force-closure filter, :meth:`~GraspPlanner.check_force_closure` (``PlannerConfig.force_closure``):
+   one barycentre per link projected on the object, friction cones, origin strictly inside the
+   wrench hull. Stages 1-4 are one :meth:`~GraspPlanner.draw`; the grasps that fail get a new draw
+   (up to ``max_tries``) and the ones that never pass are reported;
 
 and, in :meth:`~GraspPlanner.realise`,
 
 5. optimiser, :meth:`~GraspPlanner.optimize`: batched joint optimisation of all grasps at once;
-6. closing, :func:`goag.plan.closing.close_hand`: every closing joint advances until its links
-   touch (``PlannerConfig.closing``).
+6. closing: the closer of ``PlannerConfig.closing`` (:class:`goag.plan.closing.Closer`; the default
+   advances every closing joint until its links touch), or none.
 
-Distance field speed-up: ``field_method="grid"`` (default) precomputes the object's field once in
-its own frame and reads it at the basis points for any pose (:mod:`goag.plan.object_field`);
-``"exact"`` computes the minimum over every object point for every pose (M × P per pose).
+The two stages whose implementation varies, the contact source and the closer, are parts the
+pipeline takes: each is a class registered by name (:data:`~goag.plan.contact_sources.CONTACT_SOURCES`,
+:data:`~goag.plan.closing.CLOSERS`), and the planner never asks which one it has.
+
+Distance field speed-up: the object's field is precomputed once in its own frame and read at the
+basis points for any pose (:mod:`goag.plan.object_field`), instead of the minimum over every object
+point for every pose (M × P per pose; tests/test_planner.py computes it so, as the reference).
 """
 
 from __future__ import annotations
@@ -45,14 +51,14 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Literal, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 import torch
 from torch import Tensor
 
 from ..errors import GoagError
-from ..hand.fields import FieldConfig, distance_field
+from ..hand.fields import FieldConfig
 from ..hand.gripper import GRIPPERS_ROOT, Gripper
 from ..hand.taxonomy import Taxonomy
 from ..hand.workspace import Workspace
@@ -60,7 +66,8 @@ from ..models.checkpoint import basis_meta, default_weights, load_cvae, load_lin
 from ..models.cvae import CVAE
 from ..models.links_mapper import LinksMapper, select_contact_points
 from ..settings import check_choices, convert_field
-from .closing import ClosingConfig, close_hand, link_distances
+from .closing import Closer, ClosingConfig, closed_hand, link_distances
+from .contact_sources import DEFAULT_CONTACT_SOURCE, ContactSource, registered_contact_source
 from .force_closure import FrictionConfig, force_closure_batch, link_barycentres_batch
 from .grasps import Grasps
 from .object_field import ObjectField, ObjectFieldConfig
@@ -96,17 +103,16 @@ class PlannerConfig:
     """Selected points a link needs before it counts as a contact in the force-closure check."""
     optimizer: OptimizeConfig = field(default_factory=OptimizeConfig)
     """Joint optimisation settings."""
-    closing: ClosingConfig | None = field(default_factory=ClosingConfig)
-    """Close the hand onto the object after the optimisation (:mod:`goag.plan.closing`): every
-    closing joint advances until a link it moves touches; ``None``: the optimiser's Q* as it is
-    (the paper). A deviation from the paper, measured in docs/results/closing.md."""
+    closing: Closer | None = field(default_factory=ClosingConfig)
+    """The closer that closes the hand onto the object after the optimisation, with its settings
+    (:mod:`goag.plan.closing`; the default, ``advance``: every closing joint advances until a link
+    it moves touches); ``None``: the optimiser's Q* as it is (the paper). A deviation from the
+    paper, measured in docs/results/closing.md."""
     hull_dilation: float = DEFAULT_HULL_DILATION
     """Scale of the convex hull on which palm poses are sampled (default: the raw hull, as the
     release; the paper states 1.1)."""
-    field_method: Literal["grid", "exact"] = "grid"
-    """How the object's distance field is computed (see the module docstring)."""
     object_field: ObjectFieldConfig = field(default_factory=ObjectFieldConfig)
-    """Grids of the precomputed object field (``field_method="grid"``)."""
+    """Grids of the precomputed object field (see the module docstring)."""
     fields: FieldConfig = field(default_factory=FieldConfig)
     """Aligned-distance formulas; must match those the CVAE was trained with."""
     surface_gate: float | None = 0.05
@@ -114,8 +120,9 @@ class PlannerConfig:
     quantile of the grasp's field (the restriction the random-contact baseline has); ``None``: the
     paper's pipeline, ĉ everywhere. On by default, a deviation from the paper that measured better
     (``docs/results/planner_settings.md``)."""
-    contact_source: Literal["cvae", "random"] = "cvae"
-    """``random`` replaces ĉ by noise (a baseline measuring what the learned prior adds)."""
+    contact_source: str = DEFAULT_CONTACT_SOURCE
+    """Name of the stage-1 contact source (:data:`goag.plan.contact_sources.CONTACT_SOURCES`):
+    ``cvae`` (the learned prior) or ``random`` (noise, the baseline measuring what the prior adds)."""
     candidates: int = 2
     """Grasps planned per returned grasp: each returned grasp is the best of this many candidates
     (their own palm poses), ranked on the closed hand's real contacts (:mod:`goag.plan.ranking`,
@@ -126,6 +133,7 @@ class PlannerConfig:
 
     def __post_init__(self) -> None:
         check_choices(self)
+        registered_contact_source(self.contact_source)
         if self.surface_gate is not None and not 0.0 < self.surface_gate <= 1.0:
             raise GoagError(f"PlannerConfig: surface_gate must be in (0, 1] or None, got {self.surface_gate}")
         if self.candidates < 1:
@@ -142,8 +150,8 @@ class PreparedObject:
 
     obj: GraspObject
     """The object (its convex hull and, when force closure is checked, its surface tree built)."""
-    field: ObjectField | None
-    """Its precomputed distance field (``field_method="grid"``); None for ``"exact"``."""
+    field: ObjectField
+    """Its precomputed distance field."""
 
 
 class ObjectEncoding(NamedTuple):
@@ -281,12 +289,10 @@ class GraspPlanner:
 
     def prepare(self, obj: GraspObject) -> PreparedObject:
         """Build what planning needs of ``obj`` once: its convex hull (for the palm poses), its
-        object field (``field_method="grid"``), its surface tree (for the force-closure check) and
+        object field, its surface tree (for the force-closure check) and
         the tree of its collision points (for closing and ranking)."""
         obj.convex_hull  # noqa: B018 - cached on the object
-        lookup = None
-        if self.cfg.field_method == "grid":
-            lookup = ObjectField(obj, self.cfg.fields, self.cfg.object_field)
+        lookup = ObjectField(obj, self.cfg.fields, self.cfg.object_field)
         if self.cfg.force_closure:
             obj.surface_tree  # noqa: B018 - cached on the object
         obj.collision_tree  # noqa: B018 - cached on the object; closing and ranking read it
@@ -308,30 +314,26 @@ class GraspPlanner:
     def encode(self, prepared: PreparedObject, T_object_palm: Tensor | np.ndarray) -> ObjectEncoding:
         """F_O (B, M) of the object seen from each palm pose (normals negated)."""
         T = validate_palm_poses(torch.as_tensor(T_object_palm, dtype=torch.float32)).to(self.device)
-        if self.cfg.field_method == "exact":
-            obj = prepared.obj
-            Rt = T[:, :3, :3].transpose(1, 2)
-            pts = torch.as_tensor(obj.points, device=self.device)
-            nrm = torch.as_tensor(obj.normals, device=self.device)
-            p_palm = (pts[None] - T[:, None, :3, 3]) @ Rt.transpose(1, 2)
-            n_palm = nrm[None] @ Rt.transpose(1, 2)
-            field = distance_field(p_palm, -n_palm, self.basis, self.cfg.fields)
-        else:
-            lookup = self._object_field(prepared)
-            field = torch.cat([lookup(T[rows], self.basis) for rows in _batches(len(T), _FIELD_BATCH)])
+        lookup = self._object_field(prepared)
+        field = torch.cat([lookup(T[rows], self.basis) for rows in _batches(len(T), _FIELD_BATCH)])
         return ObjectEncoding(field, T)
 
     def _object_field(self, prepared: PreparedObject) -> ObjectField:
         """The prepared object's field, checked to be the one this planner's settings build."""
         lookup = prepared.field
-        if lookup is None or lookup.fields != self.cfg.fields or lookup.cfg != self.cfg.object_field:
+        if lookup.fields != self.cfg.fields or lookup.cfg != self.cfg.object_field:
             raise GoagError(
                 f"object '{prepared.obj.name}' was prepared with other field settings than this planner's "
-                "(field_method, fields, object_field): prepare it with this planner (GraspPlanner.prepare)"
+                "(fields, object_field): prepare it with this planner (GraspPlanner.prepare)"
             )
         return lookup
 
     # Stages 1-4: contact source, selection, link assignment, force-closure filter ----------------
+
+    @property
+    def contact_source(self) -> ContactSource:
+        """The stage-1 contact source ``cfg.contact_source`` names."""
+        return registered_contact_source(self.cfg.contact_source)
 
     @torch.no_grad()
     def predict_contacts(
@@ -341,10 +343,9 @@ class GraspPlanner:
         return self._predict(enc, self._near(enc.field), generator, z)
 
     def _near(self, field: Tensor) -> Tensor | None:
-        """(B, M) bool: the basis points ĉ is kept on, those nearest the object (the surface gate;
-        random fields always keep the lowest 5 % of F_O, where the object is, as any contact must
-        be); None: everywhere."""
-        quantile = 0.05 if self.cfg.contact_source == "random" else self.cfg.surface_gate
+        """(B, M) bool: the basis points ĉ is kept on, those nearest the object (the contact
+        source's `ContactSource.surface_gate`); None: everywhere."""
+        quantile = self.contact_source.surface_gate(self.cfg)
         return None if quantile is None else _near_object(field, quantile)
 
     @torch.no_grad()
@@ -360,10 +361,7 @@ class GraspPlanner:
         B = enc.field.shape[0]
         if z is None:
             z = torch.randn(B, self.cvae.config.latent_dim, generator=generator).to(self.device)
-        if self.cfg.contact_source == "random":
-            contact = torch.rand(B, self.basis.shape[0], generator=generator).to(self.device)
-        else:
-            contact = self.cvae.decode(enc.field, z)
+        contact = self.contact_source.predict(self, enc, z, generator)
         if near is not None:
             contact = contact * near
         return ContactPrediction(contact, z)
@@ -415,7 +413,8 @@ class GraspPlanner:
     ) -> ForceClosureCheck:
         """Per grasp: contacts grouped by link, one barycentre per link projected on the object
         surface (its outward normal), then the wrench-hull test of :mod:`goag.force_closure`.
-        The margins are exact with ``exact_margins``, else some are bounds (`force_closure_batch`)."""
+        The verdicts are exact; the margins are too with ``exact_margins`` (for showing them), else
+        some are bounds (`force_closure_batch`, faster)."""
         obj = prepared.obj
         B = links.shape[0]
         passed = torch.zeros(B, dtype=torch.bool)
@@ -446,13 +445,10 @@ class GraspPlanner:
         enc: ObjectEncoding,
         generator: torch.Generator | None = None,
         z: Tensor | None = None,
-        check: bool = True,
-        exact_margins: bool = False,
     ) -> Proposal:
         """Stages 1-4 once: contacts for latent samples z ~ N(0, I) (or the given z (B, ψ)),
-        their selection and links, and the force-closure check (when ``cfg.force_closure`` and
-        ``check``; ``exact_margins`` as for :meth:`check_force_closure`)."""
-        return self._draw(prepared, enc, self._near(enc.field), generator, z, check, exact_margins)
+        their selection and links, and the force-closure check (when ``cfg.force_closure``)."""
+        return self._draw(prepared, enc, self._near(enc.field), generator, z)
 
     def _draw(
         self,
@@ -461,33 +457,20 @@ class GraspPlanner:
         near: Tensor | None,
         generator: torch.Generator | None,
         z: Tensor | None,
-        check: bool,
-        exact_margins: bool,
     ) -> Proposal:
         """`draw` with the surface gate's mask given (see `_predict`)."""
         prediction = self._predict(enc, near, generator, z)
         selection = self.select_contacts(prediction, generator)
         links = self.map_links(selection)
-        fc = (
-            self.check_force_closure(prepared, enc, selection, links, exact_margins)
-            if check and self.cfg.force_closure
-            else None
-        )
+        fc = self.check_force_closure(prepared, enc, selection, links) if self.cfg.force_closure else None
         tries = torch.ones(len(links), dtype=torch.long, device=self.device)
         return Proposal(prediction, selection, links, fc, tries)
 
-    def propose(
-        self,
-        prepared: PreparedObject,
-        enc: ObjectEncoding,
-        generator: torch.Generator,
-        exact_margins: bool = False,
-    ) -> Proposal:
+    def propose(self, prepared: PreparedObject, enc: ObjectEncoding, generator: torch.Generator) -> Proposal:
         """Stages 1-4 with resampling: a :meth:`draw` for every grasp, then new draws for the
-        grasps that fail the force-closure check, until they pass or ``max_tries`` were drawn;
-        ``exact_margins`` as for :meth:`check_force_closure`."""
+        grasps that fail the force-closure check, until they pass or ``max_tries`` were drawn."""
         near = self._near(enc.field)
-        proposal = self._draw(prepared, enc, near, generator, None, True, exact_margins)
+        proposal = self._draw(prepared, enc, near, generator, None)
         for _ in range(self.cfg.max_tries - 1):
             if proposal.force_closure is None:
                 break
@@ -495,13 +478,7 @@ class GraspPlanner:
             if len(todo) == 0:
                 break
             again = self._draw(
-                prepared,
-                enc.rows(todo),
-                None if near is None else near[todo],
-                generator,
-                None,
-                True,
-                exact_margins,
+                prepared, enc.rows(todo), None if near is None else near[todo], generator, None
             )
             proposal = _accept(proposal, todo, again)
         return proposal
@@ -541,18 +518,14 @@ class GraspPlanner:
         timings: dict[str, float] | None = None,
     ) -> Realisation:
         """The stages after the proposal, for all its grasps at once: the optimiser (``callback``
-        sees its iterates), then closing the hand (``PlannerConfig.closing``). :meth:`plan` and the
+        sees its iterates), then the closer (``PlannerConfig.closing``). :meth:`plan` and the
         workbench both run them through here; ``timings``, when given, receives the seconds of
         ``optimize`` and ``closing``."""
         start = time.perf_counter()
         result = self.optimize(prepared, enc, proposal.selection, proposal.links, callback)
         optimised = time.perf_counter()
-        if self.cfg.closing is None:
-            depth = link_distances(self.gripper, prepared.obj, result.T_object_palm, result.q)
-            realised = Realisation(result, result.q, torch.relu(-depth).amax(dim=1))
-        else:
-            closed = close_hand(self.gripper, prepared.obj, result.T_object_palm, result.q, self.cfg.closing)
-            realised = Realisation(result, closed.q, closed.max_penetration)
+        closed = closed_hand(self.cfg.closing, self.gripper, prepared.obj, result.T_object_palm, result.q)
+        realised = Realisation(result, closed.q, closed.max_penetration)
         if timings is not None:
             timings["optimize"] = optimised - start
             timings["closing"] = time.perf_counter() - optimised
