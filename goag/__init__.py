@@ -15,6 +15,7 @@ from .hand.fields import distance_field as distance_field
 from .hand.gripper import Gripper as Gripper
 from .hand.gripper import GripperConfig as GripperConfig
 from .hand.gripper import Handprint as Handprint
+from .hand.gripper import PosedPoints as PosedPoints
 from .hand.gripper import available_grippers as available_grippers
 from .hand.taxonomy import Taxonomy as Taxonomy
 from .hand.workspace import Workspace as Workspace

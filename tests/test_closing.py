@@ -73,7 +73,7 @@ def test_each_digit_stops_at_first_touch(tiny_hand):
     distal = [
         tiny_hand.link_index(f"{d}_{part}") for d in ("finger1", "finger2") for part in ("distal", "tip")
     ]
-    distances = _link_distances(tiny_hand, obj, q)
+    distances = link_distances(tiny_hand, obj, EYE, q)[0].numpy()
     # The two fingers reach the ball: each stops with a distal link within a coarse increment of it.
     for finger in ("finger1", "finger2"):
         links = [tiny_hand.link_index(f"{finger}_{p}") for p in ("proximal", "distal", "tip")]
@@ -164,10 +164,10 @@ def test_a_link_inside_the_object_backs_out_before_closing(tiny_hand):
     deep = closed.clone()
     deep[0, f1] += 0.2
     finger1 = [tiny_hand.link_index(f"finger1_{p}") for p in ("proximal", "distal", "tip")]
-    assert _link_distances(tiny_hand, obj, deep)[finger1].min() < -0.003
+    assert link_distances(tiny_hand, obj, EYE, deep)[0, finger1].min() < -0.003
     again = close_hand(tiny_hand, obj, EYE, deep, cfg)
     # Backed out, then pressed onto the surface again like a finger that closed from outside.
-    assert _link_distances(tiny_hand, obj, again.q)[finger1].min() > cfg.touch - 0.0005
+    assert link_distances(tiny_hand, obj, EYE, again.q)[0, finger1].min() > cfg.touch - 0.0005
     assert float(again.max_penetration[0]) < max(-cfg.touch, 0.0) + 0.0005
     kept = close_hand(tiny_hand, obj, EYE, deep, ClosingConfig(release_steps=0))
     assert float(kept.max_penetration[0]) > 0.003

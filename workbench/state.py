@@ -804,9 +804,14 @@ class Session:
         if self.planner is not None:
             T = self.planner.sample_poses(self.obj, 1, seed=self.pose_seed)
         else:
-            T = sample_palm_poses(self.obj, 1, palm_normal=self.gripper.palm_normal, seed=self.pose_seed)
             # As the planner does: the palm centre, not the palm frame's origin, sits on the hull.
-            T[:, :3, 3] -= T[:, :3, :3] @ torch.tensor(self.gripper.config.palm_center, dtype=T.dtype)
+            T = sample_palm_poses(
+                self.obj,
+                1,
+                palm_normal=self.gripper.palm_normal,
+                seed=self.pose_seed,
+                palm_center=self.gripper.config.palm_center,
+            )
         self.T_object_palm = T[0].cpu().numpy().astype(np.float64)
         self.optimisation = None
         self._z = None  # the next prediction is the planner's proposal at this pose

@@ -54,7 +54,7 @@ from tqdm.auto import tqdm
 
 from ..errors import GoagError
 from ..hand.gripper import available_grippers
-from ..models.checkpoint import WEIGHTS_DIR, default_weights
+from ..models.checkpoint import WEIGHTS_DIR, check_weights, default_weights
 from ..paths import OBJECTS_ROOT
 from ..plan.grasps import Grasps
 from ..plan.objects import DEMO_OBJECTS, SUPPORTED_EXTENSIONS, GraspObject, load_object
@@ -276,14 +276,7 @@ def _pretrained_factory(device: str) -> PlannerFactory:
     def load(name: str) -> GraspPlanner:
         # Checked before from_pretrained, which builds (or reads) the workspace first: a gripper
         # without weights is skipped at once.
-        stems = default_weights(name)
-        missing = [k for k, stem in stems.items() if not stem.with_suffix(".safetensors").is_file()]
-        if missing:
-            folder = next(iter(stems.values())).parent
-            raise GoagError(
-                f"no trained {' and '.join(missing)} weights for gripper '{name}' in {folder}: "
-                f"run `goag train --gripper {name}`"
-            )
+        check_weights(name, default_weights(name))
         return GraspPlanner.from_pretrained(name, device=device)
 
     return load

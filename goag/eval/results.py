@@ -148,7 +148,8 @@ class GraspRecord:
     force_closure: bool
     force_closure_tries: int
     planner_penetration: float
-    """Deepest hand point inside the object after the optimisation (planner's SDF) [m]."""
+    """The planned grasp's ``Grasps.max_penetration`` [m]: its deepest penetration both ways at the
+    planned q (after closing), `goag.plan.closing.link_distances`."""
     contact_distance: float
     """Mean contact-to-link distance after the optimisation [m]."""
     energy_total: float

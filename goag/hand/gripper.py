@@ -171,6 +171,55 @@ class Handprint(NamedTuple):
     """(N,) long, index into ``Gripper.link_names``."""
 
 
+class PosedPoints:
+    """Points with normals on their links (a template, or an evenly spread subset of it), posed by
+    the link poses of a batch of grasps: the one way the package poses hand points.
+
+    The posing is one (B, 3, 4L) × (4L, n) product against a sparse-by-construction matrix holding
+    each point's homogeneous coordinates in its link's four rows (normals: with a 0 for the
+    translation): much faster on the CPU than gathering a pose per point.
+    """
+
+    def __init__(self, template: Handprint, num_links: int, samples: int | None = None):
+        N = len(template.points)
+        n = N if samples is None else min(samples, N)
+        keep = torch.linspace(0, N - 1, n, device=template.points.device).round().long()
+        self.points = template.points[keep]
+        """(n, 3) the points in their links' frames [m]."""
+        self.normals = template.normals[keep]
+        """(n, 3) their unit normals, link frames."""
+        self.links = template.link_index[keep]
+        """(n,) their links (index into ``Gripper.link_names``)."""
+        self.scale = N / n
+        """N / n: a sum over the n points times this estimates the sum over all N."""
+        self.num_links = num_links
+        self.matrix = self._matrix(torch.cat([self.points, torch.ones_like(self.points[:, :1])], dim=1))
+        self._normal_matrix: Tensor | None = None
+
+    def _matrix(self, homogeneous: Tensor) -> Tensor:
+        n = len(homogeneous)
+        matrix = torch.zeros(self.num_links, 4, n, device=homogeneous.device, dtype=homogeneous.dtype)
+        matrix[self.links, :, torch.arange(n, device=homogeneous.device)] = homogeneous
+        return matrix.reshape(self.num_links * 4, n)
+
+    def _product(self, poses: Tensor, matrix: Tensor) -> Tensor:
+        B = poses.shape[0]
+        rows = poses[:, :, :3, :].permute(0, 2, 1, 3).reshape(B, 3, self.num_links * 4)
+        return (rows @ matrix).transpose(1, 2)
+
+    def posed(self, poses: Tensor) -> Tensor:
+        """(B, n, 3) the points under link poses (B, L, 4, 4) (in the poses' parent frame)."""
+        return self._product(poses, self.matrix)
+
+    def posed_normals(self, poses: Tensor) -> Tensor:
+        """(B, n, 3) the normals under link poses (B, L, 4, 4) (rotated only)."""
+        if self._normal_matrix is None:
+            self._normal_matrix = self._matrix(
+                torch.cat([self.normals, torch.zeros_like(self.normals[:, :1])], dim=1)
+            )
+        return self._product(poses, self._normal_matrix)
+
+
 def available_grippers(root: Path = GRIPPERS_ROOT) -> list[str]:
     """Names of the grippers registered under ``root`` (folders with a ``gripper.toml``)."""
     if not root.is_dir():
@@ -885,13 +934,19 @@ class Gripper:
             return stacked
         return torch.linalg.inv(every[self._palm_frame])[:, None] @ stacked
 
+    def posed_points(self, template: Handprint) -> PosedPoints:
+        """The `PosedPoints` of one of this gripper's templates (``handprint``, ``surface``,
+        ``collision_surface``), built once per template."""
+        cache = self.__dict__.setdefault("_posed_points", {})
+        found = cache.get(id(template))
+        if found is None or found[0] is not template:
+            found = cache[id(template)] = (template, PosedPoints(template, len(self.link_names)))
+        return found[1]
+
     def _posed(self, template: Handprint, q: Tensor) -> tuple[Tensor, Tensor]:
+        posed = self.posed_points(template)
         poses = self.link_poses(q)
-        rot = poses[:, template.link_index, :3, :3]
-        trans = poses[:, template.link_index, :3, 3]
-        points = (rot @ template.points[None, :, :, None]).squeeze(-1) + trans
-        normals = (rot @ template.normals[None, :, :, None]).squeeze(-1)
-        return points, normals
+        return posed.posed(poses), posed.posed_normals(poses)
 
     def handprint_at(self, q: Tensor) -> tuple[Tensor, Tensor]:
         """Handprint H(Q) in the palm frame: (B, D) → points (B, N, 3) [m], normals (B, N, 3)."""

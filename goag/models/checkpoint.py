@@ -73,6 +73,24 @@ def default_weights(gripper_name: str, root: Path = GRIPPERS_ROOT) -> dict[str, 
     return {kind: folder / WEIGHTS_DIR / kind for kind in ("cvae", "links_mapper")}
 
 
+def missing_weights(stems: Mapping[str, Path]) -> list[str]:
+    """The kinds of ``stems`` (kind → checkpoint stem, as `default_weights` gives them) whose
+    ``.safetensors`` file is not there."""
+    return [kind for kind, stem in stems.items() if not stem.with_suffix(".safetensors").is_file()]
+
+
+def check_weights(gripper_name: str, stems: Mapping[str, Path]) -> None:
+    """Raise a :class:`GoagError` that says how to train them when weights of ``stems`` are missing
+    (`missing_weights`)."""
+    missing = missing_weights(stems)
+    if missing:
+        folder = next(iter(stems.values())).parent
+        raise GoagError(
+            f"no trained {' and '.join(missing)} weights for gripper '{gripper_name}' in {folder}: "
+            f"run `goag train --gripper {gripper_name}`"
+        )
+
+
 def _stem(path: str | os.PathLike[str]) -> Path:
     path = Path(path)
     return path.with_suffix("") if path.suffix in (".safetensors", ".json") else path

@@ -65,16 +65,20 @@ class LinksMapperConfig:
 
 
 class ContactSelection(NamedTuple):
+    """Selected contact points: the links mapper's input in training (`select_contact_points`) and
+    the planner's stage 2 (`GraspPlanner.select_contacts`)."""
+
     points: Tensor
     """(B, P, 3) selected basis points, palm frame [m]."""
-    labels: Tensor
-    """(B, P) int64 link labels, -1 where invalid or unknown."""
+    index: Tensor
+    """(B, P) int64 index of each point in the basis (-1 for points that are no basis points)."""
     valid: Tensor
     """(B, P) bool, False on padding (repeats of valid points, or anything when none passed)."""
-    index: Tensor
-    """(B, P) int64 index of each point in the basis."""
     values: Tensor
     """(B, P) contact value of each selected point."""
+    labels: Tensor
+    """(B, P) int64 link labels, -1 where invalid or unknown (at inference: the links mapper's
+    labels are apart, `Proposal.links`)."""
 
 
 class LinksMapperLoss(NamedTuple):
@@ -121,7 +125,7 @@ def select_contact_points(
         if labels.shape != contact.shape:
             raise ValueError(f"labels must have shape {tuple(contact.shape)}, got {tuple(labels.shape)}")
         out_labels = torch.where(valid, labels.gather(1, index), torch.full_like(index, -1))
-    return ContactSelection(basis[index], out_labels, valid, index, contact.gather(1, index))
+    return ContactSelection(basis[index], index, valid, contact.gather(1, index), out_labels)
 
 
 def farthest_point_sampling(

@@ -24,6 +24,7 @@ from torch import Tensor
 
 from ..hand.fields import FieldConfig, finish_distance, min_pair_cost
 from .objects import GraspObject
+from .sdf import trilinear
 
 
 @dataclass(frozen=True)
@@ -54,19 +55,15 @@ class _Grid:
         return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
 
     def lookup(self, x: Tensor) -> tuple[Tensor, Tensor]:
-        """Trilinear values at x (..., 3) and whether x is inside the grid."""
+        """Trilinear values at x (..., 3) (the border's beyond the grid) and whether x is inside it."""
         assert self.values is not None
         low = torch.as_tensor(self.low, dtype=x.dtype, device=x.device)
-        extent = torch.as_tensor(self.spacing * (self.shape - 1), dtype=x.dtype, device=x.device)
-        u = (x - low) / extent * 2 - 1  # [-1, 1] across the grid
-        inside = (u.abs() <= 1).all(-1)
-        # grid_sample reads (x, y, z) as (W, H, D): the values (X, Y, Z) are (D, H, W).
-        grid = u.reshape(1, -1, 1, 1, 3).flip(-1)
-        values = self.values.to(device=x.device, dtype=x.dtype)[None, None]
-        out = torch.nn.functional.grid_sample(
-            values, grid, mode="bilinear", padding_mode="border", align_corners=True
-        )
-        return out.reshape(x.shape[:-1]), inside
+        spacing = torch.as_tensor(self.spacing, dtype=x.dtype, device=x.device)
+        upper = torch.as_tensor(self.shape - 1, dtype=x.dtype, device=x.device)
+        u = (x - low) / spacing  # continuous node indices
+        inside = ((u >= 0) & (u <= upper)).all(-1)
+        values = self.values.to(device=x.device, dtype=x.dtype)
+        return trilinear(values, torch.minimum(u.clamp(min=0.0), upper)), inside
 
 
 class ObjectField:

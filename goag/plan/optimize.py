@@ -28,7 +28,7 @@ on the CPU they cost more than the kinematics unless computed with care. Four ex
 - E_pen tests every hand point against a conservative bound read from the SDF grid (one lookup,
   `_InsideCandidates`) and evaluates Φ and its gradient only where the point may be inside: the
   others contribute neither value nor gradient.
-- Hand points are posed by one matrix product over all links (`_PosedTemplate`).
+- Hand points are posed by one matrix product over all links (`goag.hand.gripper.PosedPoints`).
 - E_dist, E_pen and E_spen are computed without autograd, and their gradients with respect to the
   link poses are written out; weighted and summed, they go to the joints in one backward pass of
   the forward kinematics (pytorch-kinematics' analytical Jacobian, `Gripper.link_poses`), and E_j's
@@ -54,7 +54,7 @@ from jaxtyping import Bool, Float, Int
 from torch import Tensor
 
 from ..errors import GoagError
-from ..hand.gripper import Gripper, Handprint
+from ..hand.gripper import Gripper, Handprint, PosedPoints
 from .objects import GraspObject
 
 __all__ = [
@@ -200,8 +200,10 @@ class OptimizationResult:
     energies: Energies
     """Energies of the returned iterate, as optimised (E_pen on the ``penetration_samples``)."""
     max_penetration: Float[Tensor, " B"]
-    """Deepest penetration of the hand into the object, max_h max(0, −Φ(h)) [m], over the surface
-    samples."""
+    """Deepest penetration of the hand into the object at Q*, max_h max(0, −Φ(h)) [m], over the
+    surface samples: the optimiser's own diagnostic, one way only. A planned grasp's
+    ``max_penetration`` (`Grasps`, `Realisation`, `ClosedHand`) is measured both ways, after closing,
+    by `goag.plan.closing.link_distances`."""
     contact_distance: Float[Tensor, " B"]
     """Mean distance from each valid target to the nearest handprint point of its link [m]; NaN
     where a grasp has no such target."""
@@ -364,7 +366,7 @@ class _Problem:
         )
         self.targets = _LinkFrameTargets(targets, target_links, target_valid, gripper.handprint, L)
         self.penetration = _PosedTemplate(gripper.surface, L, cfg.penetration_samples)
-        self.surface = _PosedTemplate(gripper.surface, L, None)
+        self.surface = gripper.posed_points(gripper.surface)
         self.inside = _InsideCandidates(obj, dev, cfg.penetration_margin)
 
     def _weighted(self, dist: Tensor, pen: Tensor, spen: Tensor, joints: Tensor, cross: Tensor) -> Energies:
@@ -674,32 +676,8 @@ _DIRECT = "donot_use_mm_for_euclid_dist"
 """`torch.cdist`'s mode that computes each distance from the coordinate differences."""
 
 
-class _PosedTemplate:
-    """Hand points on their links (an optional even subset), posed in one matrix product.
-
-    The posing is one (B, 3, 4L) × (4L, n) product against a sparse-by-construction matrix holding
-    each point's homogeneous coordinates in its link's four rows: much faster on the CPU than
-    gathering a pose per point.
-    """
-
-    def __init__(self, template: Handprint, num_links: int, samples: int | None):
-        N = len(template.points)
-        n = N if samples is None else min(samples, N)
-        keep = torch.linspace(0, N - 1, n, device=template.points.device).round().long()
-        self.points = template.points[keep]
-        self.links = template.link_index[keep]
-        self.scale = N / n
-        self.num_links = num_links
-        homogeneous = torch.cat([self.points, torch.ones_like(self.points[:, :1])], dim=1)
-        matrix = torch.zeros(num_links, 4, n, device=self.points.device)
-        matrix[self.links, :, torch.arange(n, device=self.points.device)] = homogeneous
-        self.matrix = matrix.reshape(num_links * 4, n)
-
-    def posed(self, poses: Tensor) -> Tensor:
-        """(B, n, 3) points under link poses (B, L, 4, 4)."""
-        B = poses.shape[0]
-        rows = poses[:, :, :3, :].permute(0, 2, 1, 3).reshape(B, 3, self.num_links * 4)
-        return (rows @ self.matrix).transpose(1, 2)
+class _PosedTemplate(PosedPoints):
+    """Hand points on their links (an optional even subset, `PosedPoints`) with E_pen on them."""
 
     @torch.no_grad()
     def penetration_and_gradient(

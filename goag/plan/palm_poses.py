@@ -10,12 +10,13 @@ object frame [m]. The object is brought into the palm frame with ``T_palm_object
 `palm_normal`). A pose "approaches along" ``a`` (object frame) when ``R @ palm_normal == a``. The roll
 is the rotation about ``a`` (right-hand rule) applied after the smallest rotation that takes
 ``palm_normal`` onto ``a``; roll 0 is that smallest rotation. The palm origin is placed at the sampled
-point itself; offsets along the approach are left to the planner.
+point itself, or, given the gripper's ``palm_center``, that palm-frame point is (`on_palm_center`).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 import torch
@@ -44,6 +45,7 @@ def sample_palm_poses(
     dilation: float = DEFAULT_HULL_DILATION,
     seed: int = 0,
     roll: float | np.ndarray | torch.Tensor | None = None,
+    palm_center: Sequence[float] | None = None,
 ) -> torch.Tensor:
     """Palm poses T_object_palm (n, 4, 4) float32 around ``obj``, as in the paper's pose sampling.
 
@@ -59,6 +61,8 @@ def sample_palm_poses(
         dilation: hull scale factor about its centroid (> 0; 1.0 in the release, 1.1 in the paper).
         seed: seed of the positions and rolls.
         roll: fixed roll angle(s) [rad]; None draws them uniformly.
+        palm_center: (3,) the palm-frame point [m] put on the hull (the gripper's ``palm_center``,
+            `on_palm_center`); None: the palm origin.
     """
     if n < 0:
         raise ValueError(f"n must be >= 0, got {n}")
@@ -85,12 +89,22 @@ def sample_palm_poses(
     positions += v[:, None] * (triangles[:, 2] - triangles[:, 0])
     approach = -dilated.face_normals[face]
     rolls = rng.uniform(0.0, 2 * math.pi, n) if roll is None else _broadcast_roll(roll, n)
-    return palm_pose_from(
+    poses = palm_pose_from(
         torch.from_numpy(positions),
         torch.from_numpy(approach),
         torch.from_numpy(rolls),
         palm_normal=palm_normal,
     ).to(torch.float32)
+    return poses if palm_center is None else on_palm_center(poses, palm_center)
+
+
+def on_palm_center(T_object_palm: torch.Tensor, palm_center: Sequence[float]) -> torch.Tensor:
+    """Palm poses (..., 4, 4) that put the palm-frame point ``palm_center`` (3,) [m] where the poses
+    ``T_object_palm`` put the palm origin: ``T_object_palm @ [I | −palm_center]``, rotations unchanged
+    (the planner's and the workbench's pose sampling)."""
+    offset = torch.eye(4, dtype=T_object_palm.dtype)
+    offset[:3, 3] = -torch.tensor(palm_center, dtype=T_object_palm.dtype)
+    return T_object_palm @ offset.to(T_object_palm.device)
 
 
 def palm_pose_from(

@@ -62,9 +62,9 @@ from ..hand.fields import FieldConfig
 from ..hand.gripper import GRIPPERS_ROOT, Gripper
 from ..hand.taxonomy import Taxonomy
 from ..hand.workspace import Workspace
-from ..models.checkpoint import basis_meta, default_weights, load_cvae, load_links_mapper
+from ..models.checkpoint import basis_meta, check_weights, default_weights, load_cvae, load_links_mapper
 from ..models.cvae import CVAE
-from ..models.links_mapper import LinksMapper, select_contact_points
+from ..models.links_mapper import ContactSelection, LinksMapper, select_contact_points
 from ..settings import check_choices, convert_field
 from .closing import Closer, ClosingConfig, closed_hand, link_distances
 from .contact_sources import DEFAULT_CONTACT_SOURCE, ContactSource, registered_contact_source
@@ -174,17 +174,6 @@ class ContactPrediction(NamedTuple):
     """(B, ψ) latent samples that produced it."""
 
 
-class ContactSelection(NamedTuple):
-    points: Tensor
-    """(B, K, 3) selected basis points, palm frame [m]."""
-    index: Tensor
-    """(B, K) their indices in W."""
-    valid: Tensor
-    """(B, K) bool; padding slots are False."""
-    values: Tensor
-    """(B, K) their ĉ."""
-
-
 class ForceClosureCheck(NamedTuple):
     passed: Tensor
     """(B,) bool."""
@@ -217,7 +206,8 @@ class Realisation(NamedTuple):
     max_penetration: Tensor
     """(B,) deepest penetration at ``q`` [m], both ways, with or without closing: a link's
     collision point into the object or an object point into a link's hull
-    (`goag.plan.closing.link_distances`)."""
+    (`goag.plan.closing.link_distances`, the one measure of a planned grasp's penetration; the
+    optimiser's ``OptimizationResult.max_penetration`` is its own one-way diagnostic at Q*)."""
 
 
 def _device(device: str | torch.device) -> torch.device:
@@ -264,12 +254,7 @@ class GraspPlanner:
         """Load a gripper with its shipped (or given) checkpoints; checks that they match it."""
         g = Gripper.from_name(gripper, root=root, device=_device(device))
         stems = weights or default_weights(g.name if (root / g.name).is_dir() else str(g.folder), root)
-        missing = [k for k, s in stems.items() if not s.with_suffix(".safetensors").is_file()]
-        if missing:
-            raise GoagError(
-                f"no trained {' and '.join(missing)} weights for gripper '{g.name}' in {g.folder / 'weights'}: "
-                f"run `goag train --gripper {g.name}`"
-            )
+        check_weights(g.name, stems)
         ws = Workspace.for_gripper(g)
         expected = basis_meta(g, ws)
         cvae, cvae_card = load_cvae(stems["cvae"], expected)
@@ -306,10 +291,9 @@ class GraspPlanner:
             palm_normal=np.asarray(self.gripper.config.palm_normal),
             dilation=self.cfg.hull_dilation,
             seed=seed,
+            palm_center=self.gripper.config.palm_center,
         )
-        offset = torch.eye(4)
-        offset[:3, 3] = -torch.tensor(self.gripper.config.palm_center)
-        return (T @ offset).to(self.device)
+        return T.to(self.device)
 
     def encode(self, prepared: PreparedObject, T_object_palm: Tensor | np.ndarray) -> ObjectEncoding:
         """F_O (B, M) of the object seen from each palm pose (normals negated)."""
@@ -389,7 +373,7 @@ class GraspPlanner:
             num_points=self.cfg.max_contacts,
             generator=generator,
         )
-        return ContactSelection(sel.points, sel.index, sel.valid, contact.gather(1, sel.index))
+        return sel._replace(values=contact.gather(1, sel.index))
 
     @torch.no_grad()
     def map_links(self, sel: ContactSelection) -> Tensor:
@@ -611,7 +595,11 @@ class GraspPlanner:
         for the selected contacts."""
         # Collision points, not basis points: no index into W (the check reads points and validity).
         selection = ContactSelection(
-            touching.points, torch.full_like(touching.links, -1), touching.near, touching.near.float()
+            touching.points,
+            torch.full_like(touching.links, -1),
+            touching.near,
+            touching.near.float(),
+            touching.links,
         )
         encoding = ObjectEncoding(
             torch.empty(len(touching.points), 0, device=T_object_palm.device), T_object_palm

@@ -37,6 +37,7 @@ __all__ = [
     "empty_grid",
     "mesh_sdf_grid",
     "sample_surface",
+    "trilinear",
 ]
 
 DEFAULT_SDF_CACHE_DIR: Path = CACHE_DIR / "sdf"
@@ -90,7 +91,7 @@ class SdfGrid:
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
         """Signed distance at ``x`` (..., 3) in the object frame [m] -> (...) [m], differentiable in x."""
         values, _, u, u_in, beyond = self._node_coordinates(x)
-        return _trilinear(values, u_in) + torch.linalg.vector_norm(beyond, dim=-1)
+        return trilinear(values, u_in) + torch.linalg.vector_norm(beyond, dim=-1)
 
     def value_and_gradient(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Signed distance (...) [m] and its gradient with respect to ``x`` (..., 3), object frame,
@@ -347,8 +348,10 @@ def _cell(values: torch.Tensor, u: torch.Tensor) -> tuple[dict, tuple[torch.Tens
     return corner, (frac[..., 0], frac[..., 1], frac[..., 2])
 
 
-def _trilinear(values: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
-    """Trilinear interpolation of values (X, Y, Z) at continuous node indices u (..., 3) inside the grid."""
+def trilinear(values: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+    """Trilinear interpolation of values (X, Y, Z) at continuous node indices u (..., 3) inside the
+    grid (``0 <= u <= shape − 1``; clamp first for the border's value beyond it): the one grid
+    interpolation of the package (the SDF grid and the object field, `goag.plan.object_field`)."""
     corner, (fx, fy, fz) = _cell(values, u)
     c00 = torch.lerp(corner[0, 0, 0], corner[1, 0, 0], fx)
     c01 = torch.lerp(corner[0, 0, 1], corner[1, 0, 1], fx)
@@ -358,9 +361,9 @@ def _trilinear(values: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
 
 
 def _trilinear_and_gradient(values: torch.Tensor, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """`_trilinear` and its gradient with respect to u (..., 3), computed directly."""
+    """`trilinear` and its gradient with respect to u (..., 3), computed directly."""
     corner, (fx, fy, fz) = _cell(values, u)
-    # Along x first (c_jk), then y (c0, c1), then z, as `_trilinear`; each derivative is the
+    # Along x first (c_jk), then y (c0, c1), then z, as `trilinear`; each derivative is the
     # difference along its axis interpolated along the other two.
     c = {(j, k): torch.lerp(corner[0, j, k], corner[1, j, k], fx) for j in (0, 1) for k in (0, 1)}
     d_x = {(j, k): corner[1, j, k] - corner[0, j, k] for j in (0, 1) for k in (0, 1)}
