@@ -10,6 +10,7 @@ from pathlib import Path
 
 from goag.eval.benchmark import PROTOCOLS
 from goag.eval.sim import GOAG_MJ_V1, PhysicsProtocol
+from goag.plan.contact_sources import CONTACT_SOURCES
 from goag.plan.planner import GraspPlanner
 from goag.settings import settings_from_args
 
@@ -84,8 +85,8 @@ def mesh_file(folder: Path, name: str) -> Path:
 
 
 def planners_by_source(gripper: str) -> tuple[GraspPlanner, dict[str, GraspPlanner]]:
-    """The shipped planner of ``gripper`` on the CPU, and one copy of it per contact source (the
-    learned prior ``cvae`` and ``random`` contacts), alike otherwise."""
+    """The shipped planner of ``gripper`` on the CPU, and one copy of it per registered contact
+    source (the learned prior ``cvae``, ``random`` contacts, ...), alike otherwise."""
     base = GraspPlanner.from_pretrained(gripper, device="cpu")
-    sources = {s: base.with_config(replace(base.cfg, contact_source=s)) for s in ("cvae", "random")}
+    sources = {s: base.with_config(replace(base.cfg, contact_source=s)) for s in CONTACT_SOURCES}
     return base, sources

@@ -52,7 +52,7 @@ def _cases(tmp: Path) -> dict[str, tuple[list[str], list[str]]]:
         ),
         "planner_choice": (
             _plan(tmp, "--planner.contact-source", "randm"),
-            ["--planner.contact-source 'randm'", "expected one of cvae, random"],
+            ["contact_source must be one of 'cvae', 'random'", "got 'randm'"],
         ),
         "demo_typo": (
             _plan(tmp, obj="mugg"),

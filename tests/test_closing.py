@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import pytest
@@ -11,7 +13,15 @@ import trimesh
 
 from goag.errors import GoagError
 from goag.hand.gripper import Gripper
-from goag.plan.closing import ClosingConfig, close_hand, link_distances
+from goag.plan.closing import (
+    CLOSERS,
+    Closer,
+    ClosingConfig,
+    close_hand,
+    closed_hand,
+    link_distances,
+    register_closer,
+)
 from goag.plan.objects import GraspObject
 from goag.plan.planner import PlannerConfig
 from goag.settings import settings_from_args
@@ -64,7 +74,7 @@ def test_each_digit_stops_at_first_touch(tiny_hand):
     distal = [
         tiny_hand.link_index(f"{d}_{part}") for d in ("finger1", "finger2") for part in ("distal", "tip")
     ]
-    distances = _link_distances(tiny_hand, obj, q)
+    distances = link_distances(tiny_hand, obj, EYE, q)[0].numpy()
     # The two fingers reach the ball: each stops with a distal link within a coarse increment of it.
     for finger in ("finger1", "finger2"):
         links = [tiny_hand.link_index(f"{finger}_{p}") for p in ("proximal", "distal", "tip")]
@@ -123,6 +133,28 @@ def test_planner_setting_turns_closing_off_and_tunes_it():
     assert tuned.closing == ClosingConfig(touch=0.002)
 
 
+def test_a_closer_registered_in_one_place_is_chosen_by_name(tiny_hand):
+    @register_closer
+    @dataclasses.dataclass(frozen=True)
+    class Opening(Closer):
+        """Opens the hand: a closer easy to recognise."""
+
+        name: ClassVar[str] = "opening"
+
+        def close(self, gripper, obj, T_object_palm, q):
+            return closed_hand(None, gripper, obj, T_object_palm, gripper.open_q.expand_as(q))
+
+    try:
+        assert CLOSERS["opening"] is Opening
+        cfg = settings_from_args(PlannerConfig, ["closing:opening"])
+        assert cfg.closing == Opening()
+        q = tiny_hand.sample_q(2, torch.Generator().manual_seed(0))
+        closed = closed_hand(cfg.closing, tiny_hand, _sphere(*BALL), EYE.expand(2, 4, 4), q)
+        assert torch.equal(closed.q, tiny_hand.open_q.expand_as(q)) and (closed.evaluations == 0).all()
+    finally:
+        del CLOSERS["opening"]
+
+
 def test_a_link_inside_the_object_backs_out_before_closing(tiny_hand):
     obj = _sphere(*BALL)
     cfg = ClosingConfig()
@@ -132,10 +164,10 @@ def test_a_link_inside_the_object_backs_out_before_closing(tiny_hand):
     deep = closed.clone()
     deep[0, f1] += 0.2
     finger1 = [tiny_hand.link_index(f"finger1_{p}") for p in ("proximal", "distal", "tip")]
-    assert _link_distances(tiny_hand, obj, deep)[finger1].min() < -0.003
+    assert link_distances(tiny_hand, obj, EYE, deep)[0, finger1].min() < -0.003
     again = close_hand(tiny_hand, obj, EYE, deep, cfg)
     # Backed out, then pressed onto the surface again like a finger that closed from outside.
-    assert _link_distances(tiny_hand, obj, again.q)[finger1].min() > cfg.touch - 0.0005
+    assert link_distances(tiny_hand, obj, EYE, again.q)[0, finger1].min() > cfg.touch - 0.0005
     assert float(again.max_penetration[0]) < max(-cfg.touch, 0.0) + 0.0005
     kept = close_hand(tiny_hand, obj, EYE, deep, ClosingConfig(release_steps=0))
     assert float(kept.max_penetration[0]) > 0.003

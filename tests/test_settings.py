@@ -29,10 +29,10 @@ def _parse(*args: str) -> Command:
 def test_every_planner_field_is_a_flag_of_its_nested_path() -> None:
     cmd = _parse(
         "--planner.tau", "1", "--planner.surface-gate", "None", "--planner.optimizer.iterations", "3",
-        "--planner.field-method", "exact", "--planner.no-force-closure", "--planner.friction.mu", "0.5",
+        "--planner.contact-source", "random", "--planner.no-force-closure", "--planner.friction.mu", "0.5",
     )  # fmt: skip
     assert cmd.planner.tau == 1.0 and isinstance(cmd.planner.tau, float) and cmd.planner.surface_gate is None
-    assert cmd.planner.optimizer.iterations == 3 and cmd.planner.field_method == "exact"
+    assert cmd.planner.optimizer.iterations == 3 and cmd.planner.contact_source == "random"
     assert cmd.planner.force_closure is False and cmd.planner.friction.mu == 0.5
     assert cmd.planner.optimizer.lr == OptimizeConfig().lr and cmd.num == 3
     assert _parse() == Command()
@@ -60,7 +60,7 @@ def test_closing_is_tuned_by_its_flags_and_switched_off_by_a_choice_anywhere() -
         (("--planner.max-tries", "2.5"), "--planner.max-tries: expected INT"),
         (
             ("--planner.contact-source", "randm"),
-            "--planner.contact-source 'randm': expected one of cvae, random",
+            "PlannerConfig.contact_source must be one of 'cvae', 'random'; got 'randm'",
         ),
         (
             ("--planner.optimizer.iters", "4"),

@@ -97,11 +97,10 @@ def pretrained_planner_loader(cfg: PlannerConfig | None = None) -> PlannerLoader
 def palm_poses_without_planner(obj: GraspObject, gripper: Gripper, seed: int) -> np.ndarray:
     """(4, 4) a palm pose on ``obj``'s dilated convex hull, facing it, for a gripper without a
     planner: as ``GraspPlanner.sample_poses`` places them, the palm centre (not the palm frame's
-    origin) on the hull.
-
-    The one place the workbench applies the palm-centre offset itself."""
-    T = sample_palm_poses(obj, 1, palm_normal=gripper.palm_normal, seed=seed)
-    T[:, :3, 3] -= T[:, :3, :3] @ torch.tensor(gripper.config.palm_center, dtype=T.dtype)
+    origin) on the hull (``sample_palm_poses``' ``palm_center``)."""
+    T = sample_palm_poses(
+        obj, 1, palm_normal=gripper.palm_normal, seed=seed, palm_center=gripper.config.palm_center
+    )
     return T[0].cpu().numpy().astype(np.float64)
 
 

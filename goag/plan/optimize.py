@@ -7,10 +7,10 @@ Each term is computed by one function returning one value per grasp (B,) and, wh
 gradient with respect to the link poses [R | t] (B, L, 3, 4): `_LinkFrameTargets.value_and_gradient`
 (E_dist), `_PosedTemplate.penetration_and_gradient` (E_pen), `_self_penetration` (E_spen); E_j is
 `joint_limit_energy` with `_joint_limit_gradient`. `optimize_grasps` weights and sums them over all
-B grasps and runs one optimiser (torch.optim.Adam or SGD) over all of them at once. The grasps
-share no term, so the gradient of the sum with respect to grasp b's parameters is the gradient of
-grasp b's own energy; Adam (and SGD) update every parameter element-wise from its own gradient
-alone, so the batched run equals B separate runs up to floating-point error.
+B grasps and runs one optimiser (torch.optim.Adam) over all of them at once. The grasps share no
+term, so the gradient of the sum with respect to grasp b's parameters is the gradient of grasp b's
+own energy; Adam updates every parameter element-wise from its own gradient alone, so the batched
+run equals B separate runs up to floating-point error.
 
 Frames and units: targets, hand points and link poses are in the **palm frame** [m];
 ``T_object_palm`` (B, 4, 4) is the palm pose in the object frame (fixed); the object's signed
@@ -28,7 +28,7 @@ on the CPU they cost more than the kinematics unless computed with care. Four ex
 - E_pen tests every hand point against a conservative bound read from the SDF grid (one lookup,
   `_InsideCandidates`) and evaluates Φ and its gradient only where the point may be inside: the
   others contribute neither value nor gradient.
-- Hand points are posed by one matrix product over all links (`_PosedTemplate`).
+- Hand points are posed by one matrix product over all links (`goag.hand.gripper.PosedPoints`).
 - E_dist, E_pen and E_spen are computed without autograd, and their gradients with respect to the
   link poses are written out; weighted and summed, they go to the joints in one backward pass of
   the forward kinematics (pytorch-kinematics' analytical Jacobian, `Gripper.link_poses`), and E_j's
@@ -46,7 +46,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -54,8 +54,7 @@ from jaxtyping import Bool, Float, Int
 from torch import Tensor
 
 from ..errors import GoagError
-from ..hand.gripper import Gripper, Handprint
-from ..settings import check_choices
+from ..hand.gripper import Gripper, Handprint, PosedPoints
 from .objects import GraspObject
 
 __all__ = [
@@ -137,7 +136,10 @@ class OptimizeConfig:
     weight_dist: float = 1.0
     """λ_d, weight of the contact distance E_dist."""
     weight_pen: float = 50.0
-    """λ_p, weight of the hand–object penetration E_pen."""
+    """λ_p, weight of the hand–object penetration E_pen. Its hand points are area samples over the
+    whole link surfaces (`Gripper.surface`), not the handprint H(Q) the paper writes: the backs and
+    sides of the fingers (and the palm's edges) can sink into the object too, and the handprint,
+    which only covers the grasping side, cannot see that."""
     weight_spen: float = 0.1
     """λ_s, weight of the self-penetration E_spen."""
     weight_joints: float = 1.0
@@ -146,20 +148,13 @@ class OptimizeConfig:
     """λ_x, weight of E_cross, the depth of links inside one another on the hand's collision
     geometry (`_crossing`). Not in the paper, whose E_spen only keeps link centres apart and lets
     adjacent fingers overlap; the weight is E_pen's, the other penetration of a hand solid."""
-    optimizer: Literal["adam", "sgd"] = "adam"
-    """``adam`` (the release's choice) or plain ``sgd``."""
-    penetration_points: Literal["surface", "handprint"] = "surface"
-    """Hand points of E_pen. ``surface`` (default): area samples over the whole link surfaces
-    (`Gripper.surface`), because the backs and sides of the fingers (and the palm's edges) can sink
-    into the object too, and the handprint, which only covers the grasping side, cannot see that.
-    ``handprint``: the handprint H(Q), as the paper writes E_pen."""
     penetration_margin: float = 0.0
     """Clearance δ [m] kept from the object: E_pen sums max(0, δ − Φ) instead of max(0, −Φ). 0 is
     the paper's energy, whose optimum puts the fingers exactly on the surface; a small δ keeps them
     off it by about that much, so that the simulator's geometry (the object's convex parts) does
     not start overlapping the hand. The reported ``max_penetration`` is always the true depth."""
     penetration_samples: int | None = 1024
-    """Evenly spread subset of those points used for E_pen during the optimisation (rescaled by
+    """Evenly spread subset of the hand points of E_pen used during the optimisation (rescaled by
     N / n to estimate the sum over all N); ``None`` uses all. The final ``max_penetration`` always
     checks all the surface samples."""
     self_penetration_margin: float | None = None
@@ -176,7 +171,6 @@ class OptimizeConfig:
     """Keep the energies of every iterate in ``OptimizationResult.history``."""
 
     def __post_init__(self) -> None:
-        check_choices(self)
         problems = []
         if not self.lr > 0:
             problems.append(f"lr must be > 0, got {self.lr}")
@@ -206,8 +200,10 @@ class OptimizationResult:
     energies: Energies
     """Energies of the returned iterate, as optimised (E_pen on the ``penetration_samples``)."""
     max_penetration: Float[Tensor, " B"]
-    """Deepest penetration of the hand into the object, max_h max(0, −Φ(h)) [m], over the surface
-    samples."""
+    """Deepest penetration of the hand into the object at Q*, max_h max(0, −Φ(h)) [m], over the
+    surface samples: the optimiser's own diagnostic, one way only. A planned grasp's
+    ``max_penetration`` (`Grasps`, `Realisation`, `ClosedHand`) is measured both ways, after closing,
+    by `goag.plan.closing.link_distances`."""
     contact_distance: Float[Tensor, " B"]
     """Mean distance from each valid target to the nearest handprint point of its link [m]; NaN
     where a grasp has no such target."""
@@ -261,12 +257,10 @@ def optimize_grasps(
     if cfg.clamp_to_limits:
         q0 = gripper.clamp_q(q0)
     q = q0.detach().clone()
-    # torch.optim's Adam and SGD take on the CPU bit for bit the steps of the hand-written loop they
-    # replaced; their one cost is that a process's first optimiser imports torch._dynamo
+    # torch.optim's Adam takes on the CPU bit for bit the steps of the hand-written loop it
+    # replaced; its one cost is that a process's first optimiser imports torch._dynamo
     # (docs/results/one_implementation.md).
-    optimizer = (
-        torch.optim.Adam([q], lr=cfg.lr) if cfg.optimizer == "adam" else torch.optim.SGD([q], lr=cfg.lr)
-    )
+    optimizer = torch.optim.Adam([q], lr=cfg.lr)
 
     best_total = torch.full((B,), math.inf, device=gripper.device)
     best_q = q0.detach().clone()
@@ -371,9 +365,8 @@ class _Problem:
             else cfg.self_penetration_margin
         )
         self.targets = _LinkFrameTargets(targets, target_links, target_valid, gripper.handprint, L)
-        template = gripper.surface if cfg.penetration_points == "surface" else gripper.handprint
-        self.penetration = _PosedTemplate(template, L, cfg.penetration_samples)
-        self.surface = _PosedTemplate(gripper.surface, L, None)
+        self.penetration = _PosedTemplate(gripper.surface, L, cfg.penetration_samples)
+        self.surface = gripper.posed_points(gripper.surface)
         self.inside = _InsideCandidates(obj, dev, cfg.penetration_margin)
 
     def _weighted(self, dist: Tensor, pen: Tensor, spen: Tensor, joints: Tensor, cross: Tensor) -> Energies:
@@ -683,32 +676,8 @@ _DIRECT = "donot_use_mm_for_euclid_dist"
 """`torch.cdist`'s mode that computes each distance from the coordinate differences."""
 
 
-class _PosedTemplate:
-    """Hand points on their links (an optional even subset), posed in one matrix product.
-
-    The posing is one (B, 3, 4L) × (4L, n) product against a sparse-by-construction matrix holding
-    each point's homogeneous coordinates in its link's four rows: much faster on the CPU than
-    gathering a pose per point.
-    """
-
-    def __init__(self, template: Handprint, num_links: int, samples: int | None):
-        N = len(template.points)
-        n = N if samples is None else min(samples, N)
-        keep = torch.linspace(0, N - 1, n, device=template.points.device).round().long()
-        self.points = template.points[keep]
-        self.links = template.link_index[keep]
-        self.scale = N / n
-        self.num_links = num_links
-        homogeneous = torch.cat([self.points, torch.ones_like(self.points[:, :1])], dim=1)
-        matrix = torch.zeros(num_links, 4, n, device=self.points.device)
-        matrix[self.links, :, torch.arange(n, device=self.points.device)] = homogeneous
-        self.matrix = matrix.reshape(num_links * 4, n)
-
-    def posed(self, poses: Tensor) -> Tensor:
-        """(B, n, 3) points under link poses (B, L, 4, 4)."""
-        B = poses.shape[0]
-        rows = poses[:, :, :3, :].permute(0, 2, 1, 3).reshape(B, 3, self.num_links * 4)
-        return (rows @ self.matrix).transpose(1, 2)
+class _PosedTemplate(PosedPoints):
+    """Hand points on their links (an optional even subset, `PosedPoints`) with E_pen on them."""
 
     @torch.no_grad()
     def penetration_and_gradient(
