@@ -50,7 +50,7 @@ from ..hand.gripper import (
 from ..hand.taxonomy import TAXONOMY_FILE, Taxonomy
 from ..hand.topology import default_taxonomy
 from ..hand.workspace import Workspace
-from ..models.checkpoint import WEIGHTS_DIR, default_weights
+from ..models.checkpoint import WEIGHTS_DIR, default_weights, missing_weights
 
 DEFAULT_THRESHOLD = 0.2
 """``handprint_threshold`` written into a new ``gripper.toml`` (and used to check a bare URDF)."""
@@ -262,9 +262,8 @@ def list_grippers(root: Path = GRIPPERS_ROOT) -> str:
     for name in names:
         folder = root / name
         stems = default_weights(str(folder), root)
-        weights = (
-            ", ".join(k for k, stem in stems.items() if stem.with_suffix(".safetensors").is_file()) or "none"
-        )
+        missing = missing_weights(stems)
+        weights = ", ".join(k for k in stems if k not in missing) or "none"
         try:
             gripper = Gripper.load(folder)
         except GoagError as exc:
