@@ -42,7 +42,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Annotated, Any, ClassVar, NamedTuple, TypeVar, Union
+from typing import Annotated, Any, ClassVar, NamedTuple, Union
 
 import numpy as np
 import torch
@@ -51,6 +51,7 @@ from torch import Tensor
 
 from ..errors import GoagError
 from ..hand.gripper import Gripper
+from ..registry import registrar
 from .objects import GraspObject
 
 __all__ = [
@@ -98,8 +99,8 @@ class ClosedHand(NamedTuple):
 
 class Closer(ABC):
     """A closing stage: its settings (a frozen dataclass deriving from this class) and what they do,
-    `close`. Registered by name in `CLOSERS` (`register_closer`), so that ``--planner
-    closing=<name>`` picks one with its default settings and ``closing.<field>=<value>`` changes them."""
+    `close`. Registered by name in `CLOSERS` (`register_closer`), so that ``planner.closing:<name>``
+    picks one with its default settings and ``--planner.closing.<field> <value>`` changes them."""
 
     name: ClassVar[str]
     """Its name in `CLOSERS`."""
@@ -114,11 +115,6 @@ class Closer(ABC):
     ) -> ClosedHand:
         """The hand closed from the optimiser's ``q`` (B, D) onto the object at the palm poses
         ``T_object_palm`` (B, 4, 4), with its deepest penetration (`link_distances`)."""
-
-    @classmethod
-    def registered(cls) -> dict[str, type[Closer]]:
-        """Every closer, by name (the settings parser reads a name through this)."""
-        return CLOSERS
 
 
 CLOSERS: dict[str, type[Closer]] = {}
@@ -135,15 +131,8 @@ def closer_choices() -> Any:
     return Union[(*members, Annotated[None, tyro.conf.subcommand(name="none")])]  # noqa: UP007 - built at run time
 
 
-_C = TypeVar("_C", bound=type[Closer])
-
-
-def register_closer(closer: _C) -> _C:
-    """Register ``closer`` under its ``name`` (a class decorator); a name taken already raises."""
-    if closer.name in CLOSERS:
-        raise GoagError(f"a closer named {closer.name!r} is registered already")
-    CLOSERS[closer.name] = closer
-    return closer
+register_closer = registrar(CLOSERS, "closer")
+"""Register a closer under its ``name`` (a class decorator); a name taken already raises."""
 
 
 @register_closer

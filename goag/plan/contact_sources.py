@@ -22,12 +22,13 @@ only on the basis points nearest the object, within the source's :meth:`ContactS
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import TYPE_CHECKING, ClassVar, TypeVar
+from typing import TYPE_CHECKING, ClassVar
 
 import torch
 from torch import Tensor
 
 from ..errors import GoagError
+from ..registry import registrar
 
 if TYPE_CHECKING:
     from .planner import GraspPlanner, ObjectEncoding, PlannerConfig
@@ -74,15 +75,8 @@ DEFAULT_CONTACT_SOURCE = "cvae"
 """The method's source: the benchmark's ``goag`` and ``no-fc`` variants use it."""
 
 
-_S = TypeVar("_S", bound=type[ContactSource])
-
-
-def register_contact_source(source: _S) -> _S:
-    """Register ``source`` under its ``name`` (a class decorator); a name taken already raises."""
-    if source.name in CONTACT_SOURCES:
-        raise GoagError(f"a contact source named {source.name!r} is registered already")
-    CONTACT_SOURCES[source.name] = source
-    return source
+register_contact_source = registrar(CONTACT_SOURCES, "contact source")
+"""Register a contact source under its ``name`` (a class decorator); a name taken already raises."""
 
 
 def registered_contact_source(name: str) -> ContactSource:

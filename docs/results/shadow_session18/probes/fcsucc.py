@@ -1,4 +1,6 @@
-"""Shadow: realised FC / touching digits of returned grasps vs goag-mj-close success."""
+"""Realised FC / touching digits of returned grasps vs goag-mj-close success.
+
+python fcsucc.py HAND OBJ1,OBJ2 N [CLOSING_JSON]   (CLOSING_JSON: ClosingConfig fields, e.g. '{"self_contact": 0.005}')"""
 import sys, numpy as np, torch
 from goag.plan.planner import GraspPlanner
 from goag.plan.objects import load_object, resolve_object
@@ -6,7 +8,11 @@ from goag.plan.ranking import touching_points
 from goag.eval.sim.physics import GraspSimulator
 from goag.eval.sim.protocol import GOAG_MJ_CLOSE
 hand=sys.argv[1]; objs=sys.argv[2].split(","); n=int(sys.argv[3])
-p=GraspPlanner.from_pretrained(hand, device="cpu")
+import json
+from goag.plan.planner import PlannerConfig
+from goag.plan.closing import ClosingConfig
+kw=json.loads(sys.argv[4]) if len(sys.argv)>4 else {}
+p=GraspPlanner.from_pretrained(hand, PlannerConfig(closing=ClosingConfig(**kw)), device="cpu")
 names=p.gripper.link_names
 digit={i:(nm[:2] if nm[:2] in ("ff","mf","rf","lf","th") else "palm") for i,nm in enumerate(names)}
 allr=[]
