@@ -249,6 +249,20 @@ class Taxonomy:
             mask |= self.region_mask(type_name, region_name)
         return mask
 
+    def admitted_links(self, type_name: str) -> Tensor:
+        """(L,) bool over ``gripper.link_names``: the links a grasp of this type may touch with, those
+        holding any point of its regions (the links whose field conditions its training samples)."""
+        link_of_point = self.gripper.handprint.link_index.to(self.gripper.device)
+        admitted = torch.zeros(len(self.gripper.link_names), dtype=torch.bool, device=self.gripper.device)
+        admitted[link_of_point[self.type_mask(type_name)]] = True
+        return admitted
+
+    def closing_joints(self, type_name: str) -> Tensor:
+        """(D,) bool over ``gripper.joint_names``: the joints that move a link the type admits (the
+        fingers a grasp of this type closes; the others keep out of the way)."""
+        moves = self.gripper.joint_link_moves.to(self.gripper.device)  # (D, L)
+        return (moves & self.admitted_links(type_name)[None, :]).any(dim=1)
+
     def _type(self, type_name: str) -> GraspType:
         if type_name not in self.grasp_types:
             raise TaxonomyError(f"unknown grasp type '{type_name}' (types: {', '.join(self.grasp_types)})")

@@ -258,6 +258,20 @@ def _shuffled(batches: list[dict[str, Tensor]], rng: torch.Generator) -> Iterato
         yield {k: v[i] for k, v in merged.items()}
 
 
+def supertype_fields(generator: SampleGenerator) -> Tensor:
+    """(T, T) bool: ``[t, u]`` where type u's field covers type t's, i.e. u's links include t's.
+
+    A typed CVAE trained on each sample's own field could tell the type from the field alone, since
+    that field shows only the type's links, and would then ignore the type it is given; at inference
+    the object's field carries no type. Drawing a sample's field from any type whose links include
+    its own (`CachedDataset(field_types=...)`) keeps the fields those of the same types, so their
+    distribution is unchanged, while only the type says which of the links shown carry the contacts.
+    """
+    masks = torch.stack(generator.type_masks)  # (T, N) bool over the handprint
+    covers = ~(masks[:, None, :] & ~masks[None, :, :]).any(dim=2)  # [t, u]: t's points all in u
+    return covers.cpu()
+
+
 # Offline cache -----------------------------------------------------------------------------------
 
 CACHE_FORMAT = "goag-data/2"
@@ -434,7 +448,10 @@ def _jsonable(value: object) -> object:
 class CachedDataset(Dataset):
     """A map-style dataset over the shards written by :func:`build_cache` (held in memory)."""
 
-    def __init__(self, folder: Path):
+    def __init__(self, folder: Path, field_types: Tensor | None = None):
+        """``field_types`` (T, T) bool, optional: a sample of type t takes the field of a type drawn
+        uniformly from those where ``field_types[t]`` is True (its own field otherwise); see
+        :func:`supertype_fields`."""
         manifest_path = folder / "manifest.json"
         if not manifest_path.is_file():
             raise FileNotFoundError(
@@ -466,6 +483,14 @@ class CachedDataset(Dataset):
         self.labels = torch.from_numpy(np.concatenate(labels))
         self.types = torch.from_numpy(np.concatenate(types))
         self.owner = torch.from_numpy(np.concatenate(owners)).long()
+        self.field_types = None
+        if field_types is not None:
+            num_types = self.fields.shape[1]
+            if field_types.shape != (num_types, num_types) or not bool(field_types.diagonal().all()):
+                raise ValueError(
+                    f"field_types must be ({num_types}, {num_types}) bool with a True diagonal, got {tuple(field_types.shape)}"
+                )
+            self.field_types = [torch.nonzero(row).squeeze(1) for row in field_types]
 
     def __len__(self) -> int:
         return len(self.contacts)
@@ -490,7 +515,11 @@ class CachedDataset(Dataset):
         sample = {}
         for key in self.keys:
             if key == "field":
-                sample[key] = self.fields[c, int(self.types[i])].float()
+                t = int(self.types[i])
+                if self.field_types is not None and len(self.field_types[t]) > 1:
+                    options = self.field_types[t]
+                    t = int(options[torch.randint(len(options), (1,))])
+                sample[key] = self.fields[c, t].float()
             elif key == "contact":
                 sample[key] = self.contacts[i].float() / 255.0
             elif key == "labels":

@@ -34,7 +34,7 @@ from ..models.checkpoint import WEIGHTS_DIR, basis_meta
 from ..models.cvae import CVAEConfig
 from ..models.links_mapper import LinksMapperConfig
 from ..paths import training_dir
-from .data import CachedDataset, DataConfig, SampleGenerator, build_cache, changed_inputs
+from .data import CachedDataset, DataConfig, SampleGenerator, build_cache, changed_inputs, supertype_fields
 from .train import TrainConfig, TrainResult, resume_setup, train_cvae, train_links_mapper
 
 
@@ -184,6 +184,7 @@ def train_gripper(recipe: TrainingRecipe) -> dict[str, Path]:
     meta = {**basis_meta(gripper, workspace), "data_recipe": _data_recipe(recipe, configs)}
     meta["data_recipe"]["samples_per_config"] = generator.samples_per_config
     meta["data_recipe"]["taxonomy_hash"] = generator.taxonomy_hash
+    meta["grasp_types"] = list(generator.type_names)
     cache_meta = {"workspace_hash": workspace.hash}
     t0 = time.time()
     common = {"meta": cache_meta, "progress": recipe.progress, "replace_stale": True, "say": _note}
@@ -204,7 +205,9 @@ def train_gripper(recipe: TrainingRecipe) -> dict[str, Path]:
     weights = gripper.folder / WEIGHTS_DIR
     steps_per_epoch = max(1, len(train_data) // recipe.batch_size)
     if not recipe.skip_cvae:
-        cvae_cfg = dataclasses.replace(recipe.cvae, num_basis=workspace.num_points)
+        cvae_cfg = dataclasses.replace(
+            recipe.cvae, num_basis=workspace.num_points, num_types=len(generator.type_names)
+        )
         train_cfg = TrainConfig(
             epochs=recipe.cvae_epochs,
             batch_size=recipe.batch_size,
@@ -219,9 +222,11 @@ def train_gripper(recipe: TrainingRecipe) -> dict[str, Path]:
         )
         cvae_inputs = _as_json({"data": data_inputs, **resume_setup(cvae_cfg, train_cfg)})
         _start_run(train_cfg.out_dir, cvae_inputs, "CVAE")
-        result = train_cvae(
-            cvae_cfg, train_cfg, train_data.only("field", "contact"), val_data.only("field", "contact"), meta
-        )
+        # Fields of the types that cover each sample's, so that the CVAE must read the type it is
+        # given (`supertype_fields`); validation keeps each sample's own field.
+        typed_train = CachedDataset(train_dir, field_types=supertype_fields(generator))
+        keys = ("field", "contact", "grasp_type")
+        result = train_cvae(cvae_cfg, train_cfg, typed_train.only(*keys), val_data.only(*keys), meta)
         out["cvae"] = _install(result.checkpoint, weights, "cvae", recipe.install)
         say(
             f"[goag train] CVAE: {_steps_text(result)}, {result.wall_time_s / 60:.1f} min, metrics {result.metrics}"

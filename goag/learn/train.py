@@ -170,7 +170,8 @@ def evaluate_cvae(
         if max_batches is not None and i >= max_batches:
             break
         fieldv, contact = _batch_tensor(batch, "field", device), _batch_tensor(batch, "contact", device)
-        out = model(fieldv, contact, sample_posterior=False)
+        types = _batch_types(config, batch, device)
+        out = model(fieldv, contact, sample_posterior=False, grasp_type=types)
         losses = cvae_loss(out, contact, config)
         n = fieldv.shape[0]
         add("loss", losses.total.expand(n))
@@ -180,7 +181,7 @@ def evaluate_cvae(
         add("target_fraction", (contact > tau).float().mean(-1))
         add("pred_fraction", (out.pred > tau).float().mean(-1))
         if i < diversity_batches and diversity_samples >= 2:
-            samples = model.sample(fieldv, diversity_samples, generator)
+            samples = model.sample(fieldv, diversity_samples, generator, grasp_type=types)
             div = sample_diversity(samples, tau, contact)
             add("div_std", div.std)
             add("div_pairwise_iou", div.pairwise_iou)
@@ -308,7 +309,10 @@ class _CVAETask:
         self, model: nn.Module, batch: Mapping[str, Tensor], device: torch.device
     ) -> tuple[Tensor, dict]:
         fieldv, contact = _batch_tensor(batch, "field", device), _batch_tensor(batch, "contact", device)
-        losses = cvae_loss(model(fieldv, contact), contact, self.config)
+        # Under torchrun the model comes wrapped in DistributedDataParallel.
+        types = _batch_types(self.config, batch, device)
+        output = model(fieldv, contact, grasp_type=types)
+        losses = cvae_loss(output, contact, self.config)
         return losses.total, {"recon": losses.recon.detach(), "kl": losses.kl.detach()}
 
     def validate(self, model: nn.Module, loader: Any, device: torch.device) -> dict[str, float]:
@@ -374,6 +378,17 @@ def _links_mapper_forward(
     )
     features = selection.values[..., None] if config.point_features == 1 else None
     return model(selection.points, features), selection
+
+
+def _batch_types(
+    config: CVAEConfig, batch: Mapping[str, Tensor], device: torch.device | str
+) -> Tensor | None:
+    """The batch's grasp types (B,) for a typed CVAE, None for an unconditioned one."""
+    if config.num_types == 0:
+        return None
+    if "grasp_type" not in batch:
+        raise ValueError("a typed CVAE (num_types > 0) trains on batches with a 'grasp_type' key")
+    return _batch_tensor(batch, "grasp_type", device).long()
 
 
 def _batch_tensor(batch: Mapping[str, Tensor], key: str, device: torch.device | str) -> Tensor:

@@ -5,6 +5,11 @@ the posterior q(z | F_P, c~) over a latent z of size psi; the decoder (FFHNet st
 fully-connected residual blocks) reads ``[z, F_P]`` and predicts c^ in [0, 1]. At inference the
 encoder is bypassed and z ~ N(0, I).
 
+Grasp types (a deviation from the paper, which samples all types alike): with
+``CVAEConfig.num_types`` = T > 0 the one-hot of the sample's grasp type (an index into the
+taxonomy's types as the model was trained on them) joins both inputs, so that a user can ask for
+the contacts of one type. T = 0 is the unconditioned model of checkpoints made before types.
+
 Size at the defaults (M = 8192, psi = 128, hidden = 256): 8.75 M parameters, 17.5 MB when the
 checkpoint stores them as float16 (:func:`goag.models.checkpoint.save_checkpoint` does by default).
 """
@@ -51,6 +56,9 @@ class CVAEConfig:
     samples of z give the same contacts); ``goag train`` uses 0.5."""
     alpha: float = 3.0
     """Attention factor of the reconstruction loss: basis point i is weighted by e^(alpha c_i)."""
+    num_types: int = 0
+    """T, the grasp types the model is conditioned on (their one-hot joins the encoder's and the
+    decoder's input); 0: unconditioned."""
 
 
 class CVAEOutput(NamedTuple):
@@ -98,10 +106,10 @@ class CVAE(nn.Module):
     def __init__(self, config: CVAEConfig = CVAEConfig()) -> None:
         super().__init__()
         self.config = config
-        m, h, z = config.num_basis, config.hidden_dim, config.latent_dim
+        m, h, z, t = config.num_basis, config.hidden_dim, config.latent_dim, config.num_types
         self.encoder_input_norm = _norm(config.norm, 2 * m)
         self.encoder = nn.Sequential(
-            nn.Linear(2 * m, h),
+            nn.Linear(2 * m + t, h),
             _norm(config.norm, h),
             nn.ReLU(),
             *[ResBlock(h, config.norm, config.dropout) for _ in range(config.encoder_res_blocks)],
@@ -110,7 +118,7 @@ class CVAE(nn.Module):
         self.to_logvar = nn.Linear(h, z)
         self.decoder_field_norm = _norm(config.norm, m)
         self.decoder = nn.Sequential(
-            nn.Linear(z + m, h),
+            nn.Linear(z + m + t, h),
             _norm(config.norm, h),
             nn.ReLU(),
             *[ResBlock(h, config.norm, config.dropout) for _ in range(config.num_res_blocks)],
@@ -121,21 +129,53 @@ class CVAE(nn.Module):
         if x.ndim != 2 or x.shape[1] != width:
             raise ValueError(f"{name} must have shape (B, {width}), got {tuple(x.shape)}")
 
+    @property
+    def typed(self) -> bool:
+        """Whether the model is conditioned on grasp types (``config.num_types`` > 0)."""
+        return self.config.num_types > 0
+
+    def _type_input(self, grasp_type: Tensor | None, like: Tensor) -> list[Tensor]:
+        """The one-hot (B, T) of ``grasp_type`` (B,) as an extra input, [] for an unconditioned model."""
+        t = self.config.num_types
+        if t == 0:
+            if grasp_type is not None:
+                raise ValueError(
+                    "this CVAE was trained without grasp types (num_types = 0); retrain it to ask for one"
+                )
+            return []
+        if grasp_type is None:
+            raise ValueError(f"this CVAE is conditioned on {t} grasp types: grasp_type (B,) is required")
+        if grasp_type.shape != (like.shape[0],):
+            raise ValueError(f"grasp_type must have shape ({like.shape[0]},), got {tuple(grasp_type.shape)}")
+        if len(grasp_type) and not (0 <= int(grasp_type.min()) and int(grasp_type.max()) < t):
+            raise ValueError(
+                f"grasp_type must index one of the {t} types, got values in "
+                f"[{int(grasp_type.min())}, {int(grasp_type.max())}]"
+            )
+        return [nn.functional.one_hot(grasp_type.long().to(like.device), t).to(like.dtype)]
+
     def encode(
-        self, field: Float[Tensor, "B M"], contact: Float[Tensor, "B M"]
+        self,
+        field: Float[Tensor, "B M"],
+        contact: Float[Tensor, "B M"],
+        grasp_type: Tensor | None = None,
     ) -> tuple[Float[Tensor, "B psi"], Float[Tensor, "B psi"]]:
-        """Posterior parameters (mean, logvar) of q(z | F_P, c~)."""
+        """Posterior parameters (mean, logvar) of q(z | F_P, c~[, type])."""
         self._check("field", field, self.config.num_basis)
         self._check("contact", contact, self.config.num_basis)
         x = torch.stack([field, contact], dim=-1).flatten(1)  # (B, M, 2) -> (B, 2M)
-        h = self.encoder(self.encoder_input_norm(x))
+        x = torch.cat([self.encoder_input_norm(x), *self._type_input(grasp_type, x)], dim=-1)
+        h = self.encoder(x)
         return self.to_mean(h), self.to_logvar(h)
 
-    def decode(self, field: Float[Tensor, "B M"], z: Float[Tensor, "B psi"]) -> Float[Tensor, "B M"]:
-        """Predicted contact field c^ in [0, 1] from a distance field and a latent."""
+    def decode(
+        self, field: Float[Tensor, "B M"], z: Float[Tensor, "B psi"], grasp_type: Tensor | None = None
+    ) -> Float[Tensor, "B M"]:
+        """Predicted contact field c^ in [0, 1] from a distance field, a latent and, for a typed
+        model, the grasp type of each row (B,)."""
         self._check("field", field, self.config.num_basis)
         self._check("z", z, self.config.latent_dim)
-        x = torch.cat([z, self.decoder_field_norm(field)], dim=-1)
+        x = torch.cat([z, self.decoder_field_norm(field), *self._type_input(grasp_type, z)], dim=-1)
         return torch.sigmoid(self.decoder(x))
 
     def forward(
@@ -143,23 +183,25 @@ class CVAE(nn.Module):
         field: Float[Tensor, "B M"],
         contact: Float[Tensor, "B M"],
         sample_posterior: bool = True,
+        grasp_type: Tensor | None = None,
     ) -> CVAEOutput:
         """Reconstruct ``contact`` through the posterior.
 
         With ``sample_posterior`` z = mean + sigma * eps (reparameterisation, global RNG);
         without, z = mean (deterministic, used for validation metrics).
         """
-        mean, logvar = self.encode(field, contact)
+        mean, logvar = self.encode(field, contact, grasp_type)
         z = mean + torch.exp(0.5 * logvar) * torch.randn_like(mean) if sample_posterior else mean
-        return CVAEOutput(self.decode(field, z), mean, logvar)
+        return CVAEOutput(self.decode(field, z, grasp_type), mean, logvar)
 
     def sample(
         self,
         field: Float[Tensor, "B M"],
         num_samples: int,
         generator: torch.Generator | None = None,
+        grasp_type: Tensor | None = None,
     ) -> Float[Tensor, "B S M"]:
-        """Contact fields from the prior: z ~ N(0, I), S = ``num_samples`` per field.
+        """Contact fields from the prior: z ~ N(0, I), S = ``num_samples`` per field (and type).
 
         ``generator`` may live on any device (z is drawn there and moved). Call ``model.eval()``
         first so that BatchNorm uses its running statistics.
@@ -170,7 +212,8 @@ class CVAE(nn.Module):
         z = torch.randn(b * num_samples, self.config.latent_dim, generator=generator, device=gen_device)
         z = z.to(device=field.device, dtype=field.dtype)
         fields = field.repeat_interleave(num_samples, dim=0)
-        return self.decode(fields, z).view(b, num_samples, m)
+        types = None if grasp_type is None else grasp_type.repeat_interleave(num_samples, dim=0)
+        return self.decode(fields, z, types).view(b, num_samples, m)
 
 
 def weighted_recon_loss(
