@@ -141,7 +141,7 @@ def test_a_closer_registered_in_one_place_is_chosen_by_name(tiny_hand):
 
         name: ClassVar[str] = "opening"
 
-        def close(self, gripper, obj, T_object_palm, q):
+        def close(self, gripper, obj, T_object_palm, q, joints=None):
             return closed_hand(None, gripper, obj, T_object_palm, gripper.open_q.expand_as(q))
 
     try:

@@ -26,6 +26,9 @@ class PlanCommand:
     """Output file (a ``.json`` with the metadata is written beside it)."""
     seed: int = 0
     """Seed of the palm poses and the latent samples."""
+    grasp_type: str | None = None
+    """Grasp type of the gripper's taxonomy to plan (``goag gripper check <name>`` lists them, e.g.
+    ``f34``); None: the mixture of all types."""
     device: str = "auto"
     """``cpu``, ``cuda`` or ``auto`` (CUDA when present)."""
     planner: PlannerConfig = field(default_factory=PlannerConfig)
@@ -61,7 +64,12 @@ def run_plan_command(cmd: PlanCommand) -> None:
     """Plan the grasps ``cmd`` asks for, save them and print their summary."""
     obj = load_object(check_plan_command(cmd))
     planner = GraspPlanner.from_pretrained(cmd.gripper, cmd.planner, device=cmd.device)
-    grasps = planner.plan(obj, cmd.num, seed=cmd.seed)
+    if cmd.grasp_type is not None and cmd.grasp_type not in planner.grasp_types:
+        raise GoagError(
+            f"--grasp-type {cmd.grasp_type}: {cmd.gripper} has no such grasp type; expected one of "
+            f"{', '.join(planner.grasp_types)}"
+        )
+    grasps = planner.plan(obj, cmd.num, seed=cmd.seed, grasp_type=cmd.grasp_type)
     grasps.save(cmd.out)
     print(grasps.summary())
     print(f"saved {cmd.out} and {cmd.out.with_suffix('.json')}")

@@ -116,6 +116,26 @@ class Workspace:
         idx = farthest_point_sampling(pool[None], num_points, start)[0]
         return cls(pool[idx].to(gripper.device), gripper.geometry_hash, gripper.config.seed)
 
+    @torch.no_grad()
+    def reach(self, gripper: Gripper, links: Tensor, num_configs: int = 256, seed: int = 0) -> Tensor:
+        """(M,) bool: the basis points some of ``links`` (L,) bool can reach, those within the basis's
+        spacing (the median distance between nearest basis points) of their handprint points in any
+        of ``num_configs`` valid configurations drawn as the basis's were."""
+        from scipy.spatial import cKDTree
+
+        if links.shape != (len(gripper.link_names),) or not bool(links.any()):
+            raise ValueError(f"links must be a non-empty (L,) = ({len(gripper.link_names)},) bool mask")
+        on = links.to(gripper.device)[gripper.handprint.link_index.to(gripper.device)]
+        gen = torch.Generator().manual_seed(seed)
+        pooled = [
+            gripper.handprint_at(q)[0][:, on].reshape(-1, 3).cpu()
+            for q in collision_free_batches(gripper, num_configs, gen)
+        ]
+        basis = self.points.cpu().double().numpy()
+        spacing = float(np.median(cKDTree(basis).query(basis, k=2)[0][:, 1]))
+        nearest, _ = cKDTree(torch.cat(pooled).double().numpy()).query(basis, k=1)
+        return torch.as_tensor(nearest <= spacing, device=self.points.device)
+
     def save(self, path: Path) -> None:
         """Write atomically (a temporary file renamed into place)."""
         arrays = {

@@ -112,9 +112,12 @@ class Closer(ABC):
         obj: GraspObject,
         T_object_palm: Float[Tensor, "B 4 4"],
         q: Float[Tensor, "B D"],
+        joints: Tensor | None = None,
     ) -> ClosedHand:
         """The hand closed from the optimiser's ``q`` (B, D) onto the object at the palm poses
-        ``T_object_palm`` (B, 4, 4), with its deepest penetration (`link_distances`)."""
+        ``T_object_palm`` (B, 4, 4), with its deepest penetration (`link_distances`); only the
+        joints where ``joints`` (B, D) bool is True close (None: every closing joint), as for a
+        grasp type (`goag.hand.taxonomy.Taxonomy.closing_joints`)."""
 
 
 CLOSERS: dict[str, type[Closer]] = {}
@@ -179,8 +182,9 @@ class ClosingConfig(Closer):
         obj: GraspObject,
         T_object_palm: Float[Tensor, "B 4 4"],
         q: Float[Tensor, "B D"],
+        joints: Tensor | None = None,
     ) -> ClosedHand:
-        return close_hand(gripper, obj, T_object_palm, q, self)
+        return close_hand(gripper, obj, T_object_palm, q, self, joints)
 
 
 class _Evaluator:
@@ -335,11 +339,13 @@ def closed_hand(
     obj: GraspObject,
     T_object_palm: Float[Tensor, "B 4 4"],
     q: Float[Tensor, "B D"],
+    joints: Tensor | None = None,
 ) -> ClosedHand:
-    """The hand after ``closer`` (`Closer.close`); None: the hand at ``q`` as it is, its deepest
-    penetration measured (`link_distances`) and no evaluations."""
+    """The hand after ``closer`` (`Closer.close`, only ``joints`` (B, D) closing when given); None:
+    the hand at ``q`` as it is, its deepest penetration measured (`link_distances`) and no
+    evaluations."""
     if closer is not None:
-        return closer.close(gripper, obj, T_object_palm, q)
+        return closer.close(gripper, obj, T_object_palm, q, joints)
     depth = link_distances(gripper, obj, T_object_palm, q)
     return ClosedHand(
         q, torch.relu(-depth).amax(dim=1), torch.zeros(len(q), dtype=torch.long, device=q.device)
@@ -353,10 +359,12 @@ def close_hand(
     T_object_palm: Float[Tensor, "B 4 4"],
     q: Float[Tensor, "B D"],
     cfg: ClosingConfig = ClosingConfig(),
+    joints: Tensor | None = None,
 ) -> ClosedHand:
     """Every closing joint advanced from ``q`` (B, D) until a link it moves touches the object or
     another link (or the joint reaches its closing limit), after backing out the links that ``q``
-    leaves inside the object."""
+    leaves inside the object. With ``joints`` (B, D) bool only those joints close (every closing
+    joint still backs out of the object)."""
     q = gripper.check_q(q).clone()
     start = q.clone()
     B, D = q.shape
@@ -428,6 +436,10 @@ def close_hand(
     current = gripper.link_poses(q)  # (B, L, 4, 4) at q, kept up to date
     at_limit = torch.where(sign > 0, q >= gripper.upper, q <= gripper.lower)
     active = closing.expand(B, D) & ~at_limit
+    if joints is not None:
+        if joints.shape != (B, D):
+            raise GoagError(f"close_hand: joints must be ({B}, {D}) bool, got {tuple(joints.shape)}")
+        active &= joints.to(device)
     step = torch.full((B, D), _MAX_STEP, device=device)
     moving = (active.float() @ moves_f) > 0
     room, object_room, pair_depth = _room(

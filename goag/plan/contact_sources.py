@@ -99,13 +99,24 @@ class CVAEContacts(ContactSource):
     def predict(
         self, planner: GraspPlanner, enc: ObjectEncoding, z: Tensor, generator: torch.Generator | None
     ) -> Tensor:
-        return planner.cvae.decode(enc.field, z)
+        cvae = planner.cvae
+        types = enc.grasp_type
+        if types is not None and not cvae.typed:
+            raise GoagError(
+                f"{planner.gripper.name}'s CVAE was trained without grasp types, so it cannot be asked for one; "
+                f"retrain it with `goag train --gripper {planner.gripper.name} --skip-links-mapper`"
+            )
+        if types is None and cvae.typed:
+            # No type asked: each grasp one drawn uniformly, the mixture the CVAE was trained on.
+            types = torch.randint(cvae.config.num_types, (len(z),), generator=generator).to(planner.device)
+        return cvae.decode(enc.field, z, types)
 
 
 @register_contact_source
 class RandomContacts(ContactSource):
     """The baseline that measures what the learned prior adds: uniform noise instead of ĉ, on the
-    basis points nearest the object only."""
+    basis points nearest the object only; for a grasp asked for a type, only on those the type's
+    links can reach (`GraspPlanner.type_reach`), so that it competes with the CVAE on the same links."""
 
     name = "random"
     label = "random contacts"
@@ -122,4 +133,7 @@ class RandomContacts(ContactSource):
     def predict(
         self, planner: GraspPlanner, enc: ObjectEncoding, z: Tensor, generator: torch.Generator | None
     ) -> Tensor:
-        return torch.rand(enc.field.shape[0], planner.basis.shape[0], generator=generator).to(planner.device)
+        noise = torch.rand(enc.field.shape[0], planner.basis.shape[0], generator=generator).to(planner.device)
+        if enc.grasp_type is not None:
+            noise = noise * planner.type_reach(enc.grasp_type)
+        return noise

@@ -67,6 +67,8 @@ class Grasps:
     once per object and then reused, 0 when they were), ``poses``, ``encode``,
     ``contacts_and_force_closure``, ``optimize``, ``closing``, ``ranking`` (with
     ``PlannerConfig.candidates`` > 1) and ``total`` (all of them)."""
+    grasp_type: str | None = None
+    """The grasp type they were planned for (`GraspPlanner.plan`); None: the mixture of all types."""
 
     def __len__(self) -> int:
         return len(self.q)
@@ -94,7 +96,7 @@ class Grasps:
         once = self.timings.get("prepare_object", 0.0)
         prepared = f" after {once:.2f} s preparing the object, once per object" if once >= 0.01 else ""
         return (
-            f"{n} grasps of {self.object_name} by {self.gripper}: {fc}; median penetration "
+            f"{n} {self.grasp_type + ' ' if self.grasp_type else ''}grasps of {self.object_name} by {self.gripper}: {fc}; median penetration "
             f"{1000 * float(np.median(self.max_penetration)):.1f} mm, median contact distance "
             f"{1000 * float(np.nanmedian(self.contact_distance)):.1f} mm; {t:.2f} s "
             f"({(t - once) / max(n, 1):.4f} s/grasp{prepared})"
@@ -114,6 +116,7 @@ class Grasps:
             "joint_names": self.joint_names,
             "link_names": self.link_names,
             "force_closure_checked": self.force_closure_checked,
+            "grasp_type": self.grasp_type,
             "energy_terms": list(self.energies),
             "timings_s": self.timings,
             "frames": "T_object_palm maps palm-frame points to the object frame; contacts are in the palm frame",
@@ -140,5 +143,6 @@ class Grasps:
             force_closure_checked=meta["force_closure_checked"],
             energies=energies,
             timings=meta["timings_s"],
+            grasp_type=meta.get("grasp_type"),
             **arrays,
         )

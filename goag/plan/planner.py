@@ -157,16 +157,21 @@ class PreparedObject:
 
 
 class ObjectEncoding(NamedTuple):
-    """The object seen from each palm pose."""
+    """The object seen from each palm pose, and the grasp type asked of each grasp."""
 
     field: Tensor
     """(B, M) aligned distance field F_O on the basis points."""
     T_object_palm: Tensor
     """(B, 4, 4) palm poses in the object frame."""
+    grasp_type: Tensor | None = None
+    """(B,) the grasp type asked of each grasp, an index into `GraspPlanner.grasp_types`; None: no
+    type asked, the mixture of all types (the CVAE draws one per grasp, every link may take a
+    contact and every finger closes)."""
 
     def rows(self, index: Tensor) -> ObjectEncoding:
         """The encoding of the grasps ``index`` (R,) only."""
-        return ObjectEncoding(self.field[index], self.T_object_palm[index])
+        types = None if self.grasp_type is None else self.grasp_type[index]
+        return ObjectEncoding(self.field[index], self.T_object_palm[index], types)
 
 
 class ContactPrediction(NamedTuple):
@@ -243,6 +248,11 @@ class GraspPlanner:
         self.cards = cards or {}
         self.device = gripper.device
         self.basis = workspace.points.to(self.device)
+        self.grasp_types = _grasp_types(self.cvae, self.cards.get("cvae", {}), taxonomy)
+        """The grasp types a grasp may be asked for (`plan(grasp_type=...)`): those the CVAE was
+        trained on, in its order (an unconditioned CVAE: the taxonomy's)."""
+        self._type_parts: dict[str, tuple[Tensor, Tensor]] = {}
+        self._type_reach: dict[str, Tensor] = {}
 
     @classmethod
     def from_pretrained(
@@ -297,12 +307,62 @@ class GraspPlanner:
         )
         return T.to(self.device)
 
-    def encode(self, prepared: PreparedObject, T_object_palm: Tensor | np.ndarray) -> ObjectEncoding:
-        """F_O (B, M) of the object seen from each palm pose (normals negated)."""
+    def encode(
+        self, prepared: PreparedObject, T_object_palm: Tensor | np.ndarray, grasp_type: str | None = None
+    ) -> ObjectEncoding:
+        """F_O (B, M) of the object seen from each palm pose (normals negated), every grasp asked
+        for ``grasp_type`` (None: the mixture of all types)."""
         T = validate_palm_poses(torch.as_tensor(T_object_palm, dtype=torch.float32)).to(self.device)
         lookup = self._object_field(prepared)
         field = torch.cat([lookup(T[rows], self.basis) for rows in _batches(len(T), _FIELD_BATCH)])
-        return ObjectEncoding(field, T)
+        types = None
+        if grasp_type is not None:
+            types = torch.full((len(T),), self.type_index(grasp_type), dtype=torch.long, device=self.device)
+        return ObjectEncoding(field, T, types)
+
+    # Grasp types ---------------------------------------------------------------------------------
+
+    def type_index(self, grasp_type: str) -> int:
+        """The index of ``grasp_type`` in `grasp_types`; an unknown name raises, listing them."""
+        if grasp_type not in self.grasp_types:
+            raise GoagError(
+                f"unknown grasp type {grasp_type!r} for {self.gripper.name}; its types are "
+                f"{', '.join(self.grasp_types)}"
+            )
+        return self.grasp_types.index(grasp_type)
+
+    def _parts(self, grasp_type: str) -> tuple[Tensor, Tensor]:
+        """(L,) links the type admits and (D,) joints it closes (`Taxonomy.admitted_links`,
+        `Taxonomy.closing_joints`)."""
+        if grasp_type not in self._type_parts:
+            if self.taxonomy is None or grasp_type not in self.taxonomy.grasp_type_names:
+                raise GoagError(
+                    f"grasp type {grasp_type!r} is not in {self.gripper.name}'s taxonomy, so its links are "
+                    "unknown: give the planner the taxonomy its CVAE was trained on"
+                )
+            self._type_parts[grasp_type] = (
+                self.taxonomy.admitted_links(grasp_type).to(self.device),
+                self.taxonomy.closing_joints(grasp_type).to(self.device),
+            )
+        return self._type_parts[grasp_type]
+
+    def admitted_links(self, grasp_type: Tensor) -> Tensor:
+        """(B, L) bool: the links each grasp's type (B,) (indices into `grasp_types`) admits."""
+        return torch.stack([self._parts(name)[0] for name in self.grasp_types])[grasp_type]
+
+    def closing_joints(self, grasp_type: Tensor) -> Tensor:
+        """(B, D) bool: the joints that close for each grasp's type (B,), those moving its links."""
+        return torch.stack([self._parts(name)[1] for name in self.grasp_types])[grasp_type]
+
+    def type_reach(self, grasp_type: Tensor) -> Tensor:
+        """(B, M) bool: the basis points the links of each grasp's type (B,) can reach
+        (`Workspace.reach`, computed once per type)."""
+        masks = []
+        for name in self.grasp_types:
+            if name not in self._type_reach and bool((grasp_type == self.grasp_types.index(name)).any()):
+                self._type_reach[name] = self.workspace.reach(self.gripper, self._parts(name)[0])
+            masks.append(self._type_reach.get(name, torch.zeros(len(self.basis), dtype=torch.bool)))
+        return torch.stack(masks).to(self.device)[grasp_type]
 
     def _object_field(self, prepared: PreparedObject) -> ObjectField:
         """The prepared object's field, checked to be the one this planner's settings build."""
@@ -378,8 +438,9 @@ class GraspPlanner:
         return sel._replace(values=contact.gather(1, sel.index))
 
     @torch.no_grad()
-    def map_links(self, sel: ContactSelection) -> Tensor:
-        """(B, K) link label of each selected point (index into ``gripper.link_names``)."""
+    def map_links(self, sel: ContactSelection, grasp_type: Tensor | None = None) -> Tensor:
+        """(B, K) link label of each selected point (index into ``gripper.link_names``); with
+        ``grasp_type`` (B,), the most likely of the links each grasp's type admits."""
         features = sel.values[..., None] if self.links_mapper.config.point_features else None
         logits = torch.cat(
             [
@@ -387,6 +448,8 @@ class GraspPlanner:
                 for rows in _batches(len(sel.points))
             ]
         )
+        if grasp_type is not None:
+            logits = logits.masked_fill(~self.admitted_links(grasp_type)[:, None, :], -torch.inf)
         return logits.argmax(-1)
 
     def check_force_closure(
@@ -447,7 +510,7 @@ class GraspPlanner:
         """`draw` with the surface gate's mask given (see `_predict`)."""
         prediction = self._predict(enc, near, generator, z)
         selection = self.select_contacts(prediction, generator)
-        links = self.map_links(selection)
+        links = self.map_links(selection, enc.grasp_type)
         fc = self.check_force_closure(prepared, enc, selection, links) if self.cfg.force_closure else None
         tries = torch.ones(len(links), dtype=torch.long, device=self.device)
         return Proposal(prediction, selection, links, fc, tries)
@@ -510,7 +573,10 @@ class GraspPlanner:
         start = time.perf_counter()
         result = self.optimize(prepared, enc, proposal.selection, proposal.links, callback)
         optimised = time.perf_counter()
-        closed = closed_hand(self.cfg.closing, self.gripper, prepared.obj, result.T_object_palm, result.q)
+        joints = None if enc.grasp_type is None else self.closing_joints(enc.grasp_type)
+        closed = closed_hand(
+            self.cfg.closing, self.gripper, prepared.obj, result.T_object_palm, result.q, joints
+        )
         realised = Realisation(result, closed.q, closed.max_penetration)
         if timings is not None:
             timings["optimize"] = optimised - start
@@ -526,11 +592,19 @@ class GraspPlanner:
         seed: int = 0,
         palm_poses: Tensor | np.ndarray | None = None,
         callback: Callable[[int, Tensor, object], None] | None = None,
+        grasp_type: str | None = None,
     ) -> Grasps:
-        """``num_grasps`` grasps of ``obj`` (palm poses sampled on its hull unless imposed).
+        """``num_grasps`` grasps of ``obj`` (palm poses sampled on its hull unless imposed), of
+        ``grasp_type`` (one of `grasp_types`; None: the mixture of all types).
+
+        A grasp of a type takes its contacts from the CVAE conditioned on that type, gives them only
+        to the links the type admits, and closes only the fingers that move those links; the
+        others keep the optimiser's values, out of the way.
 
         ``obj`` may be prepared already (:meth:`prepare`), so that several calls on one object
         build its field once."""
+        if grasp_type is not None:
+            self.type_index(grasp_type)
         if palm_poses is None and not num_grasps >= 1:
             raise GoagError(f"GraspPlanner.plan: num_grasps must be >= 1, got {num_grasps}")
         if palm_poses is not None and len(palm_poses) == 0:
@@ -547,12 +621,12 @@ class GraspPlanner:
             T = validate_palm_poses(torch.as_tensor(palm_poses, dtype=torch.float32)).to(self.device)
             T = T.repeat(k, 1, 1)  # each imposed pose: k candidates from their own latent draws
         timings["poses"], t = time.perf_counter() - t, time.perf_counter()
-        enc = self.encode(prepared, T)
+        enc = self.encode(prepared, T, grasp_type)
         timings["encode"], t = time.perf_counter() - t, time.perf_counter()
         proposal = self.propose(prepared, enc, generator)
         timings["contacts_and_force_closure"] = time.perf_counter() - t
         realised = self.realise(prepared, enc, proposal, callback, timings)
-        grasps = self.grasps(prepared.obj.name, proposal, realised, timings)
+        grasps = self.grasps(prepared.obj.name, proposal, realised, timings, grasp_type)
         if k > 1:
             t = time.perf_counter()
             score = self.rank(prepared, enc.T_object_palm, realised.q, realised.max_penetration)
@@ -609,7 +683,12 @@ class GraspPlanner:
         return self.check_force_closure(prepared, encoding, selection, touching.links).passed
 
     def grasps(
-        self, object_name: str, proposal: Proposal, realised: Realisation, timings: dict[str, float]
+        self,
+        object_name: str,
+        proposal: Proposal,
+        realised: Realisation,
+        timings: dict[str, float],
+        grasp_type: str | None = None,
     ) -> Grasps:
         """The planned grasps of a proposal and its realisation, with everything that produced them."""
         sel, fc, result = proposal.selection, proposal.force_closure, realised.optimisation
@@ -632,7 +711,21 @@ class GraspPlanner:
             max_penetration=realised.max_penetration.detach().cpu().numpy(),
             contact_distance=result.contact_distance.detach().cpu().numpy(),
             timings=timings,
+            grasp_type=grasp_type,
         )
+
+
+def _grasp_types(cvae: CVAE, card: dict, taxonomy: Taxonomy | None) -> list[str]:
+    """The grasp types of a planner: the typed CVAE's, from its card, else the taxonomy's."""
+    if cvae.typed:
+        names = card.get("grasp_types")
+        if not isinstance(names, list) or len(names) != cvae.config.num_types:
+            raise GoagError(
+                f"the CVAE is conditioned on {cvae.config.num_types} grasp types but its card names "
+                f"{names!r}; retrain it with goag train"
+            )
+        return [str(n) for n in names]
+    return [] if taxonomy is None else list(taxonomy.grasp_type_names)
 
 
 def _near_object(field: Tensor, quantile: float) -> Tensor:
