@@ -741,6 +741,7 @@ class _Run:
             "link_names": list(meta["link_names"]),
             "num_basis": int(meta["num_basis"]),
             "workspace_hash": meta["workspace_hash"],
+            **({"grasp_types": list(meta["grasp_types"])} if "grasp_types" in meta else {}),
             "model_config": config_to_dict(self.model_cfg),
             "train_config": config_to_dict(cfg),
             "data": {
