@@ -158,3 +158,62 @@ def test_typed_random_contacts_lie_where_the_types_links_reach(typed_planner, sp
     grasps = planner.plan(sphere, 3, seed=0, grasp_type="f34")
     admitted = planner.taxonomy.admitted_links("f34").cpu().numpy()
     assert admitted[grasps.contact_links[grasps.contact_valid]].all()
+
+
+@pytest.mark.slow
+def test_an_annotators_edit_of_a_types_region_is_followed_after_a_brief_retraining(
+    tiny_hand_folder, tmp_path, monkeypatch
+):
+    """The annotator's loop: the pinch (f34) of thumb and finger1 becomes thumb and finger2 in the
+    taxonomy; after `goag train` again, the pinch's predicted contacts move to finger2. Measured
+    by the links the links mapper gives them unmasked, so both retrained networks must follow."""
+    from goag import paths
+    from goag.hand.taxonomy import Taxonomy
+    from goag.learn.data import DataConfig
+    from goag.learn.recipe import TrainingRecipe, train_gripper
+
+    with open(tiny_hand_folder / "gripper.toml", "a") as f:
+        f.write("workspace_points = 256\nworkspace_configs = 40\n")
+    hand = Gripper.load(tiny_hand_folder)
+    default_taxonomy(hand).save(tiny_hand_folder / "taxonomy.json")
+    monkeypatch.setattr(paths, "CACHE_DIR", tmp_path / "cache")
+    recipe = TrainingRecipe(
+        gripper=str(tiny_hand_folder),
+        train_configs=150,
+        val_configs=2,
+        data=DataConfig(sets_per_type=4, seeds_per_region=2),
+        cvae=CVAEConfig(latent_dim=8, hidden_dim=64, free_bits=0.5),
+        links_mapper=LinksMapperConfig(num_points=32, point_features=1),
+        cvae_epochs=20,
+        batch_size=32,
+        links_mapper_steps=200,
+        links_mapper_batch_size=16,
+        progress=False,
+    )
+    sphere = GraspObject.from_mesh(
+        trimesh.creation.icosphere(radius=0.03), name="sphere", num_points=512, cache_dir=None
+    )
+
+    def finger2_share() -> float:
+        cfg = PlannerConfig(max_contacts=32, top_k=16, candidates=1)
+        planner = GraspPlanner.from_pretrained(str(tiny_hand_folder), cfg)
+        enc = planner.encode(planner.prepare(sphere), planner.sample_poses(sphere, 64, seed=0), "f34")
+        selection = planner.select_contacts(planner.predict_contacts(enc, torch.Generator().manual_seed(0)))
+        names = [
+            planner.gripper.link_names[i] for i in planner.map_links(selection)[selection.valid].tolist()
+        ]
+        first, second = (sum(n.startswith(f) for n in names) for f in ("finger1", "finger2"))
+        return second / max(first + second, 1)
+
+    train_gripper(recipe)
+    before = finger2_share()
+    edited = Taxonomy.for_gripper(hand).with_region_links(
+        "f34",
+        "index",
+        add=["finger2_proximal", "finger2_distal", "finger2_tip"],
+        remove=["finger1_proximal", "finger1_distal", "finger1_tip"],
+    )
+    edited.save(tiny_hand_folder / "taxonomy.json")
+    train_gripper(recipe)
+    after = finger2_share()
+    assert before < 0.2 and after > before + 0.3, (before, after)
