@@ -193,7 +193,11 @@ def train_gripper(recipe: TrainingRecipe) -> dict[str, Path]:
         generator, work / "data" / "val", recipe.val_configs, seed=recipe.seed + 7919, **common
     )
     data_s = time.time() - t0
-    train_data, val_data = CachedDataset(train_dir), CachedDataset(val_dir)
+    # Each sample of the CVAE takes the field of a type that covers its own, so that it must read
+    # the type it is given (`supertype_fields`); the links mapper reads no fields. Validation keeps
+    # each sample's own field.
+    train_data = CachedDataset(train_dir, field_types=supertype_fields(generator))
+    val_data = CachedDataset(val_dir)
     say(
         f"[goag train] data: {len(train_data)} training samples ({configs} configurations), "
         f"{len(val_data)} validation samples, {data_s:.0f} s"
@@ -222,11 +226,8 @@ def train_gripper(recipe: TrainingRecipe) -> dict[str, Path]:
         )
         cvae_inputs = _as_json({"data": data_inputs, **resume_setup(cvae_cfg, train_cfg)})
         _start_run(train_cfg.out_dir, cvae_inputs, "CVAE")
-        # Fields of the types that cover each sample's, so that the CVAE must read the type it is
-        # given (`supertype_fields`); validation keeps each sample's own field.
-        typed_train = CachedDataset(train_dir, field_types=supertype_fields(generator))
         keys = ("field", "contact", "grasp_type")
-        result = train_cvae(cvae_cfg, train_cfg, typed_train.only(*keys), val_data.only(*keys), meta)
+        result = train_cvae(cvae_cfg, train_cfg, train_data.only(*keys), val_data.only(*keys), meta)
         out["cvae"] = _install(result.checkpoint, weights, "cvae", recipe.install)
         say(
             f"[goag train] CVAE: {_steps_text(result)}, {result.wall_time_s / 60:.1f} min, metrics {result.metrics}"
