@@ -108,6 +108,24 @@ def tiny_hand_folder_module(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return folder
 
 
+def write_tiny_hand(root: Path) -> Path:
+    """The tiny hand as the workbench loads a gripper, in the grippers folder ``root``: its folder
+    with the default taxonomy saved (the Taxonomy tab edits that file) and a 256-point workspace (a
+    planner for it builds in a second); returns the folder."""
+    folder = root / "tiny_hand"
+    folder.mkdir(parents=True)
+    (folder / "tiny_hand.urdf").write_text(TINY_HAND_URDF)
+    (folder / "gripper.toml").write_text(TINY_HAND_TOML + "workspace_points = 256\nworkspace_configs = 30\n")
+    default_taxonomy(Gripper.load(folder)).save(folder / "taxonomy.json")
+    return folder
+
+
+@pytest.fixture(scope="session")
+def add_tiny_hand() -> Callable[[Path], Path]:
+    """:func:`write_tiny_hand`, for module-scoped fixtures that build a grippers folder."""
+    return write_tiny_hand
+
+
 @pytest.fixture
 def tiny_hand(tiny_hand_folder: Path) -> Gripper:
     """The tiny hand, loaded."""

@@ -50,9 +50,10 @@ def session(resources: Resources) -> Session:
     return Session(resources, GRIPPER, OBJECT)
 
 
-def tiny_planner_loader(**changes):
-    """An untrained planner small enough for tests (tiny networks, coarse object field, few steps);
-    ``changes`` are further ``PlannerConfig`` fields."""
+def tiny_planner_loader(typed: bool = False, **changes):
+    """An untrained planner small enough for tests (tiny networks, coarse object field, few steps),
+    with a CVAE conditioned on the taxonomy's grasp types when ``typed``; ``changes`` are further
+    ``PlannerConfig`` fields."""
     from goag.models.cvae import CVAEConfig
     from goag.models.links_mapper import LinksMapperConfig
     from goag.plan.object_field import ObjectFieldConfig
@@ -69,6 +70,7 @@ def tiny_planner_loader(**changes):
             object_field=ObjectFieldConfig(fine_spacing=0.01, coarse_spacing=0.05, max_points=256),
             **changes,
         ),
+        typed=typed,
     )
 
 
@@ -770,6 +772,73 @@ def test_optimise_reports_every_step_and_exports(planner_session: Session, tmp_p
     torch.testing.assert_close(
         torch.as_tensor(grasps.T_object_palm[0]), torch.as_tensor(result.T_object_palm, dtype=torch.float32)
     )
+
+
+# Grasp types (the tiny hand, untrained networks: the plumbing of the type, not grasp quality) -------
+
+
+@pytest.fixture(scope="module")
+def tiny_root(tmp_path_factory: pytest.TempPathFactory, add_tiny_hand) -> Path:
+    root = tmp_path_factory.mktemp("tiny_grippers")
+    add_tiny_hand(root)
+    return root
+
+
+def test_the_chosen_grasp_type_reaches_every_planning_call(tiny_root: Path) -> None:
+    s = Session(Resources(tiny_root, planner_loader=tiny_planner_loader(typed=True)), "tiny_hand", OBJECT)
+    planning = s.planning
+    planner = planning.planner
+    assert planner is not None and planner.taxonomy is not None
+    assert planning.grasp_types == planner.taxonomy.grasp_type_names and planning.grasp_type is None
+    mixture = planning.predict()
+    assert mixture.grasp_type is None and mixture.encoding.grasp_type is None
+    assert planning.type_mask() is None
+
+    chosen = planning.set_grasp_type("f34")
+    assert planning.grasp_type == chosen.grasp_type == "f34"
+    assert chosen.encoding.grasp_type is not None
+    assert (chosen.encoding.grasp_type == planner.grasp_types.index("f34")).all()
+    np.testing.assert_array_equal(planning.type_mask(), planner.taxonomy.type_mask("f34").cpu().numpy())
+    admitted = planner.taxonomy.admitted_links("f34").cpu().numpy()
+    assert not admitted.all(), "f34 leaves links out: the test would prove nothing"
+    assert len(chosen.links) > 0 and admitted[chosen.links].all()
+    # A new palm pose keeps the type: the live prediction asks for it again.
+    s.sample_palm_pose(4)
+    moved = planning.predict()
+    assert moved.grasp_type == "f34" and admitted[moved.links].all()
+
+    # The optimiser goes for the type's contacts and the closing moves only its fingers: the
+    # others keep the optimiser's values or back out of the object, never close further.
+    result = planning.optimise()
+    held = ~planner.taxonomy.closing_joints("f34").cpu().numpy()
+    sign = np.array([s.gripper.closing_directions[n] for n in s.gripper.joint_names])
+    q_star = result.result.optimisation.q[0].detach().cpu().numpy()
+    assert ((result.q - q_star)[held] * sign[held] <= 1e-6).all()
+    grasps = planning.grasps()
+    assert grasps.grasp_type == "f34"
+    assert admitted[grasps.contact_links[grasps.contact_valid]].all()
+
+    # Back to the mixture: the grasp of the type is gone, and nothing is asked of the planner.
+    back = planning.set_grasp_type(None)
+    assert back.grasp_type is None and back.encoding.grasp_type is None
+    assert planning.optimisation is None and planning.type_mask() is None
+
+
+def test_a_grasp_type_the_planner_cannot_plan_is_refused_with_its_message(tiny_root: Path) -> None:
+    """The shipped CVAEs were trained without grasp types: the workbench offers the types (the
+    planner's, from the taxonomy) and passes on the planner's refusal, keeping what it showed."""
+    s = Session(Resources(tiny_root, planner_loader=tiny_planner_loader()), "tiny_hand", OBJECT)
+    planning = s.planning
+    assert "f34" in planning.grasp_types
+    shown = planning.predict()
+    with pytest.raises(WorkbenchError, match="grasp type 'f34'.*trained without grasp types.*retrain"):
+        planning.set_grasp_type("f34")
+    assert planning.grasp_type is None and planning.prediction is shown and planning.type_mask() is None
+    assert planning.predict().digest == shown.digest, "the refused type changed the latent"
+    typed = Session(Resources(tiny_root, planner_loader=tiny_planner_loader(typed=True)), "tiny_hand", OBJECT)
+    with pytest.raises(WorkbenchError, match=r"unknown grasp type 'f99'.*c1, c6"):
+        typed.planning.set_grasp_type("f99")
+    assert typed.planning.grasp_type is None
 
 
 def test_a_simulator_error_is_shown_as_the_grasps_result() -> None:

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
+from goag.errors import GoagError
 from goag.plan.optimize import Energies, OptimizeConfig
 
 from .errors import WorkbenchError
@@ -67,6 +68,8 @@ class Prediction:
     """(K,) link label of each selected contact."""
     latency: float
     """Seconds for encode + decode + selection + link mapping."""
+    grasp_type: str | None
+    """The grasp type the planner was asked for (None: the mixture of all types)."""
     encoding: ObjectEncoding = field(repr=False)
     """The planner's encoding of the object at the palm pose, for the next stages."""
     proposal: Proposal = field(repr=False)
@@ -186,6 +189,9 @@ class PlanningSession:
         """The latest contact prediction."""
         self.optimisation: Optimisation | None = None
         """The latest optimised grasp (None once the palm or the object moved)."""
+        self.grasp_type: str | None = None
+        """The grasp type every planning call asks for (one of :attr:`grasp_types`; None: the
+        mixture of all types). Set it with :meth:`set_grasp_type`."""
         self._z: torch.Tensor | None = None
         self._object_state: ObjectState | None = None
         self.object_changed()
@@ -193,6 +199,37 @@ class PlanningSession:
     @property
     def has_planner(self) -> bool:
         return self.planner is not None
+
+    @property
+    def grasp_types(self) -> list[str]:
+        """The grasp types the planner offers (``GraspPlanner.grasp_types``; none without one)."""
+        return [] if self.planner is None else list(self.planner.grasp_types)
+
+    def set_grasp_type(self, name: str | None) -> Prediction:
+        """Ask every later planning call for grasp type ``name`` (None: the mixture of all types)
+        and return the planner's proposal for it at the palm pose (:meth:`resample_latent`): the
+        contacts, their links and the closing all follow the type, and the grasp optimised for
+        another type is gone.
+
+        The planner decides what it can plan: a type it refuses (an unknown name, a CVAE trained
+        without grasp types) raises :class:`WorkbenchError` with its message, and the session keeps
+        the type, prediction and grasp it had."""
+        self._need_planner()
+        kept = (self.grasp_type, self._z, self.prediction, self.optimisation)
+        self.grasp_type, self._z, self.optimisation = name, None, None
+        try:
+            return self.resample_latent()
+        except GoagError as exc:
+            self.grasp_type, self._z, self.prediction, self.optimisation = kept
+            raise WorkbenchError(f"the planner cannot plan grasp type '{name}': {exc}") from exc
+
+    def type_mask(self) -> np.ndarray | None:
+        """(N,) bool over the handprint: the admissible points of the chosen grasp type in the
+        planner's taxonomy, the one that decides its links and closing (not the Taxonomy tab's
+        unsaved edits); None when no type is chosen or the planner has no taxonomy."""
+        if self.grasp_type is None or self.planner is None or self.planner.taxonomy is None:
+            return None
+        return self.planner.taxonomy.type_mask(self.grasp_type).cpu().numpy()
 
     @property
     def object_state(self) -> ObjectState | None:
@@ -225,7 +262,10 @@ class PlanningSession:
         return self._object_state.planner, self.resources.prepared(self._object_state)
 
     def _encode(self, planner: GraspPlanner, prepared: PreparedObject) -> ObjectEncoding:
-        return planner.encode(prepared, torch.as_tensor(self.hand.T_object_palm, dtype=torch.float32)[None])
+        """The object at the palm pose, asked for the chosen grasp type: the encoding carries it to
+        every later stage (contacts, links, optimiser, closing)."""
+        T = torch.as_tensor(self.hand.T_object_palm, dtype=torch.float32)[None]
+        return planner.encode(prepared, T, self.grasp_type)
 
     # Stages 1-4: the proposal -------------------------------------------------------------------
 
@@ -248,8 +288,7 @@ class PlanningSession:
         self.prediction = self._prediction(enc, proposal, time.perf_counter() - start)
         return self.prediction
 
-    @staticmethod
-    def _prediction(enc: ObjectEncoding, proposal: Proposal, latency: float) -> Prediction:
+    def _prediction(self, enc: ObjectEncoding, proposal: Proposal, latency: float) -> Prediction:
         sel = proposal.selection
         valid = sel.valid[0].cpu().numpy().astype(bool)
         return Prediction(
@@ -258,6 +297,7 @@ class PlanningSession:
             points=sel.points[0].detach().cpu().numpy()[valid],
             links=proposal.links[0].cpu().numpy()[valid],
             latency=latency,
+            grasp_type=self.grasp_type,
             encoding=enc,
             proposal=proposal,
         )
@@ -429,7 +469,11 @@ class PlanningSession:
         opt = self.optimisation
         planner, _ = self._need_planner()
         return planner.grasps(
-            self.objects.obj.name, opt.prediction.proposal, opt.result, {"optimize": opt.seconds}
+            self.objects.obj.name,
+            opt.prediction.proposal,
+            opt.result,
+            {"optimize": opt.seconds},
+            opt.prediction.grasp_type,
         )
 
     def export_grasp(self) -> dict[str, bytes]:
