@@ -1,13 +1,15 @@
 """The workbench in a real browser (Playwright + the system Chromium, headless, SwiftShader WebGL).
 
-One app and one browser page for the whole module (a second page for the multi-tab test); the
-app runs in-process on a free port with a copy of the Allegro folder (taxonomy edits are saved
-there) and an untrained planner (the prediction panels work, their output means nothing).
+One app and one browser page for the whole module (a second page for the multi-tab and grasp
+type tests); the app runs in-process on a free port with a copy of the Allegro folder (taxonomy
+edits are saved there) and an untrained planner (the prediction panels work, their output means
+nothing), untyped as the shipped CVAEs still are, and the tiny hand with a typed one.
 Screenshots of the main views go to ``tests/artifacts/``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 import socket
@@ -72,10 +74,12 @@ class App:
     page: Page
     context: BrowserContext
     root: Path
+    client_id: int | None = None
+    """The tab ``page`` shows (None: the first one)."""
 
     @property
     def view(self) -> ClientView:
-        return self.workbench.views[min(self.workbench.views)]
+        return self.workbench.views[min(self.workbench.views) if self.client_id is None else self.client_id]
 
     def idle(self, timeout: float = 90.0) -> None:
         for view in list(self.workbench.views.values()):
@@ -160,7 +164,7 @@ class App:
 
 
 @pytest.fixture(scope="module")
-def app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[App]:
+def app(tmp_path_factory: pytest.TempPathFactory, add_tiny_hand) -> Iterator[App]:
     from goag.models.cvae import CVAEConfig
     from goag.models.links_mapper import LinksMapperConfig
     from goag.plan.object_field import ObjectFieldConfig
@@ -173,18 +177,24 @@ def app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[App]:
     shutil.copytree(
         GRIPPERS_ROOT / GRIPPER, root / GRIPPER, ignore=shutil.ignore_patterns("weights", "cache")
     )
-    loader = untrained_planner_loader(
-        cvae=CVAEConfig(latent_dim=16, hidden_dim=64),
+    add_tiny_hand(root)
+    planner = PlannerConfig(
+        max_tries=4,
+        optimizer=OptimizeConfig(iterations=40),
+        object_field=ObjectFieldConfig(fine_spacing=0.008, coarse_spacing=0.04, max_points=512),
+    )
+    untyped = untrained_planner_loader(
+        cvae=CVAEConfig(latent_dim=16, hidden_dim=64), links_mapper=LinksMapperConfig(), planner=planner
+    )
+    typed = untrained_planner_loader(
+        cvae=CVAEConfig(latent_dim=8, hidden_dim=32),
         links_mapper=LinksMapperConfig(),
-        planner=PlannerConfig(
-            max_tries=4,
-            optimizer=OptimizeConfig(iterations=40),
-            object_field=ObjectFieldConfig(fine_spacing=0.008, coarse_spacing=0.04, max_points=512),
-        ),
+        planner=planner,
+        typed=True,
     )
     workbench = Workbench(
         WorkbenchConfig(gripper=GRIPPER, object="mug", port=_free_port(), grippers_root=root),
-        planner_loader=loader,
+        planner_loader=lambda gripper: typed(gripper) if gripper.name == "tiny_hand" else untyped(gripper),
     )
     with playwright_sync.sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS)
@@ -708,6 +718,81 @@ def test_two_tabs_do_not_share_state(app: App) -> None:
     assert second.session.planning.object_state is None
     assert all(second.session not in entry.users for entry in resources.object_states())
     assert first.session in first.session.planning.object_state.users
+
+
+def test_a_chosen_grasp_type_is_planned_and_its_regions_shown(app: App) -> None:
+    """Issue 30: the Predict tab's grasp type goes to every planning call of the tab. The Allegro's
+    CVAE is untyped here, so the panel shows the planner's refusal; the tiny hand's is typed, so its
+    contacts, its highlighted regions and its closing follow the type."""
+    from workbench import colors
+    from workbench.planning_panel import ANY_GRASP_TYPE
+
+    page = app.context.new_page()
+    page.set_default_timeout(120_000)
+    try:
+        page.goto(app.workbench.url)
+        wait_until(lambda: len(app.workbench.views) == 2, timeout=120, what="the second tab's session")
+        other = dataclasses.replace(app, page=page, client_id=max(app.workbench.views))
+        view = other.view
+        page.get_by_role("tab", name="Predict").wait_for()
+        other.idle(120)
+        page.bring_to_front()
+        close = page.locator(".mantine-Notification-closeButton")
+        if close.count():
+            close.first.click()  # the "software WebGL" notice
+        other.tab("Predict")
+        dropdown = page.get_by_label("Grasp type to plan", exact=True)
+        assert dropdown.input_value() == ANY_GRASP_TYPE
+
+        other.choose("Grasp type to plan", "f34")
+        page.get_by_text("trained without grasp types", exact=False).first.wait_for()
+        other.idle()
+        assert view.session.planning.grasp_type is None
+        wait_until(lambda: dropdown.input_value() == ANY_GRASP_TYPE, what="the dropdown back at the mixture")
+        assert "trained without grasp types" in view.planning.grasp_type_md.content
+
+        other.tab("Gripper")
+        other.choose("Gripper", "tiny_hand")
+        page.get_by_text("gripper tiny_hand:", exact=False).wait_for()
+        other.idle()
+        other.tab("Object")
+        other.choose("Object", "small_cube")  # the mug would dwarf the tiny hand
+        page.get_by_text("object small_cube loaded", exact=False).wait_for()
+        other.idle()
+        view.planning.field_threshold.value = 0.62  # the untrained ĉ: its top only, as on the first page
+        other.tab("Predict")
+        other.choose("Grasp type to plan", "f34")
+        wait_until(lambda: view.session.planning.grasp_type == "f34", what="the grasp type")
+        other.idle()
+        s = view.session
+        p = s.planning.prediction
+        assert p is not None and p.grasp_type == "f34"
+        planner, handprint = s.planning.planner, view.scene.handprint_pc
+        assert planner is not None and planner.taxonomy is not None and handprint is not None
+        taxonomy = planner.taxonomy
+        admitted = taxonomy.admitted_links("f34").cpu().numpy()
+        assert len(p.links) > 0 and admitted[p.links].all()
+        page.get_by_text(f"Prediction {p.digest} (grasp type f34)").wait_for()
+        page.get_by_text("Contacts only on its links", exact=False).wait_for()
+        page.get_by_text("f34's admissible regions", exact=False).wait_for()
+        np.testing.assert_array_equal(
+            handprint.colors,
+            colors.taxonomy_colors(taxonomy.type_mask("f34").cpu().numpy(), selected=s.editor.selection),
+        )
+        other.framed("types")
+
+        other.tab("Optimise")
+        other.button("Optimise")
+        page.get_by_text("Final grasp", exact=True).wait_for(timeout=180_000)
+        other.idle()
+        result = s.planning.optimisation
+        assert result is not None and result.prediction.grasp_type == "f34"
+        page.get_by_text("the fingers of grasp type f34 closed", exact=False).wait_for()
+        other.tab("Predict")
+        other.framed("types_optimised")
+    finally:
+        page.close()
+    wait_until(lambda: len(app.workbench.views) == 1, what="the closed tab's session to end")
 
 
 def _rss_mib() -> float:

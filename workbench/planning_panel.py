@@ -23,10 +23,14 @@ from .planning_session import (
     PlanningSession,
 )
 from .scene_view import SceneView
-from .tab import Tab, palm_warning
+from .state import WorkbenchError
+from .tab import Tab, message_of, palm_warning
 
 _ENERGY_COLOURS = ("#222222", "#d62728", "#1f77b4", "#cc5500", "#238c23", "#7b3fa0")
 _PLOT_LABELS = ("E", "λd·E_dist", "λp·E_pen", "λs·E_spen", "λj·E_j", "λx·E_cross")
+
+ANY_GRASP_TYPE: str = "any (mixture)"
+"""The grasp type dropdown's entry that asks for no type: the planner's mixture of all types."""
 
 REPLAY_SPEEDS = ("1×", "0.5×", "0.25×")
 """Replay speeds (simulated seconds per second): real time, and slower to watch a slip."""
@@ -101,6 +105,23 @@ def energy_table(result: Optimisation) -> str:
     )
 
 
+def _legend_key(rgb: np.ndarray | tuple[int, int, int], label: str, diamond: bool = False) -> str:
+    """A swatch of ``rgb`` (a diamond, as the contact markers, or a dot, as the handprint's points)
+    and its label, for the legend's HTML."""
+    shape = "transform:rotate(45deg)" if diamond else "border-radius:50%"
+    return (
+        '<span style="white-space:nowrap;margin-right:0.7em;font-size:0.85em">'
+        '<span style="display:inline-block;width:0.7em;height:0.7em;margin:0 0.35em 0 0.1em;'
+        f'{shape};background:{colors.hex_color(rgb)}"></span>{label}</span>'
+    )
+
+
+def _legend(keys: list[str]) -> str:
+    """Legend keys as one HTML block, inset as the panel's markdown is (viser's HTML element has no
+    padding of its own); empty without keys."""
+    return f'<div style="padding:0 0.75em">{" ".join(keys)}</div>' if keys else ""
+
+
 class PlanningPanel:
     """The Predict and Optimise tabs (built in ``predict_tab`` and ``optimise_tab``): they run the
     session's :class:`~workbench.planning_session.PlanningSession` and show its results; an
@@ -136,6 +157,11 @@ class PlanningPanel:
     def _build_predict_tab(self) -> None:
         gui, tab, scene, options = self.tab.gui, self.tab, self.scene, self.scene.options
         self.planner_md = gui.add_markdown("")
+        self.grasp_type_dd = gui.add_dropdown(
+            "Grasp type to plan", (ANY_GRASP_TYPE,), initial_value=ANY_GRASP_TYPE
+        )
+        self.grasp_type_md = gui.add_markdown("")
+        self.grasp_type_key = gui.add_html("")
         self.live = gui.add_checkbox("Live prediction", True)
         self.show_field = gui.add_checkbox("Show contact field ĉ", options.show_field)
         self.field_threshold = gui.add_slider("Show ĉ above", 0.0, 1.0, 0.05, options.field_threshold)
@@ -145,6 +171,12 @@ class PlanningPanel:
         self.legend = gui.add_html("")
         scene.bind_option(self.show_field, "show_field", scene.draw_prediction)
         scene.bind_option(self.field_threshold, "field_threshold", scene.draw_prediction, float)
+
+        @self.grasp_type_dd.on_update
+        def _(event: viser.GuiEvent) -> None:
+            if event.client is not None:
+                choice = self.grasp_type_dd.value
+                tab.submit(scene.outside_taxonomy(lambda: self.choose_grasp_type(choice)), "grasp type")
 
     def _build_optimise_tab(self) -> None:
         gui, tab, scene = self.tab.gui, self.tab, self.scene
@@ -202,14 +234,76 @@ class PlanningPanel:
         tab.button("Export grasp", scene.outside_taxonomy(self._export), needs="optimised")
 
     def show_planner(self) -> None:
-        """Whether the gripper has a planner (and why not)."""
+        """Whether the gripper has a planner (and why not), and the grasp types it offers."""
         planning = self._planning
         if planning.has_planner:
             self.planner_md.content = f"Planner for **{self.tab.session.gripper_name}** loaded."
         else:
             self.planner_md.content = planning.planner_message
             self.optimise_md.content = planning.planner_message
+        self.show_grasp_type()
         self.tab.sync_buttons()
+
+    def show_grasp_type(self, refused: str = "") -> None:
+        """The dropdown at the session's grasp type, among the planner's; what the type admits;
+        ``refused``: why the planner refused the type last chosen."""
+        planning = self._planning
+        name = planning.grasp_type
+        with self.tab.client.atomic():
+            self.grasp_type_dd.options = (ANY_GRASP_TYPE, *planning.grasp_types)
+            self.grasp_type_dd.value = ANY_GRASP_TYPE if name is None else name
+            self.grasp_type_dd.disabled = not planning.grasp_types
+            lines = [f"⚠️ {refused}"] if refused else []
+            taxonomy = planning.planner.taxonomy if planning.planner is not None else None
+            if name is None and planning.has_planner:
+                lines.append(
+                    "Contacts of any grasp type (the mixture); every link may take one and every finger closes."
+                )
+            elif taxonomy is not None:
+                links = np.asarray(self.tab.session.gripper.link_names)[
+                    taxonomy.admitted_links(name).cpu().numpy()
+                ]
+                joints = taxonomy.closing_joints(name).cpu().numpy()
+                lines.append(
+                    f"**{name}**: {taxonomy.grasp_types[name].description}\n\n"
+                    f"Contacts only on its links ({', '.join(links)}); closing moves {int(joints.sum())} "
+                    f"of {len(joints)} joints, the other fingers keep out of the way."
+                )
+            self.grasp_type_md.content = "\n\n".join(lines)
+            self.grasp_type_key.content = _legend(
+                []
+                if planning.type_mask() is None
+                else [
+                    '<span style="font-size:0.85em;margin-right:0.2em">Handprint:</span>',
+                    _legend_key(colors.ADMISSIBLE, f"{name}'s admissible regions"),
+                    _legend_key(colors.NON_CONTACT, "the rest"),
+                ]
+            )
+
+    def choose_grasp_type(self, choice: str) -> None:
+        """Plan the dropdown's grasp type from now on: its proposal at the palm pose, its regions
+        on the handprint. A type the planner refuses leaves the previous one, with the reason."""
+        name = None if choice == ANY_GRASP_TYPE else choice
+        self.scene.stop_replay()
+        try:
+            p = self._planning.set_grasp_type(name)
+        except WorkbenchError as exc:
+            self.show_grasp_type(refused=message_of(exc))
+            self.tab.status(f"**grasp type {choice} refused:** {message_of(exc)}", error=True)
+            return
+        self.clear_results()
+        with self.tab.client.atomic():
+            self.show_grasp_type()
+            self.scene.draw_handprint()
+            self.scene.draw_prediction()
+            self.show_prediction()
+        self.scene.frame_camera()
+        self.tab.sync_buttons()
+        verdict = "passes" if p.force_closure else "fails"
+        self.tab.status(
+            f"grasp type **{choice}**: {len(p.index)} contacts, force closure {verdict} after "
+            f"{p.tries} tr{'y' if p.tries == 1 else 'ies'}"
+        )
 
     def show_prediction(self, drag_latency: float | None = None) -> None:
         """The prediction's readout and the legend of its links' colours (with the latency of the
@@ -230,20 +324,16 @@ class PlanningPanel:
         drag = (
             f" · last drag → field {1000 * self.drag_latency:.0f} ms" if self.drag_latency is not None else ""
         )
+        kind = "any grasp type" if p.grasp_type is None else f"grasp type **{p.grasp_type}**"
         self.prediction_md.content = (
-            f"Prediction `{p.digest}`: {len(p.index)} contacts, max ĉ {p.contact.max():.2f}\n\n"
+            f"Prediction `{p.digest}` ({kind}): {len(p.index)} contacts, max ĉ {p.contact.max():.2f}\n\n"
             f"{fc}\n\nencode + decode {1000 * p.latency:.0f} ms{drag}"
         )
         names = self.tab.session.gripper.link_names
         palette = colors.link_colors(len(names))
         used = sorted(set(int(i) for i in p.links))
         # A diamond swatch in the marker's own colour, then the link's name in the panel's text colour.
-        self.legend.content = " ".join(
-            '<span style="white-space:nowrap;margin-right:0.7em;font-size:0.85em">'
-            '<span style="display:inline-block;width:0.7em;height:0.7em;margin:0 0.35em 0 0.1em;'
-            f'transform:rotate(45deg);background:{colors.hex_color(palette[i])}"></span>{names[i]}</span>'
-            for i in used
-        )
+        self.legend.content = _legend([_legend_key(palette[i], names[i], diamond=True) for i in used])
 
     def predict_live(self) -> None:
         """Predict at the current pose with the current latent, and show it (with a planner)."""
@@ -302,7 +392,14 @@ class PlanningPanel:
         scene.frame_camera()
         rate = result.steps / result.seconds if result.seconds > 0 else float("nan")
         kept = "the start" if result.best_step == 0 else f"step {result.best_step}"
-        closed = "; then the hand closed onto the object" if planning.closes_the_hand else ""
+        kind = result.prediction.grasp_type
+        closed = ""
+        if planning.closes_the_hand:
+            closed = (
+                "; then the hand closed onto the object"
+                if kind is None
+                else f"; then the fingers of grasp type **{kind}** closed onto the object"
+            )
         self.optimise_md.content = (
             f"**Final grasp** after {result.steps} steps ({result.seconds:.1f} s, {rate:.0f} steps/s, "
             f"{self.live_frames} shown live); lowest energy at {kept}{closed}\n\n"

@@ -48,7 +48,8 @@ class SceneOptions:
     hand_opacity: float = 1.0
     show_handprint: bool = True
     handprint_by_type: bool = False
-    """Colour the handprint by the shown grasp type's regions (else by link)."""
+    """Colour the handprint by the Taxonomy tab's grasp type's regions (else by link, or by the
+    planned grasp type's regions once one is chosen in the Predict tab)."""
     show_basis: bool = False
     show_object: bool = True
     object_opacity: float = 1.0
@@ -299,13 +300,20 @@ class SceneView:
                 handle.wxyz, handle.position = pose_of(T)
 
     def draw_handprint(self) -> None:
+        """The handprint points, coloured by what the user looks at: in the Taxonomy view (or
+        with "Colour handprint by: grasp type") the Taxonomy tab's type and region being edited;
+        else, once a grasp type is planned, that type's admissible regions, as the Taxonomy view
+        colours them (the contacts it gets should lie there); else each point's link."""
         s = self.tab.session
         editor = s.editor
         points, _ = s.hand.handprint(self.shown_q())
+        planned = s.planning.type_mask()
         if self.taxonomy_view or self.options.handprint_by_type:
             rgb = colors.taxonomy_colors(
                 editor.type_mask(), editor.region_mask(), editor.examples, editor.selection
             )
+        elif planned is not None:
+            rgb = colors.taxonomy_colors(planned, selected=editor.selection)
         else:
             rgb = colors.labels_to_colors(s.hand.link_labels, len(s.gripper.link_names))
             rgb[editor.selection] = colors.SELECTED
