@@ -4,12 +4,16 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
 
 from goag.hand.gripper import Gripper, available_grippers
 from goag.hand.taxonomy import Taxonomy
 from goag.hand.topology import default_taxonomy
+
+if TYPE_CHECKING:
+    from goag.plan.planner import GraspPlanner
 
 
 def _finger(prefix: str, origin: str, mimic: str = "") -> str:
@@ -139,6 +143,29 @@ def wristed_hand(tmp_path: Path) -> Gripper:
 def tiny_taxonomy(tiny_hand: Gripper) -> Taxonomy:
     """The default taxonomy of the tiny hand."""
     return default_taxonomy(tiny_hand)
+
+
+def typed_tiny_planner(hand: Gripper) -> GraspPlanner:
+    """A small untrained planner of the tiny hand whose CVAE is conditioned on its default
+    taxonomy's grasp types: enough to plan (and benchmark) grasps of a type in seconds."""
+    import torch
+
+    from goag.hand.workspace import Workspace
+    from goag.models.cvae import CVAE, CVAEConfig
+    from goag.models.links_mapper import LinksMapper, LinksMapperConfig
+    from goag.plan.optimize import OptimizeConfig
+    from goag.plan.planner import GraspPlanner, PlannerConfig
+
+    torch.manual_seed(0)
+    taxonomy = default_taxonomy(hand)
+    ws = Workspace.build(hand, num_points=256, num_configs=30, progress=False)
+    types = taxonomy.grasp_type_names
+    cvae = CVAE(CVAEConfig(num_basis=256, latent_dim=8, hidden_dim=32, num_types=len(types)))
+    lm = LinksMapper(LinksMapperConfig(num_links=len(hand.link_names), point_features=1, num_points=32))
+    cfg = PlannerConfig(
+        max_contacts=32, top_k=16, max_tries=3, optimizer=OptimizeConfig(iterations=5), candidates=1
+    )
+    return GraspPlanner(hand, ws, cvae, lm, cfg, taxonomy, {"cvae": {"grasp_types": types}})
 
 
 SHIPPED = ("allegro", "barrett", "shadow")

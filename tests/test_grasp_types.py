@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 import trimesh
+from conftest import typed_tiny_planner
 
 from goag.errors import GoagError
 from goag.hand.gripper import Gripper
@@ -14,10 +15,8 @@ from goag.hand.topology import default_taxonomy
 from goag.hand.workspace import Workspace
 from goag.learn.data import CachedDataset, SampleGenerator, build_cache, supertype_fields
 from goag.models.cvae import CVAE, CVAEConfig
-from goag.models.links_mapper import LinksMapper, LinksMapperConfig
 from goag.plan.objects import GraspObject
-from goag.plan.optimize import OptimizeConfig
-from goag.plan.planner import GraspPlanner, PlannerConfig
+from goag.plan.planner import GraspPlanner
 
 
 @pytest.fixture
@@ -27,16 +26,7 @@ def hand(tiny_hand_folder) -> Gripper:
 
 @pytest.fixture
 def typed_planner(hand):
-    torch.manual_seed(0)
-    taxonomy = default_taxonomy(hand)
-    ws = Workspace.build(hand, num_points=256, num_configs=30, progress=False)
-    types = taxonomy.grasp_type_names
-    cvae = CVAE(CVAEConfig(num_basis=256, latent_dim=8, hidden_dim=32, num_types=len(types)))
-    lm = LinksMapper(LinksMapperConfig(num_links=len(hand.link_names), point_features=1, num_points=32))
-    cfg = PlannerConfig(
-        max_contacts=32, top_k=16, max_tries=3, optimizer=OptimizeConfig(iterations=5), candidates=1
-    )
-    return GraspPlanner(hand, ws, cvae, lm, cfg, taxonomy, {"cvae": {"grasp_types": types}})
+    return typed_tiny_planner(hand)
 
 
 @pytest.fixture(scope="module")
