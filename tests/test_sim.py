@@ -15,7 +15,9 @@ import yourdfpy
 
 from goag.eval.sim import (
     GOAG_MJ_CLOSE,
+    GOAG_MJ_CLOSE_TYPE,
     GOAG_MJ_REAL,
+    GOAG_MJ_REAL_TYPE,
     GOAG_MJ_V1,
     GOAG_MJ_V1_REST,
     PROTOCOLS,
@@ -31,6 +33,7 @@ from goag.eval.sim import (
     simulate_many,
 )
 from goag.eval.sim.mjcf import compile_mjcf
+from goag.hand.topology import default_taxonomy
 
 # A palm plate and two opposing 2-link fingers closing in the xz plane; b1 mimics a1.
 # Closed around a sphere of radius 3 cm centred 3.2 cm above the palm, the proximal links touch
@@ -656,6 +659,80 @@ def test_strict_closing_judges_the_planned_penetration(pinch_closing, sphere, ca
     )
     assert result.initial_penetration > GOAG_MJ_CLOSE.strict_penetration
     assert not result.strict_success
+
+
+# goag-mj-close-type: only the grasp type's fingers close ------------------------------------
+
+
+def test_type_closings_are_the_closing_protocols_with_only_the_types_joints_closing():
+    assert (GOAG_MJ_CLOSE_TYPE.name, GOAG_MJ_REAL_TYPE.name) == ("goag-mj-close-type", "goag-mj-real-type")
+    for base, typed in [(GOAG_MJ_CLOSE, GOAG_MJ_CLOSE_TYPE), (GOAG_MJ_REAL, GOAG_MJ_REAL_TYPE)]:
+        assert typed == base.replace(name=typed.name, close_type_only=True) and not base.close_type_only
+        assert PROTOCOLS[typed.name] is typed and typed.type_closing() is typed
+        assert "Only the joints that the grasp's type closes close" in typed.describe()
+        assert "type closes" not in base.describe()
+    with pytest.raises(ValueError, match="does not close the hand"):
+        GOAG_MJ_V1.type_closing()
+    with pytest.raises(ValueError, match="needs a closing controller"):
+        GOAG_MJ_V1.replace(name="x", close_type_only=True)
+
+
+def test_a_joint_outside_the_type_is_held_while_the_types_joints_close(tiny_hand, cache):
+    """The tiny hand around a bead in front of finger1, asked for f34 (finger1 and the thumb): under
+    goag-mj-close-type finger2's joint stays at Q* through the grasp phase while finger1's closes;
+    goag-mj-close, and a grasp with no type, open and close finger2 as before."""
+    hand = hand_spec(tiny_hand)
+    pinch = default_taxonomy(tiny_hand).closing_joints("f34").numpy()
+    held, closing = hand.joint_names.index("finger2_j1"), hand.joint_names.index("finger1_j1")
+    assert not pinch[held] and pinch[closing]
+    bead = trimesh.creation.icosphere(subdivisions=2, radius=0.015)  # y from -5 to 25 mm: clear of finger2
+    T = np.eye(4)
+    T[:3, 3] = (-0.045, -0.01, -0.08)  # the bead 2 mm from finger1 at Q*, 19 mm from finger2
+    q = np.full(len(hand.joint_names), 0.3)
+    typed = GraspSimulator(hand, bead, GOAG_MJ_CLOSE_TYPE, cache_dir=cache)
+    whole = GraspSimulator(hand, bead, GOAG_MJ_CLOSE, cache_dir=cache)
+    every = set(whole.close_start(T, q))
+    assert {"finger1_j1", "finger2_j1"} <= every
+    assert set(whole.close_start(T, q, pinch)) == every == set(typed.close_start(T, q))
+    assert set(typed.close_start(T, q, pinch)) == every - {"finger2_j1"}
+
+    run = typed.simulate(T, q, record=True, closing_joints=pinch)
+    assert run.trajectory is not None
+    grasping = run.trajectory.phase == -1
+    values = run.trajectory.joint_values[grasping]
+    names = run.trajectory.joint_names
+    finger2, finger1 = values[:, names.index("finger2_j1")], values[:, names.index("finger1_j1")]
+    assert np.abs(finger2 - 0.3).max() < 1e-3
+    assert finger1[0] == pytest.approx(0.3 - 0.25 * 0.3) and finger1.max() - finger1[0] > 0.05
+    wrapped = whole.simulate(T, q, record=True, closing_joints=pinch).trajectory
+    untyped = typed.simulate(T, q, record=True).trajectory
+    for trajectory in (wrapped, untyped):
+        assert trajectory is not None
+        assert trajectory.joint_values[0, names.index("finger2_j1")] == pytest.approx(0.3 - 0.25 * 0.3)
+    with pytest.raises(ValueError, match="closing_joints must be"):
+        typed.simulate(T, q, closing_joints=pinch[:2])
+
+
+def test_simulate_many_hands_each_grasp_its_types_joints(tiny_hand, cache, monkeypatch):
+    hand = hand_spec(tiny_hand)
+    pinch = default_taxonomy(tiny_hand).closing_joints("f34").numpy()
+    seen: list[object] = []
+    original = GraspSimulator.simulate
+
+    def spy(self, T, q, **kwargs):  # type: ignore[no-untyped-def]
+        seen.append(kwargs.get("closing_joints"))
+        return original(self, T, q, **kwargs)
+
+    monkeypatch.setattr(GraspSimulator, "simulate", spy)
+    bead = trimesh.creation.icosphere(subdivisions=2, radius=0.015)
+    T = np.eye(4)
+    T[:3, 3] = (-0.045, -0.01, -0.08)
+    grasps = [(T, np.full(len(hand.joint_names), 0.3))] * 3
+    kwargs = dict(workers=1, progress=False, cache_dir=cache)
+    simulate_many(hand, bead, grasps, GOAG_MJ_CLOSE_TYPE, closing_joints=[pinch, None, ~pinch], **kwargs)
+    assert [None if m is None else m.tolist() for m in seen] == [pinch.tolist(), None, (~pinch).tolist()]
+    with pytest.raises(ValueError, match="2 closing_joints rows for 3 grasps"):
+        simulate_many(hand, bead, grasps, GOAG_MJ_CLOSE_TYPE, closing_joints=[pinch, None], **kwargs)
 
 
 # goag-mj-real and the rotation ------------------------------------------------------------

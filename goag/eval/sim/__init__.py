@@ -1,4 +1,5 @@
-"""The MuJoCo physics success test (protocols ``goag-mj-v1``, ``goag-mj-close``, ``goag-mj-real``)
+"""The MuJoCo physics success test (protocols ``goag-mj-v1``, ``goag-mj-close``, ``goag-mj-real``,
+and the last two closing only a grasp type's fingers, ``goag-mj-close-type``, ``goag-mj-real-type``)
 and its building blocks."""
 
 from .controller import closing_signs as closing_signs
@@ -18,7 +19,9 @@ from .physics import SimulationError as SimulationError
 from .physics import Trajectory as Trajectory
 from .physics import simulate_grasp as simulate_grasp
 from .protocol import GOAG_MJ_CLOSE as GOAG_MJ_CLOSE
+from .protocol import GOAG_MJ_CLOSE_TYPE as GOAG_MJ_CLOSE_TYPE
 from .protocol import GOAG_MJ_REAL as GOAG_MJ_REAL
+from .protocol import GOAG_MJ_REAL_TYPE as GOAG_MJ_REAL_TYPE
 from .protocol import GOAG_MJ_V1 as GOAG_MJ_V1
 from .protocol import GOAG_MJ_V1_NOSELF as GOAG_MJ_V1_NOSELF
 from .protocol import GOAG_MJ_V1_REST as GOAG_MJ_V1_REST

@@ -34,7 +34,8 @@ from .protocol import GOAG_MJ_V1, PhysicsProtocol
 ObjectInput = str | Path | trimesh.Trimesh | ObjectSpec
 """An object as :func:`simulate_many` takes it: a mesh file [m], a mesh, or a prepared spec."""
 
-_Task = tuple[str, list[int], np.ndarray, list[Any]]
+_Task = tuple[str, list[int], np.ndarray, list[Any], list[np.ndarray | None]]
+"""(object key, grasp indices, poses, joint values, the joints each grasp's type closes)."""
 
 _worker_hand: HandSpec | None = None
 _worker_objects: dict[str, ObjectSpec] = {}
@@ -61,15 +62,15 @@ def _init_worker_from_file(path: str) -> None:
 
 
 def _run_task(task: _Task) -> list[tuple[int, PhysicsResult]]:
-    key, indices, poses, qs = task
+    key, indices, poses, qs, masks = task
     sim = _worker_sims.get(key)
     if sim is None:
         assert _worker_hand is not None, "worker not initialised"
         sim = GraspSimulator(_worker_hand, _worker_objects[key], _worker_protocol)
         _worker_sims[key] = sim
     return [
-        (i, sim.simulate(T, q, early_stop=_worker_early_stop))
-        for i, T, q in zip(indices, poses, qs, strict=True)
+        (i, sim.simulate(T, q, early_stop=_worker_early_stop, closing_joints=m))
+        for i, T, q, m in zip(indices, poses, qs, masks, strict=True)
     ]
 
 
@@ -162,6 +163,7 @@ def simulate_many(
     progress: bool = True,
     early_stop: bool = True,
     cache_dir: Path | str | None = None,
+    closing_joints: np.ndarray | Sequence[np.ndarray | None] | None = None,
 ) -> list[PhysicsResult]:
     """Run the physics test on many grasps, in parallel; results in the order of ``grasps``.
 
@@ -178,9 +180,16 @@ def simulate_many(
         progress: show a tqdm progress bar.
         early_stop: stop each grasp at its first failing sample (see :meth:`GraspSimulator.simulate`).
         cache_dir: decomposition cache folder (default ``objects/cache/``).
+        closing_joints: per grasp, the joints its type closes ((D,) bool over the hand's
+            ``joint_names``, or None for every joint), as (B, D) or a sequence of B rows; read only
+            by a protocol with ``close_type_only`` (:meth:`GraspSimulator.simulate`). None: every
+            joint of every grasp.
     """
     poses, qs = _split_grasps(grasps)
     n = len(poses)
+    masks: list[np.ndarray | None] = [None] * n if closing_joints is None else list(closing_joints)
+    if len(masks) != n:
+        raise ValueError(f"{len(masks)} closing_joints rows for {n} grasps")
     if _is_single_object(objects):
         per_grasp: list[ObjectInput] = [objects] * n  # type: ignore[list-item]
     else:
@@ -212,7 +221,15 @@ def simulate_many(
     for key, idx in by_object.items():
         for s in range(0, len(idx), chunk):
             part = idx[s : s + chunk]
-            tasks.append((key, part, np.stack([poses[i] for i in part]), [qs[i] for i in part]))
+            tasks.append(
+                (
+                    key,
+                    part,
+                    np.stack([poses[i] for i in part]),
+                    [qs[i] for i in part],
+                    [masks[i] for i in part],
+                )
+            )
 
     results: list[PhysicsResult | None] = [None] * n
     bar = tqdm(total=n, desc=f"physics {protocol.name}", unit="grasp", disable=not progress)

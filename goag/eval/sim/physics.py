@@ -1,5 +1,5 @@
 """The physics success test of one grasp in MuJoCo (protocols ``goag-mj-v1``, ``goag-mj-close``,
-``goag-mj-real``).
+``goag-mj-real``, ``goag-mj-close-type``, ``goag-mj-real-type``).
 
 :class:`GraspSimulator` compiles the scene once per (gripper, object, protocol) and then runs
 any number of grasps on it: per grasp only the palm's mocap pose, the joint state and the servo
@@ -263,17 +263,38 @@ class GraspSimulator:
         mujoco.mj_forward(m, d)
 
     def close_start(
-        self, T_object_palm: Any, q: np.ndarray | Sequence[float] | Mapping[str, float]
+        self,
+        T_object_palm: Any,
+        q: np.ndarray | Sequence[float] | Mapping[str, float],
+        closing_joints: np.ndarray | Sequence[bool] | None = None,
     ) -> dict[str, tuple[float, float]]:
         """Start and servo target of each closing joint of the grasp under the protocol's closing
         controller: joint → (outer, inner) (see ``PhysicsProtocol.close_outer``); the signs are
         :func:`~goag.eval.sim.controller.closing_signs` towards the object's centre of mass. Joints
-        without limits or that the rule holds are left out (they stay at Q*)."""
+        without limits or that the rule holds are left out (they stay at Q*), and so, under a
+        protocol with ``close_type_only``, are the joints outside ``closing_joints`` (see
+        :meth:`simulate`)."""
         if self.object is None:
             raise ValueError("this simulator holds no object")
-        return self._close_targets(_as_pose(T_object_palm), self.hand.full_values(q))
+        return self._close_targets(
+            _as_pose(T_object_palm), self.hand.full_values(q), self._type_joints(closing_joints)
+        )
 
-    def _close_targets(self, T: np.ndarray, values: Mapping[str, float]) -> dict[str, tuple[float, float]]:
+    def _type_joints(self, closing_joints: np.ndarray | Sequence[bool] | None) -> frozenset[str] | None:
+        """The joints a grasp's type closes, by name, from its (D,) mask over ``hand.joint_names``."""
+        if closing_joints is None:
+            return None
+        mask = np.asarray(closing_joints)
+        if mask.dtype != np.bool_ or mask.shape != (len(self.hand.joint_names),):
+            raise ValueError(
+                f"closing_joints must be ({len(self.hand.joint_names)},) bool over {self.hand.joint_names}, "
+                f"got {mask.dtype} {mask.shape}"
+            )
+        return frozenset(n for n, on in zip(self.hand.joint_names, mask.tolist(), strict=True) if on)
+
+    def _close_targets(
+        self, T: np.ndarray, values: Mapping[str, float], type_joints: frozenset[str] | None
+    ) -> dict[str, tuple[float, float]]:
         p = self.protocol
         assert self.object is not None
         T_palm_object = np.linalg.inv(T)
@@ -283,17 +304,24 @@ class GraspSimulator:
             limits = self.hand.joints[name].limits
             if sign == 0 or limits is None:
                 continue
+            if p.close_type_only and type_joints is not None and name not in type_joints:
+                continue
             lo, hi = limits
             v = min(max(values[name], lo), hi)
             closed, opened = (hi, lo) if sign > 0 else (lo, hi)
             out[name] = (v + p.close_outer * (opened - v), v + p.close_inner * (closed - v))
         return out
 
-    def _start_closing(self, T: np.ndarray, q: np.ndarray | Sequence[float] | Mapping[str, float]) -> None:
+    def _start_closing(
+        self,
+        T: np.ndarray,
+        q: np.ndarray | Sequence[float] | Mapping[str, float],
+        type_joints: frozenset[str] | None,
+    ) -> None:
         """Open the closing joints to their outer values and aim their servos at the inner ones."""
         m, d = self.model, self.data
         values = self.hand.full_values(q)
-        targets = self._close_targets(T, values)
+        targets = self._close_targets(T, values, type_joints)
         start = {n: values[n] for n in self.hand.joint_names}
         start.update({n: outer for n, (outer, _) in targets.items() if n in start})
         opened = self.hand.full_values(start)
@@ -413,6 +441,7 @@ class GraspSimulator:
         *,
         early_stop: bool = True,
         record: bool = False,
+        closing_joints: np.ndarray | Sequence[bool] | None = None,
     ) -> PhysicsResult:
         """Run the protocol on one grasp.
 
@@ -424,6 +453,9 @@ class GraspSimulator:
                 later directions report NaN).
             record: keep the run as a :class:`Trajectory` (``result.trajectory``), sampled every
                 ``protocol.check_interval``; the verdict is the same either way.
+            closing_joints: (D,) bool over ``hand.joint_names``, the joints the grasp's type closes
+                (`goag.hand.taxonomy.Taxonomy.closing_joints`); read only by a protocol with
+                ``close_type_only``, which holds the others at Q*. None: every joint may close.
 
         A simulator error during the run (module docstring) is not raised: the result fails,
         ``stable`` is False and ``error`` names it. Bad inputs (a pose that is not a rotation,
@@ -432,11 +464,12 @@ class GraspSimulator:
         if self.object is None:
             raise ValueError("this simulator holds no object")
         T = _as_pose(T_object_palm)
+        type_joints = self._type_joints(closing_joints)
         start = time.perf_counter()
         self._steps = 0
         run = _Run()
         try:
-            return self._simulate(T, q, early_stop, record, start, run)
+            return self._simulate(T, q, type_joints, early_stop, record, start, run)
         except (mujoco.FatalError, SimulationError) as exc:
             kind = "" if isinstance(exc, SimulationError) else f"{type(exc).__name__}: "
             return self._failed(run, f"{kind}{exc}", start)
@@ -445,6 +478,7 @@ class GraspSimulator:
         self,
         T: np.ndarray,
         q: np.ndarray | Sequence[float] | Mapping[str, float],
+        type_joints: frozenset[str] | None,
         early_stop: bool,
         record: bool,
         start: float,
@@ -459,7 +493,7 @@ class GraspSimulator:
         own = self.hand_self_contacts()
         run.self_penetration = float(max(0.0, -own.min())) if len(own) else 0.0
         if p.closes:
-            self._start_closing(T, q)
+            self._start_closing(T, q, type_joints)
         com0, quat0 = self._object_pose()
         self._frames = [] if record else None
         self._frame_phase, self._frame_ref = -1, com0
@@ -539,13 +573,21 @@ class GraspSimulator:
             trajectory=self._trajectory(),
         )
 
-    def simulate_batch(self, T_object_palm: Any, q: Any, *, early_stop: bool = True) -> list[PhysicsResult]:
-        """:meth:`simulate` over B grasps: poses (B, 4, 4), joint values (B, D) or (B, F)."""
+    def simulate_batch(
+        self, T_object_palm: Any, q: Any, *, early_stop: bool = True, closing_joints: Any = None
+    ) -> list[PhysicsResult]:
+        """:meth:`simulate` over B grasps: poses (B, 4, 4), joint values (B, D) or (B, F), and the
+        joints each grasp's type closes (B, D) bool or None."""
         T = _as_numpy(T_object_palm)
         Q = _as_numpy(q)
         if T.ndim != 3 or T.shape[1:] != (4, 4) or Q.ndim != 2 or len(Q) != len(T):
             raise ValueError(f"expected poses (B, 4, 4) and joint values (B, D); got {T.shape} and {Q.shape}")
-        return [self.simulate(T[i], Q[i], early_stop=early_stop) for i in range(len(T))]
+        masks = [None] * len(T) if closing_joints is None else list(np.asarray(closing_joints))
+        if len(masks) != len(T):
+            raise ValueError(f"{len(masks)} closing_joints rows for {len(T)} grasps")
+        return [
+            self.simulate(T[i], Q[i], early_stop=early_stop, closing_joints=masks[i]) for i in range(len(T))
+        ]
 
 
 @dataclass
@@ -588,8 +630,10 @@ def simulate_grasp(
     early_stop: bool = True,
     record: bool = False,
     cache_dir: Path | str | None = None,
+    closing_joints: np.ndarray | Sequence[bool] | None = None,
 ) -> PhysicsResult:
-    """Test one grasp: palm pose ``T_object_palm`` (4, 4) in the object frame, joint values ``q``.
+    """Test one grasp: palm pose ``T_object_palm`` (4, 4) in the object frame, joint values ``q``,
+    the joints its type closes ``closing_joints`` (see :meth:`GraspSimulator.simulate`).
 
     The compiled scene is kept for the last few (gripper, object, protocol) triples, so calling
     this in a loop over one object's grasps compiles once. For many grasps prefer
@@ -605,4 +649,4 @@ def simulate_grasp(
     else:
         sim = entry[1]
         _SIMULATORS.move_to_end(key)
-    return sim.simulate(T_object_palm, q, early_stop=early_stop, record=record)
+    return sim.simulate(T_object_palm, q, early_stop=early_stop, record=record, closing_joints=closing_joints)

@@ -174,6 +174,15 @@ class PhysicsProtocol:
     (0.25 and 0.15)."""
     close_inner: float = 0.0
     """How far past Q* the closing servo aims, as a share of the way to the closing limit."""
+    close_type_only: bool = False
+    """Off in ``goag-mj-close`` and ``goag-mj-real``: the closing controller closes every joint
+    the rule closes, which wraps the whole hand around the object whatever grasp was planned. On
+    (``goag-mj-close-type``, ``goag-mj-real-type``, :meth:`type_closing`), it closes only those of
+    them that the grasp's type closes (`goag.hand.taxonomy.Taxonomy.closing_joints`, handed per
+    grasp to :meth:`goag.eval.sim.physics.GraspSimulator.simulate` as ``closing_joints``); the
+    others are held at Q* like the twists, so that a pinch is tested as the pinch it was planned
+    as. A grasp given no joints (planned without a type) closes every joint, as under the base
+    protocol. Needs a closing controller."""
 
     hand_self_collision: bool = True
     """Whether hand links collide with each other (pairs other than parent/child and those
@@ -189,6 +198,12 @@ class PhysicsProtocol:
     """Seconds CoACD may take before the object falls back to its convex hull [s]. A compute
     budget, not a physical constant: CoACD takes about two minutes on a scanned mug with holes on
     one core of a 2-core machine, and a fallback makes the mug a solid cylinder."""
+
+    def __post_init__(self) -> None:
+        if self.close_type_only and not self.closes:
+            raise ValueError(
+                f"protocol {self.name}: close_type_only needs a closing controller (close_outer > 0)"
+            )
 
     @property
     def settle_steps(self) -> int:
@@ -220,6 +235,16 @@ class PhysicsProtocol:
     def replace(self, **changes: object) -> PhysicsProtocol:
         """A copy with some fields changed (give it a new ``name``)."""
         return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
+
+    def type_closing(self) -> PhysicsProtocol:
+        """This closing protocol with only each grasp's type's joints closing (``close_type_only``),
+        named ``<name>-type``: the success of a grasp type with its own fingers, beside the
+        whole-hand wrap of this protocol."""
+        if not self.closes:
+            raise ValueError(f"protocol {self.name} does not close the hand: it has no type closing")
+        if self.close_type_only:
+            return self
+        return self.replace(name=f"{self.name}-type", close_type_only=True)
 
     def describe(self) -> str:
         """One paragraph naming the protocol and its constants, for reports."""
@@ -261,6 +286,12 @@ class PhysicsProtocol:
                 f"is servoed to Q* + {self.close_inner:g} (closing limit − Q*) during the "
                 f"{self.settle_time:g} s grasp phase; twists and joints that turn several fingers at "
                 "once stay at Q*."
+                + (
+                    " Only the joints that the grasp's type closes close (the fingers that move its "
+                    "admitted links); the others stay at Q*."
+                    if self.close_type_only
+                    else ""
+                )
                 if self.closes
                 else ""
             )
@@ -304,7 +335,24 @@ as ``goag-mj-v1``'s 0.005 m at friction 3), and success also needs the object to
 only by friction 3, or lets the object swivel in place, fails here. Not comparable with the
 anchors' numbers (they use friction 3); read it as the harder test beside them."""
 
+GOAG_MJ_CLOSE_TYPE = GOAG_MJ_CLOSE.type_closing()
+"""``goag-mj-close`` closing only the fingers of each grasp's type (``close_type_only``): the joints
+that move a link the type admits close as under ``goag-mj-close``, the others stay at Q*. The
+success of a grasp type with its own fingers, reported beside the whole-hand wrap."""
+
+GOAG_MJ_REAL_TYPE = GOAG_MJ_REAL.type_closing()
+"""``goag-mj-real`` closing only the fingers of each grasp's type, as ``goag-mj-close-type``."""
+
 PROTOCOLS: dict[str, PhysicsProtocol] = {
-    p.name: p for p in (GOAG_MJ_V1, GOAG_MJ_CLOSE, GOAG_MJ_REAL, GOAG_MJ_V1_REST, GOAG_MJ_V1_NOSELF)
+    p.name: p
+    for p in (
+        GOAG_MJ_V1,
+        GOAG_MJ_CLOSE,
+        GOAG_MJ_REAL,
+        GOAG_MJ_V1_REST,
+        GOAG_MJ_V1_NOSELF,
+        GOAG_MJ_CLOSE_TYPE,
+        GOAG_MJ_REAL_TYPE,
+    )
 }
 """Every named protocol, by name."""
