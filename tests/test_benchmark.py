@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+from collections import Counter
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -14,6 +15,7 @@ import numpy as np
 import pytest
 import torch
 import trimesh
+from conftest import typed_tiny_planner
 
 from goag.errors import GoagError
 from goag.eval.benchmark import BenchmarkCommand, resolve_objects, run_benchmark_command
@@ -21,6 +23,7 @@ from goag.eval.metrics import Diversity
 from goag.eval.reports import (
     GRASP_COLUMNS,
     OBJECT_COLUMNS,
+    TYPE_COLUMNS,
     format_object_table,
     format_paired_table,
     format_paper_reference,
@@ -31,9 +34,11 @@ from goag.eval.reports import (
 from goag.eval.results import BenchmarkResults, CellResult, GraspRecord, wilson_interval
 from goag.eval.sim import GOAG_MJ_CLOSE, GOAG_MJ_REAL, GOAG_MJ_V1
 from goag.hand.gripper import GRIPPERS_ROOT, Gripper
+from goag.hand.topology import default_taxonomy
 from goag.hand.workspace import Workspace
 from goag.models.cvae import CVAE, CVAEConfig
 from goag.models.links_mapper import LinksMapper, LinksMapperConfig
+from goag.plan.grasps import Grasps
 from goag.plan.object_field import ObjectFieldConfig
 from goag.plan.optimize import OptimizeConfig
 from goag.plan.planner import GraspPlanner, PlannerConfig, PreparedObject
@@ -555,3 +560,127 @@ def test_crossed_fingers_are_counted_from_the_simulators_self_penetration(
         assert [c["crossed_fingers"] for c in csv.DictReader(f)] == ["1"]
     block = json.loads((tmp_path / "results.json").read_text())["protocols"]["goag-mj-v1"]
     assert block["variants"]["no-fc"]["grippers"]["allegro"]["num_crossed"] == 1
+
+
+def test_grasp_types_are_parsed_and_an_unknown_one_names_the_grippers_types(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, tiny_hand_folder: Path
+) -> None:
+    assert settings_from_args(BenchmarkCommand, []).grasp_types == ()
+    assert settings_from_args(BenchmarkCommand, ["--grasp-types", "c1", "f34"]).grasp_types == ("c1", "f34")
+    assert settings_from_args(BenchmarkCommand, ["--grasp-types", "all"]).grasp_types == ("all",)
+    cmd = settings_from_args(BenchmarkCommand, ["--conformity.touch", "0.003"])
+    assert cmd.conformity.touch == 0.003 and cmd.conformity.beta == 0.2
+    from goag.eval import benchmark
+
+    monkeypatch.setattr(benchmark, "available_grippers", lambda: ["tiny_hand"])
+    hand = Gripper.load(tiny_hand_folder)
+    cmd = _one_sphere(tmp_path, grippers=("tiny_hand",), grasp_types=("c1", "f99"))
+    with pytest.raises(
+        GoagError, match=r"unknown grasp type\(s\) f99 for tiny_hand; its types are c1, c6, f27"
+    ) as e:
+        run_benchmark_command(cmd, planner_factory=lambda _: typed_tiny_planner(hand))
+    assert "\n" not in str(e.value)
+
+
+def test_typed_benchmark_end_to_end(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    tiny_hand_folder: Path,
+) -> None:
+    """Two types x two grasps x GOAG and random on the tiny hand under goag-mj-close: its per-type
+    closing runs too, grasps.csv carries the type columns, and the per-type tables of every report
+    are those of grasps.csv."""
+    from goag.eval import benchmark
+
+    monkeypatch.setattr(benchmark, "available_grippers", lambda: ["tiny_hand"])
+    hand = Gripper.load(tiny_hand_folder)
+    cmd = _one_sphere(
+        tmp_path,
+        grippers=("tiny_hand",),
+        variants=("goag", "random"),
+        protocols=("goag-mj-close",),
+        grasp_types=("c1", "f34"),
+    )
+    results = run_benchmark_command(
+        cmd, planner_factory=lambda _: typed_tiny_planner(hand), argv=["goag", "benchmark", "(test)"]
+    )
+    protocols = ("goag-mj-close", "goag-mj-close-type")
+    assert tuple(p.name for p in results.protocols) == protocols
+    type_names = default_taxonomy(hand).grasp_type_names
+    assert results.grasp_types == {"tiny_hand": ["c1", "f34"]}
+
+    with open(tmp_path / "grasps.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert list(rows[0])[: len(GRASP_COLUMNS) + 4] == [*GRASP_COLUMNS, *TYPE_COLUMNS]
+    assert len(rows) == 2 * 2 * 2 * 2  # protocols x variants x types x grasps
+    keys = sorted((r["protocol"], r["variant"], r["grasp_type"], r["grasp"]) for r in rows)
+    assert keys == sorted(
+        (p, v, t, i) for p in protocols for v in ("goag", "random") for t in ("c1", "f34") for i in "01"
+    )
+    for r in rows:
+        assert 0.0 <= float(r["tversky"]) <= 1.0 and r["conforms"] == str(int(float(r["tversky"]) >= 0.5))
+        assert r["reached_type"] in {"", *type_names}
+    # The same planned grasps (and so the same conformity) under both protocols.
+    planned = {
+        p: sorted(
+            (
+                r["variant"],
+                r["grasp_type"],
+                r["grasp"],
+                r["planner_penetration_m"],
+                r["tversky"],
+                r["reached_type"],
+            )
+            for r in rows
+            if r["protocol"] == p
+        )
+        for p in protocols
+    }
+    assert planned["goag-mj-close"] == planned["goag-mj-close-type"]
+
+    report = json.loads((tmp_path / "results.json").read_text())
+    assert report["grasp_types"] == {"tiny_hand": ["c1", "f34"]} and report["conformity"]["beta"] == 0.2
+    md = (tmp_path / "results.md").read_text()
+    printed = capsys.readouterr().out
+    for p in protocols:
+        block = report["protocols"][p]["grasp_types"]["tiny_hand"]
+        assert f"### Per grasp type: `{p}`" in md and f"protocol {p}, per grasp type" in printed
+        for t in ("c1", "f34"):
+            mine = {
+                v: [r for r in rows if (r["protocol"], r["variant"], r["grasp_type"]) == (p, v, t)]
+                for v in ("goag", "random")
+            }
+            for v, own in mine.items():
+                x = block[t]["variants"][v]
+                strict = [r for r in own if r["strict_success"] == "1"]
+                assert x["num_grasps"] == 2
+                assert x["strict_success_rate"] == pytest.approx(len(strict) / 2)
+                assert x["conforming_rate"] == pytest.approx(sum(r["conforms"] == "1" for r in own) / 2)
+                if strict:
+                    share = sum(r["conforms"] == "1" for r in strict) / len(strict)
+                    assert x["conforming_success_rate"] == pytest.approx(share)
+                else:
+                    assert x["conforming_success_rate"] is None
+                assert x["reached_types"] == Counter(r["reached_type"] or "none" for r in own)
+            held = {v: {r["grasp"]: r["strict_success"] == "1" for r in own} for v, own in mine.items()}
+            paired = block[t]["paired_goag_vs_random"]
+            assert paired["pairs"] == 2
+            assert paired["only_goag"] == sum(held["goag"][i] and not held["random"][i] for i in "01")
+            assert paired["only_random"] == sum(held["random"][i] and not held["goag"][i] for i in "01")
+            table = md[md.index(f"### Per grasp type: `{p}`") :].splitlines()
+            row = next(line for line in table if line.startswith(f"| tiny_hand | {t} | 2/2 |"))
+            cells = [c.strip() for c in row.strip("|").split("|")]
+            rates = [
+                f"{100 * block[t]['variants'][v]['strict_success_rate']:.1f}" for v in ("goag", "random")
+            ]
+            assert [c.split()[0] for c in cells[3:5]] == rates
+            assert cells[5:7] == [str(paired["only_goag"]), str(paired["only_random"])]
+    assert "## Grasp types reached (the planned grasps)" in md and "reached types" in printed
+    # Table II pools the types: 4 grasps per variant and object.
+    with open(tmp_path / "objects.csv") as f:
+        assert [(c["protocol"], c["variant"], c["grasps"]) for c in csv.DictReader(f)] == [
+            (p, v, "4") for p in protocols for v in ("goag", "random")
+        ]
+    saved = Grasps.load(tmp_path / "grasps" / "tiny_hand" / "random" / "f34" / "sphere.npz")
+    assert saved.grasp_type == "f34" and len(saved) == 2

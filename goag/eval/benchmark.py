@@ -27,14 +27,25 @@ same palm poses (same seeds), so their rates are paired comparisons: when ``goag
 both ran, each protocol's report adds, per gripper, the grasps (paired by object and index) that
 only one of them held strictly and the exact McNemar p-value (:func:`goag.eval.metrics.mcnemar_exact`).
 
+Grasp types (``--grasp-types c1 f34``, or ``all``; issue 30): each object is planned once per type
+and variant (same seed, so GOAG and the random baseline, which then draws only where the type's
+links reach, pair grasp by grasp within a type), every closing protocol asked for also runs as its
+per-type closing (``goag-mj-close-type``: only the type's fingers close, beside the whole-hand wrap),
+and each planned grasp is scored against its type (:mod:`goag.eval.conformity`: the Tversky index
+of the links it touches, whether it conforms, the type it reached). The reports add, per gripper and
+type, each variant's strict success under each protocol with the paired McNemar p, the share of the
+strict successes that conform and the distribution of the reached types; the Table II rows then pool
+every type's grasps. Without ``--grasp-types`` none of this runs and the reports are as before.
+
 Outputs in ``--out`` (written by :mod:`goag.eval.reports`): ``grasps.csv`` (one row per protocol × grasp), ``objects.csv`` (one row per
 protocol × gripper × variant × object), ``results.json`` (schema ``goag-benchmark/2``: one block per
 protocol with its constants, rates, timings, diversity and paired comparison; command, git revision
 and hardware once), ``results.md`` (one results section per protocol, then the paper's numbers as a
 separate reference block), ``success.png`` (bar chart, one panel per protocol) and
 ``grasps/<gripper>/<variant>/<object>.npz`` (the planned grasps, the same for every protocol,
-:meth:`goag.plan.grasps.Grasps.save`). Our numbers come from another simulator than the paper's
-(MuJoCo, not Isaac Gym): every report names the protocol and its constants.
+:meth:`goag.plan.grasps.Grasps.save`; ``<variant>/<type>/<object>.npz`` with grasp types). Our
+numbers come from another simulator than the paper's (MuJoCo, not Isaac Gym): every report names
+the protocol and its constants.
 """
 
 from __future__ import annotations
@@ -54,6 +65,7 @@ from tqdm.auto import tqdm
 
 from ..errors import GoagError
 from ..hand.gripper import available_grippers
+from ..hand.taxonomy import Taxonomy
 from ..models.checkpoint import WEIGHTS_DIR, check_weights, default_weights
 from ..paths import OBJECTS_ROOT
 from ..plan.grasps import Grasps
@@ -61,10 +73,19 @@ from ..plan.objects import DEMO_OBJECTS, SUPPORTED_EXTENSIONS, GraspObject, load
 from ..plan.planner import GraspPlanner, PlannerConfig
 from ..plan.ranking import SELF_PENETRATION_LIMIT
 from ..settings import carry_changes, changed_settings, format_changes
+from .conformity import Conformity, ConformitySettings, grasp_conformity
 from .datasets import DatasetObject, find_objects, resolve_set_list
 from .environment import hardware
 from .metrics import Diversity, diversity
-from .reports import format_object_table, format_paired_table, format_table_ii, json_safe, write_reports
+from .reports import (
+    format_object_table,
+    format_paired_table,
+    format_reached_table,
+    format_table_ii,
+    format_type_table,
+    json_safe,
+    write_reports,
+)
 from .results import VARIANTS, BenchmarkResults, CellResult, GraspRecord
 from .sim import (
     GOAG_MJ_CLOSE,
@@ -137,6 +158,14 @@ class BenchmarkCommand:
     """Benchmark only the first N objects of the set (quick runs)."""
     scale: float | None = None
     """Uniform scale applied to every object file (0.001 for files in millimetres)."""
+    grasp_types: tuple[str, ...] = ()
+    """Grasp types to plan (``c1 f34``; ``all``: every type of each gripper's planner,
+    `GraspPlanner.grasp_types`). Each object is planned once per type and variant, with the same
+    seed, so that the variants pair grasp by grasp within a type; the closing protocols also run as
+    their per-type closings (``goag-mj-close-type``), and the reports add the type conformity of the
+    planned grasps and a per-type table. Empty (the default): the mixture of all types, as before."""
+    conformity: ConformitySettings = field(default_factory=ConformitySettings)
+    """How the links a typed grasp touches are scored against its type (goag/eval/conformity.py)."""
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     """Planner settings of every variant, each a flag (``--planner.optimizer.penetration-margin
     0.001``, ``planner.closing:none``); the fields changed from the defaults are changed on each
@@ -292,7 +321,8 @@ def _batch_seed(seed: int, batch: int) -> int:
 
 
 def _concatenate(parts: Sequence[Grasps]) -> Grasps:
-    """One :class:`Grasps` from several batches (contact slots padded to the widest batch)."""
+    """One :class:`Grasps` from several batches (contact slots padded to the widest batch); its
+    grasp type is theirs when they share one, else None."""
     if len(parts) == 1:
         return parts[0]
     width = max(p.contacts.shape[1] for p in parts)
@@ -323,21 +353,29 @@ def _concatenate(parts: Sequence[Grasps]) -> Grasps:
         max_penetration=np.concatenate([p.max_penetration for p in parts]),
         contact_distance=np.concatenate([p.contact_distance for p in parts]),
         timings=timings,
+        grasp_type=first.grasp_type if all(p.grasp_type == first.grasp_type for p in parts) else None,
     )
 
 
 def _plan(
-    planner: GraspPlanner, obj: GraspObject, n: int, seed: int, batch_size: int | None
+    planner: GraspPlanner,
+    obj: GraspObject,
+    n: int,
+    seed: int,
+    batch_size: int | None,
+    grasp_type: str | None = None,
 ) -> tuple[Grasps, float]:
-    """``n`` grasps and the wall time [s] it took, the object's preparation included (the returned
-    arrays are on the CPU, so any asynchronous device work is included)."""
+    """``n`` grasps of ``grasp_type`` (None: the mixture) and the wall time [s] it took, the
+    object's preparation included (the returned arrays are on the CPU, so any asynchronous device
+    work is included)."""
     size = n if batch_size is None else max(1, batch_size)
     parts = []
     start = time.perf_counter()
     prepared = planner.prepare(obj)  # once for all batches
     once = time.perf_counter() - start
     for b, first in enumerate(range(0, n, size)):
-        parts.append(planner.plan(prepared, min(size, n - first), seed=_batch_seed(seed, b)))
+        batch = min(size, n - first)
+        parts.append(planner.plan(prepared, batch, seed=_batch_seed(seed, b), grasp_type=grasp_type))
     if torch.cuda.is_available():
         torch.cuda.synchronize()
     grasps = _concatenate(parts)
@@ -355,6 +393,7 @@ def _record(
     grasps: Grasps,
     i: int,
     r: PhysicsResult,
+    conformity: Conformity | None,
 ) -> GraspRecord:
     return GraspRecord(
         protocol=protocol,
@@ -381,6 +420,10 @@ def _record(
         energy_total=float(grasps.energies["total"][i]) if "total" in grasps.energies else math.nan,
         sim_wall_s=float(r.wall_time),
         error=r.error or "",
+        grasp_type=grasps.grasp_type,
+        tversky=math.nan if conformity is None else float(conformity.tversky[i]),
+        conforms=conformity is not None and bool(conformity.conforms[i]),
+        reached_type=None if conformity is None else conformity.reached_type[i],
     )
 
 
@@ -435,11 +478,13 @@ def run_benchmark(
         cmd: the benchmark settings.
         planner_factory: gripper name → base planner (default: the shipped trained weights,
             :meth:`GraspPlanner.from_pretrained`); a :class:`GoagError` skips that gripper.
-        grasps_dir: where to save the planned grasps (``<gripper>/<variant>/<object>.npz``); None
-            saves nothing.
+        grasps_dir: where to save the planned grasps (``<gripper>/<variant>/<object>.npz``, with
+            grasp types ``<gripper>/<variant>/<type>/<object>.npz``); None saves nothing.
     """
     started = time.perf_counter()
     protocols = _protocols(cmd.protocols)
+    if cmd.grasp_types:
+        protocols = _with_type_closings(protocols)
     unknown_variants = [v for v in cmd.variants if v not in VARIANTS]
     if unknown_variants or not cmd.variants:
         raise GoagError(
@@ -483,6 +528,11 @@ def run_benchmark(
         raise GoagError(
             "no gripper could be benchmarked: " + "; ".join(f"{g}: {w}" for g, w in skipped.items())
         )
+    grasp_types = (
+        {name: _grasp_types(name, planner, cmd.grasp_types) for name, planner in planners.items()}
+        if cmd.grasp_types
+        else {}
+    )
 
     prepared, failed = _prepare_objects(entries, protocols, cmd.scale, cmd.progress)
     if not prepared:
@@ -501,6 +551,8 @@ def run_benchmark(
             **_config_dict(cmd),
             "weights": {name: _weights_used(planner) for name, planner in planners.items()},
         },
+        grasp_types=grasp_types,
+        conformity=cmd.conformity if grasp_types else None,
     )
     devices: dict[str, str] = {}
     for gripper_name, base in planners.items():
@@ -508,50 +560,128 @@ def run_benchmark(
         # One untimed call first: lazy initialisation (kernels, caches) must not count against the
         # first variant timed.
         _with_config(base, {}).plan(prepared[0].obj, 1, seed=cmd.seed)
-        planned: list[tuple[str, _Prepared, Grasps, float]] = []
+        taxonomy = base.taxonomy if grasp_types else None  # set for typed runs (_grasp_types)
+        types: list[str | None] = list(grasp_types.get(gripper_name, [])) or [None]
+        planned: list[_Planned] = []
         bar = tqdm(
-            total=len(prepared) * len(cmd.variants),
+            total=len(prepared) * len(cmd.variants) * len(types),
             desc=f"plan {gripper_name}",
             unit="set",
             disable=not cmd.progress,
         )
         for p in prepared:
             for v in cmd.variants:
-                bar.set_postfix_str(f"{p.label} / {v}")
-                grasps, seconds = _plan(
-                    _with_config(base, VARIANTS[v].overrides), p.obj, cmd.grasps, cmd.seed, cmd.batch_size
-                )
-                if grasps_dir is not None:
-                    grasps.save(grasps_dir / gripper_name / v / f"{_file_name(p.label)}.npz")
-                planned.append((v, p, grasps, seconds))
-                bar.update(1)
+                for t in types:
+                    bar.set_postfix_str(" / ".join(x for x in (p.label, v, t) if x))
+                    grasps, seconds = _plan(
+                        _with_config(base, VARIANTS[v].overrides),
+                        p.obj,
+                        cmd.grasps,
+                        cmd.seed,
+                        cmd.batch_size,
+                        t,
+                    )
+                    if grasps_dir is not None:
+                        folder = grasps_dir / gripper_name / v / (t or "")
+                        grasps.save(folder / f"{_file_name(p.label)}.npz")
+                    conformity = None
+                    if taxonomy is not None:
+                        conformity = grasp_conformity(base.gripper, p.obj, grasps, taxonomy, cmd.conformity)
+                    planned.append(_Planned(v, p, grasps, seconds, conformity))
+                    bar.update(1)
         bar.close()
-        poses = np.concatenate([g.T_object_palm for _, _, g, _ in planned])
-        qs = np.concatenate([g.q for _, _, g, _ in planned])
+        poses = np.concatenate([x.grasps.T_object_palm for x in planned])
+        qs = np.concatenate([x.grasps.q for x in planned])
+        masks = None
+        if taxonomy is not None:
+            masks = np.concatenate([_closing_rows(taxonomy, x.grasps) for x in planned])
         for protocol in protocols:
             sims = simulate_many(
                 hands[gripper_name],
-                [p.specs[protocol.name] for _, p, g, _ in planned for _ in range(len(g))],
+                [x.prepared.specs[protocol.name] for x in planned for _ in range(len(x.grasps))],
                 (poses, qs),
                 protocol,
                 workers=cmd.workers,
                 ray_address=cmd.ray_address,
                 progress=cmd.progress,
+                closing_joints=masks,
             )
+            # One cell per variant and object, over all its grasp types.
+            cells: dict[tuple[str, str, str], list[tuple[_Planned, list[PhysicsResult]]]] = {}
             offset = 0
-            for v, p, grasps, seconds in planned:
-                part = sims[offset : offset + len(grasps)]
-                offset += len(grasps)
+            for x in planned:
+                part = sims[offset : offset + len(x.grasps)]
+                offset += len(x.grasps)
+                label, source = x.prepared.label, x.prepared.entry.source
                 results.records.extend(
-                    _record(protocol.name, gripper_name, v, p.label, p.entry.source, grasps, i, r)
+                    _record(
+                        protocol.name, gripper_name, x.variant, label, source, x.grasps, i, r, x.conformity
+                    )
                     for i, r in enumerate(part)
                 )
+                cells.setdefault((x.variant, label, source), []).append((x, part))
+            for (v, label, source), group in cells.items():
                 results.cells.append(
-                    _cell(protocol.name, gripper_name, v, p.label, p.entry.source, grasps, seconds, part)
+                    _cell(
+                        protocol.name,
+                        gripper_name,
+                        v,
+                        label,
+                        source,
+                        _concatenate([x.grasps for x, _ in group]),
+                        sum(x.seconds for x, _ in group),
+                        [r for _, part in group for r in part],
+                    )
                 )
     results.hardware = hardware(devices)
     results.wall_s = time.perf_counter() - started
     return results
+
+
+class _Planned(NamedTuple):
+    """One planning of a gripper: a variant's grasps of one object (and type)."""
+
+    variant: str
+    prepared: _Prepared
+    grasps: Grasps
+    seconds: float
+    """Planning wall time [s]."""
+    conformity: Conformity | None
+    """The grasps scored against their type (None: planned without one)."""
+
+
+def _grasp_types(gripper: str, planner: GraspPlanner, asked: Sequence[str]) -> list[str]:
+    """The types ``--grasp-types`` asks of a gripper (``all``: every type of its planner), each
+    once; an unknown one raises, naming the gripper's types."""
+    known = planner.grasp_types
+    if not known or planner.taxonomy is None:
+        raise GoagError(f"--grasp-types: {gripper}'s planner has no grasp types (it has no taxonomy)")
+    if "all" in asked:
+        return list(known)
+    unknown = [t for t in asked if t not in known]
+    if unknown:
+        raise GoagError(
+            f"--grasp-types: unknown grasp type(s) {', '.join(unknown)} for {gripper}; its types are "
+            f"{', '.join(known)} (or all)"
+        )
+    return list(dict.fromkeys(asked))
+
+
+def _with_type_closings(protocols: Sequence[PhysicsProtocol]) -> list[PhysicsProtocol]:
+    """The protocols asked for, each closing one followed by its per-type closing
+    (:meth:`PhysicsProtocol.type_closing`), each once."""
+    out: list[PhysicsProtocol] = []
+    for p in protocols:
+        for q in (p, p.type_closing()) if p.closes else (p,):
+            if q not in out:
+                out.append(q)
+    return out
+
+
+def _closing_rows(taxonomy: Taxonomy, grasps: Grasps) -> np.ndarray:
+    """(B, D) bool: the joints the grasps' type closes, for the per-type closings."""
+    assert grasps.grasp_type is not None, "planned without a type"
+    return np.tile(taxonomy.closing_joints(grasps.grasp_type).cpu().numpy(), (len(grasps), 1))
 
 
 def _protocols(names: Sequence[str]) -> list[PhysicsProtocol]:
@@ -606,8 +736,16 @@ def run_benchmark_command(
         if paired:
             print()
             print(paired)
+        by_type = format_type_table(results, protocol.name)
+        if by_type:
+            print()
+            print(by_type)
         print()
         print(format_object_table(results, protocol.name))
+    reached = format_reached_table(results)
+    if reached:
+        print()
+        print(reached)
     for g, why in results.skipped_grippers.items():
         print(f"skipped gripper {g}: {why}")
     for o, why in results.failed_objects.items():

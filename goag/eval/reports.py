@@ -1,5 +1,7 @@
 """The benchmark's reports: text and Markdown tables in the layout of the paper's Table II, the
-CSV files, the JSON report (schema ``goag-benchmark/2``) and the success-rate chart."""
+CSV files, the JSON report (schema ``goag-benchmark/2``) and the success-rate chart; in a run with
+grasp types, also the per-type tables (success, GOAG against random contacts, type conformity and
+the types reached), which a run without types leaves out, its reports unchanged."""
 
 from __future__ import annotations
 
@@ -24,6 +26,7 @@ from .results import (
     PAPER_REFERENCE,
     VARIANTS,
     BenchmarkResults,
+    PairedComparison,
     wilson_interval,
 )
 from .sim import PhysicsProtocol
@@ -32,10 +35,13 @@ from .sim.protocol import AXIS_DIRECTIONS, DIRECTION_LABELS
 __all__ = [
     "GRASP_COLUMNS",
     "OBJECT_COLUMNS",
+    "TYPE_COLUMNS",
     "format_object_table",
     "format_paired_table",
     "format_paper_reference",
+    "format_reached_table",
     "format_table_ii",
+    "format_type_table",
     "json_safe",
     "results_json",
     "write_reports",
@@ -175,13 +181,108 @@ def format_paired_table(results: BenchmarkResults, protocol: str, markdown: bool
     header = ["gripper", "pairs", f"{la} %", f"{lb} %", f"only {la}", f"only {lb}", "McNemar p"]
     rows = [
         [g, str(x.num_pairs), _pct(x.strict_success_rate_a), _pct(x.strict_success_rate_b)]
-        + [str(x.only_a), str(x.only_b), f"{x.p_value:.3f}" if x.p_value >= 0.001 else f"{x.p_value:.1e}"]
+        + [str(x.only_a), str(x.only_b), _p_value(x.p_value)]
         for g, x in pairs.items()
         if x is not None
     ]
+    keys = "object, grasp type and index" if results.grasp_types else "object and index"
     note = (
-        f"{la} against {lb}, protocol {protocol}: strict success of the same grasps (paired by object "
-        "and index: same palm poses and seeds); only X = grasps only X held; exact two-sided McNemar test"
+        f"{la} against {lb}, protocol {protocol}: strict success of the same grasps (paired by {keys}: "
+        "same palm poses and seeds); only X = grasps only X held; exact two-sided McNemar test"
+    )
+    return (
+        ("" if markdown else note + "\n")
+        + _render(header, rows, markdown)
+        + ("\n\n" + note if markdown else "")
+    )
+
+
+def _p_value(p: float) -> str:
+    return f"{p:.3f}" if p >= 0.001 else f"{p:.1e}"
+
+
+def format_type_table(results: BenchmarkResults, protocol: str, markdown: bool = False) -> str:
+    """Per gripper and grasp type under ``protocol``: the grasps of each variant, its ``strict
+    (plain)`` success %, GOAG against random contacts grasp by grasp (only X = grasps only X held
+    strictly, exact McNemar p; when both ran) and the share of each variant's strict successes
+    that conform to the type; empty for a run without grasp types."""
+    if not results.grasp_types:
+        return ""
+    a, b = PAIRED_VARIANTS
+    both = a in results.variants and b in results.variants
+    labels = [VARIANTS[v].label for v in results.variants]
+    header = (
+        ["gripper", "type", "grasps"]
+        + [f"{label} %" for label in labels]
+        + ([f"only {VARIANTS[a].label}", f"only {VARIANTS[b].label}", "McNemar p"] if both else [])
+        + [f"{label} conform %" for label in labels]
+    )
+    rows = []
+    for g in results.grippers:
+        for t in results.grasp_types.get(g, []):
+            s = [results.type_summary(protocol, g, v, t) for v in results.variants]
+            row = [g, t, "/".join(str(x.num_grasps) for x in s)]
+            row += [_rate(x.strict_success_rate, x.success_rate) for x in s]
+            pair = results.paired(protocol, g, a, b, t) if both else None
+            if pair is not None:
+                row += [str(pair.only_a), str(pair.only_b), _p_value(pair.p_value)]
+            row += [_pct(x.conforming_success_rate) for x in s]
+            rows.append(row)
+    note = (
+        f"protocol {protocol}, per grasp type: grasps per variant in the column order above; success % = "
+        "strict (plain); "
+        + (
+            f"only X = grasps of the type only X held strictly ({VARIANTS[a].label} and {VARIANTS[b].label} "
+            "paired by object, type and index: same palm poses and seeds), exact two-sided McNemar test; "
+            if both
+            else ""
+        )
+        + "conform % = share of the strict successes whose touching links conform to the type"
+        + _conformity_note(results)
+    )
+    return (
+        ("" if markdown else note + "\n")
+        + _render(header, rows, markdown)
+        + ("\n\n" + note if markdown else "")
+    )
+
+
+def _conformity_note(results: BenchmarkResults) -> str:
+    c = results.conformity
+    if c is None:
+        return ""
+    return (
+        f" (links within {c.touch * 1000:g} mm of the object at the planned grasp; Tversky S with "
+        f"α {c.alpha:g} for touching links outside the type, β {c.beta:g} for its links not touching; "
+        f"conforms: S ≥ {c.threshold:g})"
+    )
+
+
+def _reached(counts: dict[str | None, int]) -> str:
+    return ", ".join(f"{t or 'none'} {n}" for t, n in counts.items()) or "—"
+
+
+def format_reached_table(results: BenchmarkResults, markdown: bool = False) -> str:
+    """Per gripper, grasp type and variant, the planned grasps (the same under every protocol):
+    the share that conform to their type, their mean Tversky S and the distribution of the types
+    they reached; empty for a run without grasp types."""
+    if not results.grasp_types or not results.protocols:
+        return ""
+    protocol = results.protocols[0].name
+    header = ["gripper", "type", "method", "grasps", "conform %", "mean S", "reached types"]
+    rows = []
+    for g in results.grippers:
+        for t in results.grasp_types.get(g, []):
+            for v in results.variants:
+                x = results.type_summary(protocol, g, v, t)
+                rows.append(
+                    [g, t, VARIANTS[v].label, str(x.num_grasps), _pct(x.conforming_rate)]
+                    + [_num(x.mean_tversky, 2), _reached(x.reached_types)]
+                )
+    note = (
+        "type conformity of the planned grasps, whatever the physics: conform % = share of the "
+        "grasps whose touching links conform to the type; reached types = the type each grasp's touching "
+        "links fit best (highest S; none: no link touches)" + _conformity_note(results)
     )
     return (
         ("" if markdown else note + "\n")
@@ -255,27 +356,79 @@ def _protocol_json(results: BenchmarkResults, protocol: PhysicsProtocol) -> dict
     for g in results.grippers:
         x = results.paired(name, g, a, b)
         if x is not None:
-            paired[g] = {
-                "pairs": x.num_pairs,
-                f"{a}_strict_success_rate": x.strict_success_rate_a,
-                f"{b}_strict_success_rate": x.strict_success_rate_b,
-                f"only_{a}": x.only_a,
-                f"only_{b}": x.only_b,
-                "mcnemar_p": x.p_value,
-            }
-    return {
+            paired[g] = _paired_json(x, a, b)
+    block = {
         "name": name,
         "description": protocol.describe(),
         "constants": dataclasses.asdict(protocol),
         "variants": variants,
         f"paired_{a}_vs_{b}": paired or None,
     }
+    if results.grasp_types:
+        block["grasp_types"] = _types_json(results, name)
+    return block
+
+
+def _paired_json(x: PairedComparison, a: str, b: str) -> dict[str, Any]:
+    return {
+        "pairs": x.num_pairs,
+        f"{a}_strict_success_rate": x.strict_success_rate_a,
+        f"{b}_strict_success_rate": x.strict_success_rate_b,
+        f"only_{a}": x.only_a,
+        f"only_{b}": x.only_b,
+        "mcnemar_p": x.p_value,
+    }
+
+
+def _types_json(results: BenchmarkResults, protocol: str) -> dict[str, Any]:
+    """Per gripper and grasp type under ``protocol``: each variant's rates and conformity, and the
+    paired comparison of GOAG with random contacts on the type."""
+    a, b = PAIRED_VARIANTS
+    out: dict[str, Any] = {}
+    for g in results.grippers:
+        per: dict[str, Any] = {}
+        for t in results.grasp_types.get(g, []):
+            variants = {}
+            for v in results.variants:
+                x = results.type_summary(protocol, g, v, t)
+                variants[v] = {
+                    "num_grasps": x.num_grasps,
+                    "success_rate": x.success_rate,
+                    "strict_success_rate": x.strict_success_rate,
+                    "strict_success_ci95": wilson_interval(x.strict_success_rate, x.num_grasps),
+                    "conforming_rate": x.conforming_rate,
+                    "conforming_success_rate": x.conforming_success_rate,
+                    "mean_tversky": x.mean_tversky,
+                    "reached_types": {k or "none": n for k, n in x.reached_types.items()},
+                }
+            pair = results.paired(protocol, g, a, b, t)
+            per[t] = {"variants": variants, f"paired_{a}_vs_{b}": _paired_json(pair, a, b) if pair else None}
+        out[g] = per
+    return out
 
 
 def results_json(results: BenchmarkResults, argv: Sequence[str] | None = None) -> dict[str, Any]:
     """The JSON report (schema ``goag-benchmark/2``): one block per protocol under ``protocols``
     (by name, in command order), the run's shared fields once; non-finite numbers become null."""
     a, b = PAIRED_VARIANTS
+    typed = (
+        {
+            "grasp_types": results.grasp_types,
+            "conformity": dataclasses.asdict(results.conformity) if results.conformity else None,
+        }
+        if results.grasp_types
+        else {}
+    )
+    metrics_typed = (
+        {
+            "grasp_types": "per protocol, gripper and grasp type: each variant's rates over the grasps planned for the type, and the paired comparison on them (paired by object, type and index)",
+            "conforming_rate": "share of the planned grasps whose touching links (within conformity.touch of the object) score a Tversky S >= conformity.threshold against the type's admitted links",
+            "conforming_success_rate": "the same share among the strict successes",
+            "reached_types": "planned grasps per type their touching links fit best (highest S); none: no link touches",
+        }
+        if results.grasp_types
+        else {}
+    )
     return json_safe(
         {
             "schema": "goag-benchmark/2",
@@ -290,10 +443,12 @@ def results_json(results: BenchmarkResults, argv: Sequence[str] | None = None) -
                 "num_crossed": "grasps whose hand starts with two links more than 2 mm inside each other (crossed fingers, MuJoCo's contacts on the hand's collision geometry)",
                 "num_errors": "grasps whose simulation ended in a simulator error (MuJoCo FatalError, divergence); counted as failures",
                 "diversity": "std of T [m], R (rotation vector) [rad], Q [rad] over strict successes, per object, averaged",
-                f"paired_{a}_vs_{b}": f"per gripper, {a} against {b} on the same grasps (paired by object and index): strict successes only one of them had, exact two-sided McNemar p; null unless both ran",
+                f"paired_{a}_vs_{b}": f"per gripper, {a} against {b} on the same grasps (paired by {'object, grasp type and index' if results.grasp_types else 'object and index'}): strict successes only one of them had, exact two-sided McNemar p; null unless both ran",
+                **metrics_typed,
             },
             "variants": results.variants,
             "grippers": results.grippers,
+            **typed,
             "skipped_grippers": results.skipped_grippers,
             "objects": [{"name": o.name, "path": str(o.path), "source": o.source} for o in results.objects],
             "failed_objects": results.failed_objects,
@@ -344,6 +499,11 @@ GRASP_COLUMNS = (
 """Columns of ``grasps.csv`` (then one ``displacement_<dir>_m`` column per force direction).
 ``error`` is the simulator error that ended the grasp's run, empty when none."""
 
+TYPE_COLUMNS = ("grasp_type", "tversky", "conforms", "reached_type")
+"""Columns of ``grasps.csv`` after :data:`GRASP_COLUMNS` in a run with grasp types: the type the
+grasp was planned for, the Tversky S of its touching links against the type's, whether it conforms
+(0/1) and the type it reached (empty: none). A run without types has none of them."""
+
 OBJECT_COLUMNS = (
     "protocol",
     "gripper",
@@ -383,9 +543,11 @@ def _write_csvs(results: BenchmarkResults, out: Path) -> None:
     dirs = list(dict.fromkeys(d for p in results.protocols for d in labels[p.name]))
     with open(out / "grasps.csv", "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow([*GRASP_COLUMNS, *(f"displacement_{d}_m" for d in dirs)])
+        typed = bool(results.grasp_types)
+        w.writerow([*GRASP_COLUMNS, *(TYPE_COLUMNS if typed else ()), *(f"displacement_{d}_m" for d in dirs)])
         for r in results.records:
             by_label = dict(zip(labels[r.protocol], r.displacement, strict=True))
+            type_cells = [r.grasp_type or "", r.tversky, int(r.conforms), r.reached_type or ""]
             w.writerow(
                 [
                     r.protocol,
@@ -411,6 +573,7 @@ def _write_csvs(results: BenchmarkResults, out: Path) -> None:
                     r.energy_total,
                     r.sim_wall_s,
                     r.error,
+                    *(type_cells if typed else ()),
                     *(by_label.get(d, "") for d in dirs),
                 ]
             )
@@ -520,6 +683,14 @@ def _markdown(results: BenchmarkResults, report: dict[str, Any]) -> str:
         f"wall time {results.wall_s:.0f} s",
         "- variants: "
         + "; ".join(f"**{VARIANTS[v].label}**: {VARIANTS[v].description}" for v in results.variants),
+        *(
+            [
+                "- grasp types (each planned apart, the grasps above per type, same seeds): "
+                + "; ".join(f"{g} {', '.join(t)}" for g, t in results.grasp_types.items())
+            ]
+            if results.grasp_types
+            else []
+        ),
         "",
     ]
     for protocol in results.protocols:
@@ -540,7 +711,13 @@ def _markdown(results: BenchmarkResults, report: dict[str, Any]) -> str:
                 paired,
                 "",
             ]
+        by_type = format_type_table(results, name, markdown=True)
+        if by_type:
+            lines += [f"### Per grasp type: `{name}`", "", by_type, ""]
         lines += [f"### Per object: `{name}`", "", format_object_table(results, name, markdown=True), ""]
+    reached = format_reached_table(results, markdown=True)
+    if reached:
+        lines += ["## Grasp types reached (the planned grasps)", "", reached, ""]
     if results.skipped_grippers or results.failed_objects:
         lines += ["## Skipped", ""]
         lines += [f"- gripper {g}: {why}" for g, why in results.skipped_grippers.items()]

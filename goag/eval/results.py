@@ -12,6 +12,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..plan.contact_sources import CONTACT_SOURCES, DEFAULT_CONTACT_SOURCE
+from .conformity import ConformitySettings
 from .datasets import DatasetObject
 from .metrics import Diversity, mcnemar_exact
 from .sim import PhysicsProtocol
@@ -27,6 +28,7 @@ __all__ = [
     "GripperSummary",
     "PairedComparison",
     "PaperRow",
+    "TypeSummary",
     "Variant",
     "wilson_interval",
 ]
@@ -159,6 +161,16 @@ class GraspRecord:
     initial_self_penetration: float = float("nan")
     """[m] deepest link–link penetration of the hand at the planned grasp, from the physics test
     at t = 0 (crossed fingers)."""
+    grasp_type: str | None = None
+    """The grasp type it was planned for; None: the mixture of all types (a run without
+    ``--grasp-types``)."""
+    tversky: float = float("nan")
+    """Tversky index S of the links it touches against its type's admitted links
+    (:mod:`goag.eval.conformity`, the planned grasp); NaN without a type."""
+    conforms: bool = False
+    """S reaches the conformity threshold (False without a type)."""
+    reached_type: str | None = None
+    """The type its touching links fit best (None: none; or planned without a type)."""
 
 
 @dataclass(frozen=True)
@@ -212,6 +224,24 @@ class GripperSummary:
     """Grasps with crossed fingers (`CellResult.num_crossed`)."""
 
 
+@dataclass(frozen=True)
+class TypeSummary:
+    """One variant's grasps of one grasp type on one gripper under one protocol, over all its
+    objects."""
+
+    num_grasps: int
+    success_rate: float
+    strict_success_rate: float
+    conforming_rate: float
+    """Share of the planned grasps that conform to the type (the same under every protocol)."""
+    conforming_success_rate: float
+    """Share of the strict successes that conform to the type (NaN without a strict success)."""
+    mean_tversky: float
+    """Mean S of the planned grasps against the type."""
+    reached_types: dict[str | None, int]
+    """Reached type (None: none) → planned grasps that reached it, most frequent first."""
+
+
 class PairedComparison(NamedTuple):
     """Two variants of one gripper under one protocol, grasp by grasp (paired by object and index:
     every variant plans grasp i of an object from the same palm pose and seeds)."""
@@ -256,6 +286,11 @@ class BenchmarkResults:
     hardware: dict[str, Any] = field(default_factory=dict)
     config: dict[str, Any] = field(default_factory=dict)
     wall_s: float = math.nan
+    grasp_types: dict[str, list[str]] = field(default_factory=dict)
+    """Gripper → the grasp types planned for it, in order; empty: the run planned the mixture of
+    all types (no ``--grasp-types``) and the reports have no per-type parts."""
+    conformity: ConformitySettings | None = None
+    """How typed grasps were scored against their type (None in an untyped run)."""
 
     def protocol(self, name: str) -> PhysicsProtocol:
         """The protocol of this name."""
@@ -297,16 +332,19 @@ class BenchmarkResults:
             "diversity_plain": _mean_diversity([x.diversity_plain for x in s]),
         }
 
-    def paired(self, protocol: str, gripper: str, a: str, b: str) -> PairedComparison | None:
+    def paired(
+        self, protocol: str, gripper: str, a: str, b: str, grasp_type: str | None = None
+    ) -> PairedComparison | None:
         """Variant ``a`` against ``b`` on the gripper's grasps under ``protocol``, paired by
-        (object, index); None unless both variants ran."""
+        (object, grasp type, index); only the grasps of ``grasp_type`` when given (None: all of
+        them); None unless both variants ran."""
         if a not in self.variants or b not in self.variants:
             return None
-        outcome: dict[str, dict[tuple[str, int], bool]] = {a: {}, b: {}}
-        for r in self.records:
-            if r.protocol == protocol and r.gripper == gripper and r.variant in outcome:
-                outcome[r.variant][(r.object, r.index)] = r.strict_success
-        keys = sorted(outcome[a].keys() & outcome[b].keys())
+        outcome: dict[str, dict[tuple[str, str | None, int], bool]] = {a: {}, b: {}}
+        for r in self._records(protocol, gripper, grasp_type):
+            if r.variant in outcome:
+                outcome[r.variant][(r.object, r.grasp_type, r.index)] = r.strict_success
+        keys = sorted(outcome[a].keys() & outcome[b].keys(), key=lambda k: (k[0], k[1] or "", k[2]))
         sa = [outcome[a][k] for k in keys]
         sb = [outcome[b][k] for k in keys]
         only_a = sum(x and not y for x, y in zip(sa, sb, strict=True))
@@ -320,6 +358,35 @@ class BenchmarkResults:
             only_b=only_b,
             p_value=mcnemar_exact(only_a, only_b),
         )
+
+    def type_summary(self, protocol: str, gripper: str, variant: str, grasp_type: str) -> TypeSummary:
+        """The variant's grasps of ``grasp_type`` on the gripper under ``protocol``, pooled over
+        objects, from the per-grasp records."""
+        rows = [r for r in self._records(protocol, gripper, grasp_type) if r.variant == variant]
+        strict = [r for r in rows if r.strict_success]
+        reached: dict[str | None, int] = {}
+        for r in rows:
+            reached[r.reached_type] = reached.get(r.reached_type, 0) + 1
+        return TypeSummary(
+            num_grasps=len(rows),
+            success_rate=_share([r.success for r in rows]),
+            strict_success_rate=_share([r.strict_success for r in rows]),
+            conforming_rate=_share([r.conforms for r in rows]),
+            conforming_success_rate=_share([r.conforms for r in strict]),
+            mean_tversky=_nanmean([r.tversky for r in rows]),
+            reached_types=dict(sorted(reached.items(), key=lambda kv: -kv[1])),
+        )
+
+    def _records(self, protocol: str, gripper: str, grasp_type: str | None) -> Iterator[GraspRecord]:
+        """The gripper's records under ``protocol``, of ``grasp_type`` when given."""
+        for r in self.records:
+            if r.protocol == protocol and r.gripper == gripper:
+                if grasp_type is None or r.grasp_type == grasp_type:
+                    yield r
+
+
+def _share(flags: Sequence[bool]) -> float:
+    return sum(flags) / len(flags) if flags else math.nan
 
 
 def _nanmean(values: Sequence[float]) -> float:
