@@ -24,7 +24,12 @@ from _shared import grasp_rows, protocols_in
 from goag.eval.metrics import mcnemar_exact
 
 Key = tuple[str, str, str, str, str]
-"""(protocol, gripper, variant, object, grasp)."""
+"""(protocol, gripper, variant, object, grasp); in a run by grasp type (``--grasp-types``) the
+object is named with the type, ``mug [f34]``, since each type plans its own grasp i."""
+
+
+def _object(row: dict[str, str]) -> str:
+    return f"{row['object']} [{row['grasp_type']}]" if row.get("grasp_type") else row["object"]
 
 
 def _load(
@@ -43,14 +48,14 @@ def _load(
             )
         rows = [r for r in rows if r["protocol"] in protocols]
     if variant is None:
-        return {(r["protocol"], r["gripper"], r["variant"], r["object"], r["grasp"]): r for r in rows}
+        return {(r["protocol"], r["gripper"], r["variant"], _object(r), r["grasp"]): r for r in rows}
     found = sorted({r["variant"] for r in rows})
     if variant not in found:
         raise SystemExit(
             f"error: {folder / 'grasps.csv'} has no variant {variant!r}; it has {', '.join(found)}"
         )
     return {
-        (r["protocol"], r["gripper"], "", r["object"], r["grasp"]): r for r in rows if r["variant"] == variant
+        (r["protocol"], r["gripper"], "", _object(r), r["grasp"]): r for r in rows if r["variant"] == variant
     }
 
 

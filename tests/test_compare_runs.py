@@ -97,3 +97,13 @@ def test_a_run_without_the_protocol_column_is_its_one_protocol(tmp_path, capsys)
     )
     out = _compare(capsys, str(old), str(new))
     assert "protocol goag-mj-close: 4 paired grasps" in out and "goag-mj-v1" not in out
+
+
+def test_grasps_of_different_types_pair_apart(tmp_path, capsys):
+    """A run by grasp type plans grasp i once per type: each type's grasp i is its own pair."""
+    fields = [*FIELDS, "grasp_type"]
+    rows = [("goag-mj-close", "hand", "goag", "mug", i, 1, 1, t) for t in ("c1", "f34") for i in range(4)]
+    rows += [("goag-mj-close", "hand", "random", "mug", i, 0, 0, t) for t in ("c1", "f34") for i in range(4)]
+    run = _run_folder(tmp_path / "a", rows, fields)
+    out = _compare(capsys, str(run), str(run), "--variants", "goag", "random")
+    assert "8 paired grasps" in out and "(0 won, 8 lost" in out

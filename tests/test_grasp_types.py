@@ -15,8 +15,9 @@ from goag.hand.topology import default_taxonomy
 from goag.hand.workspace import Workspace
 from goag.learn.data import CachedDataset, SampleGenerator, build_cache, supertype_fields
 from goag.models.cvae import CVAE, CVAEConfig
+from goag.models.links_mapper import LinksMapperConfig
 from goag.plan.objects import GraspObject
-from goag.plan.planner import GraspPlanner
+from goag.plan.planner import GraspPlanner, PlannerConfig
 
 
 @pytest.fixture
