@@ -118,6 +118,24 @@ def test_without_a_type_every_link_may_take_contacts_and_the_type_is_recorded_as
     assert grasps.grasp_type is None and len(grasps) == 4
 
 
+def test_the_mixture_draws_a_type_with_each_latent_and_decodes_it_again_when_given(typed_planner, sphere):
+    """The workbench keeps a prediction's latent while the palm moves: in the mixture the latent is
+    z with the type drawn for it, so decoding it again must give the same field."""
+    prepared = typed_planner.prepare(sphere)
+    enc = typed_planner.encode(prepared, typed_planner.sample_poses(sphere, 16, seed=2))
+    first = typed_planner.predict_contacts(enc, torch.Generator().manual_seed(0))
+    assert first.grasp_type.shape == (16,) and len(set(first.grasp_type.tolist())) > 1
+    again = typed_planner.predict_contacts(
+        enc, torch.Generator().manual_seed(5), z=first.z, mixture_type=first.grasp_type
+    )
+    assert torch.equal(again.contact, first.contact)
+    redrawn = typed_planner.predict_contacts(enc, torch.Generator().manual_seed(5), z=first.z)
+    assert not torch.equal(redrawn.grasp_type, first.grasp_type)
+    asked = typed_planner.encode(prepared, enc.T_object_palm, grasp_type="f34")
+    f34 = typed_planner.type_index("f34")
+    assert (typed_planner.predict_contacts(asked, z=first.z).grasp_type == f34).all()
+
+
 def test_an_unknown_type_and_a_type_for_an_untyped_cvae_are_refused(typed_planner, hand, sphere):
     with pytest.raises(GoagError, match=r"unknown grasp type 'f99'.*c1, c6"):
         typed_planner.plan(sphere, 2, grasp_type="f99")

@@ -76,7 +76,7 @@ def test_a_contact_source_registered_in_one_place_plans_and_is_a_variant(planner
         label = "contacts everywhere"
         description = "ĉ = 1 on every basis point the surface gate keeps"
 
-        def predict(self, planner, enc, z, generator):
+        def predict(self, planner, enc, z, grasp_type, generator):
             return torch.ones_like(enc.field)
 
     try:
@@ -169,7 +169,7 @@ def test_threshold_selection_and_top_k_fallback(planner):
     contact = torch.zeros(2, 256)
     contact[0, :20] = 0.9  # 20 points above tau
     contact[1, :3] = 0.9  # too few: falls back to the top k
-    pred = ContactPrediction(contact, torch.zeros(2, 8))
+    pred = ContactPrediction(contact, torch.zeros(2, 8), torch.full((2,), -1))
     sel = planner.select_contacts(pred, torch.Generator().manual_seed(0))
     assert int(sel.valid[0].sum()) == 20 and set(sel.index[0][sel.valid[0]].tolist()) == set(range(20))
     assert int(sel.valid[1].sum()) == planner.cfg.top_k

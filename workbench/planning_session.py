@@ -192,7 +192,9 @@ class PlanningSession:
         self.grasp_type: str | None = None
         """The grasp type every planning call asks for (one of :attr:`grasp_types`; None: the
         mixture of all types). Set it with :meth:`set_grasp_type`."""
-        self._z: torch.Tensor | None = None
+        self._latent: tuple[torch.Tensor, torch.Tensor] | None = None
+        """The latent of the current prediction, kept while the palm moves: z (1, ψ) and the type
+        its field was decoded for (1,) (`ContactPrediction.grasp_type`, drawn in the mixture)."""
         self._object_state: ObjectState | None = None
         self.object_changed()
 
@@ -215,12 +217,12 @@ class PlanningSession:
         without grasp types) raises :class:`WorkbenchError` with its message, and the session keeps
         the type, prediction and grasp it had."""
         self._need_planner()
-        kept = (self.grasp_type, self._z, self.prediction, self.optimisation)
-        self.grasp_type, self._z, self.optimisation = name, None, None
+        kept = (self.grasp_type, self._latent, self.prediction, self.optimisation)
+        self.grasp_type, self._latent, self.optimisation = name, None, None
         try:
             return self.resample_latent()
         except GoagError as exc:
-            self.grasp_type, self._z, self.prediction, self.optimisation = kept
+            self.grasp_type, self._latent, self.prediction, self.optimisation = kept
             raise WorkbenchError(f"the planner cannot plan grasp type '{name}': {exc}") from exc
 
     def type_mask(self) -> np.ndarray | None:
@@ -241,14 +243,14 @@ class PlanningSession:
         self._object_state = self.resources.object_state(self.hand.gripper.name, self.objects.obj, self.user)
         self.prediction = None
         self.optimisation = None
-        self._z = None
+        self._latent = None
 
     def pose_changed(self, new_latent: bool = False) -> None:
         """The palm moved: the optimised grasp is gone; with ``new_latent`` (a sampled pose) the
         next prediction is the planner's proposal there."""
         self.optimisation = None
         if new_latent:
-            self._z = None
+            self._latent = None
 
     def close(self) -> None:
         """The tab closed: let go of the per-object planner state it used."""
@@ -277,14 +279,15 @@ class PlanningSession:
         planner's proposal, :meth:`resample_latent`: a single raw latent, unchecked, is not what
         the planner would ever use (on the Allegro hand and the mug the first one selects 8 points,
         all of them labelled ``base_link``, which fails the force-closure test)."""
-        if self._z is None:
+        if self._latent is None:
             return self.resample_latent()
         planner, prepared = self._need_planner()
         start = time.perf_counter()
         with torch.no_grad():
             enc = self._encode(planner, prepared)
-            proposal = planner.draw(prepared, enc, self.generator, z=self._z)
-        self._z = proposal.prediction.z
+            z, mixture_type = self._latent
+            proposal = planner.draw(prepared, enc, self.generator, z=z, mixture_type=mixture_type)
+        self._latent = (proposal.prediction.z, proposal.prediction.grasp_type)
         self.prediction = self._prediction(enc, proposal, time.perf_counter() - start)
         return self.prediction
 
@@ -323,7 +326,7 @@ class PlanningSession:
         with torch.no_grad():
             enc = self._encode(planner, prepared)
             proposal = planner.propose(prepared, enc, self.generator)
-        self._z = proposal.prediction.z
+        self._latent = (proposal.prediction.z, proposal.prediction.grasp_type)
         prediction = self._prediction(enc, proposal, time.perf_counter() - start)
         prediction.tries = int(proposal.tries[0])
         if proposal.force_closure is not None:

@@ -11,11 +11,13 @@ registered one (:data:`goag.eval.results.VARIANTS`). A new source is one class::
         label = "contacts everywhere"
         description = "ĉ = 1 on every basis point near the object"
 
-        def predict(self, planner, enc, z, generator):
+        def predict(self, planner, enc, z, grasp_type, generator):
             return torch.ones_like(enc.field)
 
 The planner draws the latent samples z ~ N(0, I) (B, ψ) before it asks a source (so every source
-sees the same random stream and its proposals pair grasp by grasp with the others'), and keeps ĉ
+sees the same random stream and its proposals pair grasp by grasp with the others'), and with them,
+when no type is asked of a typed CVAE, the type each grasp's field is decoded for (the mixture);
+it keeps ĉ
 only on the basis points nearest the object, within the source's :meth:`ContactSource.surface_gate`.
 """
 
@@ -62,10 +64,17 @@ class ContactSource(ABC):
 
     @abstractmethod
     def predict(
-        self, planner: GraspPlanner, enc: ObjectEncoding, z: Tensor, generator: torch.Generator | None
+        self,
+        planner: GraspPlanner,
+        enc: ObjectEncoding,
+        z: Tensor,
+        grasp_type: Tensor | None,
+        generator: torch.Generator | None,
     ) -> Tensor:
         """(B, M) ĉ in [0, 1] on ``planner.basis`` for the object seen from each palm pose of
-        ``enc``, given the latent samples z (B, ψ); random draws come from ``generator``."""
+        ``enc``, given the latent samples z (B, ψ) and the type (B,) each field is for (the asked
+        type, ``enc.grasp_type``, or in the mixture the one drawn for each grasp; None: no type,
+        the planner's CVAE is untyped); random draws come from ``generator``."""
 
 
 CONTACT_SOURCES: dict[str, type[ContactSource]] = {}
@@ -97,19 +106,14 @@ class CVAEContacts(ContactSource):
     description = "the CVAE decoder's contact field"
 
     def predict(
-        self, planner: GraspPlanner, enc: ObjectEncoding, z: Tensor, generator: torch.Generator | None
+        self,
+        planner: GraspPlanner,
+        enc: ObjectEncoding,
+        z: Tensor,
+        grasp_type: Tensor | None,
+        generator: torch.Generator | None,
     ) -> Tensor:
-        cvae = planner.cvae
-        types = enc.grasp_type
-        if types is not None and not cvae.typed:
-            raise GoagError(
-                f"{planner.gripper.name}'s CVAE was trained without grasp types, so it cannot be asked for one; "
-                f"retrain it with `goag train --gripper {planner.gripper.name} --skip-links-mapper`"
-            )
-        if types is None and cvae.typed:
-            # No type asked: each grasp one drawn uniformly, the mixture the CVAE was trained on.
-            types = torch.randint(cvae.config.num_types, (len(z),), generator=generator).to(planner.device)
-        return cvae.decode(enc.field, z, types)
+        return planner.cvae.decode(enc.field, z, grasp_type)
 
 
 @register_contact_source
@@ -131,8 +135,14 @@ class RandomContacts(ContactSource):
         return self.gate
 
     def predict(
-        self, planner: GraspPlanner, enc: ObjectEncoding, z: Tensor, generator: torch.Generator | None
+        self,
+        planner: GraspPlanner,
+        enc: ObjectEncoding,
+        z: Tensor,
+        grasp_type: Tensor | None,
+        generator: torch.Generator | None,
     ) -> Tensor:
+        # The asked type only: the mixture's drawn type says nothing about where noise may go.
         noise = torch.rand(enc.field.shape[0], planner.basis.shape[0], generator=generator).to(planner.device)
         if enc.grasp_type is not None:
             noise = noise * planner.type_reach(enc.grasp_type)

@@ -179,6 +179,9 @@ class ContactPrediction(NamedTuple):
     """(B, M) predicted contact field ĉ in [0, 1]."""
     z: Tensor
     """(B, ψ) latent samples that produced it."""
+    grasp_type: Tensor
+    """(B,) long: the type (index into `GraspPlanner.grasp_types`) each field was decoded for:
+    the asked one, or in the mixture the one drawn with z; -1: none (an untyped CVAE's mixture)."""
 
 
 class ForceClosureCheck(NamedTuple):
@@ -383,10 +386,17 @@ class GraspPlanner:
 
     @torch.no_grad()
     def predict_contacts(
-        self, enc: ObjectEncoding, generator: torch.Generator | None = None, z: Tensor | None = None
+        self,
+        enc: ObjectEncoding,
+        generator: torch.Generator | None = None,
+        z: Tensor | None = None,
+        mixture_type: Tensor | None = None,
     ) -> ContactPrediction:
-        """ĉ (B, M) for latent samples z ~ N(0, I) (or the given z (B, ψ))."""
-        return self._predict(enc, self._near(enc.field), generator, z)
+        """ĉ (B, M) for latent samples z ~ N(0, I) (or the given z (B, ψ)). With no type asked of a
+        typed CVAE, each field is decoded for a type drawn uniformly with z (the mixture the CVAE
+        was trained on), or for ``mixture_type`` (B,) when given (`ContactPrediction.grasp_type` of
+        an earlier prediction, to decode the same latent again)."""
+        return self._predict(enc, self._near(enc.field), generator, z, mixture_type)
 
     def _near(self, field: Tensor) -> Tensor | None:
         """(B, M) bool: the basis points ĉ is kept on, those nearest the object (the contact
@@ -401,16 +411,28 @@ class GraspPlanner:
         near: Tensor | None,
         generator: torch.Generator | None = None,
         z: Tensor | None = None,
+        mixture_type: Tensor | None = None,
     ) -> ContactPrediction:
         """`predict_contacts` with the surface gate's mask (B, M) given (`_near`): it depends on the
         pose only, so resampling finds it once."""
         B = enc.field.shape[0]
         if z is None:
             z = torch.randn(B, self.cvae.config.latent_dim, generator=generator).to(self.device)
-        contact = self.contact_source.predict(self, enc, z, generator)
+        types = enc.grasp_type
+        if types is None and self.cvae.typed:
+            if mixture_type is None or mixture_type.shape != (B,) or bool((mixture_type < 0).any()):
+                mixture_type = torch.randint(self.cvae.config.num_types, (B,), generator=generator)
+            types = mixture_type.to(self.device)
+        elif types is not None and not self.cvae.typed:
+            raise GoagError(
+                f"{self.gripper.name}'s CVAE was trained without grasp types, so it cannot be asked for one; "
+                f"retrain it with `goag train --gripper {self.gripper.name} --skip-links-mapper`"
+            )
+        contact = self.contact_source.predict(self, enc, z, types, generator)
         if near is not None:
             contact = contact * near
-        return ContactPrediction(contact, z)
+        drawn = types if types is not None else torch.full((B,), -1, dtype=torch.long, device=self.device)
+        return ContactPrediction(contact, z, drawn)
 
     def select_contacts(
         self, pred: ContactPrediction, generator: torch.Generator | None = None
@@ -494,10 +516,12 @@ class GraspPlanner:
         enc: ObjectEncoding,
         generator: torch.Generator | None = None,
         z: Tensor | None = None,
+        mixture_type: Tensor | None = None,
     ) -> Proposal:
-        """Stages 1-4 once: contacts for latent samples z ~ N(0, I) (or the given z (B, ψ)),
-        their selection and links, and the force-closure check (when ``cfg.force_closure``)."""
-        return self._draw(prepared, enc, self._near(enc.field), generator, z)
+        """Stages 1-4 once: contacts for latent samples z ~ N(0, I) (or the given z (B, ψ), and in
+        the mixture the given types, as `predict_contacts`), their selection and links, and the
+        force-closure check (when ``cfg.force_closure``)."""
+        return self._draw(prepared, enc, self._near(enc.field), generator, z, mixture_type)
 
     def _draw(
         self,
@@ -506,9 +530,10 @@ class GraspPlanner:
         near: Tensor | None,
         generator: torch.Generator | None,
         z: Tensor | None,
+        mixture_type: Tensor | None = None,
     ) -> Proposal:
         """`draw` with the surface gate's mask given (see `_predict`)."""
-        prediction = self._predict(enc, near, generator, z)
+        prediction = self._predict(enc, near, generator, z, mixture_type)
         selection = self.select_contacts(prediction, generator)
         links = self.map_links(selection, enc.grasp_type)
         fc = self.check_force_closure(prepared, enc, selection, links) if self.cfg.force_closure else None
