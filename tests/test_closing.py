@@ -106,6 +106,51 @@ def test_touching_links_keep_their_joints_and_spread_joints_stay(tiny_hand_folde
     assert float(first[0, hand.joint_names.index("thumb_j1")]) == 0.0
 
 
+def test_closing_as_a_type_keeps_the_links_it_does_not_admit_off_the_object(tiny_hand):
+    """Issue 30: closing for a grasp type closes the joints that move its links; a finger it leaves
+    out that touches the object (here both fingers closed on the ball first) opens to
+    ``keep_off`` from it, while the admitted finger closes onto it."""
+    obj = _sphere(*BALL)
+    cfg = ClosingConfig()
+    wrapped = close_hand(tiny_hand, obj, EYE, tiny_hand.open_q[None], cfg).q
+    names = tiny_hand.joint_names
+    finger2 = [i for i, n in enumerate(names) if n.startswith("finger2")]
+    assert finger2, names
+
+    def links(finger: str) -> list[int]:
+        return [tiny_hand.link_index(f"{finger}_{p}") for p in ("proximal", "distal", "tip")]
+
+    admitted = torch.ones(1, len(tiny_hand.link_names), dtype=torch.bool)
+    admitted[0, links("finger2")] = False
+    before = link_distances(tiny_hand, obj, EYE, wrapped)[0].numpy()
+    assert before[links("finger2")].min() < 0.002, "finger2 starts on the ball"
+    typed = close_hand(tiny_hand, obj, EYE, wrapped, cfg, admitted).q
+    after = link_distances(tiny_hand, obj, EYE, typed)[0].numpy()
+    assert after[links("finger2")].min() >= cfg.keep_off - 1e-4
+    assert (typed[0, finger2] < wrapped[0, finger2] + 1e-6).all(), "finger2 opened, never closed"
+    assert after[links("finger1")].min() < cfg.touch + 0.004, "finger1 still closes onto the ball"
+    # Without keep_off the left-out finger only backs out of the object, so it stays on it.
+    touching = close_hand(tiny_hand, obj, EYE, wrapped, dataclasses.replace(cfg, keep_off=0.0), admitted).q
+    assert link_distances(tiny_hand, obj, EYE, touching)[0].numpy()[links("finger2")].min() < 0.002
+
+
+def test_a_fingertip_type_closes_its_distal_links_and_stops_the_proximal_ones_short(tiny_hand):
+    """A type admitting only the distal links and tips: the proximal phalanges stop ``keep_off``
+    from the object while the distal joints close on."""
+    obj = _sphere(*BALL)
+    cfg = ClosingConfig()
+    q0 = tiny_hand.open_q[None]
+    admitted = torch.zeros(1, len(tiny_hand.link_names), dtype=torch.bool)
+    for finger in ("finger1", "finger2"):
+        for part in ("distal", "tip"):
+            admitted[0, tiny_hand.link_index(f"{finger}_{part}")] = True
+    q = close_hand(tiny_hand, obj, EYE, q0, cfg, admitted).q
+    distances = link_distances(tiny_hand, obj, EYE, q)[0].numpy()
+    proximal = [tiny_hand.link_index(f"{f}_proximal") for f in ("finger1", "finger2")]
+    assert distances[proximal].min() >= cfg.keep_off - 1e-4
+    assert distances[admitted[0].numpy()].min() < cfg.touch + 0.004
+
+
 def test_a_batch_closes_like_single_grasps(tiny_hand):
     obj = _sphere(*BALL)
     q0 = torch.stack([tiny_hand.open_q, tiny_hand.open_q + 0.2])
@@ -141,7 +186,7 @@ def test_a_closer_registered_in_one_place_is_chosen_by_name(tiny_hand):
 
         name: ClassVar[str] = "opening"
 
-        def close(self, gripper, obj, T_object_palm, q, joints=None):
+        def close(self, gripper, obj, T_object_palm, q, links=None):
             return closed_hand(None, gripper, obj, T_object_palm, gripper.open_q.expand_as(q))
 
     try:

@@ -226,3 +226,18 @@ def test_an_annotators_edit_of_a_types_region_is_followed_after_a_brief_retraini
     train_gripper(recipe)
     after = finger2_share()
     assert before < 0.2 and after > before + 0.3, (before, after)
+
+
+def test_the_palm_of_a_type_that_does_not_admit_it_stands_off_the_hull(typed_planner, sphere):
+    planner = typed_planner
+    assert planner.admits_palm("c1") and not planner.admits_palm("f34")
+    on_hull = planner.sample_poses(sphere, 8, seed=3)
+    assert torch.equal(planner.sample_poses(sphere, 8, seed=3, grasp_type="c1"), on_hull)
+    pinch = planner.sample_poses(sphere, 8, seed=3, grasp_type="f34")
+    normal = torch.tensor(planner.gripper.config.palm_normal, dtype=torch.float32)
+    normal = normal / normal.norm()
+    back = ((on_hull[:, :3, 3] - pinch[:, :3, 3])[:, None, :] @ on_hull[:, :3, :3]).squeeze(1)
+    assert torch.allclose(back, planner.cfg.palm_standoff * normal.expand(8, 3), atol=1e-6)
+    assert torch.equal(pinch[:, :3, :3], on_hull[:, :3, :3])
+    with pytest.raises(GoagError, match="palm_standoff"):
+        PlannerConfig(palm_standoff=-0.01)

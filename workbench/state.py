@@ -370,7 +370,8 @@ class Session:
         self.pose_seed = self.pose_seed + 1 if seed is None else seed
         planner = self.planning.planner
         if planner is not None:
-            T = planner.sample_poses(self.obj, 1, seed=self.pose_seed)[0].cpu().numpy().astype(np.float64)
+            T = planner.sample_poses(self.obj, 1, seed=self.pose_seed, grasp_type=self.planning.grasp_type)
+            T = T[0].cpu().numpy().astype(np.float64)
         else:
             T = palm_poses_without_planner(self.obj, self.gripper, self.pose_seed)
         self.hand.T_object_palm = T

@@ -7,6 +7,11 @@ controller closes until contact: a joint stops as soon as a link it moves touche
 another link, so a proximal joint stops at its phalanx's contact while the distal joints go on
 wrapping. Spread joints (direction 0) keep their value.
 
+Closing as a grasp type (``links``, the links the type admits) closes only the joints that move
+one of them, and every other link a joint moves keeps ``keep_off`` from the object: it backs out to
+that distance and stops there while closing. So a finger the type leaves out opens out of the way,
+and a fingertip grasp's proximal phalanges stop short while its distal joints close on.
+
 Before closing, links that Q* leaves inside the object back out: the joints that move them open
 until they are out. The optimiser trades reaching contacts that lie inside the object against
 entering it, and its penetration term sees only area samples, so a box-shaped phalanx can end
@@ -112,12 +117,13 @@ class Closer(ABC):
         obj: GraspObject,
         T_object_palm: Float[Tensor, "B 4 4"],
         q: Float[Tensor, "B D"],
-        joints: Tensor | None = None,
+        links: Tensor | None = None,
     ) -> ClosedHand:
         """The hand closed from the optimiser's ``q`` (B, D) onto the object at the palm poses
-        ``T_object_palm`` (B, 4, 4), with its deepest penetration (`link_distances`); only the
-        joints where ``joints`` (B, D) bool is True close (None: every closing joint), as for a
-        grasp type (`goag.hand.taxonomy.Taxonomy.closing_joints`)."""
+        ``T_object_palm`` (B, 4, 4), with its deepest penetration (`link_distances`). With
+        ``links`` (B, L) bool, the links a grasp's type admits (`Taxonomy.admitted_links`), it
+        closes as that type: only the joints that move one of them (`Taxonomy.closing_joints`),
+        the other links kept off the object; None: every closing joint, every link."""
 
 
 CLOSERS: dict[str, type[Closer]] = {}
@@ -162,10 +168,17 @@ class ClosingConfig(Closer):
     self_contact: float = 0.001
     """Self-penetration a pair of links may reach while closing before both stop [m]; a pair
     already deeper at Q* may not get deeper."""
+    keep_off: float = 0.008
+    """Closing as a grasp type, the links the type does not admit (a finger it leaves out, a
+    fingertip grasp's proximal phalanges) back out and close to this far from the object [m],
+    where a joint moves them, so that they neither touch nor block: more than the type-conformity
+    test's touch (5 mm)."""
 
     def __post_init__(self) -> None:
         if not -0.005 <= self.touch <= 0.01:
             raise GoagError(f"ClosingConfig: touch must be in [-0.005, 0.01] m, got {self.touch}")
+        if not 0.0 <= self.keep_off <= 0.05:
+            raise GoagError(f"ClosingConfig: keep_off must be in [0, 0.05] m, got {self.keep_off}")
         if not self.self_contact >= 0:
             raise GoagError(f"ClosingConfig: self_contact must be >= 0 [m], got {self.self_contact}")
         if not 0 < self.tolerance <= 0.005:
@@ -182,9 +195,9 @@ class ClosingConfig(Closer):
         obj: GraspObject,
         T_object_palm: Float[Tensor, "B 4 4"],
         q: Float[Tensor, "B D"],
-        joints: Tensor | None = None,
+        links: Tensor | None = None,
     ) -> ClosedHand:
-        return close_hand(gripper, obj, T_object_palm, q, self, joints)
+        return close_hand(gripper, obj, T_object_palm, q, self, links)
 
 
 class _Evaluator:
@@ -339,13 +352,14 @@ def closed_hand(
     obj: GraspObject,
     T_object_palm: Float[Tensor, "B 4 4"],
     q: Float[Tensor, "B D"],
-    joints: Tensor | None = None,
+    links: Tensor | None = None,
 ) -> ClosedHand:
-    """The hand after ``closer`` (`Closer.close`, only ``joints`` (B, D) closing when given); None:
+    """The hand after ``closer`` (`Closer.close`, as the grasp type admitting ``links`` (B, L) when
+    given); None:
     the hand at ``q`` as it is, its deepest penetration measured (`link_distances`) and no
     evaluations."""
     if closer is not None:
-        return closer.close(gripper, obj, T_object_palm, q, joints)
+        return closer.close(gripper, obj, T_object_palm, q, links)
     depth = link_distances(gripper, obj, T_object_palm, q)
     return ClosedHand(
         q, torch.relu(-depth).amax(dim=1), torch.zeros(len(q), dtype=torch.long, device=q.device)
@@ -359,12 +373,13 @@ def close_hand(
     T_object_palm: Float[Tensor, "B 4 4"],
     q: Float[Tensor, "B D"],
     cfg: ClosingConfig = ClosingConfig(),
-    joints: Tensor | None = None,
+    links: Tensor | None = None,
 ) -> ClosedHand:
     """Every closing joint advanced from ``q`` (B, D) until a link it moves touches the object or
     another link (or the joint reaches its closing limit), after backing out the links that ``q``
-    leaves inside the object. With ``joints`` (B, D) bool only those joints close (every closing
-    joint still backs out of the object)."""
+    leaves inside the object. With ``links`` (B, L) bool, the links a grasp's type admits, only the
+    joints that move one of them close, and the other links back out and close only to
+    ``cfg.keep_off`` from the object."""
     q = gripper.check_q(q).clone()
     start = q.clone()
     B, D = q.shape
@@ -402,13 +417,26 @@ def close_hand(
     # comes next. An opening that would push a finger into another is not taken, and that grasp
     # stops backing out.
     movable = (closing.float() @ moves_f) > 0  # (L,) links some closing joint moves
+    # The clearance each link keeps from the object, backing out and closing: none, or
+    # ``keep_off`` for a link the grasp type does not admit.
+    L = len(movable)
+    clear = torch.zeros(B, L, device=device)
+    joints = None
+    if links is not None:
+        if links.shape != (B, L):
+            raise GoagError(f"close_hand: links must be ({B}, {L}) bool, got {tuple(links.shape)}")
+        links = links.to(device)
+        joints = joints_of(links)  # as Taxonomy.closing_joints
+        clear = torch.where(links | ~movable, 0.0, cfg.keep_off)
+    within = float(clear.max()) if B else 0.0
     rows = every
     opening_step = torch.full((B, D), _MIN_STEP, device=device)
     for _ in range(cfg.release_steps):
         distance = evaluator.link_distance(
-            gripper.link_poses(q[rows]), rows, movable.expand(len(rows), -1), 0.0
+            gripper.link_poses(q[rows]), rows, movable.expand(len(rows), -1), within
         )
         evaluations[rows] += 1
+        distance = distance - clear[rows]
         inside = (distance < 0.0) & movable
         shut = torch.where(sign > 0, q[rows] <= gripper.lower, q[rows] >= gripper.upper)
         opening = closing & joints_of(inside) & ~shut
@@ -437,13 +465,11 @@ def close_hand(
     at_limit = torch.where(sign > 0, q >= gripper.upper, q <= gripper.lower)
     active = closing.expand(B, D) & ~at_limit
     if joints is not None:
-        if joints.shape != (B, D):
-            raise GoagError(f"close_hand: joints must be ({B}, {D}) bool, got {tuple(joints.shape)}")
-        active &= joints.to(device)
+        active &= joints
     step = torch.full((B, D), _MAX_STEP, device=device)
     moving = (active.float() @ moves_f) > 0
     room, object_room, pair_depth = _room(
-        evaluator, current, every, moving, allowance if has_pairs else None, cfg
+        evaluator, current, every, moving, allowance if has_pairs else None, cfg, clear
     )
     evaluations += 1
     arrived = moving & _arrived(room, object_room, cfg)
@@ -465,7 +491,7 @@ def close_hand(
         trial = gripper.clamp_q(q[rows] + sign * alpha * span)
         poses = gripper.link_poses(trial)
         new_room, new_object_room, new_pair_depth = _room(
-            evaluator, poses, rows, moving, allowance[rows] if has_pairs else None, cfg
+            evaluator, poses, rows, moving, allowance[rows] if has_pairs else None, cfg, clear[rows]
         )
         jumped = torch.zeros_like(act)
         if has_pairs:
@@ -583,12 +609,15 @@ def _room(
     moving: Tensor,
     allowance: Tensor | None,
     cfg: ClosingConfig,
+    clear: Tensor,
 ) -> tuple[Tensor, Tensor, Tensor]:
     """(b, L) room each moving link has left [m]: the least of its closest distance to the object
-    minus ``touch`` and half the self-penetration each of its pairs may still add; (b, L) the room
-    to the object alone; and (b, P) the self-collision depth of each pair (`_Evaluator.pair_depth`;
-    (b, 0) without pairs)."""
-    object_room = evaluator.link_distance(poses, rows, moving, _EXACT_WITHIN) - cfg.touch
+    minus where it stops (``touch``, or its clearance (b, L) where that is set), and half the
+    self-penetration each of its pairs may still add; (b, L) the room to the object alone; and (b, P) the self-collision depth of each
+    pair (`_Evaluator.pair_depth`; (b, 0) without pairs)."""
+    within = _EXACT_WITHIN + (float(clear.max()) if clear.numel() else 0.0)
+    stop = torch.where(clear > 0, clear, cfg.touch)
+    object_room = evaluator.link_distance(poses, rows, moving, within) - stop
     room = object_room.clone()
     pairs = evaluator.pairs
     depth = poses.new_zeros(len(rows), 0)

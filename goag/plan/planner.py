@@ -131,8 +131,15 @@ class PlannerConfig:
     protocol and on the real scans under goag-mj-v1, lost significantly nowhere, and doubles the
     planning time (docs/results/ranking_session15.md)."""
 
+    palm_standoff: float = 0.02
+    """How far back along the palm normal [m] the palm poses of a grasp type that does not admit
+    the palm stand from the hull (a pinch, a fingertip grasp): on the hull the palm would touch
+    the object and make the grasp another type. Measured in docs/results/grasp_types.md."""
+
     def __post_init__(self) -> None:
         check_choices(self)
+        if not 0.0 <= self.palm_standoff <= 0.2:
+            raise GoagError(f"PlannerConfig: palm_standoff must be in [0, 0.2] m, got {self.palm_standoff}")
         if not 0.0 <= self.tau <= 1.0:
             raise GoagError(f"PlannerConfig: tau must be in [0, 1] (a threshold on ĉ), got {self.tau}")
         registered_contact_source(self.contact_source)
@@ -298,17 +305,27 @@ class GraspPlanner:
         obj.collision_tree  # noqa: B018 - cached on the object; closing and ranking read it
         return PreparedObject(obj, lookup)
 
-    def sample_poses(self, obj: GraspObject, n: int, seed: int = 0) -> Tensor:
-        """(n, 4, 4) palm poses on the dilated hull, the palm centre on the hull (T_object_palm)."""
+    def sample_poses(self, obj: GraspObject, n: int, seed: int = 0, grasp_type: str | None = None) -> Tensor:
+        """(n, 4, 4) palm poses on the dilated hull, the palm centre on the hull (T_object_palm); for a
+        ``grasp_type`` that does not admit the palm, ``cfg.palm_standoff`` back along the palm normal."""
+        normal = np.asarray(self.gripper.config.palm_normal, dtype=np.float64)
         T = sample_palm_poses(
             obj,
             n,
-            palm_normal=np.asarray(self.gripper.config.palm_normal),
+            palm_normal=normal,
             dilation=self.cfg.hull_dilation,
             seed=seed,
             palm_center=self.gripper.config.palm_center,
         )
+        if grasp_type is not None and not self.admits_palm(grasp_type):
+            back = torch.as_tensor(normal / np.linalg.norm(normal), dtype=T.dtype)
+            T[:, :3, 3] -= self.cfg.palm_standoff * (T[:, :3, :3] @ back)
         return T.to(self.device)
+
+    def admits_palm(self, grasp_type: str) -> bool:
+        """Whether ``grasp_type`` admits a contact on the palm link (some region of it)."""
+        palm = self.gripper.link_index(self.gripper.config.palm_link)
+        return bool(self._parts(grasp_type)[0][palm])
 
     def encode(
         self, prepared: PreparedObject, T_object_palm: Tensor | np.ndarray, grasp_type: str | None = None
@@ -598,9 +615,9 @@ class GraspPlanner:
         start = time.perf_counter()
         result = self.optimize(prepared, enc, proposal.selection, proposal.links, callback)
         optimised = time.perf_counter()
-        joints = None if enc.grasp_type is None else self.closing_joints(enc.grasp_type)
+        links = None if enc.grasp_type is None else self.admitted_links(enc.grasp_type)
         closed = closed_hand(
-            self.cfg.closing, self.gripper, prepared.obj, result.T_object_palm, result.q, joints
+            self.cfg.closing, self.gripper, prepared.obj, result.T_object_palm, result.q, links
         )
         realised = Realisation(result, closed.q, closed.max_penetration)
         if timings is not None:
@@ -641,7 +658,7 @@ class GraspPlanner:
         generator = torch.Generator().manual_seed(seed)
         k = self.cfg.candidates
         if palm_poses is None:
-            T = self.sample_poses(prepared.obj, num_grasps * k, seed)
+            T = self.sample_poses(prepared.obj, num_grasps * k, seed, grasp_type)
         else:
             T = validate_palm_poses(torch.as_tensor(palm_poses, dtype=torch.float32)).to(self.device)
             T = T.repeat(k, 1, 1)  # each imposed pose: k candidates from their own latent draws
