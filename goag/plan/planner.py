@@ -640,8 +640,9 @@ class GraspPlanner:
         ``grasp_type`` (one of `grasp_types`; None: the mixture of all types).
 
         A grasp of a type takes its contacts from the CVAE conditioned on that type, gives them only
-        to the links the type admits, and closes only the fingers that move those links; the
-        others keep the optimiser's values, out of the way.
+        to the links the type admits, and closes only the fingers that move those links; the other
+        links back out to ``ClosingConfig.keep_off`` from the object, and for a type that does not
+        admit the palm the palm stands ``cfg.palm_standoff`` back from the hull.
 
         ``obj`` may be prepared already (:meth:`prepare`), so that several calls on one object
         build its field once."""
