@@ -68,7 +68,8 @@ def test_list_shipped_grippers() -> None:
     assert {"allegro", "barrett", "shadow"} <= set(rows)
     assert rows["barrett"].split()[1:3] == ["4/8", "10"]
     assert "6 types" in rows["allegro"]
-    assert rows["allegro"].endswith("cvae, links_mapper")  # the weights shipped in grippers/allegro/weights/
+    # The weights shipped in grippers/<name>/weights/; a CVAE whose card lists grasp types is typed.
+    assert rows["allegro"].endswith("cvae (typed), links_mapper")
 
 
 def test_list_empty_root(tmp_path: Path) -> None:

@@ -21,10 +21,9 @@ SHAPES = ("sphere", "cylinder", "box")
 POSES = 16
 """Palm poses per shape (seed 0), one latent sample each (seed 0)."""
 
-_BARRETT_SPARSE = (
-    "the shipped Barrett CVAE (1500 configurations x 10 contact sets) lifts almost no basis point above "
-    "tau on the unseen {shape}: median {median} of 8192 over the 16 poses; the planner then keeps the "
-    "top k (docs/results/prior_factors.md)"
+_BARRETT_FAR = (
+    "the shipped (typed) Barrett CVAE lifts enough points above tau on the unseen {shape}, but a median "
+    "{mm} mm from its surface, over the 10 mm bar"
 )
 _SHADOW_SPARSE = (
     "the shipped Shadow CVAE (per-type training field) lifts no basis point above tau at most poses of "
@@ -32,8 +31,6 @@ _SHADOW_SPARSE = (
     "(docs/results/prior_factors.md)"
 )
 TOO_FEW_ABOVE_TAU = {
-    ("barrett", "sphere"): _BARRETT_SPARSE.format(shape="sphere", median=0),
-    ("barrett", "cylinder"): _BARRETT_SPARSE.format(shape="cylinder", median=4),
     **{("shadow", s): _SHADOW_SPARSE.format(shape=s) for s in SHAPES},
 }
 """(gripper, shape) whose shipped decoder lifts fewer than 5 points above τ (median over poses)."""
@@ -46,6 +43,8 @@ OFF_THE_OBJECT = {
     ("allegro", "sphere"): _ALLEGRO_FAR.format(mm=20, shape="sphere"),
     ("allegro", "cylinder"): _ALLEGRO_FAR.format(mm=17, shape="cylinder"),
     ("allegro", "box"): _ALLEGRO_FAR.format(mm=14, shape="box"),
+    ("barrett", "sphere"): _BARRETT_FAR.format(mm=12, shape="sphere"),
+    ("barrett", "cylinder"): _BARRETT_FAR.format(mm=13, shape="cylinder"),
     **TOO_FEW_ABOVE_TAU,
 }
 """(gripper, shape) whose shipped decoder's points above τ are too few or too far from the object."""

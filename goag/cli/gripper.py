@@ -15,6 +15,7 @@ with 2).
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import shutil
@@ -264,6 +265,8 @@ def list_grippers(root: Path = GRIPPERS_ROOT) -> str:
         stems = default_weights(str(folder), root)
         missing = missing_weights(stems)
         weights = ", ".join(k for k in stems if k not in missing) or "none"
+        if "cvae" not in missing and _typed_card(stems["cvae"]):
+            weights = weights.replace("cvae", "cvae (typed)", 1)
         try:
             gripper = Gripper.load(folder)
         except GoagError as exc:
@@ -288,9 +291,18 @@ def list_grippers(root: Path = GRIPPERS_ROOT) -> str:
     text = ["  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip() for row in rows]
     text.append(
         f"joints: optimised/movable; handprint: points N; weights: the trained networks in <gripper>/{WEIGHTS_DIR}/ "
-        "(none: `goag train --gripper <name>`)"
+        "(none: `goag train --gripper <name>`; typed: the CVAE plans a requested --grasp-type)"
     )
     return "\n".join(text)
+
+
+def _typed_card(stem: Path) -> bool:
+    """Whether the CVAE checkpoint at ``stem`` was trained on grasp types (its card lists them)."""
+    try:
+        card = json.loads(stem.with_suffix(".json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return isinstance(card, dict) and bool(card.get("grasp_types"))
 
 
 # Add ----------------------------------------------------------------------------------------
