@@ -140,8 +140,8 @@ def test_bad_input_exits_2_with_one_line_naming_it(case: str, runs) -> None:
 def test_gripper_list_reports_the_shipped_weights(capsys: pytest.CaptureFixture[str]) -> None:
     main(["gripper", "list"])
     rows = {line.split()[0]: line for line in capsys.readouterr().out.splitlines()[1:] if line.strip()}
-    for name in ("allegro", "barrett", "shadow"):
-        assert rows[name].endswith("cvae, links_mapper"), rows[name]  # grippers/<name>/weights/
+    for name in ("allegro", "barrett", "shadow"):  # grippers/<name>/weights/, typed or not
+        assert rows[name].endswith(("cvae, links_mapper", "cvae (typed), links_mapper")), rows[name]
 
 
 def test_plan_help_names_each_flag_once(capsys: pytest.CaptureFixture[str]) -> None:
