@@ -429,6 +429,9 @@ def close_hand(
         joints = joints_of(links)  # as Taxonomy.closing_joints
         clear = torch.where(links | ~movable, 0.0, cfg.keep_off)
     within = float(clear.max()) if B else 0.0
+    # Where each link stops closing: ``touch``, or its clearance; exact distances are read that far out.
+    stop = torch.where(clear > 0, clear, cfg.touch)
+    stop_within = _EXACT_WITHIN + within
     rows = every
     opening_step = torch.full((B, D), _MIN_STEP, device=device)
     for _ in range(cfg.release_steps):
@@ -469,7 +472,7 @@ def close_hand(
     step = torch.full((B, D), _MAX_STEP, device=device)
     moving = (active.float() @ moves_f) > 0
     room, object_room, pair_depth = _room(
-        evaluator, current, every, moving, allowance if has_pairs else None, cfg, clear
+        evaluator, current, every, moving, allowance if has_pairs else None, stop, stop_within
     )
     evaluations += 1
     arrived = moving & _arrived(room, object_room, cfg)
@@ -491,7 +494,7 @@ def close_hand(
         trial = gripper.clamp_q(q[rows] + sign * alpha * span)
         poses = gripper.link_poses(trial)
         new_room, new_object_room, new_pair_depth = _room(
-            evaluator, poses, rows, moving, allowance[rows] if has_pairs else None, cfg, clear[rows]
+            evaluator, poses, rows, moving, allowance[rows] if has_pairs else None, stop[rows], stop_within
         )
         jumped = torch.zeros_like(act)
         if has_pairs:
@@ -608,16 +611,14 @@ def _room(
     rows: Tensor,
     moving: Tensor,
     allowance: Tensor | None,
-    cfg: ClosingConfig,
-    clear: Tensor,
+    stop: Tensor,
+    exact_within: float,
 ) -> tuple[Tensor, Tensor, Tensor]:
     """(b, L) room each moving link has left [m]: the least of its closest distance to the object
-    minus where it stops (``touch``, or its clearance (b, L) where that is set), and half the
-    self-penetration each of its pairs may still add; (b, L) the room to the object alone; and (b, P) the self-collision depth of each
+    minus where it stops (``stop`` (b, L) [m]: ``touch``, or its clearance), exact below
+    ``exact_within``, and half the self-penetration each of its pairs may still add; (b, L) the room to the object alone; and (b, P) the self-collision depth of each
     pair (`_Evaluator.pair_depth`; (b, 0) without pairs)."""
-    within = _EXACT_WITHIN + (float(clear.max()) if clear.numel() else 0.0)
-    stop = torch.where(clear > 0, clear, cfg.touch)
-    object_room = evaluator.link_distance(poses, rows, moving, within) - stop
+    object_room = evaluator.link_distance(poses, rows, moving, exact_within) - stop
     room = object_room.clone()
     pairs = evaluator.pairs
     depth = poses.new_zeros(len(rows), 0)
