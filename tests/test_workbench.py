@@ -784,7 +784,26 @@ def tiny_root(tmp_path_factory: pytest.TempPathFactory, add_tiny_hand) -> Path:
     return root
 
 
-def test_the_chosen_grasp_type_reaches_every_planning_call(tiny_root: Path) -> None:
+def _closing_joints_told(monkeypatch: pytest.MonkeyPatch, planning, protocols: list[str]) -> list:
+    """The ``closing_joints`` the workbench's physics test passes the simulator, per protocol."""
+    from goag.eval.sim.physics import GraspSimulator
+
+    told = []
+    simulate = GraspSimulator.simulate
+
+    def spy(self, *args, closing_joints=None, **kwargs):
+        told.append(closing_joints)
+        return simulate(self, *args, closing_joints=closing_joints, **kwargs)
+
+    monkeypatch.setattr(GraspSimulator, "simulate", spy)
+    for name in protocols:
+        planning.simulate(name)
+    return told
+
+
+def test_the_chosen_grasp_type_reaches_every_planning_call(
+    tiny_root: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     s = Session(Resources(tiny_root, planner_loader=tiny_planner_loader(typed=True)), "tiny_hand", OBJECT)
     planning = s.planning
     planner = planning.planner
@@ -817,6 +836,11 @@ def test_the_chosen_grasp_type_reaches_every_planning_call(tiny_root: Path) -> N
     grasps = planning.grasps()
     assert grasps.grasp_type == "f34"
     assert admitted[grasps.contact_links[grasps.contact_valid]].all()
+    # The physics test of a protocol that closes the type's fingers only is told which they are
+    # (as `goag benchmark` tells it); the whole-hand protocols are not.
+    told = _closing_joints_told(monkeypatch, planning, ["goag-mj-close-type", "goag-mj-close"])
+    np.testing.assert_array_equal(told[0], planner.taxonomy.closing_joints("f34").cpu().numpy())
+    assert told[1] is None
 
     # Back to the mixture: the grasp of the type is gone, and nothing is asked of the planner.
     back = planning.set_grasp_type(None)

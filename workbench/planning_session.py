@@ -441,7 +441,12 @@ class PlanningSession:
         if on_phase is not None:
             on_phase("simulating")
         with entry.simulator_lock:
-            result = sim.simulate(self.optimisation.T_object_palm, self.optimisation.q, record=True)
+            result = sim.simulate(
+                self.optimisation.T_object_palm,
+                self.optimisation.q,
+                record=True,
+                closing_joints=self._closing_joints(chosen),
+            )
         run = PhysicsRun(
             result=result,
             protocol=chosen,
@@ -451,6 +456,21 @@ class PlanningSession:
         )
         self.optimisation.physics = run
         return run
+
+    def _closing_joints(self, protocol: PhysicsProtocol) -> np.ndarray | None:
+        """(D,) bool, the joints the optimised grasp's type closes, for a protocol that closes only
+        those (``close_type_only``, the ``-type`` protocols); None (every joint may close) for any
+        other protocol or a grasp planned as the mixture, as in ``goag benchmark``."""
+        assert self.optimisation is not None
+        name = self.optimisation.prediction.grasp_type
+        if (
+            not protocol.close_type_only
+            or name is None
+            or self.planner is None
+            or self.planner.taxonomy is None
+        ):
+            return None
+        return self.planner.taxonomy.closing_joints(name).cpu().numpy()
 
     def replay_q(self, index: int) -> np.ndarray:
         """(D,) the hand's joint values at sample ``index`` of the last physics test's replay
