@@ -26,12 +26,13 @@ _BARRETT_FAR = (
     "{mm} mm from its surface, over the 10 mm bar"
 )
 _SHADOW_SPARSE = (
-    "the shipped Shadow CVAE (per-type training field) lifts no basis point above tau at most poses of "
-    "the unseen {shape}: median 0 of 8192 over the 16 poses; the planner then keeps the top k "
+    "the shipped (typed) Shadow CVAE lifts no basis point above tau at most poses of the unseen "
+    "{shape}: median {count} of 8192 over the 16 poses; the planner then keeps the top k "
     "(docs/results/prior_factors.md)"
 )
 TOO_FEW_ABOVE_TAU = {
-    **{("shadow", s): _SHADOW_SPARSE.format(shape=s) for s in SHAPES},
+    ("shadow", "sphere"): _SHADOW_SPARSE.format(shape="sphere", count=0),
+    ("shadow", "cylinder"): _SHADOW_SPARSE.format(shape="cylinder", count=1),
 }
 """(gripper, shape) whose shipped decoder lifts fewer than 5 points above τ (median over poses)."""
 
