@@ -40,3 +40,18 @@ def atomic_write(path: Path, write: Callable[[IO[Any]], object], binary: bool = 
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+def write_npz(stream: IO[bytes], arrays: dict[str, Any]) -> None:
+    """``np.savez`` into ``stream`` with fixed zip timestamps: the same arrays give the same bytes
+    (``np.savez`` stamps each member with the time of writing), so a file written again from the
+    same data is byte for byte the one before. ``np.load`` reads it as any ``.npz``."""
+    import zipfile
+
+    import numpy as np
+
+    with zipfile.ZipFile(stream, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as archive:
+        for name, value in arrays.items():
+            member = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            with archive.open(member, "w", force_zip64=True) as out:
+                np.lib.format.write_array(out, np.asanyarray(value), allow_pickle=False)

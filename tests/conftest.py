@@ -186,6 +186,37 @@ def typed_tiny_planner(hand: Gripper) -> GraspPlanner:
     return GraspPlanner(hand, ws, cvae, lm, cfg, taxonomy, {"cvae": {"grasp_types": types}})
 
 
+def untrained_allegro(name: str) -> GraspPlanner:
+    """An untrained Allegro planner with few optimiser steps and a coarse object field: the
+    bookkeeping of a benchmark or a dataset in seconds, no weights needed. A module-level function,
+    so that it pickles into worker processes; any other gripper is skipped as one without weights."""
+    import torch
+
+    from goag.errors import GoagError
+    from goag.hand.workspace import Workspace
+    from goag.models.cvae import CVAE, CVAEConfig
+    from goag.models.links_mapper import LinksMapper, LinksMapperConfig
+    from goag.plan.object_field import ObjectFieldConfig
+    from goag.plan.optimize import OptimizeConfig
+    from goag.plan.planner import GraspPlanner, PlannerConfig
+
+    if name != "allegro":
+        raise GoagError(f"no trained weights for gripper '{name}'")
+    gripper = Gripper.from_name(name)
+    torch.manual_seed(0)
+    cfg = PlannerConfig(
+        optimizer=OptimizeConfig(iterations=5),
+        object_field=ObjectFieldConfig(fine_spacing=0.01, coarse_spacing=0.04),
+    )
+    return GraspPlanner(
+        gripper,
+        Workspace.for_gripper(gripper),
+        CVAE(CVAEConfig()),
+        LinksMapper(LinksMapperConfig(num_links=len(gripper.link_names), point_features=1)),
+        cfg,
+    )
+
+
 SHIPPED = ("allegro", "barrett", "shadow")
 """The grippers shipped in ``grippers/`` with fact sheets and default taxonomies."""
 

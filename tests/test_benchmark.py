@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import torch
 import trimesh
-from conftest import typed_tiny_planner
+from conftest import typed_tiny_planner, untrained_allegro
 
 from goag.errors import GoagError
 from goag.eval.benchmark import BenchmarkCommand, resolve_objects, run_benchmark_command
@@ -35,11 +35,7 @@ from goag.eval.results import BenchmarkResults, CellResult, GraspRecord, wilson_
 from goag.eval.sim import GOAG_MJ_CLOSE, GOAG_MJ_REAL, GOAG_MJ_V1
 from goag.hand.gripper import GRIPPERS_ROOT, Gripper
 from goag.hand.topology import default_taxonomy
-from goag.hand.workspace import Workspace
-from goag.models.cvae import CVAE, CVAEConfig
-from goag.models.links_mapper import LinksMapper, LinksMapperConfig
 from goag.plan.grasps import Grasps
-from goag.plan.object_field import ObjectFieldConfig
 from goag.plan.optimize import OptimizeConfig
 from goag.plan.planner import GraspPlanner, PlannerConfig, PreparedObject
 from goag.settings import settings_from_args
@@ -319,24 +315,6 @@ def _one_sphere(out: Path, **changes: Any) -> BenchmarkCommand:
     return replace(BenchmarkCommand(), **{**base, "workers": 1, "out": out, "progress": False, **changes})
 
 
-def _untrained_factory(name: str) -> GraspPlanner:
-    if name != "allegro":
-        raise GoagError(f"no trained weights for gripper '{name}'")
-    gripper = Gripper.from_name(name)
-    torch.manual_seed(0)
-    cfg = PlannerConfig(
-        optimizer=OptimizeConfig(iterations=5),
-        object_field=ObjectFieldConfig(fine_spacing=0.01, coarse_spacing=0.04),
-    )
-    return GraspPlanner(
-        gripper,
-        Workspace.for_gripper(gripper),
-        CVAE(CVAEConfig()),
-        LinksMapper(LinksMapperConfig(num_links=len(gripper.link_names), point_features=1)),
-        cfg,
-    )
-
-
 def test_planner_settings_are_nested_flags_and_name_mistakes(capsys: pytest.CaptureFixture[str]) -> None:
     args = ["--planner.optimizer.penetration-margin", "0.001", "--planner.tau", "0.7", "planner.closing:none"]
     cmd = settings_from_args(BenchmarkCommand, args, prog="goag benchmark")
@@ -387,7 +365,7 @@ def test_benchmark_end_to_end(
     )
     assert cmd.protocols == PROTOCOL_NAMES
     results = run_benchmark_command(
-        cmd, planner_factory=_untrained_factory, argv=["goag", "benchmark", "(test)"]
+        cmd, planner_factory=untrained_allegro, argv=["goag", "benchmark", "(test)"]
     )
     # Planned once: one warm-up call, then 2 batches (2 + 1 grasps) per variant, whatever the protocols.
     assert len(calls) == 1 + 2 * 2 and sorted(n for _, n, _ in calls[1:]) == [1, 1, 2, 2]
@@ -490,7 +468,7 @@ def test_paired_table_in_every_report(tmp_path: Path, capsys: pytest.CaptureFixt
     cmd = _one_sphere(
         tmp_path, variants=("goag", "random"), protocols=("goag-mj-v1",), planner=PlannerConfig(max_tries=1)
     )
-    results = run_benchmark_command(cmd, planner_factory=_untrained_factory, argv=["goag", "benchmark"])
+    results = run_benchmark_command(cmd, planner_factory=untrained_allegro, argv=["goag", "benchmark"])
     with open(tmp_path / "grasps.csv") as f:
         rows = list(csv.DictReader(f))
     strict = {(r["variant"], r["grasp"]): r["strict_success"] == "1" for r in rows}
@@ -517,7 +495,7 @@ def test_simulator_errors_are_counted_not_raised(
 
     monkeypatch.setattr(physics.mujoco, "mj_step", step)
     cmd = _one_sphere(tmp_path, variants=("no-fc",), protocols=("goag-mj-close",))
-    results = run_benchmark_command(cmd, planner_factory=_untrained_factory, argv=["goag", "benchmark"])
+    results = run_benchmark_command(cmd, planner_factory=untrained_allegro, argv=["goag", "benchmark"])
     printed = capsys.readouterr().out
     assert "Traceback" not in printed
     assert "simulator errors (counted as failures): GOAG w/o FC allegro 2" in printed
@@ -551,7 +529,7 @@ def test_crossed_fingers_are_counted_from_the_simulators_self_penetration(
 
     monkeypatch.setattr(physics.GraspSimulator, "hand_self_contacts", contacts)
     cmd = _one_sphere(tmp_path, variants=("no-fc",), protocols=("goag-mj-v1",))
-    results = run_benchmark_command(cmd, planner_factory=_untrained_factory, argv=["goag", "benchmark"])
+    results = run_benchmark_command(cmd, planner_factory=untrained_allegro, argv=["goag", "benchmark"])
     assert results.summary("goag-mj-v1", "no-fc", "allegro").num_crossed == 1
     with open(tmp_path / "grasps.csv") as f:
         rows = list(csv.DictReader(f))

@@ -74,6 +74,23 @@ def _cases(tmp: Path) -> dict[str, tuple[list[str], list[str]]]:
             _plan(tmp, "--device", "cuda"),
             ["--device cuda: CUDA is not available"],
         ),
+        "dataset_grasps": (
+            [*GOAG, "dataset", "--grasps", "0", "--out", str(tmp / "ds")],
+            ["--grasps must be >= 1, got 0"],
+        ),
+        "dataset_grasp_type": (
+            [
+                *GOAG,
+                "dataset",
+                "--grasp-type",
+                "f99",
+                "--objects",
+                "objects/sphere.obj",
+                "--out",
+                str(tmp / "ds"),
+            ],
+            ["--grasp-type f99: not a type of allegro's planner", "c1, c6"],
+        ),
         "gripper_check_unknown": (
             [*GOAG, "gripper", "check", "nosuch"],
             ["unknown gripper 'nosuch'", "available: allegro, barrett", "or give a .urdf file"],

@@ -47,3 +47,24 @@ def test_a_failed_write_keeps_the_old_file(tmp_path: Path) -> None:
         atomic_write(path, fail, binary=False)
     assert path.read_text() == "saved"
     assert [p.name for p in tmp_path.iterdir()] == ["taxonomy.json"]
+
+
+def test_write_npz_gives_the_same_bytes_for_the_same_arrays(tmp_path: Path) -> None:
+    import io
+    import time
+
+    import numpy as np
+
+    from goag.files import write_npz
+
+    arrays = {"q": np.arange(6, dtype=np.float32).reshape(2, 3), "valid": np.array([True, False])}
+    first = io.BytesIO()
+    write_npz(first, arrays)
+    time.sleep(2.1)  # np.savez's zip timestamps have a 2-s resolution
+    second = io.BytesIO()
+    write_npz(second, arrays)
+    assert first.getvalue() == second.getvalue()
+    (tmp_path / "a.npz").write_bytes(first.getvalue())
+    with np.load(tmp_path / "a.npz") as loaded:
+        np.testing.assert_array_equal(loaded["q"], arrays["q"])
+        assert loaded["valid"].dtype == bool and loaded["valid"].tolist() == [True, False]

@@ -1,6 +1,6 @@
 """The ``goag`` command line: ``goag <command> --help`` describes each command.
 
-Commands: ``gripper list|check|add``, ``data``, ``train``, ``plan``, ``benchmark``.
+Commands: ``gripper list|check|add``, ``data``, ``train``, ``plan``, ``benchmark``, ``dataset``.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ COMMANDS = {
     "train": "goag.cli.train",
     "plan": "goag.cli.plan",
     "benchmark": "goag.cli.benchmark",
+    "dataset": "goag.cli.dataset",
 }
 """Command → the module whose ``run(args)`` parses its arguments and runs it. A module is imported
 only for its command, so ``goag plan`` loads no training code."""

@@ -70,7 +70,7 @@ from ..models.checkpoint import WEIGHTS_DIR, check_weights, default_weights
 from ..paths import OBJECTS_ROOT
 from ..plan.grasps import Grasps
 from ..plan.objects import DEMO_OBJECTS, SUPPORTED_EXTENSIONS, GraspObject, load_object
-from ..plan.planner import GraspPlanner, PlannerConfig
+from ..plan.planner import GraspPlanner, PlannerConfig, PreparedObject
 from ..plan.ranking import SELF_PENETRATION_LIMIT
 from ..settings import carry_changes, changed_settings, format_changes
 from .conformity import Conformity, ConformitySettings, grasp_conformity
@@ -218,7 +218,7 @@ def resolve_objects(
     return resolve_set_list(path, roots)
 
 
-def _labels(objects: Sequence[DatasetObject]) -> list[str]:
+def object_labels(objects: Sequence[DatasetObject]) -> list[str]:
     """Unique object labels: the name, or ``<source>/<name>`` where names collide."""
     counts: dict[str, int] = {}
     for o in objects:
@@ -244,7 +244,7 @@ def _coacd_settings(protocol: PhysicsProtocol) -> tuple[float, int, float]:
     return (protocol.coacd_threshold, protocol.coacd_max_parts, protocol.coacd_timeout)
 
 
-def _object_specs(mesh: Any, protocols: Sequence[PhysicsProtocol]) -> dict[str, ObjectSpec]:
+def object_specs(mesh: Any, protocols: Sequence[PhysicsProtocol]) -> dict[str, ObjectSpec]:
     """The object's spec under each protocol; protocols with the same CoACD settings share one
     convex decomposition (only the mass properties, from each protocol's density, are redone)."""
     specs: dict[str, ObjectSpec] = {}
@@ -270,7 +270,7 @@ def _prepare_objects(
 ) -> tuple[list[_Prepared], dict[str, str]]:
     prepared, failed = [], {}
     for label, entry in tqdm(
-        list(zip(_labels(entries), entries, strict=True)),
+        list(zip(object_labels(entries), entries, strict=True)),
         desc="load objects",
         unit="obj",
         disable=not progress,
@@ -279,7 +279,7 @@ def _prepare_objects(
             obj = load_object(entry.path, scale=scale, name=label)
             if obj.mesh is None:
                 raise GoagError("a point cloud has no mesh for the physics test")
-            specs = _object_specs(obj.mesh, protocols)
+            specs = object_specs(obj.mesh, protocols)
         except Exception as error:  # a bad file must not end the run: report it and go on
             failed[label] = f"{entry.path}: {type(error).__name__}: {error}"
             tqdm.write(f"skipping object {label}: {failed[label]}")
@@ -301,14 +301,23 @@ def _hull_objects(prepared: Sequence[_Prepared]) -> dict[str, str]:
 # Planning -----------------------------------------------------------------------------------------
 
 
-def _pretrained_factory(device: str) -> PlannerFactory:
-    def load(name: str) -> GraspPlanner:
+@dataclass(frozen=True)
+class _Pretrained:
+    """Gripper name → its planner with the shipped weights; a class, not a closure, so that it
+    pickles into worker processes (``goag dataset``)."""
+
+    device: str
+
+    def __call__(self, name: str) -> GraspPlanner:
         # Checked before from_pretrained, which builds (or reads) the workspace first: a gripper
         # without weights is skipped at once.
         check_weights(name, default_weights(name))
-        return GraspPlanner.from_pretrained(name, device=device)
+        return GraspPlanner.from_pretrained(name, device=self.device)
 
-    return load
+
+def pretrained_factory(device: str) -> PlannerFactory:
+    """The planners of the shipped weights on ``device`` (picklable)."""
+    return _Pretrained(device)
 
 
 def _with_config(base: GraspPlanner, overrides: dict[str, Any]) -> GraspPlanner:
@@ -320,7 +329,7 @@ def _batch_seed(seed: int, batch: int) -> int:
     return int(np.random.SeedSequence([seed, batch]).generate_state(1)[0])
 
 
-def _concatenate(parts: Sequence[Grasps]) -> Grasps:
+def concatenate_grasps(parts: Sequence[Grasps]) -> Grasps:
     """One :class:`Grasps` from several batches (contact slots padded to the widest batch); its
     grasp type is theirs when they share one, else None."""
     if len(parts) == 1:
@@ -357,28 +366,28 @@ def _concatenate(parts: Sequence[Grasps]) -> Grasps:
     )
 
 
-def _plan(
+def plan_object(
     planner: GraspPlanner,
-    obj: GraspObject,
+    obj: GraspObject | PreparedObject,
     n: int,
     seed: int,
     batch_size: int | None,
     grasp_type: str | None = None,
 ) -> tuple[Grasps, float]:
-    """``n`` grasps of ``grasp_type`` (None: the mixture) and the wall time [s] it took, the
-    object's preparation included (the returned arrays are on the CPU, so any asynchronous device
-    work is included)."""
+    """``n`` grasps of ``grasp_type`` (None: the mixture) in batches seeded from ``seed``, and the
+    wall time [s] it took, the object's preparation included unless ``obj`` comes prepared (the
+    returned arrays are on the CPU, so any asynchronous device work is included)."""
     size = n if batch_size is None else max(1, batch_size)
     parts = []
     start = time.perf_counter()
-    prepared = planner.prepare(obj)  # once for all batches
+    prepared = obj if isinstance(obj, PreparedObject) else planner.prepare(obj)  # once for all batches
     once = time.perf_counter() - start
     for b, first in enumerate(range(0, n, size)):
         batch = min(size, n - first)
         parts.append(planner.plan(prepared, batch, seed=_batch_seed(seed, b), grasp_type=grasp_type))
     if torch.cuda.is_available():
         torch.cuda.synchronize()
-    grasps = _concatenate(parts)
+    grasps = concatenate_grasps(parts)
     grasps.timings["prepare_object"] = once
     grasps.timings["total"] = grasps.timings.get("total", 0.0) + once
     return grasps, time.perf_counter() - start
@@ -482,9 +491,9 @@ def run_benchmark(
             grasp types ``<gripper>/<variant>/<type>/<object>.npz``); None saves nothing.
     """
     started = time.perf_counter()
-    protocols = _protocols(cmd.protocols)
+    protocols = named_protocols(cmd.protocols)
     if cmd.grasp_types:
-        protocols = _with_type_closings(protocols)
+        protocols = with_type_closings(protocols)
     unknown_variants = [v for v in cmd.variants if v not in VARIANTS]
     if unknown_variants or not cmd.variants:
         raise GoagError(
@@ -510,7 +519,7 @@ def run_benchmark(
         entries = [e for e in entries if e.name in cmd.only]
     if cmd.max_objects is not None:
         entries = entries[: cmd.max_objects]
-    factory = planner_factory or _pretrained_factory(cmd.device)
+    factory = planner_factory or pretrained_factory(cmd.device)
     planners: dict[str, GraspPlanner] = {}
     hands: dict[str, HandSpec] = {}
     skipped: dict[str, str] = {}
@@ -548,7 +557,7 @@ def run_benchmark(
         failed_objects=failed,
         hull_objects=_hull_objects(prepared),
         config={
-            **_config_dict(cmd),
+            **command_config(cmd),
             "weights": {name: _weights_used(planner) for name, planner in planners.items()},
         },
         grasp_types=grasp_types,
@@ -573,7 +582,7 @@ def run_benchmark(
             for v in cmd.variants:
                 for t in types:
                     bar.set_postfix_str(" / ".join(x for x in (p.label, v, t) if x))
-                    grasps, seconds = _plan(
+                    grasps, seconds = plan_object(
                         _with_config(base, VARIANTS[v].overrides),
                         p.obj,
                         cmd.grasps,
@@ -583,7 +592,7 @@ def run_benchmark(
                     )
                     if grasps_dir is not None:
                         folder = grasps_dir / gripper_name / v / (t or "")
-                        grasps.save(folder / f"{_file_name(p.label)}.npz")
+                        grasps.save(folder / f"{file_name(p.label)}.npz")
                     conformity = None
                     if taxonomy is not None:
                         conformity = grasp_conformity(base.gripper, p.obj, grasps, taxonomy, cmd.conformity)
@@ -594,7 +603,7 @@ def run_benchmark(
         qs = np.concatenate([x.grasps.q for x in planned])
         masks = None
         if taxonomy is not None:
-            masks = np.concatenate([_closing_rows(taxonomy, x.grasps) for x in planned])
+            masks = np.concatenate([closing_rows(taxonomy, x.grasps) for x in planned])
         for protocol in protocols:
             sims = simulate_many(
                 hands[gripper_name],
@@ -628,7 +637,7 @@ def run_benchmark(
                         v,
                         label,
                         source,
-                        _concatenate([x.grasps for x, _ in group]),
+                        concatenate_grasps([x.grasps for x, _ in group]),
                         sum(x.seconds for x, _ in group),
                         [r for _, part in group for r in part],
                     )
@@ -667,7 +676,7 @@ def _grasp_types(gripper: str, planner: GraspPlanner, asked: Sequence[str]) -> l
     return list(dict.fromkeys(asked))
 
 
-def _with_type_closings(protocols: Sequence[PhysicsProtocol]) -> list[PhysicsProtocol]:
+def with_type_closings(protocols: Sequence[PhysicsProtocol]) -> list[PhysicsProtocol]:
     """The protocols asked for, each closing one followed by its per-type closing
     (:meth:`PhysicsProtocol.type_closing`), each once."""
     out: list[PhysicsProtocol] = []
@@ -678,13 +687,13 @@ def _with_type_closings(protocols: Sequence[PhysicsProtocol]) -> list[PhysicsPro
     return out
 
 
-def _closing_rows(taxonomy: Taxonomy, grasps: Grasps) -> np.ndarray:
+def closing_rows(taxonomy: Taxonomy, grasps: Grasps) -> np.ndarray:
     """(B, D) bool: the joints the grasps' type closes, for the per-type closings."""
     assert grasps.grasp_type is not None, "planned without a type"
     return np.tile(taxonomy.closing_joints(grasps.grasp_type).cpu().numpy(), (len(grasps), 1))
 
 
-def _protocols(names: Sequence[str]) -> list[PhysicsProtocol]:
+def named_protocols(names: Sequence[str]) -> list[PhysicsProtocol]:
     """The named protocols of :data:`PROTOCOLS`, in the order given."""
     if not names:
         raise GoagError(f"--protocol needs at least one name; available: {', '.join(PROTOCOLS)}")
@@ -697,13 +706,13 @@ def _protocols(names: Sequence[str]) -> list[PhysicsProtocol]:
     return [PROTOCOLS[n] for n in names]
 
 
-def _file_name(label: str) -> str:
+def file_name(label: str) -> str:
     return "".join(c if c.isalnum() or c in "-_." else "_" for c in label)
 
 
 def _weights_used(planner: GraspPlanner) -> dict[str, Any]:
     """Where a planner's checkpoints came from (its gripper's weights folder, from which
-    `_pretrained_factory` loads them, and each card's creation time and revision), so that a
+    `pretrained_factory` loads them, and each card's creation time and revision), so that a
     report names the weights its numbers belong to."""
     return {
         "folder": str(planner.gripper.folder / WEIGHTS_DIR),
@@ -714,7 +723,7 @@ def _weights_used(planner: GraspPlanner) -> dict[str, Any]:
     }
 
 
-def _config_dict(cmd: BenchmarkCommand) -> dict[str, Any]:
+def command_config(cmd: BenchmarkCommand) -> dict[str, Any]:
     """The command as JSON, its planner settings as the changes from the defaults (``path=value``)."""
     changes = format_changes(changed_settings(cmd.planner, PlannerConfig()))
     return json_safe({**dataclasses.asdict(cmd), "planner": changes})

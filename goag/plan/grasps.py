@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..files import atomic_write
+from ..files import atomic_write, write_npz
 
 SCHEMA = "goag-grasps/1"
 _ARRAYS = (
@@ -122,7 +122,7 @@ class Grasps:
             "frames": "T_object_palm maps palm-frame points to the object frame; contacts are in the palm frame",
             "units": "m, rad",
         }
-        atomic_write(path, lambda f: np.savez(f, **arrays))
+        atomic_write(path, lambda f: write_npz(f, arrays))
         atomic_write(path.with_suffix(".json"), lambda f: f.write(json.dumps(meta, indent=2)), binary=False)
 
     @classmethod

@@ -1,23 +1,18 @@
-"""Many grasps through the physics test: a process pool, or Ray tasks on a cluster.
+"""Many grasps through the physics test, spread over workers (:mod:`goag.eval.workers`: local
+processes or Ray actors).
 
 Workers rebuild the MuJoCo scenes from picklable specs (:class:`~goag.eval.sim.mjcf.HandSpec`,
-:class:`~goag.eval.sim.mjcf.ObjectSpec`, poses and joint values as arrays), so the pool uses the
-``spawn`` start method and works the same on Linux, macOS and Windows. Scripts that call
+:class:`~goag.eval.sim.mjcf.ObjectSpec`, poses and joint values as arrays) and keep one compiled
+simulator per object. Local workers are started with ``spawn``, so scripts that call
 :func:`simulate_many` with ``workers > 1`` need the usual ``if __name__ == "__main__":`` guard.
 Object decompositions are computed (or read from the cache) once, in the calling process.
 """
 
 from __future__ import annotations
 
-import contextlib
 import math
-import multiprocessing as mp
-import os
-import pickle
-import tempfile
 from collections.abc import Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +20,7 @@ import numpy as np
 import trimesh
 from tqdm.auto import tqdm
 
-from ...errors import GoagError
+from ..workers import default_workers, import_ray, run_tasks
 from .decomposition import mesh_hash
 from .mjcf import GripperLike, HandSpec, ObjectSpec, _as_numpy, hand_spec, object_spec
 from .physics import GraspSimulator, PhysicsResult
@@ -37,48 +32,41 @@ ObjectInput = str | Path | trimesh.Trimesh | ObjectSpec
 _Task = tuple[str, list[int], np.ndarray, list[Any], list[np.ndarray | None]]
 """(object key, grasp indices, poses, joint values, the joints each grasp's type closes)."""
 
-_worker_hand: HandSpec | None = None
-_worker_objects: dict[str, ObjectSpec] = {}
-_worker_protocol: PhysicsProtocol = GOAG_MJ_V1
-_worker_early_stop = True
-_worker_sims: dict[str, GraspSimulator] = {}
+
+@dataclass(frozen=True)
+class _Scenes:
+    """What a physics worker is made from: the hand, the objects and the protocol (picklable)."""
+
+    hand: HandSpec
+    objects: dict[str, ObjectSpec]
+    protocol: PhysicsProtocol
+    early_stop: bool
+
+    def __call__(self) -> _Simulators:
+        return _Simulators(self)
 
 
-def _init_worker(
-    hand: HandSpec, objects: dict[str, ObjectSpec], protocol: PhysicsProtocol, early_stop: bool
-) -> None:
-    global _worker_hand, _worker_objects, _worker_protocol, _worker_early_stop
-    _worker_hand, _worker_objects, _worker_protocol, _worker_early_stop = hand, objects, protocol, early_stop
-    _worker_sims.clear()
+class _Simulators:
+    """A worker's simulators, one per object, each compiled the first time a task needs it."""
+
+    def __init__(self, scenes: _Scenes):
+        self.scenes = scenes
+        self.sims: dict[str, GraspSimulator] = {}
+
+    def get(self, key: str) -> GraspSimulator:
+        if key not in self.sims:
+            s = self.scenes
+            self.sims[key] = GraspSimulator(s.hand, s.objects[key], s.protocol)
+        return self.sims[key]
 
 
-def _init_worker_from_file(path: str) -> None:
-    """`_init_worker` with its arguments read from a pickle file: the scene passes through a file,
-    not through the pipe that starts the worker. A worker that dies while starting (a script
-    without a main guard) reads no more of that pipe, and a parent writing a scene larger than the
-    pipe's buffer into it would wait forever."""
-    with open(path, "rb") as f:
-        _init_worker(*pickle.load(f))
-
-
-def _run_task(task: _Task) -> list[tuple[int, PhysicsResult]]:
+def _simulate_task(sims: _Simulators, task: _Task) -> list[tuple[int, PhysicsResult]]:
     key, indices, poses, qs, masks = task
-    sim = _worker_sims.get(key)
-    if sim is None:
-        assert _worker_hand is not None, "worker not initialised"
-        sim = GraspSimulator(_worker_hand, _worker_objects[key], _worker_protocol)
-        _worker_sims[key] = sim
+    sim, early_stop = sims.get(key), sims.scenes.early_stop
     return [
-        (i, sim.simulate(T, q, early_stop=_worker_early_stop, closing_joints=m))
+        (i, sim.simulate(T, q, early_stop=early_stop, closing_joints=m))
         for i, T, q, m in zip(indices, poses, qs, masks, strict=True)
     ]
-
-
-def _ray_task(
-    hand: HandSpec, obj: ObjectSpec, protocol: PhysicsProtocol, early_stop: bool, task: _Task
-) -> list[tuple[int, PhysicsResult]]:
-    _init_worker(hand, {task[0]: obj}, protocol, early_stop)
-    return _run_task(task)
 
 
 def _grasp_parts(grasp: Any) -> tuple[np.ndarray, Any]:
@@ -132,26 +120,6 @@ def _hand(gripper: str | HandSpec | GripperLike) -> HandSpec:
     return hand_spec(gripper)  # type: ignore[arg-type]
 
 
-_MAIN_GUARD = (
-    '`if __name__ == "__main__":` (workers are started with spawn, which re-imports the main module)'
-)
-"""The fix for a script that starts workers from its top-level code, named in both errors about it."""
-
-
-def _default_workers() -> int:
-    if hasattr(os, "sched_getaffinity"):
-        return max(1, len(os.sched_getaffinity(0)))
-    return max(1, os.cpu_count() or 1)
-
-
-def _import_ray() -> Any:
-    try:
-        import ray
-    except ImportError as exc:
-        raise ImportError("simulate_many(ray_address=...) needs Ray: pip install goag[ray]") from exc
-    return ray
-
-
 def simulate_many(
     gripper: str | HandSpec | GripperLike,
     objects: ObjectInput | Sequence[ObjectInput],
@@ -175,8 +143,8 @@ def simulate_many(
             ``T_object_palm`` and ``q``, or one pair of arrays ``(poses (B, 4, 4), q (B, D))``.
         protocol: the test's constants.
         workers: processes (default: the usable CPU cores); 1 runs in this process.
-        ray_address: run as Ray tasks on this cluster ("auto", "ray://host:10001", …) instead
-            of a local pool; needs ``pip install goag[ray]``.
+        ray_address: run on this Ray cluster ("auto", "ray://host:10001", …), one actor per
+            worker, instead of local processes; needs ``pip install goag[ray]``.
         progress: show a tqdm progress bar.
         early_stop: stop each grasp at its first failing sample (see :meth:`GraspSimulator.simulate`).
         cache_dir: decomposition cache folder (default ``objects/cache/``).
@@ -198,13 +166,9 @@ def simulate_many(
             raise ValueError(f"{len(per_grasp)} objects for {n} grasps; give one object or one per grasp")
     if n == 0:
         return []
-    if getattr(mp.current_process(), "_inheriting", False):
-        raise GoagError(
-            "simulate_many was called while a physics worker process was starting up: the script "
-            f"that called it runs its code at import time. Put that code under {_MAIN_GUARD}"
-        )
     hand = _hand(gripper)
-    ray = _import_ray() if ray_address is not None else None
+    if ray_address is not None:
+        import_ray()  # before the objects are decomposed: a missing Ray is said at once
 
     keys = [_object_key(o) for o in per_grasp]
     specs: dict[str, ObjectSpec] = {}
@@ -212,11 +176,11 @@ def simulate_many(
         if key not in specs:
             specs[key] = _prepare_object(obj, protocol, cache_dir)
 
-    workers = _default_workers() if workers is None else max(1, workers)
+    spread = default_workers() if workers is None else max(1, workers)  # for the chunk size only
     by_object: dict[str, list[int]] = {}
     for i, key in enumerate(keys):
         by_object.setdefault(key, []).append(i)
-    chunk = max(1, min(64, math.ceil(n / (4 * workers))))
+    chunk = max(1, min(64, math.ceil(n / (4 * spread))))
     tasks: list[_Task] = []
     for key, idx in by_object.items():
         for s in range(0, len(idx), chunk):
@@ -232,56 +196,12 @@ def simulate_many(
             )
 
     results: list[PhysicsResult | None] = [None] * n
-    bar = tqdm(total=n, desc=f"physics {protocol.name}", unit="grasp", disable=not progress)
-    stack = contextlib.ExitStack()
-    try:
-        if ray is not None:
-            if not ray.is_initialized():
-                ray.init(address=ray_address)
-            remote = ray.remote(_ray_task)
-            hand_ref, protocol_ref = ray.put(hand), ray.put(protocol)
-            obj_refs = {k: ray.put(v) for k, v in specs.items()}
-            pending = [remote.remote(hand_ref, obj_refs[t[0]], protocol_ref, early_stop, t) for t in tasks]
-            while pending:
-                done, pending = ray.wait(pending, num_returns=1)
-                for i, r in ray.get(done[0]):
-                    results[i] = r
-                    bar.update(1)
-        elif workers == 1 or len(tasks) == 1:
-            _init_worker(hand, specs, protocol, early_stop)
-            try:
-                for task in tasks:
-                    for i, r in _run_task(task):
-                        results[i] = r
-                        bar.update(1)
-            finally:
-                _init_worker(hand, {}, protocol, early_stop)
-        else:
-            # An executor, not multiprocessing.Pool: a worker that dies (killed, out of memory, a
-            # crash inside MuJoCo) breaks it with an error, where a Pool waits for the lost task forever.
-            scene = tempfile.NamedTemporaryFile(prefix="goag-physics-", suffix=".pkl", delete=False)
-            stack.callback(os.unlink, scene.name)
-            with scene:
-                pickle.dump((hand, specs, protocol, early_stop), scene, protocol=pickle.HIGHEST_PROTOCOL)
-            with ProcessPoolExecutor(
-                min(workers, len(tasks)),
-                mp_context=mp.get_context("spawn"),
-                initializer=_init_worker_from_file,
-                initargs=(scene.name,),
-            ) as pool:
-                try:
-                    for future in as_completed([pool.submit(_run_task, task) for task in tasks]):
-                        for i, r in future.result():
-                            results[i] = r
-                            bar.update(1)
-                except BrokenProcessPool as exc:
-                    raise GoagError(
-                        "a physics worker process died (killed, out of memory, or crashed in MuJoCo) "
-                        f"after {bar.n} of {n} grasps; rerun with workers=1 to find the grasp. If this "
-                        f"was called from a script, check that the script's top-level code is under {_MAIN_GUARD}"
-                    ) from exc
-    finally:
-        bar.close()
-        stack.close()
+    scenes = _Scenes(hand, specs, protocol, early_stop)
+    with tqdm(total=n, desc=f"physics {protocol.name}", unit="grasp", disable=not progress) as bar:
+        done = run_tasks(scenes, _simulate_task, tasks, workers=workers, ray_address=ray_address)
+        for _, part in done:
+            for i, r in part:
+                results[i] = r
+            bar.update(len(part))
     assert all(r is not None for r in results)
     return results  # type: ignore[return-value]
