@@ -72,7 +72,7 @@ from .object_field import ObjectField, ObjectFieldConfig
 from .objects import GraspObject
 from .optimize import OptimizationResult, OptimizeConfig, optimize_grasps
 from .palm_poses import DEFAULT_HULL_DILATION, sample_palm_poses, validate_palm_poses
-from .ranking import TouchingPoints, rank_score, touching_points
+from .ranking import TouchingPoints, opposition, rank_score, touching_points
 
 
 @dataclass(frozen=True)
@@ -688,7 +688,8 @@ class GraspPlanner:
         """(B,) :func:`goag.plan.ranking.rank_score` of planned grasps, from the contacts the hand
         makes at ``q`` (B, D): :meth:`realised_force_closure`, the deepest self-penetration, the
         deepest penetration into the object (both ways; ``penetration`` (B,) [m] when it is known
-        already, as `Realisation.max_penetration`) and the number of links touching. No physics."""
+        already, as `Realisation.max_penetration`), whether two touching links push against each other
+        (:func:`goag.plan.ranking.opposition`) and the number of links touching. No physics."""
         touching = touching_points(self.gripper, prepared.obj, T_object_palm, q)
         realised_fc = self.realised_force_closure(prepared, T_object_palm, touching)
         pairs = self.gripper.collision_pairs
@@ -703,7 +704,12 @@ class GraspPlanner:
             depth = link_distances(self.gripper, prepared.obj, T_object_palm, q)
             penetration = torch.relu(-depth).amax(dim=1)
         return rank_score(
-            realised_fc, self_penetration.to(q.device), penetration, (near_points > 0).sum(dim=1), L
+            realised_fc,
+            self_penetration.to(q.device),
+            penetration,
+            opposition(prepared.obj, T_object_palm, touching, L),
+            (near_points > 0).sum(dim=1),
+            L,
         )
 
     def realised_force_closure(
