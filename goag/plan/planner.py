@@ -123,13 +123,14 @@ class PlannerConfig:
     contact_source: str = DEFAULT_CONTACT_SOURCE
     """Name of the stage-1 contact source (:data:`goag.plan.contact_sources.CONTACT_SOURCES`):
     ``cvae`` (the learned prior) or ``random`` (noise, the baseline measuring what the prior adds)."""
-    candidates: int = 2
+    candidates: int = 4
     """Grasps planned per returned grasp: each returned grasp is the best of this many candidates
     (their own palm poses), ranked on the closed hand's real contacts (:mod:`goag.plan.ranking`,
-    :meth:`GraspPlanner.rank`); 1 returns every planned grasp. A deviation from the paper: 2
-    against 1 (50 grasps per object) raised strict success on the demo objects under every
-    protocol and on the real scans under goag-mj-v1, lost significantly nowhere, and doubles the
-    planning time (docs/results/ranking_session15.md)."""
+    :meth:`GraspPlanner.rank`); 1 returns every planned grasp. A deviation from the paper: 4
+    against 2 (50 grasps per object on the real scans, every hand, and the Shadow on the demo
+    objects) raised strict success under every protocol, significantly in most, lost nowhere, and
+    doubles the planning time (docs/results/candidates_session24.md); 2 against 1:
+    docs/results/ranking_session15.md."""
 
     palm_standoff: float = 0.02
     """How far back along the palm normal [m] the palm poses of a grasp type that does not admit
