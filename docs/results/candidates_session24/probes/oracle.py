@@ -12,6 +12,10 @@ from goag.plan.objects import load_object
 from goag.plan.planner import GraspPlanner, PlannerConfig
 from goag.plan.grasps import Grasps
 from goag.plan.ranking import touching_points, opposition
+from goag.plan.force_closure import FrictionConfig
+from goag.models.links_mapper import ContactSelection
+from goag.plan.planner import ObjectEncoding
+from dataclasses import replace
 
 ap = argparse.ArgumentParser()
 ap.add_argument("run"); ap.add_argument("--hand", default="shadow")
@@ -21,6 +25,14 @@ a = ap.parse_args()
 torch.set_num_threads(1)
 planner = GraspPlanner.from_pretrained(a.hand, PlannerConfig(candidates=1))
 L = len(planner.gripper.link_names)
+frictions = {"fc06": FrictionConfig(mu=0.6), "fc06t": FrictionConfig(mu=0.6, torsional_friction=0.005),
+             "fc3t": FrictionConfig(mu=3.0, torsional_friction=0.005)}
+variants = {k: planner.with_config(replace(planner.cfg, friction=f)) for k, f in frictions.items()}
+def realised_fc(pl, prep, T, touch):
+    sel = ContactSelection(touch.points, torch.full_like(touch.links, -1), touch.near, touch.near.float(), touch.links)
+    enc = ObjectEncoding(torch.empty(len(touch.points), 0), T)
+    r = pl.check_force_closure(prep, enc, sel, touch.links)
+    return r.passed, r.margin
 entries = resolve_objects(Path(a.objects))
 feats = {}
 for label, entry in zip(object_labels(entries), entries):
@@ -35,6 +47,7 @@ for label, entry in zip(object_labels(entries), entries):
     score = planner.rank(prep, T, q, pen)
     touch = touching_points(planner.gripper, prep.obj, T, q)
     opp = opposition(prep.obj, T, touch, L)
+    extra = {k: realised_fc(v, prep, T, touch) for k, v in variants.items()}
     # per-link mean normals, for the balance measure
     batch, point = touch.near.nonzero(as_tuple=True)
     x = touch.points[batch, point]
@@ -57,14 +70,14 @@ for label, entry in zip(object_labels(entries), entries):
             bal = float(np.linalg.norm(N @ w))
         feats[(label, str(i))] = dict(score=float(score[i]), opp=float(opp[i]), balance=bal,
             links=int(present.sum()), fc=float(score[i]) >= 4, pen=float(pen[i]),
-            valid=(float(score[i]) % 4) >= 2)
+            valid=(float(score[i]) % 4) >= 2, **{k: bool(v[0][i]) for k, v in extra.items()}, **{k + '_m': float(v[1][i]) for k, v in extra.items()})
     print(label, len(q), file=sys.stderr)
 rows = list(csv.DictReader(open(Path(a.run) / "grasps.csv")))
 protocols = sorted({r["protocol"] for r in rows})
 ok = {(r["protocol"], r["object"], r["grasp"]): r["strict_success"] == "1" for r in rows if r["variant"] == a.variant}
-out = Path(a.run) / f"oracle_features_{a.variant}.csv"
+out = Path(a.run) / f"oracle_features2_{a.variant}.csv"
 with open(out, "w") as fh:
-    w = csv.writer(fh); keys = ["score", "opp", "balance", "links", "fc", "valid", "pen"]
+    w = csv.writer(fh); keys = ["score", "opp", "balance", "links", "fc", "valid", "pen"] + list(frictions) + [k + "_m" for k in frictions]
     w.writerow(["object", "grasp"] + keys + protocols)
     for (o, i), d in feats.items():
         w.writerow([o, i] + [d[k] for k in keys] + [int(ok[(p, o, i)]) for p in protocols])
