@@ -122,3 +122,27 @@ def test_hull_clearance_is_the_depth_inside_and_a_lower_bound_outside(tiny_hand)
         value[5:10].min(), abs=1e-6
     )
     assert both[2] == float("inf")
+
+
+def test_hull_clearance_within_a_bound_is_exact_below_it(load_gripper) -> None:
+    # A hull with more planes than the first pass screens with: points that the screen puts
+    # beyond ``exact_within`` must truly lie beyond it, and every value at or below it is exact.
+    gripper = load_gripper("shadow")
+    _, planes = gripper._collision_geometry
+    real = (planes[:, :, :3].norm(dim=2) > 0).sum(dim=1)
+    link = int(real.argmax())
+    name = gripper.link_names[link]
+    assert real[link] > 2 * gripper._screening_planes.shape[1]
+    lo, hi = gripper.link_meshes[name].convex_hull.bounds
+    rng = np.random.default_rng(1)
+    points = torch.as_tensor(rng.uniform(lo - 0.01, hi + 0.01, size=(3000, 3)), dtype=torch.float32)
+    pose = torch.eye(4)[None].expand(len(points), 4, 4)
+    links = torch.full((len(points),), link)
+    owner = torch.arange(len(points))
+    full = gripper.hull_clearance(pose, links, points, owner)
+    within = 0.003
+    screened = gripper.hull_clearance(pose, links, points, owner, exact_within=within)
+    below = full <= within
+    assert below.sum() > 100 and (~below).sum() > 100
+    assert torch.equal(screened[below], full[below])
+    assert (screened[~below] > within).all() and (screened[~below] <= full[~below]).all()

@@ -312,6 +312,8 @@ SELF_COLLISION_PLANES = 128
 
 COARSE_SELF_COLLISION = (64, 48, 32)
 """Points, of which edge points, and planes per link of the coarse self-collision test."""
+SCREENING_PLANES = 16
+"""Planes per link of `Gripper.hull_clearance`'s first pass."""
 
 
 def _self_collision_points(
@@ -346,6 +348,23 @@ def _outer_planes(hull: trimesh.Trimesh, limit: int = SELF_COLLISION_PLANES) -> 
     directions = np.concatenate([facets, spread])
     support = (np.asarray(hull.vertices) @ directions.T).max(axis=0)
     return np.c_[directions, support]
+
+
+def _plane_values(local: Tensor, link: Tensor, planes: Tensor) -> Tensor:
+    """(m,) ``max_f (n_f·x − d_f)`` of points ``local`` (m, 3), each in the frame of its link
+    ``link`` (m,), over that link's planes ``planes[link]`` (L, F, 4): grouped by link, each group
+    one product with its link's planes."""
+    value = torch.empty(len(local), dtype=local.dtype, device=local.device)
+    order = torch.argsort(link)
+    counts = torch.bincount(link, minlength=len(planes)).tolist()
+    chunk = max(1, (1 << 22) // planes.shape[1])
+    start = 0
+    for index, count in enumerate(counts):
+        pl = planes[index]
+        for rows in torch.split(order[start : start + count], chunk):
+            value[rows] = (local[rows] @ pl[:, :3].T - pl[:, 3]).amax(dim=1)
+        start += count
+    return value
 
 
 def _convex_solid(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
@@ -1211,16 +1230,13 @@ class Gripper:
                 local = samples[src] @ R.transpose(1, 2) + t[:, None]  # (n, S, 3)
                 pl = planes[dst]  # (n, F, 4)
                 signed = local @ pl[..., :3].transpose(1, 2) - pl[:, None, :, 3]  # (n, S, F)
-                binding = signed.max(dim=2)  # per point, the plane it is least inside
-                deepest = (-binding.values).max(dim=1)  # per pair, its deepest point
+                # Per point, the plane it is least inside; per pair, its deepest point. Only the
+                # deepest point's plane is wanted, so the (n, S) search takes values alone (a max
+                # with indices over every point costs about twice as much).
+                deepest = (-signed.amax(dim=2)).max(dim=1)
                 index = torch.arange(len(rows), device=self.device)
-                found.append(
-                    (
-                        deepest.values,
-                        samples[src, deepest.indices],
-                        pl[index, binding.indices[index, deepest.indices]],
-                    )
-                )
+                binding = signed[index, deepest.indices].argmax(dim=1)
+                found.append((deepest.values, samples[src, deepest.indices], pl[index, binding]))
             (d_ab, p_ab, f_ab), (d_ba, p_ba, f_ba) = found
             first = d_ab >= d_ba
             depth[rows] = torch.where(first, d_ab, d_ba)
@@ -1229,7 +1245,27 @@ class Gripper:
             plane[rows] = torch.where(first[:, None], f_ab, f_ba)
         return PairWitness(depth, a_in_b, point, plane)
 
-    def hull_clearance(self, poses: Tensor, links: Tensor, points: Tensor, owner: Tensor) -> Tensor:
+    @cached_property
+    def _screening_planes(self) -> Tensor:
+        """(L, K, 4): `SCREENING_PLANES` of each link's hull planes (`_collision_geometry`), spread
+        over their normals (farthest-point order), for `hull_clearance`'s first pass. A subset of a
+        link's planes can only read a point as nearer its hull than all of them do."""
+        _, planes = self._collision_geometry
+        picked = []
+        for pl in planes:
+            real = torch.nonzero(pl[:, :3].norm(dim=1) > 0).squeeze(1)  # padding planes have n = 0
+            chosen = [int(real[0])]
+            gap = (pl[real, :3] - pl[chosen[0], :3]).norm(dim=1)
+            while len(chosen) < min(SCREENING_PLANES, len(real)):
+                chosen.append(int(real[gap.argmax()]))
+                gap = torch.minimum(gap, (pl[real, :3] - pl[chosen[-1], :3]).norm(dim=1))
+            chosen += chosen[:1] * (SCREENING_PLANES - len(chosen))
+            picked.append(pl[chosen])
+        return torch.stack(picked)
+
+    def hull_clearance(
+        self, poses: Tensor, links: Tensor, points: Tensor, owner: Tensor, exact_within: float = torch.inf
+    ) -> Tensor:
         """How far outside its link's convex hull the nearest of a set of points lies, per link.
 
         For n links ``links`` (n,) at ``poses`` (n, 4, 4) and m points (m, 3) in the same frame,
@@ -1239,6 +1275,11 @@ class Gripper:
         nearest point's distance. The planner measures its own points inside the object; this is
         the other way round, the object's points inside the hand, where a thin plate or a corner
         enters a phalanx between the hand's test points (and what MuJoCo measures on the hulls).
+
+        The value is as stated where it is at most ``exact_within`` [m]; above, it is only known
+        to be above: points that a few of the planes (`_screening_planes`) already put further
+        out than that are not tested on the rest, which spares most of the work when the points
+        come from a ball around a link's bounding sphere.
         """
         _, planes = self._collision_geometry
         out = poses.new_full((len(links),), torch.inf)
@@ -1246,18 +1287,13 @@ class Gripper:
             return out
         T = poses[owner]
         local = ((points - T[:, :3, 3])[:, None] @ T[:, :3, :3]).squeeze(1)  # Rᵀ (x − t), link frame
-        # Grouped by link, each group is one product with that link's planes.
         point_link = links[owner]
-        order = torch.argsort(point_link)
-        counts = torch.bincount(point_link, minlength=len(planes)).tolist()
         value = torch.empty(len(owner), dtype=poses.dtype, device=poses.device)
-        chunk = max(1, (1 << 22) // planes.shape[1])
-        start = 0
-        for link, count in enumerate(counts):
-            pl = planes[link]
-            for rows in torch.split(order[start : start + count], chunk):
-                value[rows] = (local[rows] @ pl[:, :3].T - pl[:, 3]).amax(dim=1)
-            start += count
+        todo = torch.arange(len(owner), device=poses.device)
+        if exact_within < torch.inf:
+            value = _plane_values(local, point_link, self._screening_planes)
+            todo = torch.nonzero(value <= exact_within).squeeze(1)
+        value[todo] = _plane_values(local[todo], point_link[todo], planes)
         return out.scatter_reduce_(0, owner, value, "amin")
 
     def self_collision(self, q: Tensor, tolerance: float = 1e-3) -> Tensor:

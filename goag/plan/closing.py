@@ -258,7 +258,7 @@ class _Evaluator:
             # The object's points into the palm frame of their grasp: Rᵀ (x − t).
             grasp = rows[g[near]][owner]
             points = ((self.object_points[index] - self.t[grasp])[:, None] @ self.R[grasp]).squeeze(1)
-            inner = self.gripper.hull_clearance(T[near], k[near], points, owner)
+            inner = self.gripper.hull_clearance(T[near], k[near], points, owner, max(exact_within, 0.0))
             bound = bound.clone()
             bound[near] = torch.minimum(inner, torch.full_like(inner, max(exact_within, 0.0)))
         out[g, k] = bound
