@@ -132,7 +132,7 @@ def test_hull_clearance_within_a_bound_is_exact_below_it(load_gripper) -> None:
     real = (planes[:, :, :3].norm(dim=2) > 0).sum(dim=1)
     link = int(real.argmax())
     name = gripper.link_names[link]
-    assert real[link] > 2 * gripper._screening_planes.shape[1]
+    assert real[link] > 2 * gripper._screening_planes[0].shape[1]
     lo, hi = gripper.link_meshes[name].convex_hull.bounds
     rng = np.random.default_rng(1)
     points = torch.as_tensor(rng.uniform(lo - 0.01, hi + 0.01, size=(3000, 3)), dtype=torch.float32)
@@ -146,3 +146,27 @@ def test_hull_clearance_within_a_bound_is_exact_below_it(load_gripper) -> None:
     assert below.sum() > 100 and (~below).sum() > 100
     assert torch.equal(screened[below], full[below])
     assert (screened[~below] > within).all() and (screened[~below] <= full[~below]).all()
+
+
+@pytest.mark.parametrize("coarse", [True, False])
+def test_pair_witness_positive_only_keeps_every_positive_depth(coarse: bool, load_gripper) -> None:
+    # Random Shadow hands, every link pair: where a pair penetrates, the screened search finds
+    # the same depth, point and plane; elsewhere it reports a bound that is at most 0.
+    gripper = load_gripper("shadow")
+    q = gripper.sample_q(200, torch.Generator().manual_seed(3))
+    poses = gripper.link_poses(q)
+    pairs = torch.tensor(gripper.collision_pairs)
+    rows = torch.arange(len(q)).repeat_interleave(len(pairs))
+    a, b = pairs[:, 0].repeat(len(q)), pairs[:, 1].repeat(len(q))
+    full = gripper.pair_penetration_witness(poses[rows, a], poses[rows, b], a, b, coarse)
+    screened = gripper.pair_penetration_witness(
+        poses[rows, a], poses[rows, b], a, b, coarse, positive_only=True
+    )
+    inside = full.depth > 0
+    assert 20 < inside.sum() < 0.5 * len(inside)
+    assert torch.equal(screened.depth[inside], full.depth[inside])
+    assert torch.equal(screened.point[inside], full.point[inside])
+    assert torch.equal(screened.plane[inside], full.plane[inside])
+    assert (screened.depth[~inside] <= 0).all() and (
+        screened.depth[~inside] >= full.depth[~inside] - 1e-6
+    ).all()

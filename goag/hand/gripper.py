@@ -313,7 +313,10 @@ SELF_COLLISION_PLANES = 128
 COARSE_SELF_COLLISION = (64, 48, 32)
 """Points, of which edge points, and planes per link of the coarse self-collision test."""
 SCREENING_PLANES = 16
-"""Planes per link of `Gripper.hull_clearance`'s first pass."""
+"""Planes per link of `Gripper.hull_clearance`'s first pass (half as many for the coarse pair test's)."""
+_SCREEN_SLACK = 1e-6
+"""[m] by which a screened pair bound may fall below the pair's depth through rounding (the
+screen multiplies in another order): pairs screened within it of touching are still searched."""
 
 
 def _self_collision_points(
@@ -350,17 +353,35 @@ def _outer_planes(hull: trimesh.Trimesh, limit: int = SELF_COLLISION_PLANES) -> 
     return np.c_[directions, support]
 
 
-def _plane_values(local: Tensor, link: Tensor, planes: Tensor) -> Tensor:
+def _spread_planes(planes: Tensor, k: int) -> Tensor:
+    """(L, k, 4): per link, ``k`` of its real planes ``planes`` (L, F, 4) (padding planes have a
+    zero normal), the first one and then each the farthest in normal from those taken; a link
+    with fewer repeats its first."""
+    picked = []
+    for pl in planes:
+        real = torch.nonzero(pl[:, :3].norm(dim=1) > 0).squeeze(1)
+        chosen = [int(real[0])]
+        gap = (pl[real, :3] - pl[chosen[0], :3]).norm(dim=1)
+        while len(chosen) < min(k, len(real)):
+            chosen.append(int(real[gap.argmax()]))
+            gap = torch.minimum(gap, (pl[real, :3] - pl[chosen[-1], :3]).norm(dim=1))
+        chosen += chosen[:1] * (k - len(chosen))
+        picked.append(pl[chosen])
+    return torch.stack(picked)
+
+
+def _plane_values(local: Tensor, link: Tensor, planes: Tensor, widths: Tensor) -> Tensor:
     """(m,) ``max_f (n_f·x − d_f)`` of points ``local`` (m, 3), each in the frame of its link
-    ``link`` (m,), over that link's planes ``planes[link]`` (L, F, 4): grouped by link, each group
-    one product with its link's planes."""
+    ``link`` (m,), over that link's planes ``planes[link]`` (L, F, 4), the first ``widths[link]``
+    of them ((L,), the rest padding): grouped by link, each group one product with its link's
+    planes."""
     value = torch.empty(len(local), dtype=local.dtype, device=local.device)
     order = torch.argsort(link)
     counts = torch.bincount(link, minlength=len(planes)).tolist()
     chunk = max(1, (1 << 22) // planes.shape[1])
     start = 0
     for index, count in enumerate(counts):
-        pl = planes[index]
+        pl = planes[index, : int(widths[index])]
         for rows in torch.split(order[start : start + count], chunk):
             value[rows] = (local[rows] @ pl[:, :3].T - pl[:, 3]).amax(dim=1)
         start += count
@@ -1134,6 +1155,16 @@ class Gripper:
         return as_tensor(points), as_tensor(padded)
 
     @cached_property
+    def _plane_counts(self) -> tuple[Tensor, Tensor]:
+        """(L,) number of real (not padding) planes of each link's hull, in the fine and the coarse
+        geometry; `_pair_geometry` puts them first."""
+
+        def count(planes: Tensor) -> Tensor:
+            return (planes[:, :, :3].norm(dim=2) > 0).sum(dim=1).clamp(min=1)
+
+        return count(self._collision_geometry[1]), count(self._coarse_collision_geometry[1])
+
+    @cached_property
     def collision_pairs(self) -> list[tuple[int, int]]:
         """Link pairs checked for self-collision: all pairs, minus those joined by one joint
         (fixed joints merge links into one body) and pairs that already overlap at the open pose
@@ -1200,9 +1231,15 @@ class Gripper:
         link_a: Tensor,
         link_b: Tensor,
         coarse: bool = False,
+        positive_only: bool = False,
     ) -> PairWitness:
         """`pair_penetration_at`, with the test point and the hull plane that give each pair's
-        depth (`PairWitness`), from which its gradient is written out."""
+        depth (`PairWitness`), from which its gradient is written out.
+
+        With ``positive_only`` only depths above 0 are exact: a pair that a few of the planes
+        (`_screening_planes`) already show apart, every test point of each link outside one of
+        them on the other, gets that bound (≤ 0, above its depth) and no witness, which spares
+        most pairs of a hand whose bounding spheres overlap without the links touching."""
         samples, planes = self._coarse_collision_geometry if coarse else self._collision_geometry
         S, F = samples.shape[1], planes.shape[1]
         n = len(link_a)
@@ -1217,6 +1254,10 @@ class Gripper:
         point = pose_a.new_zeros(n, 3)
         plane = pose_a.new_zeros(n, 4)
         near = torch.nonzero(gap <= 0).squeeze(1)
+        if positive_only and len(near):
+            bound = self._screened_depth(pose_a[near], pose_b[near], link_a[near], link_b[near], coarse)
+            depth[near] = bound
+            near = near[bound > -_SCREEN_SLACK]
         chunk = max(1, (1 << 22) // (S * F))  # bounded memory: ~4 M plane tests per chunk
         for rows in torch.split(near, chunk):
             found = []
@@ -1228,15 +1269,25 @@ class Gripper:
                 R = T_dst[:, :3, :3].transpose(1, 2) @ T_src[:, :3, :3]
                 t = ((T_src[:, :3, 3] - T_dst[:, :3, 3])[:, None] @ T_dst[:, :3, :3]).squeeze(1)
                 local = samples[src] @ R.transpose(1, 2) + t[:, None]  # (n, S, 3)
-                pl = planes[dst]  # (n, F, 4)
-                signed = local @ pl[..., :3].transpose(1, 2) - pl[:, None, :, 3]  # (n, S, F)
-                # Per point, the plane it is least inside; per pair, its deepest point. Only the
-                # deepest point's plane is wanted, so the (n, S) search takes values alone (a max
-                # with indices over every point costs about twice as much).
-                deepest = (-signed.amax(dim=2)).max(dim=1)
-                index = torch.arange(len(rows), device=self.device)
-                binding = signed[index, deepest.indices].argmax(dim=1)
-                found.append((deepest.values, samples[src, deepest.indices], pl[index, binding]))
+                value = local.new_empty(len(rows))
+                deepest_point = torch.empty(len(rows), dtype=torch.long, device=self.device)
+                binding_plane = local.new_empty(len(rows), 4)
+                # Grouped by how many planes the destination hull has (a box has 6 of the F), so
+                # that no group tests the padding planes, which never bind.
+                width = self._plane_counts[1 if coarse else 0][dst]
+                for w in torch.unique(width).tolist():
+                    group = torch.nonzero(width == w).squeeze(1)
+                    pl = planes[dst[group], :w]  # (g, w, 4)
+                    signed = local[group] @ pl[..., :3].transpose(1, 2) - pl[:, None, :, 3]  # (g, S, w)
+                    # Per point, the plane it is least inside; per pair, its deepest point. Only
+                    # the deepest point's plane is wanted, so the (g, S) search takes values alone
+                    # (a max with indices over every point costs about twice as much).
+                    deepest = (-signed.amax(dim=2)).max(dim=1)
+                    index = torch.arange(len(group), device=self.device)
+                    value[group] = deepest.values
+                    deepest_point[group] = deepest.indices
+                    binding_plane[group] = pl[index, signed[index, deepest.indices].argmax(dim=1)]
+                found.append((value, samples[src, deepest_point], binding_plane))
             (d_ab, p_ab, f_ab), (d_ba, p_ba, f_ba) = found
             first = d_ab >= d_ba
             depth[rows] = torch.where(first, d_ab, d_ba)
@@ -1245,23 +1296,46 @@ class Gripper:
             plane[rows] = torch.where(first[:, None], f_ab, f_ba)
         return PairWitness(depth, a_in_b, point, plane)
 
+    def _screened_depth(
+        self, pose_a: Tensor, pose_b: Tensor, link_a: Tensor, link_b: Tensor, coarse: bool
+    ) -> Tensor:
+        """(n,) a bound above `pair_penetration_at` of n link pairs, give or take rounding: its
+        test on the screening planes alone (`_screening_planes`), a superset of each hull's plane
+        polytope. The planes go into the frame of the link whose points they test, so that the
+        pairs of one source link make one product with its points: n·(R s + t) − d =
+        (Rᵀn)·s − (d − n·t)."""
+        samples = (self._coarse_collision_geometry if coarse else self._collision_geometry)[0]
+        planes = self._screening_planes[1 if coarse else 0]
+        K = planes.shape[1]
+        out = pose_a.new_full((len(link_a),), -torch.inf)
+        for src, dst, T_src, T_dst in ((link_a, link_b, pose_a, pose_b), (link_b, link_a, pose_b, pose_a)):
+            R = T_dst[:, :3, :3].transpose(1, 2) @ T_src[:, :3, :3]  # source frame into destination's
+            t = ((T_src[:, :3, 3] - T_dst[:, :3, 3])[:, None] @ T_dst[:, :3, :3]).squeeze(1)
+            pl = planes[dst]  # (n, K, 4), destination frame
+            normal = pl[..., :3] @ R  # (n, K, 3): Rᵀ n, as rows
+            offset = pl[..., 3] - (pl[..., :3] @ t[:, :, None]).squeeze(-1)  # (n, K)
+            order = torch.argsort(src)
+            counts = torch.bincount(src, minlength=len(samples)).tolist()
+            start = 0
+            chunk = max(1, (1 << 22) // (samples.shape[1] * K))
+            for link, count in enumerate(counts):
+                for rows in torch.split(order[start : start + count], chunk) if count else ():
+                    signed = samples[link] @ normal[rows].reshape(-1, 3).T - offset[rows].reshape(-1)
+                    deepest = (-signed.reshape(len(samples[link]), len(rows), K).amax(dim=2)).amax(dim=0)
+                    out[rows] = torch.maximum(out[rows], deepest)
+                start += count
+        return out
+
     @cached_property
-    def _screening_planes(self) -> Tensor:
-        """(L, K, 4): `SCREENING_PLANES` of each link's hull planes (`_collision_geometry`), spread
-        over their normals (farthest-point order), for `hull_clearance`'s first pass. A subset of a
-        link's planes can only read a point as nearer its hull than all of them do."""
-        _, planes = self._collision_geometry
-        picked = []
-        for pl in planes:
-            real = torch.nonzero(pl[:, :3].norm(dim=1) > 0).squeeze(1)  # padding planes have n = 0
-            chosen = [int(real[0])]
-            gap = (pl[real, :3] - pl[chosen[0], :3]).norm(dim=1)
-            while len(chosen) < min(SCREENING_PLANES, len(real)):
-                chosen.append(int(real[gap.argmax()]))
-                gap = torch.minimum(gap, (pl[real, :3] - pl[chosen[-1], :3]).norm(dim=1))
-            chosen += chosen[:1] * (SCREENING_PLANES - len(chosen))
-            picked.append(pl[chosen])
-        return torch.stack(picked)
+    def _screening_planes(self) -> tuple[Tensor, Tensor]:
+        """(L, K, 4) each: `SCREENING_PLANES` of each link's hull planes in the fine and the coarse
+        geometry (`_collision_geometry`, `_coarse_collision_geometry`), spread over their normals,
+        for the first passes of `hull_clearance` and `pair_penetration_witness`. A subset of a
+        link's planes can only read a point as nearer its hull (or deeper in it) than all of them."""
+        return (
+            _spread_planes(self._collision_geometry[1], SCREENING_PLANES),
+            _spread_planes(self._coarse_collision_geometry[1], SCREENING_PLANES // 2),
+        )
 
     def hull_clearance(
         self, poses: Tensor, links: Tensor, points: Tensor, owner: Tensor, exact_within: float = torch.inf
@@ -1291,9 +1365,10 @@ class Gripper:
         value = torch.empty(len(owner), dtype=poses.dtype, device=poses.device)
         todo = torch.arange(len(owner), device=poses.device)
         if exact_within < torch.inf:
-            value = _plane_values(local, point_link, self._screening_planes)
+            screen = self._screening_planes[0]
+            value = _plane_values(local, point_link, screen, torch.full((len(screen),), screen.shape[1]))
             todo = torch.nonzero(value <= exact_within).squeeze(1)
-        value[todo] = _plane_values(local[todo], point_link[todo], planes)
+        value[todo] = _plane_values(local[todo], point_link[todo], planes, self._plane_counts[0])
         return out.scatter_reduce_(0, owner, value, "amin")
 
     def self_collision(self, q: Tensor, tolerance: float = 1e-3) -> Tensor:

@@ -625,7 +625,10 @@ def _crossing(gripper: Gripper, poses: Tensor, pairs: Tensor, gradient: bool) ->
     rows, k = torch.nonzero(gap <= 0, as_tuple=True)
     if len(rows) == 0:
         return value, d_poses
-    witness = gripper.pair_penetration_witness(poses[rows, a[k]], poses[rows, b[k]], a[k], b[k], coarse=True)
+    # Only positive depths count (and have a gradient), so pairs shown apart are not searched.
+    witness = gripper.pair_penetration_witness(
+        poses[rows, a[k]], poses[rows, b[k]], a[k], b[k], coarse=True, positive_only=True
+    )
     inside = witness.depth > 0
     value.index_add_(0, rows, witness.depth.clamp(min=0.0))
     if d_poses is None or not inside.any():
