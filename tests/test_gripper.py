@@ -408,11 +408,14 @@ def test_geometry_hash_ignores_the_triangulation_of_primitives(tiny_hand_folder:
 
 
 @pytest.mark.parametrize("name", ["allegro", "barrett", "shadow"])
-def test_shipped_palm_centre_is_in_front_of_the_open_hand(name: str) -> None:
+def test_shipped_palm_centre_is_at_the_front_of_the_open_hand(name: str) -> None:
     # Sampled palm poses put palm_center on the object's dilated hull: nothing of the open hand
-    # near the palm axis may reach further forward, or every grasp starts inside the object.
+    # near the palm axis may reach further forward, or every grasp starts inside the object; and
+    # the hand may not stay far behind it either, or every grasp starts with the palm off the
+    # object (docs/results/palm_session25.md).
     clearance, link = palm_clearance(Gripper.from_name(name))
     assert clearance <= 0.002, f"{link} reaches {1000 * clearance:.1f} mm in front of palm_center"
+    assert clearance >= -0.001, f"{link} stays {-1000 * clearance:.1f} mm behind palm_center"
 
 
 def test_collision_surface_covers_corners_and_edges(tiny_hand: Gripper) -> None:

@@ -150,6 +150,28 @@ def test_check_reports_taxonomy_problems(tiny_hand_folder: Path) -> None:
     assert "taxonomy.json: grasp_types.f34.regions.t.links[0]: unknown link 'link_99'" in text
 
 
+@pytest.mark.parametrize("offset", [0.005, -0.005])
+def test_check_warns_when_palm_center_is_off_the_hand(tiny_hand_folder: Path, offset: float) -> None:
+    # palm_center 5 mm in front of the open hand's front (a gap to every object) or 5 mm behind
+    # it (every grasp starting inside the object): both are reported, with the move that fixes them.
+    toml = tiny_hand_folder / "gripper.toml"
+    front = derived_palm_center(Gripper.from_name("tiny_hand", root=tiny_hand_folder.parent))
+    point = front + offset * np.array([1.0, 0.0, 0.0])  # the tiny hand's palm faces +x
+    toml.write_text(toml.read_text() + f"palm_center = [{point[0]:.6f}, {point[1]:.6f}, {point[2]:.6f}]\n")
+    text, code = check_gripper(tiny_hand_folder)
+    assert code == 0, text
+    if offset > 0:
+        assert (
+            "stays 5.0 mm behind palm_center" in text
+            and "move palm_center 5.0 mm against palm_normal" in text
+        )
+    else:
+        assert (
+            "reaches 5.0 mm in front of palm_center" in text
+            and "move palm_center 5.0 mm along palm_normal" in text
+        )
+
+
 def test_check_warns_about_missing_taxonomy(tiny_hand_folder: Path) -> None:
     text, code = check_gripper(tiny_hand_folder)
     assert code == 0, text

@@ -151,6 +151,13 @@ def _describe(gripper: Gripper, bare: bool) -> tuple[list[str], list[str], list[
             f"(within {1000 * PALM_CLEARANCE_RADIUS:.0f} mm of the palm axis): sampled palm poses will "
             f"start grasps inside the object; move palm_center {1000 * clearance:.1f} mm along palm_normal"
         )
+    elif link and clearance < -0.001:
+        warnings.append(
+            f"at the open pose the hand ({link}) stays {-1000 * clearance:.1f} mm behind palm_center "
+            f"(within {1000 * PALM_CLEARANCE_RADIUS:.0f} mm of the palm axis): sampled palm poses will "
+            f"leave that gap between the palm and the object, and grasps hold less often; move "
+            f"palm_center {-1000 * clearance:.1f} mm against palm_normal"
+        )
     lines.append(f"closing directions (the planner's closing stage): {_closing_text(gripper)}")
     derived = derived_closing_directions(gripper)
     overridden = [
