@@ -353,13 +353,13 @@ def _outer_planes(hull: trimesh.Trimesh, limit: int = SELF_COLLISION_PLANES) -> 
     return np.c_[directions, support]
 
 
-def _spread_planes(planes: Tensor, k: int) -> Tensor:
-    """(L, k, 4): per link, ``k`` of its real planes ``planes`` (L, F, 4) (padding planes have a
-    zero normal), the first one and then each the farthest in normal from those taken; a link
-    with fewer repeats its first."""
+def _spread_planes(planes: Tensor, counts: Tensor, k: int) -> Tensor:
+    """(L, k, 4): per link, ``k`` of its real planes, the first ``counts`` (L,) of ``planes``
+    (L, F, 4): the first one and then each the farthest in normal from those taken; a link with
+    fewer repeats its first."""
     picked = []
-    for pl in planes:
-        real = torch.nonzero(pl[:, :3].norm(dim=1) > 0).squeeze(1)
+    for pl, count in zip(planes, counts.tolist(), strict=True):
+        real = torch.arange(count)
         chosen = [int(real[0])]
         gap = (pl[real, :3] - pl[chosen[0], :3]).norm(dim=1)
         while len(chosen) < min(k, len(real)):
@@ -1332,9 +1332,10 @@ class Gripper:
         geometry (`_collision_geometry`, `_coarse_collision_geometry`), spread over their normals,
         for the first passes of `hull_clearance` and `pair_penetration_witness`. A subset of a
         link's planes can only read a point as nearer its hull (or deeper in it) than all of them."""
+        fine, coarse = self._plane_counts
         return (
-            _spread_planes(self._collision_geometry[1], SCREENING_PLANES),
-            _spread_planes(self._coarse_collision_geometry[1], SCREENING_PLANES // 2),
+            _spread_planes(self._collision_geometry[1], fine, SCREENING_PLANES),
+            _spread_planes(self._coarse_collision_geometry[1], coarse, SCREENING_PLANES // 2),
         )
 
     def hull_clearance(

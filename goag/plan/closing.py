@@ -248,7 +248,8 @@ class _Evaluator:
         bound = torch.as_tensor(nearest, dtype=poses.dtype, device=poses.device) - radius
         near = (bound < exact_within).nonzero().squeeze(1)
         if len(near):
-            reach = (radius[near] + max(exact_within, 0.0)).cpu().double().numpy()
+            within = max(exact_within, 0.0)
+            reach = (radius[near] + within).cpu().double().numpy()
             found = tree.query_ball_point(at[near.cpu().numpy()], reach, return_sorted=False)
             counts = torch.tensor([len(f) for f in found], dtype=torch.long, device=poses.device)
             index = torch.as_tensor(
@@ -258,9 +259,9 @@ class _Evaluator:
             # The object's points into the palm frame of their grasp: Rᵀ (x − t).
             grasp = rows[g[near]][owner]
             points = ((self.object_points[index] - self.t[grasp])[:, None] @ self.R[grasp]).squeeze(1)
-            inner = self.gripper.hull_clearance(T[near], k[near], points, owner, max(exact_within, 0.0))
+            inner = self.gripper.hull_clearance(T[near], k[near], points, owner, within)
             bound = bound.clone()
-            bound[near] = torch.minimum(inner, torch.full_like(inner, max(exact_within, 0.0)))
+            bound[near] = torch.minimum(inner, torch.full_like(inner, within))
         out[g, k] = bound
         return out
 
