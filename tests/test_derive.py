@@ -41,6 +41,23 @@ def test_derived_palm_center_clears_the_open_hand(tiny_hand: Gripper) -> None:
     assert palm_clearance(moved)[0] == pytest.approx(0.005, abs=1e-6)
 
 
+def test_palm_clearance_counts_the_palm_anywhere(tiny_hand: Gripper) -> None:
+    # palm_center moved 0.1 m sideways, off the palm and away from the fingers: the palm's front
+    # still counts (a flat face meets it), the fingers far from the new palm axis do not.
+    center = derived_palm_center(tiny_hand)
+    n = tiny_hand.palm_normal
+    side = np.cross(n, [0.0, 0.0, 1.0]) if abs(n[2]) < 0.9 else np.cross(n, [1.0, 0.0, 0.0])
+    aside = center + 0.1 * side / np.linalg.norm(side)
+    moved = tiny_hand.with_config(replace(tiny_hand.config, palm_center=tuple(float(v) for v in aside)))
+    clearance, link = palm_clearance(moved)
+    assert link == tiny_hand.palm_link and clearance == pytest.approx(
+        palm_clearance(
+            tiny_hand.with_config(replace(tiny_hand.config, palm_center=tuple(float(v) for v in center)))
+        )[0],
+        abs=1e-6,
+    )
+
+
 def test_closing_directions_default_to_the_derived_ones(tiny_hand: Gripper) -> None:
     derived = derived_closing_directions(tiny_hand)
     assert set(derived) == set(tiny_hand.joint_names) and set(derived.values()) <= {-1, 0, 1}

@@ -134,7 +134,7 @@ def test_check_unknown_gripper() -> None:
         (0.0012, "thumb", "the open hand (thumb) reaches 1.2 mm in front of palm_center"),
         (-0.0002, "palm", "the open hand (palm) stays 0.2 mm behind palm_center"),
         (-0.00001, "palm", "the open hand (palm) reaches palm_center"),
-        (0.0, "", "nothing of the open hand lies within"),
+        (0.0, "", "nothing of the open hand lies on the palm or within"),
     ],
 )
 def test_palm_clearance_reads_in_words(clearance: float, link: str, text: str) -> None:

@@ -25,15 +25,13 @@ _BARRETT_FAR = (
     "the shipped (typed) Barrett CVAE lifts enough points above tau on the unseen {shape}, but a median "
     "{mm} mm from its surface, over the 10 mm bar"
 )
-_SHADOW_SPARSE = (
-    "the shipped (typed) Shadow CVAE lifts no basis point above tau at most poses of the unseen "
-    "{shape}: median {count} of 8192 over the 16 poses; the planner then keeps the top k "
-    "(docs/results/prior_factors.md)"
+_SHADOW_FAR = (
+    "the shipped (typed) Shadow CVAE, at its palm point near the finger roots, lifts enough points above "
+    "tau on the unseen {shape}, but a median {mm} mm from its surface, over the 10 mm bar (at the "
+    "former mid-palm point it lifted almost none on the sphere and the cylinder; "
+    "docs/results/palm_height_session26.md)"
 )
-TOO_FEW_ABOVE_TAU = {
-    ("shadow", "sphere"): _SHADOW_SPARSE.format(shape="sphere", count=0),
-    ("shadow", "cylinder"): _SHADOW_SPARSE.format(shape="cylinder", count=1),
-}
+TOO_FEW_ABOVE_TAU: dict[tuple[str, str], str] = {}
 """(gripper, shape) whose shipped decoder lifts fewer than 5 points above τ (median over poses)."""
 
 _ALLEGRO_FAR = (
@@ -46,6 +44,9 @@ OFF_THE_OBJECT = {
     ("allegro", "box"): _ALLEGRO_FAR.format(mm=14, shape="box"),
     ("barrett", "sphere"): _BARRETT_FAR.format(mm=12, shape="sphere"),
     ("barrett", "cylinder"): _BARRETT_FAR.format(mm=13, shape="cylinder"),
+    ("shadow", "sphere"): _SHADOW_FAR.format(mm=19, shape="sphere"),
+    ("shadow", "cylinder"): _SHADOW_FAR.format(mm=12, shape="cylinder"),
+    ("shadow", "box"): _SHADOW_FAR.format(mm=12, shape="box"),
     **TOO_FEW_ABOVE_TAU,
 }
 """(gripper, shape) whose shipped decoder's points above τ are too few or too far from the object."""

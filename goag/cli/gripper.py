@@ -148,14 +148,14 @@ def _describe(gripper: Gripper, bare: bool) -> tuple[list[str], list[str], list[
     if clearance > 0.002:
         warnings.append(
             f"at the open pose {link} reaches {1000 * clearance:.1f} mm in front of palm_center "
-            f"(within {1000 * PALM_CLEARANCE_RADIUS:.0f} mm of the palm axis): sampled palm poses will "
-            f"start grasps inside the object; move palm_center {1000 * clearance:.1f} mm along palm_normal"
+            f"(the palm, or within {1000 * PALM_CLEARANCE_RADIUS:.0f} mm of the palm axis): sampled palm poses "
+            f"will start grasps inside the object; move palm_center {1000 * clearance:.1f} mm along palm_normal"
         )
     elif link and clearance < -0.001:
         warnings.append(
             f"at the open pose the hand ({link}) stays {-1000 * clearance:.1f} mm behind palm_center "
-            f"(within {1000 * PALM_CLEARANCE_RADIUS:.0f} mm of the palm axis): sampled palm poses will "
-            f"leave that gap between the palm and the object, and grasps hold less often; move "
+            f"(the palm, or within {1000 * PALM_CLEARANCE_RADIUS:.0f} mm of the palm axis): sampled palm poses "
+            f"will leave that gap between the palm and the object, and grasps hold less often; move "
             f"palm_center {-1000 * clearance:.1f} mm against palm_normal"
         )
     lines.append(f"closing directions (the planner's closing stage): {_closing_text(gripper)}")
@@ -191,7 +191,10 @@ def clearance_text(clearance: float, link: str) -> str:
     """How far the open hand reaches past ``palm_center`` (:func:`goag.hand.derive.palm_clearance`), in
     words: a positive clearance [m] reaches in front of it, a negative one stays behind it."""
     if not link:
-        return f"nothing of the open hand lies within {1000 * PALM_CLEARANCE_RADIUS:.0f} mm of the palm axis"
+        return (
+            "nothing of the open hand lies on the palm or within "
+            f"{1000 * PALM_CLEARANCE_RADIUS:.0f} mm of the palm axis"
+        )
     mm = 1000 * abs(clearance)
     if f"{mm:.1f}" == "0.0":
         return f"the open hand ({link}) reaches palm_center"

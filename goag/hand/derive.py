@@ -110,10 +110,15 @@ def guess_palm_normal(gripper: Gripper, fraction: float = CLOSING_FRACTION) -> P
 def palm_clearance(gripper: Gripper, radius: float = PALM_CLEARANCE_RADIUS) -> tuple[float, str]:
     """How far the hand reaches in front of its ``palm_center`` at the open pose [m], and the link.
 
-    Only the surface within ``radius`` of the palm axis (the line through ``palm_center`` along
-    ``palm_normal``) counts. Sampled palm poses put ``palm_center`` on the object's dilated hull,
-    so a clearance of more than a millimetre or two starts grasps inside the object: move
-    ``palm_center`` forward by it. Nothing within ``radius``: ``(0.0, "")``.
+    The palm link's surface counts wherever it is; the other links' only within ``radius`` of the
+    palm axis (the line through ``palm_center`` along ``palm_normal``), since fingers far to the
+    side meet a curved object later. Sampled palm poses put ``palm_center`` on the object's dilated
+    hull, so a clearance of more than a millimetre or two starts grasps inside the object: move
+    ``palm_center`` forward by it. A clearance below minus a millimetre leaves the palm off the
+    object. Nothing counted: ``(0.0, "")``.
+
+    The palm link counts in full because ``palm_center`` need not sit over the palm's foremost
+    part: the Shadow's sits near its finger roots, far above the thenar pad that meets a flat face.
     """
     with torch.no_grad():
         points, _ = gripper.surface_at(gripper.open_q[None])
@@ -121,7 +126,8 @@ def palm_clearance(gripper: Gripper, radius: float = PALM_CLEARANCE_RADIUS) -> t
     p = points[0].cpu().double().numpy() - np.asarray(gripper.config.palm_center)
     height = p @ n
     lateral = np.linalg.norm(p - height[:, None] * n, axis=1)
-    height = np.where(lateral < radius, height, -np.inf)
+    on_palm = gripper.surface.link_index.cpu().numpy() == gripper.link_index(gripper.palm_link)
+    height = np.where((lateral < radius) | on_palm, height, -np.inf)
     i = int(np.argmax(height))
     if not np.isfinite(height[i]):
         return 0.0, ""
