@@ -145,18 +145,18 @@ def _describe(gripper: Gripper, bare: bool) -> tuple[list[str], list[str], list[
             warnings.append("the open pose self-collides")
     clearance, link = palm_clearance(gripper)
     lines.append(f"palm clearance: {clearance_text(clearance, link)}")
+    scope = f"(the palm, or within {1000 * PALM_CLEARANCE_RADIUS:.0f} mm of the palm axis)"
     if clearance > 0.002:
         warnings.append(
-            f"at the open pose {link} reaches {1000 * clearance:.1f} mm in front of palm_center "
-            f"(the palm, or within {1000 * PALM_CLEARANCE_RADIUS:.0f} mm of the palm axis): sampled palm poses "
-            f"will start grasps inside the object; move palm_center {1000 * clearance:.1f} mm along palm_normal"
+            f"at the open pose {link} reaches {1000 * clearance:.1f} mm in front of palm_center {scope}: "
+            f"sampled palm poses will start grasps inside the object; move palm_center "
+            f"{1000 * clearance:.1f} mm along palm_normal"
         )
     elif link and clearance < -0.001:
         warnings.append(
             f"at the open pose the hand ({link}) stays {-1000 * clearance:.1f} mm behind palm_center "
-            f"(the palm, or within {1000 * PALM_CLEARANCE_RADIUS:.0f} mm of the palm axis): sampled palm poses "
-            f"will leave that gap between the palm and the object, and grasps hold less often; move "
-            f"palm_center {-1000 * clearance:.1f} mm against palm_normal"
+            f"{scope}: sampled palm poses will leave that gap between the palm and the object, and "
+            f"grasps hold less often; move palm_center {-1000 * clearance:.1f} mm against palm_normal"
         )
     lines.append(f"closing directions (the planner's closing stage): {_closing_text(gripper)}")
     derived = derived_closing_directions(gripper)
