@@ -31,8 +31,9 @@ import trimesh
 from _shared import parse_protocol_variant
 
 from goag.eval.sim import GOAG_MJ_V1, GraspSimulator, HandSpec, hand_spec
-from goag.eval.sim.mjcf import OBJECT_JOINT, PALM_PREFIX
+from goag.eval.sim.mjcf import OBJECT_JOINT
 from goag.hand.gripper import Gripper
+from goag.hand.mujoco_hand import PALM_PREFIX
 
 OBJECTS: dict[str, Callable[[], trimesh.Trimesh]] = {
     "sphere r4cm": lambda: trimesh.creation.icosphere(subdivisions=3, radius=0.04),

@@ -65,6 +65,7 @@ from tqdm.auto import tqdm
 
 from ..errors import GoagError
 from ..hand.gripper import available_grippers
+from ..hand.mujoco_hand import HandSpec
 from ..hand.taxonomy import Taxonomy
 from ..models.checkpoint import WEIGHTS_DIR, check_weights, default_weights
 from ..paths import OBJECTS_ROOT
@@ -98,7 +99,7 @@ from .sim import (
     object_spec,
     simulate_many,
 )
-from .sim.mjcf import HandSpec, ObjectSpec
+from .sim.mjcf import ObjectSpec
 
 __all__ = [
     "PROTOCOLS",

@@ -2,16 +2,16 @@
 and the last two closing only a grasp type's fingers, ``goag-mj-close-type``, ``goag-mj-real-type``)
 and its building blocks."""
 
+from ...hand.mujoco_hand import GripperLike as GripperLike
+from ...hand.mujoco_hand import HandSpec as HandSpec
+from ...hand.mujoco_hand import hand_spec as hand_spec
+from ...hand.mujoco_hand import self_penetration as self_penetration
 from .controller import closing_signs as closing_signs
 from .decomposition import ConvexDecomposition as ConvexDecomposition
 from .decomposition import convex_decomposition as convex_decomposition
-from .mjcf import GripperLike as GripperLike
-from .mjcf import HandSpec as HandSpec
 from .mjcf import ObjectSpec as ObjectSpec
 from .mjcf import build_mjcf as build_mjcf
-from .mjcf import hand_spec as hand_spec
 from .mjcf import object_spec as object_spec
-from .mjcf import self_penetration as self_penetration
 from .parallel import simulate_many as simulate_many
 from .physics import GraspSimulator as GraspSimulator
 from .physics import PhysicsResult as PhysicsResult

@@ -41,7 +41,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .mjcf import BodySpec, HandSpec, JointSpec, _axis_motion
+from ...hand.mujoco_hand import BodySpec, HandSpec, JointSpec, _axis_motion
 
 TWIST_ANGLE = math.radians(10.0)
 """A link within this angle of its joint's axis only spins about it: the joint is held."""

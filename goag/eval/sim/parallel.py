@@ -1,7 +1,7 @@
 """Many grasps through the physics test, spread over workers (:mod:`goag.eval.workers`: local
 processes or Ray actors).
 
-Workers rebuild the MuJoCo scenes from picklable specs (:class:`~goag.eval.sim.mjcf.HandSpec`,
+Workers rebuild the MuJoCo scenes from picklable specs (:class:`~goag.hand.mujoco_hand.HandSpec`,
 :class:`~goag.eval.sim.mjcf.ObjectSpec`, poses and joint values as arrays) and keep one compiled
 simulator per object. Local workers are started with ``spawn``, so scripts that call
 :func:`simulate_many` with ``workers > 1`` need the usual ``if __name__ == "__main__":`` guard.
@@ -20,9 +20,10 @@ import numpy as np
 import trimesh
 from tqdm.auto import tqdm
 
+from ...hand.mujoco_hand import GripperLike, HandSpec, _as_numpy, hand_spec
 from ..workers import default_workers, import_ray, run_tasks
 from .decomposition import mesh_hash
-from .mjcf import GripperLike, HandSpec, ObjectSpec, _as_numpy, hand_spec, object_spec
+from .mjcf import ObjectSpec, object_spec
 from .physics import GraspSimulator, PhysicsResult
 from .protocol import GOAG_MJ_V1, PhysicsProtocol
 

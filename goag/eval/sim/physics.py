@@ -26,22 +26,10 @@ import mujoco
 import numpy as np
 import trimesh
 
+from ...hand.mujoco_hand import PALM_PREFIX, GripperLike, HandSpec, _as_numpy, _quat_wxyz, hand_spec
 from .controller import closing_signs
 from .decomposition import mesh_hash
-from .mjcf import (
-    OBJECT_BODY,
-    OBJECT_JOINT,
-    PALM_PREFIX,
-    GripperLike,
-    HandSpec,
-    ObjectSpec,
-    _as_numpy,
-    _quat_wxyz,
-    build_mjcf,
-    compile_mjcf,
-    hand_spec,
-    object_spec,
-)
+from .mjcf import OBJECT_BODY, OBJECT_JOINT, ObjectSpec, build_mjcf, compile_mjcf, object_spec
 from .protocol import GOAG_MJ_V1, PhysicsProtocol
 
 _REST_LEVER = 0.01
@@ -170,8 +158,8 @@ class GraspSimulator:
     """A compiled MuJoCo scene of one gripper and one object, reused for many grasps.
 
     Args:
-        hand: a gripper (``goag.Gripper`` or any :class:`~goag.eval.sim.mjcf.GripperLike`) or its
-            :class:`~goag.eval.sim.mjcf.HandSpec`.
+        hand: a gripper (``goag.Gripper`` or any :class:`~goag.hand.mujoco_hand.GripperLike`) or its
+            :class:`~goag.hand.mujoco_hand.HandSpec`.
         obj: the object mesh [m] (decomposed with CoACD, cached) or its
             :class:`~goag.eval.sim.mjcf.ObjectSpec`; None simulates the hand alone.
         protocol: the test's constants.
