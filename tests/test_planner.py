@@ -304,17 +304,17 @@ def test_planning_a_prepared_object_gives_the_same_grasps(planner, sphere):
 def test_candidates_return_the_best_ranked_of_each_group(tiny_hand):
     from goag.plan.ranking import rank_score
 
-    # Force closure outranks a valid hand (no crossed fingers, no link deep in the object), which
+    # Uncrossed fingers outrank force closure, which outranks no link deep in the object, which
     # outranks opposed contacts, which outrank the number of touching links.
     score = rank_score(
-        torch.tensor([True, False, False, False, False, False]),
-        torch.tensor([0.01, 0.0, 0.01, 0.0, 0.0, 0.0]),
-        torch.tensor([0.0, 0.0, 0.0, 0.0, 0.004, 0.0]),
-        torch.tensor([-1.0, -1.0, 1.0, 0.0, 1.0, 0.1]),
-        torch.tensor([1, 0, 5, 5, 4, 2]),
+        torch.tensor([False, True, True, True, False, False]),
+        torch.tensor([0.0, 0.003, 0.0, 0.0, 0.0, 0.0]),
+        torch.tensor([0.0, 0.0, 0.004, 0.0, 0.0, 0.004]),
+        torch.tensor([-1.0, 1.0, -1.0, -1.0, 0.1, 1.0]),
+        torch.tensor([0, 5, 0, 1, 0, 5]),
         5,
     )
-    assert score.argsort(descending=True).tolist() == [0, 5, 3, 1, 2, 4]
+    assert score.argsort(descending=True).tolist() == [3, 2, 4, 0, 5, 1]
     with pytest.raises(GoagError, match="candidates"):
         PlannerConfig(candidates=0)
 

@@ -1,6 +1,6 @@
 """Link-against-link penetration of the hand (crossed fingers): the planner's test
 (`Gripper.pair_penetration`) against MuJoCo's on the simulator's collision geometry
-(`goag.eval.sim.self_penetration`)."""
+(`goag.eval.sim.self_penetration`), and the ranking's measure (`Gripper.simulated_collisions`)."""
 
 from __future__ import annotations
 
@@ -66,6 +66,44 @@ def test_planner_and_simulator_agree_on_which_random_hands_cross(name: str, load
     mujoco = np.array([max(d.values(), default=0.0) > SELF_PENETRATION_LIMIT for d in depths])
     assert mujoco.any() and not mujoco.all()  # the sample holds both kinds
     assert (planner == mujoco).mean() >= 0.95
+
+
+# A Shadow grasp planned on the scanned hammer: the index tip pressed 2.1 mm into the thumb tip.
+_SHADOW_TIPS_CROSSED = [
+    -0.0656, 0.8659, 0.9580, 0.0476, 0.9400, 1.4933, 0.0, 0.6450, 0.5529,
+    0.2390, 0.0, 0.5576, 0.6352, -0.2112, 0.8510, 0.2094, 0.6981, 0.9744,
+]  # fmt: skip
+
+
+def test_the_ranking_reads_the_penetration_depth_of_crossed_fingertips(load_gripper) -> None:
+    """Two rounded fingertips cutting a little into each other: the ranking's depth is the hulls'
+    penetration depth, bracketed without MuJoCo by the deepest of dense surface samples of one tip
+    in the other (a lower bound) and the least overlap along the hulls' face normals (an upper bound).
+    """
+    gripper = load_gripper("shadow")
+    q = torch.tensor([_SHADOW_TIPS_CROSSED])
+    depth = float(gripper.simulated_collisions.deepest(q.numpy())[0])
+    assert depth > SELF_PENETRATION_LIMIT
+    poses = gripper.link_poses(q)[0].double().numpy()
+    tips = []
+    for name in ("ffdistal", "thdistal"):
+        hull = gripper.link_meshes[name].convex_hull
+        hull.apply_transform(poses[gripper.link_index(name)])
+        tips.append(hull)
+
+    def sample_depth(src: trimesh.Trimesh, dst: trimesh.Trimesh) -> float:
+        points = np.concatenate([trimesh.sample.sample_surface(src, 40000, seed=0)[0], src.vertices])
+        offset = np.einsum("fi,fi->f", dst.face_normals, dst.triangles[:, 0])
+        return float((offset - points @ dst.face_normals.T).min(axis=1).max())
+
+    lower = max(sample_depth(tips[0], tips[1]), sample_depth(tips[1], tips[0]))
+    axes = np.concatenate([tips[0].face_normals, tips[1].face_normals])
+    a, b = tips[0].vertices @ axes.T, tips[1].vertices @ axes.T
+    upper = float(np.minimum(a.max(0) - b.min(0), b.max(0) - a.min(0)).min())
+    assert lower - 1e-5 <= depth <= upper + 1e-5
+    assert upper - lower < 0.0005  # the bracket is tight here, so the check means something
+    # The open hand: nothing crosses.
+    assert gripper.simulated_collisions.deepest(gripper.open_q[None].numpy())[0] == 0.0
 
 
 @pytest.mark.parametrize("name", ("barrett", "shadow"))

@@ -22,7 +22,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from functools import cached_property
 from pathlib import Path
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 import pytorch_kinematics as pk
@@ -38,6 +38,9 @@ from torch import Tensor
 from ..errors import GripperError
 from ..paths import GRIPPERS_ROOT as GRIPPERS_ROOT
 from .motion_bounds import ChainJoint, PointClusters, cluster_points, joint_reach
+
+if TYPE_CHECKING:
+    from .mujoco_hand import HandCollisions
 
 CONFIG_FILE = "gripper.toml"
 
@@ -1163,6 +1166,16 @@ class Gripper:
             return (planes[:, :, :3].norm(dim=2) > 0).sum(dim=1).clamp(min=1)
 
         return count(self._collision_geometry[1]), count(self._coarse_collision_geometry[1])
+
+    @cached_property
+    def simulated_collisions(self) -> HandCollisions:
+        """The links as MuJoCo collides them (`goag.hand.mujoco_hand`: each geometry element's
+        convex hull), compiled on first use: how deep a planned hand's links cut into each other on
+        the geometry the simulators use. The samples of `pair_penetration` miss shallow crossings
+        of rounded links (two fingertips) that this reads exactly."""
+        from .mujoco_hand import HandCollisions, hand_spec
+
+        return HandCollisions(hand_spec(self))
 
     @cached_property
     def collision_pairs(self) -> list[tuple[int, int]]:

@@ -5,9 +5,10 @@ of the surface (`touching_points`). The planner's own force-closure test on thos
 barycentre per touching link, `GraspPlanner.check_force_closure`) says whether the grasp the hand
 makes can resist any wrench, which the predicted contacts' test does not (the optimiser stops the
 links centimetres from them; docs/results/closing_speed_session15.md has the split of physics
-success by both tests). `rank_score` orders candidates: realised force closure first, then a
-valid hand (no self-penetration above `SELF_PENETRATION_LIMIT` and no penetration into the object
-above `PENETRATION_LIMIT`, measured both ways), then the `opposition` of the touching links (whether
+success by both tests). `rank_score` orders candidates: uncrossed fingers first (no link pair
+cutting deeper than `SELF_PENETRATION_LIMIT` into another on the hand's collision hulls), then
+realised force closure, then no penetration into the object above `PENETRATION_LIMIT` (measured
+both ways), then the `opposition` of the touching links (whether
 two of them push against each other: a closed grasp without it squeezes the object out, and on
 hands whose closed grasps rarely have force closure, such as the Shadow, it is what tells the
 candidates apart; docs/results/shadow_session22.md), and the number of touching links last.
@@ -34,7 +35,7 @@ __all__ = [
 ]
 
 SELF_PENETRATION_LIMIT = 0.002
-"""Self-penetration of a link pair [m] above which a grasp counts as having crossed fingers."""
+"""Penetration depth between two links [m] above which a grasp counts as having crossed fingers."""
 PENETRATION_LIMIT = 0.002
 """Hand–object penetration [m] (either way, `goag.plan.closing.link_distances`) above which a
 ranked grasp counts as entering the object: twice what closing presses in (``ClosingConfig.touch``)."""
@@ -103,16 +104,16 @@ def rank_score(
     touching_links: Tensor,
     num_links: int,
 ) -> Tensor:
-    """(B,) score, higher is better: 4 for force closure of the realised contacts (B,) bool, 2 for
-    a valid hand, its deepest self-penetration (B,) [m] within `SELF_PENETRATION_LIMIT` and its
-    deepest penetration into the object (B,) [m] within `PENETRATION_LIMIT`, up to 0.99 for the
-    `opposition` of the touching links ((B,) in [-1, 1]), and up to 0.01 for the share of links
-    touching the object ((B,) counts over ``num_links``), so that each criterion outranks the
-    next."""
-    valid = (self_penetration <= SELF_PENETRATION_LIMIT) & (penetration <= PENETRATION_LIMIT)
+    """(B,) score, higher is better: 8 for uncrossed fingers, the deepest self-penetration (B,)
+    [m] within `SELF_PENETRATION_LIMIT`; 4 for force closure of the realised contacts (B,) bool;
+    2 for the deepest penetration into the object (B,) [m] within `PENETRATION_LIMIT`; up to 0.99
+    for the `opposition` of the touching links ((B,) in [-1, 1]); and up to 0.01 for the share of
+    links touching the object ((B,) counts over ``num_links``), so that each criterion outranks the
+    next. A candidate with crossed fingers is returned only when all of its group cross."""
     return (
-        4.0 * realised_force_closure.float()
-        + 2.0 * valid.float()
+        8.0 * (self_penetration <= SELF_PENETRATION_LIMIT).float()
+        + 4.0 * realised_force_closure.float()
+        + 2.0 * (penetration <= PENETRATION_LIMIT).float()
         + 0.99 * (opposed.float() + 1.0) / 2.0
         + 0.01 * touching_links.float() / max(num_links, 1)
     )
