@@ -67,3 +67,15 @@ def test_the_library_does_not_import_the_command_line():
             continue
         cli = sorted(m for m in _imported_modules(path) if m == "goag.cli" or m.startswith("goag.cli."))
         assert not cli, f"{path.relative_to(REPO)} imports {cli}"
+
+
+def test_planning_does_not_import_the_evaluation():
+    # The hand, the models and the planner come before the physics test that judges them: the
+    # planner's crossed-finger test uses the hand's MuJoCo model (goag.hand.mujoco_hand), never
+    # goag.eval, so that nothing it scores can reach into the protocols.
+    for stage in ("hand", "models", "plan"):
+        for path in sorted((REPO / "goag" / stage).rglob("*.py")):
+            later = sorted(
+                m for m in _imported_modules(path) if m == "goag.eval" or m.startswith("goag.eval.")
+            )
+            assert not later, f"{path.relative_to(REPO)} imports {later}"
