@@ -1,6 +1,6 @@
 """Link-against-link penetration of the hand (crossed fingers): the planner's test
 (`Gripper.pair_penetration`) against MuJoCo's on the simulator's collision geometry
-(`goag.eval.sim.self_penetration`), and the ranking's measure (`Gripper.simulated_collisions`)."""
+(`goag.eval.sim.self_penetration`), and the ranking's measure (`Gripper.crossing_depth`)."""
 
 from __future__ import annotations
 
@@ -82,7 +82,8 @@ def test_the_ranking_reads_the_penetration_depth_of_crossed_fingertips(load_grip
     """
     gripper = load_gripper("shadow")
     q = torch.tensor([_SHADOW_TIPS_CROSSED])
-    depth = float(gripper.simulated_collisions.deepest(q.numpy())[0])
+    assert gripper.simulated_collisions is not None  # MuJoCo's model, not the sample test
+    depth = float(gripper.crossing_depth(q)[0])
     assert depth > SELF_PENETRATION_LIMIT
     poses = gripper.link_poses(q)[0].double().numpy()
     tips = []
@@ -103,7 +104,7 @@ def test_the_ranking_reads_the_penetration_depth_of_crossed_fingertips(load_grip
     assert lower - 1e-5 <= depth <= upper + 1e-5
     assert upper - lower < 0.0005  # the bracket is tight here, so the check means something
     # The open hand: nothing crosses.
-    assert gripper.simulated_collisions.deepest(gripper.open_q[None].numpy())[0] == 0.0
+    assert gripper.crossing_depth(gripper.open_q[None])[0] == 0.0
 
 
 @pytest.mark.parametrize("name", ("barrett", "shadow"))
@@ -208,3 +209,36 @@ def test_pair_witness_positive_only_keeps_every_positive_depth(coarse: bool, loa
     assert (screened.depth[~inside] <= 0).all() and (
         screened.depth[~inside] >= full.depth[~inside] - 1e-6
     ).all()
+
+
+_WRISTED_URDF = """<?xml version="1.0"?>
+<robot name="wristed">
+  <link name="forearm"><collision><geometry><box size="0.02 0.02 0.02"/></geometry></collision></link>
+  <link name="palm"><collision><origin xyz="0 0 0.01"/><geometry><box size="0.08 0.02 0.02"/></geometry></collision></link>
+  <link name="f1"><collision><origin xyz="0 0 0.025"/><geometry><box size="0.012 0.02 0.05"/></geometry></collision></link>
+  <link name="f2"><collision><origin xyz="0 0 0.025"/><geometry><box size="0.012 0.02 0.05"/></geometry></collision></link>
+  <joint name="wrist" type="revolute"><parent link="forearm"/><child link="palm"/><origin xyz="0 0 0.02"/>
+    <axis xyz="1 0 0"/><limit lower="-0.5" upper="0.5" effort="1" velocity="1"/></joint>
+  <joint name="j1" type="revolute"><parent link="palm"/><child link="f1"/><origin xyz="0.02 0 0.02"/>
+    <axis xyz="0 1 0"/><limit lower="-0.9" upper="0.9" effort="1" velocity="1"/></joint>
+  <joint name="j2" type="revolute"><parent link="palm"/><child link="f2"/><origin xyz="-0.02 0 0.02"/>
+    <axis xyz="0 1 0"/><limit lower="-0.9" upper="0.9" effort="1" velocity="1"/></joint>
+</robot>
+"""
+
+
+def test_a_hand_mujoco_cannot_build_reads_crossings_with_the_sample_test(tmp_path) -> None:
+    # The palm hangs below a movable wrist, which the planner takes but the simulator's model
+    # refuses: the ranking still gets a depth, from the sample test, and the user is told why.
+    from goag.hand.gripper import Gripper
+
+    path = tmp_path / "wristed.urdf"
+    path.write_text(_WRISTED_URDF)
+    gripper = Gripper.from_urdf(path, palm_link="palm")
+    crossed = {"wrist": 0.0, "j1": -0.9, "j2": 0.9}  # the fingers tilted into each other
+    q = torch.tensor([[crossed[n] for n in gripper.joint_names], [0.0] * len(gripper.joint_names)])
+    with pytest.warns(UserWarning, match="wrist"):
+        depth = gripper.crossing_depth(q)
+    samples = gripper.pair_penetration(q, gripper.collision_pairs).amax(dim=1).clamp(min=0.0)
+    assert torch.equal(depth, samples)
+    assert depth[0] > SELF_PENETRATION_LIMIT and depth[1] == 0.0

@@ -1168,14 +1168,37 @@ class Gripper:
         return count(self._collision_geometry[1]), count(self._coarse_collision_geometry[1])
 
     @cached_property
-    def simulated_collisions(self) -> HandCollisions:
+    def simulated_collisions(self) -> HandCollisions | None:
         """The links as MuJoCo collides them (`goag.hand.mujoco_hand`: each geometry element's
         convex hull), compiled on first use: how deep a planned hand's links cut into each other on
-        the geometry the simulators use. The samples of `pair_penetration` miss shallow crossings
-        of rounded links (two fingertips) that this reads exactly."""
+        the geometry the simulators use. None, with a warning that says why, for a hand the
+        simulator cannot build (a movable joint between the palm and the URDF root, geometry
+        MuJoCo refuses)."""
         from .mujoco_hand import HandCollisions, hand_spec
 
-        return HandCollisions(hand_spec(self))
+        try:
+            return HandCollisions(hand_spec(self))
+        except ValueError as exc:  # GripperError, or MuJoCo's compiler
+            warnings.warn(
+                f"{self.name}: no MuJoCo model of this hand ({exc}); crossed fingers are read with the "
+                "surface-sample test (pair_penetration), which misses shallow crossings of rounded links",
+                stacklevel=2,
+            )
+            return None
+
+    def crossing_depth(self, q: Tensor) -> Tensor:
+        """(B,) the deepest penetration [m] between two links of the hand at ``q`` (B, D), 0 where
+        none touch: on the simulator's hulls (`simulated_collisions`), whose depth the samples of
+        `pair_penetration` under-read on rounded links, or with those samples for a hand without a
+        MuJoCo model."""
+        collisions = self.simulated_collisions
+        if collisions is not None:
+            depth = collisions.deepest(q.detach().cpu().numpy())
+            return torch.as_tensor(depth, dtype=q.dtype, device=q.device)
+        pairs = self.collision_pairs
+        if not pairs:
+            return q.new_zeros(len(q))
+        return self.pair_penetration(q, pairs).amax(dim=1).clamp(min=0.0)
 
     @cached_property
     def collision_pairs(self) -> list[tuple[int, int]]:

@@ -688,14 +688,13 @@ class GraspPlanner:
     ) -> Tensor:
         """(B,) :func:`goag.plan.ranking.rank_score` of planned grasps, from the contacts the hand
         makes at ``q`` (B, D): :meth:`realised_force_closure`, the deepest self-penetration (on the
-        hand's collision geometry as MuJoCo collides it, `Gripper.simulated_collisions`), the
+        hand's collision geometry as MuJoCo collides it, `Gripper.crossing_depth`), the
         deepest penetration into the object (both ways; ``penetration`` (B,) [m] when it is known
         already, as `Realisation.max_penetration`), whether two touching links push against each other
         (:func:`goag.plan.ranking.opposition`) and the number of links touching. No physics."""
         touching = touching_points(self.gripper, prepared.obj, T_object_palm, q)
         realised_fc = self.realised_force_closure(prepared, T_object_palm, touching)
-        crossing = self.gripper.simulated_collisions.deepest(q.detach().cpu().numpy())
-        self_penetration = torch.as_tensor(crossing, dtype=q.dtype)
+        self_penetration = self.gripper.crossing_depth(q)
         L = len(self.gripper.link_names)
         near_points = torch.zeros(len(q), L, device=q.device).scatter_add_(
             1, touching.links, touching.near.float()
