@@ -27,6 +27,8 @@ from ..errors import GripperError
 
 PALM_PREFIX = "hand/"
 """Prefix of every hand body, joint and geom name (URDF names may clash with ours)."""
+COMPILER_XML = '<compiler angle="radian" boundmass="1e-5" boundinertia="1e-10" inertiafromgeom="auto"/>'
+"""The compiler settings of every MJCF the project writes (the hand alone, and the scenes)."""
 
 
 class GripperLike(Protocol):
@@ -572,7 +574,7 @@ def hand_only_xml(spec: HandSpec) -> str:
     return "\n".join(
         [
             f'<mujoco model="{spec.name}-hand">',
-            '  <compiler angle="radian" boundmass="1e-5" boundinertia="1e-10" inertiafromgeom="auto"/>',
+            f"  {COMPILER_XML}",
             "  <asset>",
             *assets,
             "  </asset>",

@@ -24,6 +24,7 @@ import numpy as np
 import trimesh
 
 from ...hand.mujoco_hand import (
+    COMPILER_XML,
     PALM_PREFIX,
     HandSpec,
     JointSpec,
@@ -122,7 +123,7 @@ def _header(protocol: PhysicsProtocol, model_name: str) -> str:
     # two hand geoms share no bit: (2 & 1) | (2 & 1) = 0.
     self_filter = "" if p.hand_self_collision else ' contype="2" conaffinity="1"'
     return f"""<mujoco model="{model_name}">
-  <compiler angle="radian" boundmass="1e-5" boundinertia="1e-10" inertiafromgeom="auto"/>
+  {COMPILER_XML}
   <option timestep="{p.timestep:.10g}" gravity="{_fmt(p.gravity)}" integrator="{p.integrator}" solver="{p.solver}"
           iterations="{p.iterations}" ls_iterations="{p.ls_iterations}" tolerance="{p.tolerance:.10g}"
           cone="{p.cone}" impratio="{p.impratio:.10g}">
